@@ -1,0 +1,177 @@
+//! # trex-plugin-api: writing an extractor tool for trex
+//!
+//! A trex *tool* turns an RGB-D frame into a spatial representation of the objects it is
+//! asked about: centre points, keypoints, direction vectors, 6D poses, sub-images, state
+//! machines or orders. The host (`trex-host`) loads tools as shared libraries listed in
+//! `registry.d/*.toml`, shows their manifests to the VLM that plans the task, times every
+//! call, and converts results from the camera frame to the world frame.
+//!
+//! This crate is everything a tool needs. It is built on
+//! [`abi_stable`](https://docs.rs/abi_stable), whose layout checks run when the host loads a
+//! library, so a plugin built against an incompatible version is refused with a clear error
+//! rather than crashing. You do not need `abi_stable` yourself.
+//!
+//! ## 1. The crate
+//!
+//! ```toml
+//! [package]
+//! name = "my-tool"
+//! version = "0.1.0"
+//! edition = "2024"
+//!
+//! [lib]
+//! # cdylib is what the host loads; rlib lets your own tests call the tool directly.
+//! crate-type = ["cdylib", "rlib"]
+//!
+//! [dependencies]
+//! trex-plugin-api = { path = "…/plugin-api" }  # or the version you build against
+//! serde_json = "1"
+//! ```
+//!
+//! Do not set `panic = "abort"` in the profile you build the plugin with: the export macro
+//! turns panics into errors by unwinding, which `abort` forbids (the conformance kit checks).
+//!
+//! ## 2. The tool
+//!
+//! Implement [`Plugin`]: a [`Manifest`] (what the registry shows), `open` (parse the
+//! `[config]` table once) and `extract` (one call per request). Then export it with
+//! [`export_plugin!`]. A complete tool that reports the 3D point under the middle of each
+//! object's region of interest:
+//!
+//! ```
+//! use trex_plugin_api::{
+//!     export_plugin, Extraction, Host, InputKind, Manifest, Plugin, PluginError,
+//!     Representation, RepresentationKind, Request,
+//! };
+//!
+//! pub struct MiddlePoint {
+//!     /// From the registry TOML: `[config] min_depth_m = 0.1`.
+//!     min_depth_m: f64,
+//! }
+//!
+//! impl Plugin for MiddlePoint {
+//!     fn manifest() -> Manifest {
+//!         Manifest::new("MiddlePointExtractor", env!("CARGO_PKG_VERSION"))
+//!             .inputs(&[InputKind::DepthImage, InputKind::ObjectList])
+//!             .output(RepresentationKind::Points, "middle_points : the point under the middle of the search region, camera frame")
+//!             .format(serde_json::json!([{"x": "float", "y": "float", "z": "float"}, "..."]))
+//!             .summary("Back-projects the depth at the centre of the region of interest.")
+//!             .prior_s(0.0001)
+//!     }
+//!
+//!     fn open(config: &serde_json::Value) -> Result<Self, PluginError> {
+//!         let min_depth_m = match config.get("min_depth_m") {
+//!             None => 0.1,
+//!             Some(v) => v.as_f64().ok_or_else(|| PluginError::bad_input("min_depth_m must be a number"))?,
+//!         };
+//!         Ok(MiddlePoint { min_depth_m })
+//!     }
+//!
+//!     fn extract(&self, request: &Request<'_>, host: &Host<'_>) -> Result<Extraction, PluginError> {
+//!         let region = request.search_region();
+//!         let (u, v) = (region.x + region.width / 2, region.y + region.height / 2);
+//!         let mut result = Extraction::new();
+//!         for object in request.objects() {
+//!             let point = request
+//!                 .point_at(u, v)
+//!                 .filter(|p| p.z >= self.min_depth_m)
+//!                 .ok_or_else(|| PluginError::not_found(object, "no depth reading at the region's centre"))?;
+//!             host.info(&format!("{object}: {point:?}"));
+//!             result = result.with(object, Representation::Points(vec![point].into()));
+//!         }
+//!         Ok(result)
+//!     }
+//! }
+//!
+//! export_plugin!(MiddlePoint);
+//!
+//! // Your own tests can call the tool without a host:
+//! # fn main() -> Result<(), PluginError> {
+//! use trex_plugin_api::{Intrinsics, OfflineServices, Point3};
+//! let (w, h) = (4u32, 2u32);
+//! let rgb = vec![0u8; (w * h * 3) as usize];
+//! let depth = vec![0.5f32; (w * h) as usize];
+//! let objects = ["box".into()];
+//! let request = trex_plugin_api::Request {
+//!     width: w, height: h,
+//!     rgb: rgb.as_slice().into(), depth: depth.as_slice().into(),
+//!     intrinsics: Intrinsics { fx: 100.0, fy: 100.0, cx: 2.0, cy: 1.0 },
+//!     world_from_camera: trex_plugin_api::IDENTITY,
+//!     roi: None.into(),
+//!     objects: objects.as_slice().into(),
+//!     instruction: "".into(),
+//! };
+//! let services = OfflineServices;
+//! let handle = services.handle();
+//! let tool = MiddlePoint::open(&serde_json::json!({}))?;
+//! let result = tool.extract(&request, &Host::new(&handle))?;
+//! assert_eq!(result.get("box"), Some(&Representation::Points(vec![Point3::new(0.0, 0.0, 0.5)].into())));
+//! # Ok(()) }
+//! ```
+//!
+//! ## 3. The contract
+//!
+//! * **Frames.** [`Request`] borrows the host's frame: RGB8 and depth in metres, row-major,
+//!   with pinhole [`Intrinsics`] (OpenCV convention: x right, y down, z forward). It has been
+//!   checked before `extract` runs: sizes agree, intrinsics are finite. Depth `0` or NaN is "no
+//!   reading"; [`Request::depth_at`] and [`Request::point_at`] return `None` there.
+//! * **Answers** are in the camera frame, one [`ObjectRepresentation`] per object asked for,
+//!   every one of the kind the manifest declares. The host checks every answer
+//!   ([`Extraction::problems`]) and rejects non-finite numbers, missing or extra objects, a
+//!   wrong kind, a pose that is not rigid.
+//! * **Errors.** Return [`PluginError::not_found`] for an object that is not in the scene —
+//!   never a guess. [`PluginError::bad_input`] for a request or config you cannot serve;
+//!   [`PluginError::internal`] for your own failures. A panic becomes an `Internal` error: it
+//!   cannot crash the host, but it is reported as a bug.
+//! * **Determinism.** The same request must give the same answer (the kit checks it). Seed
+//!   any randomness from the input.
+//! * **Host services.** [`Host::complete`] asks the host's VLM (the host owns the endpoint and
+//!   key: a tool needs no HTTP client for it); [`Host::info`] and friends log through the host.
+//! * **Time.** The host measures every call; the running mean is what the planner sees as
+//!   `avg_historical_exec_time_s`. `prior_s` is shown until the first measurement.
+//!
+//! ## 4. Registering and checking
+//!
+//! Build with `cargo build --release` and add `registry.d/my-tool.toml`:
+//!
+//! ```toml
+//! library = "../target/release/libmy_tool.so"   # relative to this file
+//! [config]
+//! min_depth_m = 0.2
+//! ```
+//!
+//! `trex-host --plugins registry.d tools` lists it; `trex-host --plugins registry.d check
+//! MiddlePointExtractor` runs the conformance kit on it in a child process. From your own
+//! `cargo test`, call the kit directly: `trex_conformance::check_library(path, &config)`.
+
+#![allow(non_local_definitions)] // emitted by abi_stable's sabi_trait macro
+
+mod error;
+pub mod export;
+pub mod format;
+mod frame;
+mod host;
+mod loader;
+mod manifest;
+mod module;
+mod repr;
+
+pub use error::{ErrorKind, PluginError};
+pub use export::Plugin;
+pub use frame::{Intrinsics, Request, Roi};
+pub use host::{CompletionRequest, Host, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel, OfflineServices};
+pub use loader::{LoadError, abi_version, load};
+pub use manifest::{InputKind, Manifest};
+pub use module::{PluginMod, PluginModRef, Tool, Tool_TO, ToolBox};
+pub use repr::{
+    Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind, StateMachine, SubImage,
+    Transition, Vector3, rigid_transform_problem,
+};
+
+/// Re-exported for the code [`export_plugin!`] writes, and for hosts that build requests.
+#[doc(hidden)]
+pub use abi_stable as __abi;
+pub use abi_stable::std_types;
+
+/// The identity transform, row-major.
+pub const IDENTITY: [f64; 16] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];

@@ -1,0 +1,203 @@
+//! What a tool is: the registry entry the host shows the VLM, minus the measured time.
+
+use crate::{RepresentationKind, format};
+use abi_stable::{
+    StableAbi,
+    std_types::{ROption, RString, RVec},
+};
+use serde_json::Value;
+use std::fmt;
+
+/// The inputs a tool may ask for. The names are the paper's registry vocabulary.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum InputKind {
+    RgbImage,
+    DepthImage,
+    /// The names of the objects to look for, e.g. `["red block", "green block"]`.
+    ObjectList,
+    /// The free-text task instruction.
+    Instruction,
+    /// An id naming a known object model (e.g. a PLY in the tool's config).
+    PredefinedObjectId,
+    /// One object name.
+    Object,
+}
+
+impl InputKind {
+    pub const ALL: [InputKind; 6] = [
+        InputKind::RgbImage,
+        InputKind::DepthImage,
+        InputKind::ObjectList,
+        InputKind::Instruction,
+        InputKind::PredefinedObjectId,
+        InputKind::Object,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            InputKind::RgbImage => "rgb_image",
+            InputKind::DepthImage => "depth_image",
+            InputKind::ObjectList => "object_list",
+            InputKind::Instruction => "instruction",
+            InputKind::PredefinedObjectId => "predefined_object_id",
+            InputKind::Object => "object",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+
+    /// Inputs through which the caller names the objects to extract.
+    pub fn names_objects(self) -> bool {
+        matches!(self, InputKind::ObjectList | InputKind::PredefinedObjectId | InputKind::Object)
+    }
+}
+
+impl fmt::Display for InputKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A tool's self-description.
+///
+/// Inputs and the output kind cross the ABI as strings, not enums, so that a plugin built
+/// against a newer vocabulary gets a clear "unknown input kind" from the host instead of an
+/// opaque layout mismatch. Build one with [`Manifest::new`] and the typed setters.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct Manifest {
+    /// Unique in a registry, e.g. `CenterPointExtractor`.
+    pub name: RString,
+    pub version: RString,
+    /// Names from [`InputKind`].
+    pub inputs: RVec<RString>,
+    /// A name from [`RepresentationKind`].
+    pub output_kind: RString,
+    /// The paper's `output` field: `"name : what it is, in which frame"`.
+    pub output_description: RString,
+    /// The paper's `output_format` field, as JSON text.
+    pub output_format: RString,
+    /// The paper's `implementation_summary`: one line on how the tool works.
+    pub summary: RString,
+    /// Expected seconds per call, shown until the host has measured one.
+    pub exec_time_prior_s: ROption<f64>,
+}
+
+impl Manifest {
+    /// A manifest with a name and version; fill the rest with the setters.
+    pub fn new(name: &str, version: &str) -> Self {
+        Manifest {
+            name: name.into(),
+            version: version.into(),
+            inputs: RVec::new(),
+            output_kind: RString::new(),
+            output_description: RString::new(),
+            output_format: RString::new(),
+            summary: RString::new(),
+            exec_time_prior_s: ROption::RNone,
+        }
+    }
+
+    pub fn inputs(mut self, inputs: &[InputKind]) -> Self {
+        self.inputs = inputs.iter().map(|i| RString::from(i.as_str())).collect();
+        self
+    }
+
+    pub fn output(mut self, kind: RepresentationKind, description: &str) -> Self {
+        self.output_kind = kind.as_str().into();
+        self.output_description = description.into();
+        self
+    }
+
+    pub fn format(mut self, format: Value) -> Self {
+        self.output_format = format.to_string().into();
+        self
+    }
+
+    pub fn summary(mut self, summary: &str) -> Self {
+        self.summary = summary.into();
+        self
+    }
+
+    pub fn prior_s(mut self, seconds: f64) -> Self {
+        self.exec_time_prior_s = ROption::RSome(seconds);
+        self
+    }
+
+    /// The declared inputs that are in the vocabulary.
+    pub fn input_kinds(&self) -> Vec<InputKind> {
+        self.inputs.iter().filter_map(|i| InputKind::parse(i)).collect()
+    }
+
+    pub fn needs(&self, input: InputKind) -> bool {
+        self.inputs.iter().any(|i| i == input.as_str())
+    }
+
+    pub fn kind(&self) -> Option<RepresentationKind> {
+        RepresentationKind::parse(&self.output_kind)
+    }
+
+    /// The output format parsed, if it parses.
+    pub fn format_json(&self) -> Option<Value> {
+        serde_json::from_str(&self.output_format).ok()
+    }
+
+    /// Everything wrong with this manifest, one sentence each; empty when it is valid.
+    pub fn problems(&self) -> Vec<String> {
+        let mut problems = Vec::new();
+        let name = self.name.trim();
+        if name.is_empty() {
+            problems.push("name is empty".to_string());
+        } else if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+            problems.push(format!("name '{name}' must be letters, digits, '_' or '-' only"));
+        }
+        if self.version.trim().is_empty() {
+            problems.push("version is empty".to_string());
+        }
+        if self.inputs.is_empty() {
+            problems.push("declares no inputs".to_string());
+        }
+        let known: Vec<&str> = InputKind::ALL.iter().map(|k| k.as_str()).collect();
+        for (i, input) in self.inputs.iter().enumerate() {
+            if InputKind::parse(input).is_none() {
+                problems.push(format!("unknown input kind '{input}' (known: {})", known.join(", ")));
+            }
+            if self.inputs.iter().take(i).any(|j| j == input) {
+                problems.push(format!("input '{input}' is declared twice"));
+            }
+        }
+        let kind = self.kind();
+        if kind.is_none() {
+            let kinds: Vec<&str> = RepresentationKind::ALL.iter().map(|k| k.as_str()).collect();
+            problems.push(format!(
+                "unknown output kind '{}' (known: {})",
+                self.output_kind,
+                kinds.join(", ")
+            ));
+        }
+        if self.output_description.trim().is_empty() {
+            problems.push("output description is empty".to_string());
+        }
+        match serde_json::from_str::<Value>(&self.output_format) {
+            Err(e) => problems.push(format!("output format is not JSON: {e}")),
+            Ok(template) => {
+                if let Some(kind) = kind {
+                    if let Err(why) = format::matches(&template, &format::sample(kind)) {
+                        problems.push(format!("output format does not describe {kind}: {why}"));
+                    }
+                }
+            }
+        }
+        if self.summary.trim().is_empty() {
+            problems.push("implementation summary is empty".to_string());
+        }
+        if let ROption::RSome(prior) = self.exec_time_prior_s {
+            if !(prior.is_finite() && prior >= 0.0) {
+                problems.push(format!("execution-time prior {prior} is not a non-negative number"));
+            }
+        }
+        problems
+    }
+}

@@ -1,0 +1,350 @@
+//! The spatial representations a plugin returns, all in the camera frame.
+
+use crate::Intrinsics;
+use abi_stable::{
+    StableAbi,
+    std_types::{ROption, RString, RVec},
+};
+use serde_json::{Value, json};
+use std::fmt;
+
+/// A point in metres.
+#[repr(C)]
+#[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
+pub struct Point3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+impl Point3 {
+    pub fn new(x: f64, y: f64, z: f64) -> Self {
+        Point3 { x, y, z }
+    }
+
+    pub fn to_array(self) -> [f64; 3] {
+        [self.x, self.y, self.z]
+    }
+
+    pub fn is_finite(self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+}
+
+/// A directed segment: a direction with a place, e.g. a hammer's handle-to-head axis.
+#[repr(C)]
+#[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
+pub struct Vector3 {
+    pub start: Point3,
+    pub end: Point3,
+}
+
+/// A rigid transform `camera_from_object`, row-major 4×4.
+#[repr(C)]
+#[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub matrix: [f64; 16],
+}
+
+impl Pose {
+    pub fn rows(&self) -> [[f64; 4]; 4] {
+        let m = &self.matrix;
+        [
+            [m[0], m[1], m[2], m[3]],
+            [m[4], m[5], m[6], m[7]],
+            [m[8], m[9], m[10], m[11]],
+            [m[12], m[13], m[14], m[15]],
+        ]
+    }
+}
+
+/// A crop of the RGB image around an object, with what is needed to use it as a frame.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct SubImage {
+    /// Top-left corner of the crop in the full image, pixels.
+    pub offset: [u32; 2],
+    pub width: u32,
+    pub height: u32,
+    /// Row-major RGB8, `width * height * 3` bytes.
+    pub rgb: RVec<u8>,
+    /// Intrinsics of the crop (the full image's, shifted by `offset`).
+    pub intrinsics: Intrinsics,
+}
+
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct Transition {
+    pub from: RString,
+    pub to: RString,
+    pub trigger: RString,
+}
+
+/// A finite state machine of one object: its discrete states, the one it is in now, and how
+/// to move between them.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct StateMachine {
+    pub states: RVec<RString>,
+    pub current: RString,
+    pub transitions: RVec<Transition>,
+}
+
+/// The kinds of representation, by the names used in the registry, plans and JSON.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RepresentationKind {
+    Points,
+    Vectors,
+    Pose,
+    SubImage,
+    StateMachine,
+    Order,
+}
+
+impl RepresentationKind {
+    pub const ALL: [RepresentationKind; 6] = [
+        RepresentationKind::Points,
+        RepresentationKind::Vectors,
+        RepresentationKind::Pose,
+        RepresentationKind::SubImage,
+        RepresentationKind::StateMachine,
+        RepresentationKind::Order,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RepresentationKind::Points => "points",
+            RepresentationKind::Vectors => "vectors",
+            RepresentationKind::Pose => "pose",
+            RepresentationKind::SubImage => "sub_image",
+            RepresentationKind::StateMachine => "state_machine",
+            RepresentationKind::Order => "order",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+}
+
+impl fmt::Display for RepresentationKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One object's representation.
+#[repr(u8)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub enum Representation {
+    Points(RVec<Point3>),
+    Vectors(RVec<Vector3>),
+    Pose(Pose),
+    SubImage(SubImage),
+    StateMachine(StateMachine),
+    Order(RVec<RString>),
+}
+
+impl Representation {
+    pub fn kind(&self) -> RepresentationKind {
+        match self {
+            Representation::Points(_) => RepresentationKind::Points,
+            Representation::Vectors(_) => RepresentationKind::Vectors,
+            Representation::Pose(_) => RepresentationKind::Pose,
+            Representation::SubImage(_) => RepresentationKind::SubImage,
+            Representation::StateMachine(_) => RepresentationKind::StateMachine,
+            Representation::Order(_) => RepresentationKind::Order,
+        }
+    }
+
+    /// The value in the shape of the paper's `output_format` templates, e.g.
+    /// `[{"x": 0.1, "y": 0.2, "z": 0.3}]` for points. [`crate::format::matches`] checks it
+    /// against a manifest's declared format.
+    pub fn to_format_json(&self, object: &str) -> Value {
+        let xyz = |p: &Point3| json!({"x": p.x, "y": p.y, "z": p.z});
+        match self {
+            Representation::Points(points) => points.iter().map(xyz).collect(),
+            Representation::Vectors(vectors) => vectors
+                .iter()
+                .map(|v| json!({"start_point": xyz(&v.start), "end_point": xyz(&v.end)}))
+                .collect(),
+            Representation::Pose(pose) => json!(pose.rows()),
+            Representation::SubImage(s) => {
+                json!({"offset": s.offset, "size": [s.width, s.height], "channels": 3})
+            }
+            Representation::StateMachine(m) => {
+                let transitions: Vec<Value> = m
+                    .transitions
+                    .iter()
+                    .map(|t| json!({"from": t.from.as_str(), "to": t.to.as_str(), "trigger": t.trigger.as_str()}))
+                    .collect();
+                let states: Vec<&str> = m.states.iter().map(|s| s.as_str()).collect();
+                json!({ object: states, "current": m.current.as_str(), "transitions": transitions })
+            }
+            Representation::Order(order) => order.iter().map(|s| Value::from(s.as_str())).collect(),
+        }
+    }
+
+    /// Problems that make this value garbage whatever the tool: non-finite numbers, an empty
+    /// point list, a pose that is not a rigid transform, an inconsistent sub-image or state
+    /// machine.
+    pub fn problems(&self) -> Vec<String> {
+        let mut problems = Vec::new();
+        match self {
+            Representation::Points(points) => {
+                if points.is_empty() {
+                    problems.push("no points".to_string());
+                }
+                if points.iter().any(|p| !p.is_finite()) {
+                    problems.push("a point has non-finite coordinates".to_string());
+                }
+            }
+            Representation::Vectors(vectors) => {
+                if vectors.is_empty() {
+                    problems.push("no vectors".to_string());
+                }
+                for v in vectors.iter() {
+                    if !v.start.is_finite() || !v.end.is_finite() {
+                        problems.push("a vector has non-finite coordinates".to_string());
+                    } else if v.start == v.end {
+                        problems.push("a vector has zero length".to_string());
+                    }
+                }
+            }
+            Representation::Pose(pose) => problems.extend(rigid_transform_problem(&pose.matrix)),
+            Representation::SubImage(s) => {
+                if s.width == 0 || s.height == 0 {
+                    problems.push("empty sub-image".to_string());
+                }
+                if s.rgb.len() != 3 * s.width as usize * s.height as usize {
+                    problems.push(format!(
+                        "sub-image has {} bytes, {}x{} RGB8 needs {}",
+                        s.rgb.len(),
+                        s.width,
+                        s.height,
+                        3 * s.width as usize * s.height as usize
+                    ));
+                }
+            }
+            Representation::StateMachine(m) => {
+                let known = |s: &RString| m.states.iter().any(|x| x == s);
+                if m.states.is_empty() {
+                    problems.push("state machine has no states".to_string());
+                }
+                if !known(&m.current) {
+                    problems.push(format!("current state '{}' is not one of the states", m.current));
+                }
+                for t in m.transitions.iter() {
+                    if !known(&t.from) || !known(&t.to) {
+                        problems.push(format!("transition {} -> {} names an unknown state", t.from, t.to));
+                    }
+                }
+            }
+            Representation::Order(order) => {
+                if order.is_empty() {
+                    problems.push("empty order".to_string());
+                }
+            }
+        }
+        problems
+    }
+}
+
+/// Why a row-major 4×4 is not a rigid transform, if it is not (tolerance 1e-3).
+pub fn rigid_transform_problem(m: &[f64; 16]) -> Option<String> {
+    if !m.iter().all(|v| v.is_finite()) {
+        return Some("pose has non-finite entries".to_string());
+    }
+    if (m[12], m[13], m[14], m[15]) != (0.0, 0.0, 0.0, 1.0) {
+        return Some("pose's last row is not [0, 0, 0, 1]".to_string());
+    }
+    for i in 0..3 {
+        for j in 0..3 {
+            let dot: f64 = (0..3).map(|k| m[4 * k + i] * m[4 * k + j]).sum();
+            let want = if i == j { 1.0 } else { 0.0 };
+            if (dot - want).abs() > 1e-3 {
+                return Some("pose's rotation is not orthonormal".to_string());
+            }
+        }
+    }
+    let det = m[0] * (m[5] * m[10] - m[6] * m[9]) - m[1] * (m[4] * m[10] - m[6] * m[8])
+        + m[2] * (m[4] * m[9] - m[5] * m[8]);
+    (det < 0.0).then(|| "pose's rotation is a reflection (determinant -1)".to_string())
+}
+
+/// One object's result.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct ObjectRepresentation {
+    pub object: RString,
+    pub representation: Representation,
+    /// How much the tool trusts this result, in [0, 1], if it can say (e.g. an ICP fitness).
+    pub score: ROption<f64>,
+}
+
+/// What a plugin returns: one representation per object.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq, Default)]
+pub struct Extraction {
+    pub objects: RVec<ObjectRepresentation>,
+}
+
+impl Extraction {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Adds `object`'s representation (builder style).
+    pub fn with(mut self, object: &str, representation: Representation) -> Self {
+        self.push(object, representation, None);
+        self
+    }
+
+    pub fn push(&mut self, object: &str, representation: Representation, score: Option<f64>) {
+        self.objects.push(ObjectRepresentation {
+            object: RString::from(object),
+            representation,
+            score: score.into(),
+        });
+    }
+
+    pub fn get(&self, object: &str) -> Option<&Representation> {
+        self.objects.iter().find(|o| o.object == object).map(|o| &o.representation)
+    }
+
+    /// Everything wrong with this result for a tool that declared `kind` and was asked for
+    /// `asked` (empty: the tool names its own objects). The host runs this on every result.
+    pub fn problems(&self, kind: RepresentationKind, asked: &[&str]) -> Vec<String> {
+        let mut problems = Vec::new();
+        if self.objects.is_empty() {
+            problems.push("the result holds no objects".to_string());
+        }
+        for (i, o) in self.objects.iter().enumerate() {
+            let name = o.object.as_str();
+            if self.objects.iter().take(i).any(|p| p.object == o.object) {
+                problems.push(format!("'{name}' appears twice"));
+            }
+            if !asked.is_empty() && !asked.contains(&name) {
+                problems.push(format!("'{name}' was not asked for (asked: {})", asked.join(", ")));
+            }
+            if o.representation.kind() != kind {
+                problems.push(format!(
+                    "'{name}' is a {} but the tool declares {kind}",
+                    o.representation.kind()
+                ));
+            }
+            if let ROption::RSome(score) = o.score {
+                if !(0.0..=1.0).contains(&score) {
+                    problems.push(format!("'{name}' has score {score}, outside [0, 1]"));
+                }
+            }
+            problems.extend(o.representation.problems().into_iter().map(|p| format!("'{name}': {p}")));
+        }
+        for object in asked {
+            if !self.objects.iter().any(|o| o.object == *object) {
+                problems.push(format!("'{object}' was asked for but is missing (a tool that cannot find it must say not found)"));
+            }
+        }
+        problems
+    }
+}
