@@ -1,0 +1,284 @@
+//! The tool registry: `registry.d/*.toml` → loaded plugins, their manifests, and the measured
+//! history of execution times.
+
+pub mod entry;
+pub mod history;
+
+use crate::frame::Frame;
+use crate::services::CallServices;
+use crate::world::WorldExtraction;
+pub use entry::{Entry, EntryError};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+use std::time::Instant;
+use trex_plugin_api::{
+    ErrorKind, Extraction, Manifest, PluginError, PluginModRef, ToolBox,
+    std_types::{RStr, RString},
+};
+
+/// A registered tool: its manifest, where it came from, and (once used) the opened instance.
+pub struct RegisteredTool {
+    pub manifest: Manifest,
+    pub file: PathBuf,
+    pub library: PathBuf,
+    pub config: Value,
+    module: PluginModRef,
+    opened: OnceLock<Result<ToolBox, PluginError>>,
+}
+
+impl RegisteredTool {
+    pub fn name(&self) -> &str {
+        &self.manifest.name
+    }
+
+    /// Opens the tool with its config on first use; the result (or error) is kept.
+    fn tool(&self) -> Result<&ToolBox, PluginError> {
+        self.opened
+            .get_or_init(|| {
+                let config = self.config.to_string();
+                (self.module.open())(RStr::from_str(&config)).into_result()
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+}
+
+/// A registry file that could not be used, with the reason. The rest of the registry works.
+#[derive(Debug, Clone)]
+pub struct Problem {
+    pub file: PathBuf,
+    pub message: String,
+}
+
+impl std::fmt::Display for Problem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RegistryError {
+    #[error("{0}: cannot read the registry directory: {1}")]
+    Dir(PathBuf, String),
+    #[error("no tool named '{name}' in the registry (registered: {known})")]
+    UnknownTool { name: String, known: String },
+    #[error("{tool}: {error}")]
+    Plugin { tool: String, error: PluginError },
+    #[error("{tool} returned an unusable result: {}", problems.join("; "))]
+    Garbage { tool: String, problems: Vec<String> },
+    #[error(transparent)]
+    History(#[from] history::HistoryError),
+}
+
+impl RegistryError {
+    /// True when the caller (its frame, objects or config) is at fault, not the tool.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            RegistryError::UnknownTool { .. } => true,
+            RegistryError::Plugin { error, .. } => error.kind != ErrorKind::Internal,
+            _ => false,
+        }
+    }
+}
+
+pub struct Registry {
+    pub dir: PathBuf,
+    pub tools: Vec<RegisteredTool>,
+    pub problems: Vec<Problem>,
+    history_path: PathBuf,
+    history: Mutex<history::History>,
+    /// Samples not yet written to the history file.
+    pending: Mutex<Vec<(String, f64)>>,
+    /// Warnings from reading the history (e.g. a corrupt file set aside).
+    pub history_warning: Option<String>,
+}
+
+/// One timed call: the result in the camera frame and in the world frame.
+pub struct ToolResult {
+    pub tool: String,
+    pub elapsed_s: f64,
+    pub camera: Extraction,
+    pub world: WorldExtraction,
+}
+
+impl Registry {
+    /// Loads every `*.toml` in `dir`, in file-name order. Bad entries are kept as
+    /// [`Problem`]s; only an unreadable directory or history file is an error.
+    pub fn load(dir: &Path, history_path: &Path) -> Result<Registry, RegistryError> {
+        let files = toml_files(dir)?;
+        let loaded = history::load(history_path)?;
+        let mut registry = Registry {
+            dir: dir.to_path_buf(),
+            tools: Vec::new(),
+            problems: Vec::new(),
+            history_path: history_path.to_path_buf(),
+            history: Mutex::new(loaded.history),
+            pending: Mutex::new(Vec::new()),
+            history_warning: loaded.warning,
+        };
+        for file in files {
+            match registry.load_entry(&file) {
+                Ok(tool) => registry.tools.push(tool),
+                Err(message) => registry.problems.push(Problem { file, message }),
+            }
+        }
+        Ok(registry)
+    }
+
+    fn load_entry(&self, file: &Path) -> Result<RegisteredTool, String> {
+        let entry = Entry::read(file).map_err(|e| e.to_string())?;
+        let library = entry.resolve_library().map_err(|e| e.to_string())?;
+        let module = trex_plugin_api::load(&library).map_err(|e| format!("{}: {e}", file.display()))?;
+        let manifest = (module.manifest())()
+            .into_result()
+            .map_err(|e| format!("{}: the plugin's manifest() failed: {e}", file.display()))?;
+        let problems = manifest.problems();
+        if !problems.is_empty() {
+            return Err(format!(
+                "{}: {} has an invalid manifest: {}",
+                file.display(),
+                library.display(),
+                problems.join("; ")
+            ));
+        }
+        if let Some(other) = self.tools.iter().find(|t| t.manifest.name == manifest.name) {
+            return Err(format!(
+                "{}: tool name '{}' is already registered by {}; tool names must be unique",
+                file.display(),
+                manifest.name,
+                other.file.display()
+            ));
+        }
+        Ok(RegisteredTool {
+            manifest,
+            file: file.to_path_buf(),
+            library,
+            config: entry.config,
+            module,
+            opened: OnceLock::new(),
+        })
+    }
+
+    pub fn get(&self, name: &str) -> Result<&RegisteredTool, RegistryError> {
+        self.tools.iter().find(|t| t.name() == name).ok_or_else(|| RegistryError::UnknownTool {
+            name: name.to_string(),
+            known: self.tools.iter().map(|t| t.name()).collect::<Vec<_>>().join(", "),
+        })
+    }
+
+    /// The measured mean for `tool`, else its manifest's prior.
+    pub fn avg_exec_time_s(&self, tool: &RegisteredTool) -> Option<f64> {
+        let history = self.history.lock().unwrap_or_else(|e| e.into_inner());
+        history
+            .tools
+            .get(tool.name())
+            .and_then(|s| s.mean_s())
+            .or(tool.manifest.exec_time_prior_s.into_option())
+    }
+
+    /// How many calls the mean of `tool` is over.
+    pub fn measured_calls(&self, tool: &RegisteredTool) -> u64 {
+        let history = self.history.lock().unwrap_or_else(|e| e.into_inner());
+        history.tools.get(tool.name()).map_or(0, |s| s.calls)
+    }
+
+    /// The registry in the paper's format, `{"tool_registry": [...]}`.
+    pub fn to_json(&self) -> Value {
+        let tools: Vec<Value> = self
+            .tools
+            .iter()
+            .map(|t| {
+                json!({
+                    "tool_name": t.name(),
+                    "output": t.manifest.output_description.as_str(),
+                    "output_format": t.manifest.format_json().unwrap_or(Value::Null),
+                    "input": t.manifest.inputs.iter().map(RString::as_str).collect::<Vec<_>>(),
+                    "implementation_summary": t.manifest.summary.as_str(),
+                    "avg_historical_exec_time_s": self.avg_exec_time_s(t),
+                })
+            })
+            .collect();
+        json!({ "tool_registry": tools })
+    }
+
+    /// Runs `name` on `frame`, timed, checked and converted to the world frame. The time is
+    /// recorded for calls that did the tool's work (an answer or `not found`); calls refused as
+    /// bad input or failed internally say nothing about the tool's cost.
+    pub fn extract(
+        &self,
+        name: &str,
+        frame: &Frame,
+        objects: &[&str],
+        instruction: &str,
+    ) -> Result<ToolResult, RegistryError> {
+        let registered = self.get(name)?;
+        let plugin_error = |error| RegistryError::Plugin { tool: name.to_string(), error };
+        let tool = registered.tool().map_err(plugin_error)?;
+        let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
+        let request = frame.request(&names, instruction);
+        let services = CallServices::new(name, frame);
+        let handle = services.handle();
+        let start = Instant::now();
+        let result = tool.extract(&request, &handle).into_result();
+        let elapsed_s = start.elapsed().as_secs_f64();
+        if result.as_ref().map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true) {
+            self.note_sample(name, elapsed_s);
+        }
+        let camera = result.map_err(plugin_error)?;
+        let kind = registered.manifest.kind().expect("manifest was validated at load");
+        let asked: &[&str] = if registered.manifest.input_kinds().into_iter().any(|k| k.names_objects()) {
+            objects
+        } else {
+            &[]
+        };
+        let problems = camera.problems(kind, asked);
+        if !problems.is_empty() {
+            return Err(RegistryError::Garbage { tool: name.to_string(), problems });
+        }
+        let world = WorldExtraction::from_camera(&camera, &frame.world_from_camera);
+        Ok(ToolResult { tool: name.to_string(), elapsed_s, camera, world })
+    }
+
+    fn note_sample(&self, tool: &str, seconds: f64) {
+        let mut history = self.history.lock().unwrap_or_else(|e| e.into_inner());
+        let stats = history.tools.entry(tool.to_string()).or_default();
+        stats.calls += 1;
+        stats.total_s += seconds;
+        self.pending.lock().unwrap_or_else(|e| e.into_inner()).push((tool.to_string(), seconds));
+    }
+
+    /// Writes the samples taken since the last flush to the history file (merged with what
+    /// other processes wrote meanwhile). Call before exiting; [`Drop`] does it too, silently.
+    pub fn flush_history(&self) -> Result<(), RegistryError> {
+        let samples = std::mem::take(&mut *self.pending.lock().unwrap_or_else(|e| e.into_inner()));
+        if samples.is_empty() {
+            return Ok(());
+        }
+        let merged = history::record(&self.history_path, &samples)?;
+        *self.history.lock().unwrap_or_else(|e| e.into_inner()) = merged.history;
+        Ok(())
+    }
+
+    pub fn history_path(&self) -> &Path {
+        &self.history_path
+    }
+}
+
+impl Drop for Registry {
+    fn drop(&mut self) {
+        if let Err(e) = self.flush_history() {
+            eprintln!("warning: {e}");
+        }
+    }
+}
+
+fn toml_files(dir: &Path) -> Result<Vec<PathBuf>, RegistryError> {
+    let read = std::fs::read_dir(dir).map_err(|e| RegistryError::Dir(dir.to_path_buf(), e.to_string()))?;
+    let mut files: Vec<PathBuf> = read
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())
+        .collect();
+    files.sort();
+    Ok(files)
+}
