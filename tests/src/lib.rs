@@ -1,1 +1,3 @@
+//! # trex-conformance: the plugin conformance kit and fixture frames
 
+pub mod fixtures;

@@ -1,0 +1,647 @@
+//! Fixture frames: a tiny deterministic ray-caster for scenes of oriented boxes on a table.
+//!
+//! This is test fixture code, not the simulator: flat-shaded boxes, one light, a pinhole
+//! camera, no noise unless asked for ([`Frame::with_depth_holes`]). It produces frames in the
+//! exact shape a real camera gives the host (RGB8, depth in metres quantised to
+//! `depth_scale`, intrinsics, `world_from_camera`) so that plugins and the host can be tested
+//! against known ground truth.
+//!
+//! Frames: OpenCV camera axes (x right, y down, z forward); world z up, metres, radians.
+
+use std::fs;
+use std::io;
+use std::path::Path;
+use trex_plugin_api::std_types::{ROption, RStr};
+use trex_plugin_api::{Intrinsics, Request};
+
+/// The depth unit of rendered and written frames, as a RealSense D435i reports it.
+pub const DEPTH_SCALE: f64 = 0.001;
+
+/// The table's extent in the world, metres: the plane z = 0 only exists inside it.
+pub const TABLE_X: [f64; 2] = [0.0, 1.2];
+pub const TABLE_Y: [f64; 2] = [-0.6, 0.6];
+
+/// What a ray that hits nothing shows (and it has no depth reading).
+pub const BACKGROUND_COLOR: [u8; 3] = [18, 18, 24];
+
+/// Where the light comes from (towards the light, unnormalised): mostly from above, a little
+/// from the camera's side so that vertical faces are told apart.
+const LIGHT_TOWARDS: [f64; 3] = [0.35, 0.25, 1.0];
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn add_scaled(a: V3, b: V3, s: f64) -> V3 {
+    [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]]
+}
+
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: V3, b: V3) -> V3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn normalize(a: V3) -> V3 {
+    let n = dot(a, a).sqrt();
+    [a[0] / n, a[1] / n, a[2] / n]
+}
+
+/// A box resting wherever `center` puts it, rotated by `yaw` about the world z axis.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoxObject {
+    pub name: String,
+    /// World frame, metres.
+    pub center: [f64; 3],
+    /// Full edge lengths along the box's own x, y, z, metres.
+    pub size: [f64; 3],
+    /// Radians about world z.
+    pub yaw: f64,
+    pub color: [u8; 3],
+}
+
+/// A pinhole camera placed in the world.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    /// Row-major 4×4; the camera axes are OpenCV's (x right, y down, z forward).
+    pub world_from_camera: [f64; 16],
+}
+
+impl Camera {
+    /// A camera at `eye` looking at `target`, with world up = +z and the principal point in
+    /// the middle of the image.
+    pub fn look_at(
+        eye: [f64; 3],
+        target: [f64; 3],
+        width: u32,
+        height: u32,
+        fx: f64,
+        fy: f64,
+    ) -> Camera {
+        let forward = normalize(sub(target, eye));
+        // Looking straight up or down leaves "right" undefined; pick world -y as the image's
+        // up direction then, so the call still gives a valid camera.
+        let mut right = cross(forward, [0.0, 0.0, 1.0]);
+        if dot(right, right) < 1e-18 {
+            right = cross(forward, [0.0, 1.0, 0.0]);
+        }
+        let right = normalize(right);
+        let down = cross(forward, right);
+        let m = [
+            right[0], down[0], forward[0], eye[0], //
+            right[1], down[1], forward[1], eye[1], //
+            right[2], down[2], forward[2], eye[2], //
+            0.0, 0.0, 0.0, 1.0,
+        ];
+        Camera {
+            width,
+            height,
+            fx,
+            fy,
+            cx: f64::from(width) / 2.0,
+            cy: f64::from(height) / 2.0,
+            world_from_camera: m,
+        }
+    }
+
+    /// 640×480 with fx = fy = 615, roughly a RealSense D435i's colour stream.
+    pub fn d435i_like(eye: [f64; 3], target: [f64; 3]) -> Camera {
+        Camera::look_at(eye, target, 640, 480, 615.0, 615.0)
+    }
+
+    pub fn intrinsics(&self) -> Intrinsics {
+        Intrinsics {
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+        }
+    }
+
+    fn eye(&self) -> V3 {
+        let m = &self.world_from_camera;
+        [m[3], m[7], m[11]]
+    }
+
+    /// A camera-frame direction in the world frame.
+    fn rotate_to_world(&self, d: V3) -> V3 {
+        let m = &self.world_from_camera;
+        [
+            m[0] * d[0] + m[1] * d[1] + m[2] * d[2],
+            m[4] * d[0] + m[5] * d[1] + m[6] * d[2],
+            m[8] * d[0] + m[9] * d[1] + m[10] * d[2],
+        ]
+    }
+
+    /// The camera-frame coordinates of a world point.
+    pub fn to_camera(&self, world: [f64; 3]) -> [f64; 3] {
+        let m = &self.world_from_camera;
+        let r = sub(world, self.eye());
+        // The rotation is orthonormal, so its inverse is its transpose.
+        [
+            m[0] * r[0] + m[4] * r[1] + m[8] * r[2],
+            m[1] * r[0] + m[5] * r[1] + m[9] * r[2],
+            m[2] * r[0] + m[6] * r[1] + m[10] * r[2],
+        ]
+    }
+
+    /// The pixel `(u, v)` a world point projects to, or `None` behind the camera.
+    pub fn project(&self, world: [f64; 3]) -> Option<(f64, f64)> {
+        let p = self.to_camera(world);
+        (p[2] > 0.0).then(|| {
+            (
+                self.fx * p[0] / p[2] + self.cx,
+                self.fy * p[1] / p[2] + self.cy,
+            )
+        })
+    }
+}
+
+/// Boxes on a table, seen by one camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub objects: Vec<BoxObject>,
+    pub table_color: [u8; 3],
+    pub camera: Camera,
+}
+
+/// A box with its yaw's sine and cosine computed once, for the per-pixel loop.
+struct PreparedBox {
+    center: V3,
+    half: V3,
+    sin: f64,
+    cos: f64,
+    color: [u8; 3],
+}
+
+impl PreparedBox {
+    fn new(b: &BoxObject) -> Self {
+        let (sin, cos) = b.yaw.sin_cos();
+        PreparedBox {
+            center: b.center,
+            half: [b.size[0] / 2.0, b.size[1] / 2.0, b.size[2] / 2.0],
+            sin,
+            cos,
+            color: b.color,
+        }
+    }
+
+    /// World → box frame, for directions (rotation by -yaw about z).
+    fn to_local(&self, v: V3) -> V3 {
+        [
+            self.cos * v[0] + self.sin * v[1],
+            -self.sin * v[0] + self.cos * v[1],
+            v[2],
+        ]
+    }
+
+    /// Box → world frame, for directions (rotation by +yaw about z).
+    fn to_world(&self, v: V3) -> V3 {
+        [
+            self.cos * v[0] - self.sin * v[1],
+            self.sin * v[0] + self.cos * v[1],
+            v[2],
+        ]
+    }
+
+    /// The ray parameter and world normal of the first hit from outside (slab test).
+    fn hit(&self, origin: V3, dir: V3) -> Option<(f64, V3)> {
+        let o = self.to_local(sub(origin, self.center));
+        let d = self.to_local(dir);
+        let (mut near, mut far) = (f64::NEG_INFINITY, f64::INFINITY);
+        let mut normal = [0.0; 3];
+        for i in 0..3 {
+            let h = self.half[i];
+            if d[i].abs() < 1e-12 {
+                if o[i].abs() > h {
+                    return None;
+                }
+                continue;
+            }
+            let t1 = (-h - o[i]) / d[i];
+            let t2 = (h - o[i]) / d[i];
+            let (enter, exit) = if t1 < t2 { (t1, t2) } else { (t2, t1) };
+            if enter > near {
+                near = enter;
+                normal = [0.0; 3];
+                // The face entered through faces against the ray.
+                normal[i] = -d[i].signum();
+            }
+            far = far.min(exit);
+        }
+        // A camera inside a box sees nothing of it: treat as no hit.
+        (near <= far && near > 0.0).then(|| (near, self.to_world(normal)))
+    }
+}
+
+/// The ray parameter of the table hit, if the ray meets the finite table.
+fn hit_table(origin: V3, dir: V3) -> Option<f64> {
+    if dir[2] >= 0.0 {
+        return None;
+    }
+    let t = -origin[2] / dir[2];
+    let p = add_scaled(origin, dir, t);
+    let inside =
+        (TABLE_X[0]..=TABLE_X[1]).contains(&p[0]) && (TABLE_Y[0]..=TABLE_Y[1]).contains(&p[1]);
+    (t > 0.0 && inside).then_some(t)
+}
+
+fn shade(color: [u8; 3], normal: V3, light: V3) -> [u8; 3] {
+    let k = 0.45 + 0.55 * dot(normal, light).max(0.0);
+    color.map(|c| (f64::from(c) * k).round().clamp(0.0, 255.0) as u8)
+}
+
+/// Rounds a depth to what a 16-bit depth image in `DEPTH_SCALE` units can hold.
+fn quantise_depth(z: f64) -> f32 {
+    let steps = (z / DEPTH_SCALE).round();
+    if !(1.0..=f64::from(u16::MAX)).contains(&steps) {
+        return 0.0;
+    }
+    (steps * DEPTH_SCALE) as f32
+}
+
+impl Scene {
+    /// Ray-casts the scene. Each pixel's ray goes through its centre (integer coordinates,
+    /// as the plugin API's intrinsics assume); depth is the camera-frame z of the nearest hit,
+    /// already quantised to `depth_scale` so that writing and reading the frame is lossless.
+    pub fn render(&self) -> Frame {
+        let cam = &self.camera;
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let boxes: Vec<PreparedBox> = self.objects.iter().map(PreparedBox::new).collect();
+        let light = normalize(LIGHT_TOWARDS);
+        let eye = cam.eye();
+        let mut rgb = vec![0u8; 3 * w * h];
+        let mut depth = vec![0f32; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                // With the camera-frame direction's z = 1, the ray parameter is the camera z.
+                let d_cam = [
+                    (u as f64 - cam.cx) / cam.fx,
+                    (v as f64 - cam.cy) / cam.fy,
+                    1.0,
+                ];
+                let dir = cam.rotate_to_world(d_cam);
+                let (color, z) = self.trace(&boxes, eye, dir, light);
+                let i = v * w + u;
+                rgb[3 * i..3 * i + 3].copy_from_slice(&color);
+                depth[i] = z.map_or(0.0, quantise_depth);
+            }
+        }
+        Frame {
+            width: cam.width,
+            height: cam.height,
+            rgb,
+            depth,
+            intrinsics: cam.intrinsics(),
+            world_from_camera: cam.world_from_camera,
+            depth_scale: DEPTH_SCALE,
+        }
+    }
+
+    /// The colour and camera z seen along one ray.
+    fn trace(&self, boxes: &[PreparedBox], eye: V3, dir: V3, light: V3) -> ([u8; 3], Option<f64>) {
+        let mut best: Option<(f64, [u8; 3], V3)> =
+            hit_table(eye, dir).map(|t| (t, self.table_color, [0.0, 0.0, 1.0]));
+        for b in boxes {
+            if let Some((t, n)) = b.hit(eye, dir)
+                && best.is_none_or(|(bt, _, _)| t < bt)
+            {
+                best = Some((t, b.color, n));
+            }
+        }
+        match best {
+            Some((t, color, n)) => (shade(color, n, light), Some(t)),
+            None => (BACKGROUND_COLOR, None),
+        }
+    }
+
+    /// Three 5 cm cubes (red, green, blue) at different yaws on a grey table, seen from above
+    /// and in front by a D435i-like camera tilted about 45° down.
+    pub fn blocks() -> Scene {
+        let cube = |name: &str, x: f64, y: f64, yaw: f64, color: [u8; 3]| BoxObject {
+            name: name.to_string(),
+            center: [x, y, 0.025],
+            size: [0.05, 0.05, 0.05],
+            yaw,
+            color,
+        };
+        Scene {
+            objects: vec![
+                cube("red block", 0.45, -0.10, 0.35, [200, 30, 30]),
+                cube("green block", 0.52, 0.08, -0.6, [30, 170, 60]),
+                cube("blue block", 0.36, 0.06, 0.9, [40, 60, 200]),
+            ],
+            table_color: [150, 150, 150],
+            camera: Camera::d435i_like([0.95, 0.0, 0.55], [0.45, 0.0, 0.0]),
+        }
+    }
+
+    pub fn object(&self, name: &str) -> Option<&BoxObject> {
+        self.objects.iter().find(|o| o.name == name)
+    }
+
+    /// The world-frame centre of the named box's top face.
+    pub fn truth_top_center(&self, name: &str) -> Option<[f64; 3]> {
+        self.object(name)
+            .map(|o| [o.center[0], o.center[1], o.center[2] + o.size[2] / 2.0])
+    }
+}
+
+/// One RGB-D observation, in memory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    /// RGB8, row-major.
+    pub rgb: Vec<u8>,
+    /// Metres, camera z (not ray length), row-major; 0.0 = no reading.
+    pub depth: Vec<f32>,
+    pub intrinsics: Intrinsics,
+    /// Row-major 4×4.
+    pub world_from_camera: [f64; 16],
+    /// Metres per unit of the written 16-bit depth image.
+    pub depth_scale: f64,
+}
+
+impl Frame {
+    /// A plugin request borrowing this frame (no region of interest).
+    pub fn request<'a>(&'a self, objects: &'a [RStr<'a>], instruction: &'a str) -> Request<'a> {
+        Request {
+            width: self.width,
+            height: self.height,
+            rgb: self.rgb.as_slice().into(),
+            depth: self.depth.as_slice().into(),
+            intrinsics: self.intrinsics,
+            world_from_camera: self.world_from_camera,
+            roi: ROption::RNone,
+            objects: objects.into(),
+            instruction: instruction.into(),
+        }
+    }
+
+    /// The world-frame point seen at pixel `(u, v)`, or `None` without a depth reading.
+    pub fn world_point(&self, u: u32, v: u32) -> Option<[f64; 3]> {
+        if u >= self.width || v >= self.height {
+            return None;
+        }
+        let z = f64::from(self.depth[(v * self.width + u) as usize]);
+        if !(z.is_finite() && z > 0.0) {
+            return None;
+        }
+        let p = self.intrinsics.back_project(f64::from(u), f64::from(v), z);
+        let m = &self.world_from_camera;
+        Some([
+            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
+            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
+            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
+        ])
+    }
+
+    /// Writes the frame directory the host reads: `rgb.png`, `depth.png` (16-bit, value =
+    /// round(depth / depth_scale), 0 = no reading) and `camera.json`. Creates `dir` if needed.
+    pub fn write_dir(&self, dir: &Path) -> io::Result<()> {
+        fs::create_dir_all(dir)?;
+        let rgb = image::RgbImage::from_raw(self.width, self.height, self.rgb.clone()).ok_or_else(
+            || {
+                invalid(format!(
+                    "rgb has {} bytes, not {}x{}x3",
+                    self.rgb.len(),
+                    self.width,
+                    self.height
+                ))
+            },
+        )?;
+        rgb.save_with_format(dir.join("rgb.png"), image::ImageFormat::Png)
+            .map_err(io::Error::other)?;
+        let units: Vec<u16> = self.depth.iter().map(|&d| self.depth_units(d)).collect();
+        let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+            self.width,
+            self.height,
+            units,
+        )
+        .ok_or_else(|| {
+            invalid(format!(
+                "depth has {} values, not {}x{}",
+                self.depth.len(),
+                self.width,
+                self.height
+            ))
+        })?;
+        depth
+            .save_with_format(dir.join("depth.png"), image::ImageFormat::Png)
+            .map_err(io::Error::other)?;
+        fs::write(dir.join("camera.json"), self.camera_json())
+    }
+
+    fn depth_units(&self, d: f32) -> u16 {
+        let units = (f64::from(d) / self.depth_scale).round();
+        if units.is_finite() && units > 0.0 {
+            units.min(f64::from(u16::MAX)) as u16
+        } else {
+            0
+        }
+    }
+
+    fn camera_json(&self) -> String {
+        let m = &self.world_from_camera;
+        let rows: Vec<&[f64]> = m.chunks(4).collect();
+        let json = serde_json::json!({
+            "width": self.width,
+            "height": self.height,
+            "fx": self.intrinsics.fx,
+            "fy": self.intrinsics.fy,
+            "cx": self.intrinsics.cx,
+            "cy": self.intrinsics.cy,
+            "depth_scale": self.depth_scale,
+            "world_from_camera": rows,
+        });
+        // Serialising a json! value cannot fail; the fallback keeps the function total.
+        serde_json::to_string_pretty(&json).unwrap_or_else(|_| json.to_string())
+    }
+
+    /// Zeroes about `fraction` of the depth pixels, chosen by a seeded generator: the same
+    /// seed gives the same holes.
+    pub fn with_depth_holes(mut self, fraction: f64, seed: u64) -> Frame {
+        let mut rng = SplitMix64(seed);
+        for d in &mut self.depth {
+            if rng.next_unit() < fraction {
+                *d = 0.0;
+            }
+        }
+        self
+    }
+
+    /// The same frame with no depth readings at all.
+    pub fn empty_depth(mut self) -> Frame {
+        self.depth.iter_mut().for_each(|d| *d = 0.0);
+        self
+    }
+}
+
+fn invalid(message: String) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, message)
+}
+
+/// SplitMix64: tiny, any seed (including 0) is fine, and good enough to scatter holes.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    fn next_unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pixel(frame: &Frame, u: u32, v: u32) -> [u8; 3] {
+        let i = 3 * (v * frame.width + u) as usize;
+        [frame.rgb[i], frame.rgb[i + 1], frame.rgb[i + 2]]
+    }
+
+    #[test]
+    fn camera_axes_follow_opencv() {
+        let cam = Camera::d435i_like([0.95, 0.0, 0.55], [0.45, 0.0, 0.0]);
+        // The target is straight ahead, at the principal point.
+        let (u, v) = cam.project([0.45, 0.0, 0.0]).expect("target in front");
+        assert!(
+            (u - 320.0).abs() < 1e-9 && (v - 240.0).abs() < 1e-9,
+            "{u} {v}"
+        );
+        // World +z (up) appears towards the top of the image; looking along -x, world +y is
+        // on the camera's right.
+        let (_, v_up) = cam.project([0.45, 0.0, 0.1]).expect("in front");
+        let (u_right, _) = cam.project([0.45, 0.1, 0.0]).expect("in front");
+        assert!(v_up < 240.0);
+        assert!(u_right > 320.0, "{u_right}");
+    }
+
+    #[test]
+    fn red_top_face_back_projects_onto_the_face() {
+        let scene = Scene::blocks();
+        let frame = scene.render();
+        let top = scene
+            .truth_top_center("red block")
+            .expect("red block exists");
+        let (u, v) = scene.camera.project(top).expect("in front of the camera");
+        let (u, v) = (u.round() as u32, v.round() as u32);
+        let c = pixel(&frame, u, v);
+        assert!(
+            c[0] > 150 && c[1] < 60 && c[2] < 60,
+            "pixel {u},{v} should be lit red, is {c:?}"
+        );
+        let p = frame.world_point(u, v).expect("depth on the red block");
+        // On the top face's plane within 1 mm, and inside the face.
+        assert!((p[2] - top[2]).abs() < 1e-3, "{p:?} vs top {top:?}");
+        let (dx, dy) = (p[0] - top[0], p[1] - top[1]);
+        assert!(dx.hypot(dy) < 0.025 * std::f64::consts::SQRT_2, "{p:?}");
+    }
+
+    #[test]
+    fn every_block_is_visible_and_the_background_has_no_depth() {
+        let scene = Scene::blocks();
+        let frame = scene.render();
+        for o in &scene.objects {
+            let (u, v) = scene
+                .camera
+                .project(scene.truth_top_center(&o.name).expect("exists"))
+                .expect("in front");
+            let p = frame
+                .world_point(u.round() as u32, v.round() as u32)
+                .expect("depth");
+            assert!(
+                (p[2] - 0.05).abs() < 1e-3,
+                "{}: top face seen at {p:?}",
+                o.name
+            );
+        }
+        // The top rows look past the far edge of the table.
+        assert_eq!(pixel(&frame, 320, 0), BACKGROUND_COLOR);
+        assert_eq!(frame.depth[320], 0.0);
+    }
+
+    #[test]
+    fn rendering_is_deterministic() {
+        assert_eq!(Scene::blocks().render(), Scene::blocks().render());
+    }
+
+    #[test]
+    fn write_dir_round_trips() {
+        let frame = Scene::blocks().render().with_depth_holes(0.1, 7);
+        let dir = tempfile::tempdir().expect("temp dir");
+        frame.write_dir(dir.path()).expect("write frame");
+
+        let rgb = image::open(dir.path().join("rgb.png"))
+            .expect("rgb.png")
+            .into_rgb8();
+        assert_eq!((rgb.width(), rgb.height()), (640, 480));
+        assert_eq!(rgb.as_raw(), &frame.rgb);
+
+        let depth = image::open(dir.path().join("depth.png")).expect("depth.png");
+        let depth = depth.as_luma16().expect("16-bit grey depth");
+        for (&units, &d) in depth.as_raw().iter().zip(&frame.depth) {
+            assert_eq!(units, (f64::from(d) / DEPTH_SCALE).round() as u16);
+            // Rendered depth is already quantised: reading back gives the same f32.
+            assert_eq!((f64::from(units) * DEPTH_SCALE) as f32, d);
+        }
+
+        let camera: serde_json::Value = serde_json::from_str(
+            &fs::read_to_string(dir.path().join("camera.json")).expect("camera.json"),
+        )
+        .expect("JSON");
+        assert_eq!(camera["width"], 640);
+        assert_eq!(camera["fx"], 615.0);
+        assert_eq!(camera["depth_scale"], 0.001);
+        let rows = camera["world_from_camera"].as_array().expect("rows");
+        assert_eq!(rows.len(), 4);
+        assert_eq!(rows[0][3], 0.95);
+        assert_eq!(rows[3], serde_json::json!([0.0, 0.0, 0.0, 1.0]));
+    }
+
+    #[test]
+    fn depth_holes_are_seeded_and_about_the_fraction_asked() {
+        let frame = Scene::blocks().render();
+        let had = frame.depth.iter().filter(|&&d| d > 0.0).count();
+        let holed = frame.clone().with_depth_holes(0.25, 42);
+        assert_eq!(holed, frame.clone().with_depth_holes(0.25, 42));
+        assert_ne!(holed, frame.clone().with_depth_holes(0.25, 43));
+        let left = holed.depth.iter().filter(|&&d| d > 0.0).count() as f64 / had as f64;
+        assert!((left - 0.75).abs() < 0.01, "{left}");
+        assert!(frame.empty_depth().depth.iter().all(|&d| d == 0.0));
+    }
+
+    #[test]
+    fn request_borrows_the_frame() {
+        let frame = Scene::blocks().render();
+        let objects = [RStr::from("red block")];
+        let request = frame.request(&objects, "pick it up");
+        assert_eq!(request.check_frame(), Ok(()));
+        assert_eq!(request.objects().collect::<Vec<_>>(), ["red block"]);
+        assert_eq!(request.instruction(), Some("pick it up"));
+        assert!(request.has_depth());
+    }
+}
