@@ -1,0 +1,556 @@
+//! A blocking client for an open-vocabulary detector server, Grounding-DINO style.
+//!
+//! The wire format is the one Roboflow-inference-style model servers speak:
+//!
+//! ```text
+//! POST {url}
+//! {"image": {"type": "base64", "value": "<PNG, base64>"},
+//!  "text": ["red block", "mug"], "box_threshold": 0.35}
+//! →
+//! {"predictions": [{"x": 320.5, "y": 240.0, "width": 60, "height": 48,
+//!                   "class": "red block", "confidence": 0.81}, …]}
+//! ```
+//!
+//! `x, y` are the box centre in pixels of the image sent. The client sends only the request's
+//! search region and shifts the boxes back into full-image coordinates.
+//!
+//! Only plain `http://` is compiled in (no TLS stack): model servers run on the lab network
+//! or the robot PC. An `https://` URL is refused up front with an error that says so.
+
+use base64::Engine as _;
+use image::{ExtendedColorType, ImageEncoder, codecs::png};
+use serde::Deserialize;
+use std::time::Duration;
+use trex_plugin_api::{Request, Roi};
+
+/// Where the server is and how to ask it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DetectorConfig {
+    /// The endpoint to POST to, e.g. `http://10.0.0.5:9001/grounding_dino/infer`.
+    pub url: String,
+    /// Sent to the server, and applied again to what it returns.
+    pub box_threshold: f64,
+    /// For the whole exchange: connect, upload, inference, download.
+    pub timeout: Duration,
+}
+
+/// One box the server found, in full-image pixel coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// The prompt the box answers.
+    pub class: String,
+    pub confidence: f64,
+    /// Box centre.
+    pub x: f64,
+    pub y: f64,
+    pub width: f64,
+    pub height: f64,
+}
+
+impl Detection {
+    /// The box as whole pixels, clipped to a `width`×`height` image.
+    pub fn bbox(&self, width: u32, height: u32) -> Roi {
+        let clip = |v: f64, max: u32| v.floor().clamp(0.0, f64::from(max)) as u32;
+        let (x0, y0) = (
+            clip(self.x - self.width / 2.0, width),
+            clip(self.y - self.height / 2.0, height),
+        );
+        let (x1, y1) = (
+            clip(self.x + self.width / 2.0 + 1.0, width),
+            clip(self.y + self.height / 2.0 + 1.0, height),
+        );
+        Roi {
+            x: x0,
+            y: y0,
+            width: x1.saturating_sub(x0),
+            height: y1.saturating_sub(y0),
+        }
+    }
+}
+
+/// What went wrong talking to the server. Every variant names the URL.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(
+        "detector URL {url} uses https, but this build has plain-http support only (no TLS is compiled in): use an http:// URL, e.g. through a local TLS-terminating proxy"
+    )]
+    HttpsUnsupported { url: String },
+    #[error("detector URL '{url}' is not an http:// URL")]
+    BadUrl { url: String },
+    #[error("cannot reach the detector server at {url}: {reason}")]
+    Unreachable { url: String, reason: String },
+    #[error("the detector server at {url} did not answer within {seconds} s")]
+    Timeout { url: String, seconds: f64 },
+    #[error("the detector server at {url} answered HTTP {status}: {body}")]
+    Status {
+        url: String,
+        status: u16,
+        body: String,
+    },
+    #[error("the detector server at {url} sent an answer that is not the expected JSON: {reason}")]
+    BadResponse { url: String, reason: String },
+    #[error("cannot encode the image for the detector server at {url} as PNG: {reason}")]
+    Encode { url: String, reason: String },
+}
+
+/// A connection to one detector server. Cheap to share: the agent pools connections.
+#[derive(Debug)]
+pub struct DetectorClient {
+    config: DetectorConfig,
+    agent: ureq::Agent,
+}
+
+impl DetectorClient {
+    /// Checks the URL and builds the HTTP agent. No request is made until [`detect`].
+    ///
+    /// [`detect`]: DetectorClient::detect
+    pub fn new(config: DetectorConfig) -> Result<Self, ServerError> {
+        check_url(&config.url)?;
+        let agent = ureq::Agent::config_builder()
+            .timeout_global(Some(config.timeout))
+            // Read 4xx/5xx bodies ourselves: the server's message is the useful part.
+            .http_status_as_error(false)
+            // A model server is local infrastructure; an HTTP_PROXY set for internet access
+            // must not capture it.
+            .proxy(None)
+            .build()
+            .new_agent();
+        Ok(DetectorClient { config, agent })
+    }
+
+    pub fn config(&self) -> &DetectorConfig {
+        &self.config
+    }
+
+    /// Asks for boxes of every prompt in the request's search region, in one call. Returns
+    /// the boxes at or above the box threshold, in full-image coordinates.
+    pub fn detect(
+        &self,
+        request: &Request<'_>,
+        prompts: &[&str],
+    ) -> Result<Vec<Detection>, ServerError> {
+        let region = request.search_region();
+        let url = &self.config.url;
+        let png = encode_png(request, region).map_err(|e| ServerError::Encode {
+            url: url.clone(),
+            reason: e.to_string(),
+        })?;
+        let body = serde_json::json!({
+            "image": {"type": "base64", "value": base64::engine::general_purpose::STANDARD.encode(&png)},
+            "text": prompts,
+            "box_threshold": self.config.box_threshold,
+        });
+        let mut response = self
+            .agent
+            .post(url)
+            .send_json(&body)
+            .map_err(|e| self.transport_error(e))?;
+        let status = response.status().as_u16();
+        let text = response
+            .body_mut()
+            .read_to_string()
+            .map_err(|e| self.transport_error(e))?;
+        if !(200..300).contains(&status) {
+            return Err(ServerError::Status {
+                url: url.clone(),
+                status,
+                body: excerpt(&text, 200),
+            });
+        }
+        let predictions = parse_predictions(&text).map_err(|reason| ServerError::BadResponse {
+            url: url.clone(),
+            reason,
+        })?;
+        Ok(predictions
+            .into_iter()
+            .filter(|d| d.confidence >= self.config.box_threshold)
+            .map(|d| Detection {
+                x: d.x + f64::from(region.x),
+                y: d.y + f64::from(region.y),
+                ..d
+            })
+            .collect())
+    }
+
+    fn transport_error(&self, error: ureq::Error) -> ServerError {
+        let url = self.config.url.clone();
+        match error {
+            ureq::Error::Timeout(_) => ServerError::Timeout {
+                url,
+                seconds: self.config.timeout.as_secs_f64(),
+            },
+            ureq::Error::Io(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                ServerError::Unreachable {
+                    url,
+                    reason: "connection refused (is the server running?)".to_string(),
+                }
+            }
+            ureq::Error::HostNotFound => ServerError::Unreachable {
+                url,
+                reason: "host not found".to_string(),
+            },
+            other => ServerError::Unreachable {
+                url,
+                reason: other.to_string(),
+            },
+        }
+    }
+}
+
+/// The most confident box for `prompt` (matched case-insensitively, ignoring surrounding
+/// space) at or above `threshold`. Ties go to the first, so the answer is deterministic.
+pub fn best_detection<'d>(
+    detections: &'d [Detection],
+    prompt: &str,
+    threshold: f64,
+) -> Option<&'d Detection> {
+    detections
+        .iter()
+        .filter(|d| d.confidence >= threshold && d.class.trim().eq_ignore_ascii_case(prompt.trim()))
+        .fold(None, |best: Option<&Detection>, d| match best {
+            Some(b) if b.confidence >= d.confidence => Some(b),
+            _ => Some(d),
+        })
+}
+
+fn check_url(url: &str) -> Result<(), ServerError> {
+    let lower = url.trim().to_ascii_lowercase();
+    if lower.starts_with("https://") {
+        return Err(ServerError::HttpsUnsupported {
+            url: url.to_string(),
+        });
+    }
+    let host = lower.strip_prefix("http://").unwrap_or("");
+    if host.is_empty() || host.starts_with('/') {
+        return Err(ServerError::BadUrl {
+            url: url.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// The `roi` of the request's RGB as a PNG. Fast compression: the image crosses a LAN once,
+/// and the default level costs more time than it saves in transfer.
+pub fn encode_png(request: &Request<'_>, roi: Roi) -> Result<Vec<u8>, image::ImageError> {
+    let full =
+        roi.x == 0 && roi.y == 0 && roi.width == request.width && roi.height == request.height;
+    let crop;
+    let pixels = if full {
+        request.rgb.as_slice()
+    } else {
+        crop = crop_rgb(request, roi);
+        &crop
+    };
+    let mut out = Vec::new();
+    png::PngEncoder::new_with_quality(
+        &mut out,
+        png::CompressionType::Fast,
+        png::FilterType::Adaptive,
+    )
+    .write_image(pixels, roi.width, roi.height, ExtendedColorType::Rgb8)?;
+    Ok(out)
+}
+
+fn crop_rgb(request: &Request<'_>, roi: Roi) -> Vec<u8> {
+    let stride = 3 * request.width as usize;
+    let rgb = request.rgb.as_slice();
+    let mut out = Vec::with_capacity(3 * roi.width as usize * roi.height as usize);
+    for row in roi.y as usize..(roi.y + roi.height) as usize {
+        let start = row * stride + 3 * roi.x as usize;
+        out.extend_from_slice(&rgb[start..start + 3 * roi.width as usize]);
+    }
+    out
+}
+
+#[derive(Deserialize)]
+struct Response {
+    predictions: Vec<Prediction>,
+}
+
+#[derive(Deserialize)]
+struct Prediction {
+    x: f64,
+    y: f64,
+    width: f64,
+    height: f64,
+    class: String,
+    confidence: f64,
+}
+
+fn parse_predictions(text: &str) -> Result<Vec<Detection>, String> {
+    let response: Response =
+        serde_json::from_str(text).map_err(|e| format!("{e} (body: {})", excerpt(text, 200)))?;
+    response
+        .predictions
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let numbers = [p.x, p.y, p.width, p.height, p.confidence];
+            if !numbers.iter().all(|v| v.is_finite()) || p.width < 0.0 || p.height < 0.0 {
+                return Err(format!(
+                    "prediction {i} ('{}') has a non-finite or negative number",
+                    p.class
+                ));
+            }
+            Ok(Detection {
+                class: p.class,
+                confidence: p.confidence,
+                x: p.x,
+                y: p.y,
+                width: p.width,
+                height: p.height,
+            })
+        })
+        .collect()
+}
+
+/// At most `max` characters of `text`, marked when cut.
+fn excerpt(text: &str, max: usize) -> String {
+    let text = text.trim();
+    match text.char_indices().nth(max) {
+        Some((cut, _)) => format!("{}…", &text[..cut]),
+        None => text.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{BufRead, BufReader, Read, Write};
+    use std::net::TcpListener;
+    use trex_plugin_api::{IDENTITY, Intrinsics};
+
+    fn config(url: &str) -> DetectorConfig {
+        DetectorConfig {
+            url: url.to_string(),
+            box_threshold: 0.3,
+            timeout: Duration::from_secs(5),
+        }
+    }
+
+    /// Serves one HTTP request with `status` and `body`; returns the URL and a handle that
+    /// yields the request body the client sent.
+    fn serve_once(status: u16, body: &'static str) -> (String, std::thread::JoinHandle<String>) {
+        let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
+        let url = format!(
+            "http://{}/grounding_dino/infer",
+            listener.local_addr().expect("addr")
+        );
+        let handle = std::thread::spawn(move || {
+            let (stream, _) = listener.accept().expect("accept");
+            let mut reader = BufReader::new(stream);
+            let mut length = 0;
+            loop {
+                let mut line = String::new();
+                reader.read_line(&mut line).expect("header");
+                if line.trim().is_empty() {
+                    break;
+                }
+                if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().expect("length");
+                }
+            }
+            let mut request_body = vec![0; length];
+            reader.read_exact(&mut request_body).expect("body");
+            let reply = format!(
+                "HTTP/1.1 {status} X\r\ncontent-type: application/json\r\ncontent-length: {}\r\nconnection: close\r\n\r\n{body}",
+                body.len()
+            );
+            reader.get_mut().write_all(reply.as_bytes()).expect("reply");
+            String::from_utf8(request_body).expect("utf8")
+        });
+        (url, handle)
+    }
+
+    fn with_request<T>(roi: Option<Roi>, f: impl FnOnce(&Request<'_>) -> T) -> T {
+        let (w, h) = (16u32, 12u32);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i % 251) as u8).collect();
+        let depth = vec![1.0f32; (w * h) as usize];
+        let request = Request {
+            width: w,
+            height: h,
+            rgb: rgb.as_slice().into(),
+            depth: depth.as_slice().into(),
+            intrinsics: Intrinsics {
+                fx: 10.0,
+                fy: 10.0,
+                cx: 8.0,
+                cy: 6.0,
+            },
+            world_from_camera: IDENTITY,
+            roi: roi.into(),
+            objects: Default::default(),
+            instruction: "".into(),
+        };
+        f(&request)
+    }
+
+    #[test]
+    fn https_and_garbage_urls_are_refused_up_front() {
+        let err = DetectorClient::new(config("https://models.lab/infer")).unwrap_err();
+        assert!(matches!(err, ServerError::HttpsUnsupported { .. }));
+        let text = err.to_string();
+        assert!(
+            text.contains("https://models.lab/infer") && text.contains("plain-http"),
+            "{text}"
+        );
+        assert!(matches!(
+            DetectorClient::new(config("localhost:9001")),
+            Err(ServerError::BadUrl { .. })
+        ));
+        assert!(matches!(
+            DetectorClient::new(config("http://")),
+            Err(ServerError::BadUrl { .. })
+        ));
+    }
+
+    #[test]
+    fn sends_the_image_and_prompts_and_reads_boxes() {
+        let (url, server) = serve_once(
+            200,
+            r#"{"predictions": [
+                {"x": 5, "y": 4, "width": 4, "height": 2, "class": "red block", "confidence": 0.9, "class_id": 0},
+                {"x": 1, "y": 1, "width": 1, "height": 1, "class": "mug", "confidence": 0.1}]}"#,
+        );
+        let roi = Roi {
+            x: 2,
+            y: 3,
+            width: 10,
+            height: 6,
+        };
+        let detections = with_request(Some(roi), |r| {
+            DetectorClient::new(config(&url))
+                .expect("client")
+                .detect(r, &["red block", "mug"])
+        })
+        .expect("detections");
+        assert_eq!(detections.len(), 1, "the low-confidence box is dropped");
+        assert_eq!(
+            (detections[0].x, detections[0].y),
+            (7.0, 7.0),
+            "shifted back to full-image pixels"
+        );
+
+        let sent: serde_json::Value =
+            serde_json::from_str(&server.join().expect("server")).expect("json");
+        assert_eq!(sent["text"], serde_json::json!(["red block", "mug"]));
+        assert_eq!(sent["box_threshold"], serde_json::json!(0.3));
+        assert_eq!(sent["image"]["type"], "base64");
+        let png = base64::engine::general_purpose::STANDARD
+            .decode(sent["image"]["value"].as_str().expect("string"))
+            .expect("base64");
+        let image =
+            image::load_from_memory_with_format(&png, image::ImageFormat::Png).expect("png");
+        assert_eq!(
+            (image.width(), image.height()),
+            (10, 6),
+            "only the search region is sent"
+        );
+        let expected = with_request(None, |r| r.rgb_at(2, 3));
+        assert_eq!(image.to_rgb8().get_pixel(0, 0).0, expected);
+    }
+
+    #[test]
+    fn http_errors_name_the_url_status_and_body() {
+        let (url, server) = serve_once(500, r#"{"error": "CUDA out of memory"}"#);
+        let err = with_request(None, |r| {
+            DetectorClient::new(config(&url))
+                .expect("client")
+                .detect(r, &["x"])
+        })
+        .unwrap_err();
+        server.join().expect("server");
+        let text = err.to_string();
+        assert!(matches!(err, ServerError::Status { status: 500, .. }));
+        assert!(
+            text.contains(&url) && text.contains("500") && text.contains("CUDA out of memory"),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn bad_json_is_reported() {
+        let (url, server) = serve_once(200, r#"{"boxes": []}"#);
+        let err = with_request(None, |r| {
+            DetectorClient::new(config(&url))
+                .expect("client")
+                .detect(r, &["x"])
+        })
+        .unwrap_err();
+        server.join().expect("server");
+        assert!(matches!(err, ServerError::BadResponse { .. }), "{err}");
+        assert!(err.to_string().contains("predictions"), "{err}");
+    }
+
+    #[test]
+    fn refused_connections_name_the_url() {
+        // Bind and drop: nothing listens on the port afterwards.
+        let port = TcpListener::bind("127.0.0.1:0")
+            .expect("bind")
+            .local_addr()
+            .expect("addr")
+            .port();
+        let url = format!("http://127.0.0.1:{port}/infer");
+        let err = with_request(None, |r| {
+            DetectorClient::new(config(&url))
+                .expect("client")
+                .detect(r, &["x"])
+        })
+        .unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, ServerError::Unreachable { .. }), "{text}");
+        assert!(text.contains(&url) && text.contains("refused"), "{text}");
+    }
+
+    #[test]
+    fn best_detection_per_prompt() {
+        let d = |class: &str, confidence: f64| Detection {
+            class: class.to_string(),
+            confidence,
+            x: 0.0,
+            y: 0.0,
+            width: 1.0,
+            height: 1.0,
+        };
+        let all = [
+            d("red block", 0.5),
+            d("Red Block", 0.8),
+            d("mug", 0.9),
+            d("red block", 0.8),
+        ];
+        let best = best_detection(&all, "red block", 0.3).expect("a box");
+        assert!(
+            std::ptr::eq(best, &all[1]),
+            "the most confident, first on ties"
+        );
+        assert!(best_detection(&all, "red block", 0.85).is_none());
+        assert!(best_detection(&all, "bowl", 0.0).is_none());
+    }
+
+    #[test]
+    fn bbox_is_clipped_to_the_image() {
+        let d = Detection {
+            class: String::new(),
+            confidence: 1.0,
+            x: 2.0,
+            y: 10.0,
+            width: 10.0,
+            height: 4.0,
+        };
+        assert_eq!(
+            d.bbox(16, 12),
+            Roi {
+                x: 0,
+                y: 8,
+                width: 8,
+                height: 4
+            }
+        );
+    }
+
+    #[test]
+    fn excerpts_cut_on_character_boundaries() {
+        assert_eq!(excerpt("ééé", 2), "éé…");
+        assert_eq!(excerpt(" short ", 10), "short");
+    }
+}
