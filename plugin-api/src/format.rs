@@ -103,11 +103,10 @@ fn dims_match(ty: &str, dims: &[Value], value: &Value, at: &str) -> Result<(), S
     let Value::Array(values) = value else {
         return Err(format!("{at}: expected an array, found {}", type_name(value)));
     };
-    if let Some(n) = first.as_u64() {
-        if values.len() as u64 != n {
+    if let Some(n) = first.as_u64()
+        && values.len() as u64 != n {
             return Err(format!("{at}: expected {n} elements, found {}", values.len()));
         }
-    }
     for (i, v) in values.iter().enumerate() {
         dims_match(ty, rest, v, &format!("{at}[{i}]"))?;
     }

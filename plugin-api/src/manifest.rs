@@ -183,21 +183,19 @@ impl Manifest {
         match serde_json::from_str::<Value>(&self.output_format) {
             Err(e) => problems.push(format!("output format is not JSON: {e}")),
             Ok(template) => {
-                if let Some(kind) = kind {
-                    if let Err(why) = format::matches(&template, &format::sample(kind)) {
+                if let Some(kind) = kind
+                    && let Err(why) = format::matches(&template, &format::sample(kind)) {
                         problems.push(format!("output format does not describe {kind}: {why}"));
                     }
-                }
             }
         }
         if self.summary.trim().is_empty() {
             problems.push("implementation summary is empty".to_string());
         }
-        if let ROption::RSome(prior) = self.exec_time_prior_s {
-            if !(prior.is_finite() && prior >= 0.0) {
+        if let ROption::RSome(prior) = self.exec_time_prior_s
+            && !(prior.is_finite() && prior >= 0.0) {
                 problems.push(format!("execution-time prior {prior} is not a non-negative number"));
             }
-        }
         problems
     }
 }

@@ -333,11 +333,10 @@ impl Extraction {
                     o.representation.kind()
                 ));
             }
-            if let ROption::RSome(score) = o.score {
-                if !(0.0..=1.0).contains(&score) {
+            if let ROption::RSome(score) = o.score
+                && !(0.0..=1.0).contains(&score) {
                     problems.push(format!("'{name}' has score {score}, outside [0, 1]"));
                 }
-            }
             problems.extend(o.representation.problems().into_iter().map(|p| format!("'{name}': {p}")));
         }
         for object in asked {
