@@ -1,3 +1,62 @@
-//! # trex-conformance: the plugin conformance kit and fixture frames
+//! # trex-conformance: the plugin conformance kit, and fixture frames
+//!
+//! The kit loads a trex plugin library and checks that it keeps the contract of
+//! [`trex_plugin_api`]: it loads, its manifest is valid, its panic guard works, it opens with
+//! its config, it answers the [fixture](fixtures) scene with well-formed representations of
+//! the kind and format it declares, deterministically, and it refuses what it must refuse
+//! (no objects, an absent object, an empty or inconsistent frame, a frame without depth)
+//! with the right [`ErrorKind`](trex_plugin_api::ErrorKind) instead of a guess. It also
+//! times the fixture request.
+//!
+//! The checks, in order: [`CHECK_NAMES`]. Each gives `PASS`, `FAIL` (with what was wrong) or
+//! `SKIP` (with why it does not apply: no object input, no depth input, or a VLM the kit's
+//! offline host cannot offer).
+//!
+//! ## From a plugin's own tests
+//!
+//! ```no_run
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use std::time::Duration;
+//! // After `cargo build`: the cdylib sits in target/<profile>/, next to the test's deps/.
+//! let library = trex_conformance::built_library("my-tool")?;
+//! let config = serde_json::json!({"min_depth_m": 0.2});
+//!
+//! // Simplest: in this process (an abort or a segfault in the tool ends the test).
+//! let report = trex_conformance::check_library(&library, &config);
+//! report.write_text(&mut std::io::stderr())?;
+//! assert!(report.passed());
+//!
+//! // Isolated: in a child process, so that an abort, a segfault or a hang is a failed check.
+//! // The child is any binary whose `main` calls `trex_conformance::child_main`, such as
+//! // `trex-conformance-child LIBRARY [CONFIG_JSON]`, built with this crate.
+//! let command = trex_conformance::child_command("trex-conformance-child", &library, &config);
+//! let report = trex_conformance::run_isolated(command, "my-tool", &library, Duration::from_secs(60));
+//! assert!(report.passed());
+//! # Ok(()) }
+//! ```
+//!
+//! A plugin crate that is also an `rlib` can skip the library file and check its type
+//! directly: [`check_plugin::<MyTool>`](check_plugin). For CI dashboards, [`junit_xml`]
+//! turns reports into JUnit XML.
+//!
+//! ## The kit's options
+//!
+//! The config is the tool's registry `[config]` table as JSON. One key is the kit's own and is
+//! removed before the tool sees the config: `trex_conformance = {objects = [...],
+//! instruction = "..."}` replaces the objects and instruction of the fixture request (needed
+//! for a `predefined_object_id` tool, whose ids the kit cannot guess).
 
+mod checks;
 pub mod fixtures;
+mod isolate;
+mod junit;
+mod locate;
+mod report;
+
+pub use checks::{
+    ABSENT_OBJECT, CHECK_NAMES, OPTIONS_KEY, check_library, check_module, check_plugin,
+};
+pub use isolate::{CHECK_PREFIX, REPORT_PREFIX, child_command, child_main, run_isolated};
+pub use junit::junit_xml;
+pub use locate::{LocateError, built_library, library_file_name};
+pub use report::{CheckResult, PROCESS_CHECK, Report, Status, Timing};

@@ -1,0 +1,64 @@
+//! Finding a workspace package's built plugin library from a test.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, thiserror::Error)]
+pub enum LocateError {
+    #[error("cannot tell where the running binary is: {0}")]
+    CurrentExe(#[source] io::Error),
+    #[error("the running binary {0} is not inside a cargo target directory")]
+    NoProfileDir(PathBuf),
+    #[error(
+        "{path} does not exist: `cargo test` does not build other packages' cdylibs, \
+         run `cargo build --workspace` (with the same profile) first"
+    )]
+    NotBuilt { path: PathBuf },
+}
+
+/// The cdylib of package `package` (e.g. `trex-test-misbehaving`) in the target profile
+/// directory the running binary was built into (`target/<profile>/`, the parent of `deps/`).
+pub fn built_library(package: &str) -> Result<PathBuf, LocateError> {
+    let exe = std::env::current_exe().map_err(LocateError::CurrentExe)?;
+    let dir = profile_dir(&exe).ok_or_else(|| LocateError::NoProfileDir(exe.clone()))?;
+    let path = dir.join(library_file_name(package));
+    if path.exists() {
+        Ok(path)
+    } else {
+        Err(LocateError::NotBuilt { path })
+    }
+}
+
+/// `target/<profile>` for a binary in it or in its `deps/` or `examples/`.
+fn profile_dir(exe: &Path) -> Option<PathBuf> {
+    let dir = exe.parent()?;
+    match dir.file_name().and_then(|n| n.to_str()) {
+        Some("deps" | "examples") => dir.parent().map(Path::to_path_buf),
+        _ => Some(dir.to_path_buf()),
+    }
+}
+
+/// `libtrex_test_misbehaving.so` for `trex-test-misbehaving` (on Linux).
+pub fn library_file_name(package: &str) -> String {
+    format!(
+        "{}{}{}",
+        std::env::consts::DLL_PREFIX,
+        package.replace('-', "_"),
+        std::env::consts::DLL_SUFFIX
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_binaries_in_deps_map_to_the_profile_dir() {
+        let dir = profile_dir(Path::new("/w/target/debug/deps/kit-0123")).expect("a parent");
+        assert_eq!(dir, Path::new("/w/target/debug"));
+        let dir =
+            profile_dir(Path::new("/w/target/debug/trex-conformance-child")).expect("a parent");
+        assert_eq!(dir, Path::new("/w/target/debug"));
+        assert!(library_file_name("trex-test-x").contains("trex_test_x"));
+    }
+}
