@@ -1,0 +1,171 @@
+//! The misbehaving plugin, one fault at a time, through the child process: each fault fails
+//! the check it is about (and only the checks it must).
+
+mod common;
+
+use common::*;
+use serde_json::json;
+use trex_conformance::{CHECK_NAMES, Status, check_library, junit_xml};
+
+#[test]
+fn well_behaved_mode_passes_every_check() {
+    let report = run_misbehaving(json!({}), None);
+    let names: Vec<&str> = report.checks.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, CHECK_NAMES, "{}", text(&report));
+    assert!(
+        report.checks.iter().all(|c| c.status == Status::Pass),
+        "{}",
+        text(&report)
+    );
+    assert_eq!(report.tool, "MisbehavingPoints");
+    let timing = report.timing.as_ref().expect("timed");
+    assert_eq!(timing.calls, 5);
+    assert!(
+        timing.p50_s > 0.0 && timing.p50_s <= timing.p95_s,
+        "{timing:?}"
+    );
+}
+
+#[test]
+fn in_process_gives_the_same_verdicts_as_the_child() {
+    let library = misbehaving();
+    // The manifest fault variable is read by the plugin in this process too.
+    assert!(
+        std::env::var_os("TREX_MISBEHAVE_MANIFEST").is_none(),
+        "unset TREX_MISBEHAVE_MANIFEST to run the tests"
+    );
+    let here = check_library(&library, &json!({"fault": "nondeterministic"}));
+    let there = run_fault("nondeterministic");
+    let verdicts = |r: &trex_conformance::Report| {
+        r.checks
+            .iter()
+            .map(|c| (c.name.clone(), c.status))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        verdicts(&here),
+        verdicts(&there),
+        "{}\n{}",
+        text(&here),
+        text(&there)
+    );
+}
+
+#[test]
+fn panic_in_extract_is_an_internal_error_not_a_crash() {
+    let report = run_fault("panic");
+    assert_failed(&report, "output", "panicked");
+    // The same panic answers the other requests that reach the plugin's code.
+    assert_eq!(
+        failed(&report),
+        ["output", "absent object", "no depth"],
+        "{}",
+        text(&report)
+    );
+}
+
+#[test]
+fn abort_is_reported_with_the_signal() {
+    let report = run_fault("abort");
+    assert_failed(&report, "output", "SIGABRT");
+    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    // What ran before the crash is kept; what did not run is skipped.
+    assert_eq!(report.check("opens").map(|c| c.status), Some(Status::Pass));
+    assert_eq!(report.check("timing").map(|c| c.status), Some(Status::Skip));
+}
+
+#[test]
+fn segfault_is_reported_with_the_signal() {
+    let report = run_fault("segfault");
+    assert_failed(&report, "output", "SIGSEGV");
+    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+}
+
+#[test]
+fn wrong_kind_fails_output() {
+    let report = run_fault("wrong_kind");
+    assert_failed(&report, "output", "is a pose but the tool declares points");
+    assert_failed(
+        &report,
+        "output",
+        "does not match the manifest's output format",
+    );
+    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+}
+
+#[test]
+fn nan_points_fail_output_only() {
+    let report = run_fault("nan");
+    assert_failed(&report, "output", "non-finite");
+    // NaN equals itself for the determinism check: one fault, one failure.
+    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+}
+
+#[test]
+fn guessing_an_absent_object_fails() {
+    let report = run_fault("guess");
+    assert_failed(&report, "absent object", "answered with a guess");
+    assert_failed(&report, "absent object", "purple unicorn");
+    // It guesses without depth too.
+    assert_eq!(
+        failed(&report),
+        ["absent object", "no depth"],
+        "{}",
+        text(&report)
+    );
+}
+
+#[test]
+fn nondeterminism_fails_deterministic() {
+    let report = run_fault("nondeterministic");
+    assert_failed(&report, "deterministic", "different answers");
+    assert_eq!(failed(&report), ["deterministic"], "{}", text(&report));
+}
+
+#[test]
+fn panic_in_open_fails_opens_and_skips_the_rest() {
+    let report = run_fault("panic_open");
+    assert_failed(&report, "opens", "panicked");
+    assert_eq!(failed(&report), ["opens"], "{}", text(&report));
+    assert_eq!(report.check("output").map(|c| c.status), Some(Status::Skip));
+}
+
+#[test]
+fn manifest_faults_fail_manifest() {
+    let cases = [
+        ("unknown_input", "unknown input kind 'lidar'"),
+        ("bad_format", "output format is not JSON"),
+        ("empty_summary", "implementation summary is empty"),
+        ("panic", "panicked"),
+    ];
+    for (fault, needle) in cases {
+        let report = run_misbehaving(json!({}), Some(fault));
+        assert_failed(&report, "manifest", needle);
+        assert_eq!(failed(&report), ["manifest"], "{fault}:\n{}", text(&report));
+    }
+}
+
+#[test]
+fn junit_lists_every_check_and_marks_the_failures() {
+    let reports = [
+        run_misbehaving(json!({}), None),
+        run_fault("wrong_kind"),
+        run_fault("segfault"),
+    ];
+    let xml = junit_xml(&reports);
+    assert_eq!(xml.matches("<testsuite ").count(), 3, "{xml}");
+    assert_eq!(
+        xml.matches("<testcase ").count(),
+        3 * CHECK_NAMES.len(),
+        "{xml}"
+    );
+    assert!(xml.contains("<failure message=\"the block fixture with objects [red block, green block]: &apos;red block&apos; is a pose"), "{xml}");
+    assert!(xml.contains("SIGSEGV"), "{xml}");
+    assert!(
+        xml.contains(
+            "<skipped message=\"not run: the checker process ended during &apos;output&apos;\"/>"
+        ),
+        "{xml}"
+    );
+    assert!(xml.contains("failures=\"2\""), "two failures in all: {xml}");
+}
