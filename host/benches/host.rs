@@ -29,14 +29,24 @@ fn measure(samples: usize, batch: usize, mut f: impl FnMut()) -> (f64, f64) {
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    (times[samples / 2], times[(samples * 95 / 100).min(samples - 1)])
+    (
+        times[samples / 2],
+        times[(samples * 95 / 100).min(samples - 1)],
+    )
 }
 
 fn plugin_path() -> PathBuf {
     let exe = std::env::current_exe().expect("bench executable path");
-    let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>/deps");
+    let profile_dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target/<profile>/deps");
     let path = profile_dir.join("libtrex_center_point.so");
-    assert!(path.is_file(), "{} is missing: run `cargo build --release --workspace` first", path.display());
+    assert!(
+        path.is_file(),
+        "{} is missing: run `cargo build --release --workspace` first",
+        path.display()
+    );
     path
 }
 
@@ -45,7 +55,12 @@ fn plugin_path() -> PathBuf {
 fn roi_around(scene: &Scene, name: &str, half: u32) -> Roi {
     let top = scene.truth_top_center(name).expect("fixture object");
     let (u, v) = scene.camera.project(top).expect("object in view");
-    Roi { x: u as u32 - half, y: v as u32 - half, width: 2 * half, height: 2 * half }
+    Roi {
+        x: u as u32 - half,
+        y: v as u32 - half,
+        width: 2 * half,
+        height: 2 * half,
+    }
 }
 
 fn ms(s: f64) -> String {
@@ -66,30 +81,58 @@ fn main() {
 
     let direct = trex_center_point::CenterPoint::open(&config).expect("open directly");
     let module = trex_plugin_api::load(&plugin_path()).expect("load the plugin");
-    let through_abi = (module.open())(RStr::from_str(&config.to_string())).into_result().expect("open through the ABI");
+    let through_abi = (module.open())(RStr::from_str(&config.to_string()))
+        .into_result()
+        .expect("open through the ABI");
 
-    println!("frame: {}x{} RGB-D (the request borrows it; nothing is copied)", fixture.width, fixture.height);
+    println!(
+        "frame: {}x{} RGB-D (the request borrows it; nothing is copied)",
+        fixture.width, fixture.height
+    );
 
     // (a) Overhead: the same small job, called directly and through the ABI.
     let mut small = fixture.request(&objects, "");
     small.roi = ROption::RSome(roi_around(&scene, "red block", 12));
     let samples = 201;
     let (direct_p50, direct_p95) = measure(samples, 200, || {
-        std::hint::black_box(direct.extract(&small, &Host::new(&handle)).expect("direct call"));
+        std::hint::black_box(
+            direct
+                .extract(&small, &Host::new(&handle))
+                .expect("direct call"),
+        );
     });
     let (abi_p50, abi_p95) = measure(samples, 200, || {
-        std::hint::black_box(through_abi.extract(&small, &handle).into_result().expect("ABI call"));
+        std::hint::black_box(
+            through_abi
+                .extract(&small, &handle)
+                .into_result()
+                .expect("ABI call"),
+        );
     });
     println!("(a) per-call overhead, 24x24 search region of a 640x480 frame:");
-    println!("    direct call          median {}  p95 {}", us(direct_p50), us(direct_p95));
-    println!("    through the ABI      median {}  p95 {}", us(abi_p50), us(abi_p95));
-    println!("    ABI overhead         {} median (goal <= 2 µs)", us(abi_p50 - direct_p50));
+    println!(
+        "    direct call          median {}  p95 {}",
+        us(direct_p50),
+        us(direct_p95)
+    );
+    println!(
+        "    through the ABI      median {}  p95 {}",
+        us(abi_p50),
+        us(abi_p95)
+    );
+    println!(
+        "    ABI overhead         {} median (goal <= 2 µs)",
+        us(abi_p50 - direct_p50)
+    );
 
     // The host's whole extract path: ABI call + timing + result checks + world frame.
     let dir = tempfile::tempdir().expect("temp dir");
     std::fs::write(
         dir.path().join("center-point.toml"),
-        format!("library = {:?}\n[config]\nbackend = \"color\"\n", plugin_path().display().to_string()),
+        format!(
+            "library = {:?}\n[config]\nbackend = \"color\"\n",
+            plugin_path().display().to_string()
+        ),
     )
     .expect("write registry");
     let registry = Registry::load(dir.path(), &dir.path().join("history.json")).expect("registry");
@@ -104,20 +147,48 @@ fn main() {
         depth_scale: fixture.depth_scale,
     };
     let (host_p50, _) = measure(51, 20, || {
-        std::hint::black_box(registry.extract("CenterPointExtractor", &frame, &["red block"], "").expect("host extract"));
+        std::hint::black_box(
+            registry
+                .extract("CenterPointExtractor", &frame, &["red block"], "")
+                .expect("host extract"),
+        );
     });
-    println!("    Registry::extract    median {} (full frame: the tool's work included)", ms(host_p50));
+    println!(
+        "    Registry::extract    median {} (full frame: the tool's work included)",
+        ms(host_p50)
+    );
 
     // (b) The tool on the whole frame, one core.
     let full = fixture.request(&objects, "");
     let (full_p50, full_p95) = measure(51, 5, || {
-        std::hint::black_box(through_abi.extract(&full, &handle).into_result().expect("full frame"));
+        std::hint::black_box(
+            through_abi
+                .extract(&full, &handle)
+                .into_result()
+                .expect("full frame"),
+        );
     });
-    let three = [RStr::from_str("red block"), RStr::from_str("green block"), RStr::from_str("blue block")];
+    let three = [
+        RStr::from_str("red block"),
+        RStr::from_str("green block"),
+        RStr::from_str("blue block"),
+    ];
     let full3 = fixture.request(&three, "");
     let (full3_p50, _) = measure(31, 3, || {
-        std::hint::black_box(through_abi.extract(&full3, &handle).into_result().expect("three objects"));
+        std::hint::black_box(
+            through_abi
+                .extract(&full3, &handle)
+                .into_result()
+                .expect("three objects"),
+        );
     });
-    println!("(b) CenterPointExtractor, 640x480, one object:   median {}  p95 {} (goal <= 10 ms)", ms(full_p50), ms(full_p95));
-    println!("    CenterPointExtractor, 640x480, three objects: median {}", ms(full3_p50));
+    println!(
+        "(b) CenterPointExtractor, 640x480, one object:   median {}  p95 {} (goal <= 10 ms)",
+        ms(full_p50),
+        ms(full_p95)
+    );
+    println!(
+        "    CenterPointExtractor, 640x480, three objects: median {}",
+        ms(full3_p50)
+    );
 }

@@ -34,7 +34,11 @@ pub enum FrameError {
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
     #[error("{path}: field '{field}': {reason}")]
-    Field { path: PathBuf, field: &'static str, reason: String },
+    Field {
+        path: PathBuf,
+        field: &'static str,
+        reason: String,
+    },
 }
 
 #[derive(Deserialize)]
@@ -101,28 +105,49 @@ impl Frame {
                 ),
             });
         }
-        let field = |field, reason: String| FrameError::Field { path: camera_path.clone(), field, reason };
-        let intrinsics = Intrinsics { fx: camera.fx, fy: camera.fy, cx: camera.cx, cy: camera.cy };
+        let field = |field, reason: String| FrameError::Field {
+            path: camera_path.clone(),
+            field,
+            reason,
+        };
+        let intrinsics = Intrinsics {
+            fx: camera.fx,
+            fy: camera.fy,
+            cx: camera.cx,
+            cy: camera.cy,
+        };
         for (name, value) in [("fx", camera.fx), ("fy", camera.fy)] {
             if !(value.is_finite() && value > 0.0) {
-                return Err(field(name, format!("{value} is not a positive focal length")));
+                return Err(field(
+                    name,
+                    format!("{value} is not a positive focal length"),
+                ));
             }
         }
         if !(camera.cx.is_finite() && camera.cy.is_finite()) {
             return Err(field("cx/cy", "principal point is not finite".to_string()));
         }
         if !(camera.depth_scale.is_finite() && camera.depth_scale > 0.0) {
-            return Err(field("depth_scale", format!("{} is not a positive scale", camera.depth_scale)));
+            return Err(field(
+                "depth_scale",
+                format!("{} is not a positive scale", camera.depth_scale),
+            ));
         }
         let world_from_camera = camera
             .world_from_camera
             .to_array()
             .map_err(|reason| field("world_from_camera", reason))?;
         if let Some(problem) = trex_plugin_api::rigid_transform_problem(&world_from_camera) {
-            return Err(field("world_from_camera", problem.replace("pose", "matrix")));
+            return Err(field(
+                "world_from_camera",
+                problem.replace("pose", "matrix"),
+            ));
         }
         let scale = camera.depth_scale;
-        let depth = raw_depth.iter().map(|&d| (f64::from(d) * scale) as f32).collect();
+        let depth = raw_depth
+            .iter()
+            .map(|&d| (f64::from(d) * scale) as f32)
+            .collect();
         Ok(Frame {
             dir: dir.to_path_buf(),
             width,
@@ -154,7 +179,10 @@ impl Frame {
 fn read_camera(path: &Path) -> Result<CameraJson, FrameError> {
     let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => FrameError::Missing(path.to_path_buf()),
-        _ => FrameError::Read { path: path.to_path_buf(), reason: e.to_string() },
+        _ => FrameError::Read {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        },
     })?;
     serde_json::from_str(&text).map_err(|e| FrameError::Invalid {
         path: path.to_path_buf(),
@@ -168,9 +196,15 @@ fn open_png(path: &Path) -> Result<image::DynamicImage, FrameError> {
     }
     image::ImageReader::open(path)
         .and_then(|r| r.with_guessed_format())
-        .map_err(|e| FrameError::Read { path: path.to_path_buf(), reason: e.to_string() })?
+        .map_err(|e| FrameError::Read {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?
         .decode()
-        .map_err(|e| FrameError::Read { path: path.to_path_buf(), reason: e.to_string() })
+        .map_err(|e| FrameError::Read {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })
 }
 
 fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), FrameError> {
@@ -179,7 +213,9 @@ fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), FrameError> {
     let rgb = match image {
         image::DynamicImage::ImageRgb8(img) => img.into_raw(),
         // Many tools save RGBA; the alpha channel carries nothing a camera measures.
-        image::DynamicImage::ImageRgba8(img) => image::DynamicImage::ImageRgba8(img).to_rgb8().into_raw(),
+        image::DynamicImage::ImageRgba8(img) => {
+            image::DynamicImage::ImageRgba8(img).to_rgb8().into_raw()
+        }
         other => {
             return Err(FrameError::Invalid {
                 path: path.to_path_buf(),

@@ -9,7 +9,11 @@ use std::time::Duration;
 use trex_host::{Frame, Registry, registry::history};
 
 #[derive(Parser)]
-#[command(name = "trex-host", version, about = "Task-adaptive spatial representations for VLM-driven manipulation")]
+#[command(
+    name = "trex-host",
+    version,
+    about = "Task-adaptive spatial representations for VLM-driven manipulation"
+)]
 struct Cli {
     /// Directory of registry files (one <tool>.toml per plugin).
     #[arg(long, global = true, default_value = "registry.d")]
@@ -69,33 +73,54 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(error) => {
             eprintln!("error: {}", sentence(&error));
-            if error.downcast_ref::<BadInput>().is_some() { ExitCode::from(2) } else { ExitCode::from(1) }
+            if error.downcast_ref::<BadInput>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
         }
     }
 }
 
 fn sentence(error: &anyhow::Error) -> String {
-    error.chain().map(|e| e.to_string()).collect::<Vec<_>>().join(": ")
+    error
+        .chain()
+        .map(|e| e.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
     if let Command::CheckOne { library, config } = &cli.command {
-        return Ok(ExitCode::from(trex_conformance::child_main(library, config) as u8));
+        return Ok(ExitCode::from(
+            trex_conformance::child_main(library, config) as u8,
+        ));
     }
     let history_path = cli.history.clone().unwrap_or_else(history::default_path);
-    let registry = Registry::load(&cli.plugins, &history_path).map_err(|e| BadInput(e.to_string()))?;
+    let registry =
+        Registry::load(&cli.plugins, &history_path).map_err(|e| BadInput(e.to_string()))?;
     if let Some(warning) = &registry.history_warning {
         eprintln!("warning: {warning}");
     }
     let code = match cli.command {
         Command::Tools { json } => tools(&registry, json)?,
-        Command::Extract { tool, frame, objects, instruction, json } => {
-            extract(&registry, &tool, &frame, &objects, &instruction, json)?
-        }
-        Command::Check { targets, junit, timeout } => check(&registry, &targets, junit.as_deref(), timeout)?,
+        Command::Extract {
+            tool,
+            frame,
+            objects,
+            instruction,
+            json,
+        } => extract(&registry, &tool, &frame, &objects, &instruction, json)?,
+        Command::Check {
+            targets,
+            junit,
+            timeout,
+        } => check(&registry, &targets, junit.as_deref(), timeout)?,
         Command::CheckOne { .. } => unreachable!("handled above"),
     };
-    registry.flush_history().context("cannot save the execution-time history")?;
+    registry
+        .flush_history()
+        .context("cannot save the execution-time history")?;
     Ok(code)
 }
 
@@ -124,7 +149,14 @@ fn tools(registry: &Registry, json: bool) -> Result<ExitCode> {
         let m = &tool.manifest;
         println!("{}  {}", m.name, m.version);
         println!("    output   {} — {}", m.output_kind, m.output_description);
-        println!("    inputs   {}", m.inputs.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "));
+        println!(
+            "    inputs   {}",
+            m.inputs
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         println!("    summary  {}", m.summary);
         println!("    time     {time}");
         println!("    library  {}", tool.library.display());
@@ -142,15 +174,29 @@ fn extract(
 ) -> Result<ExitCode> {
     warn_problems(registry);
     let frame = Frame::load(frame_dir).map_err(|e| BadInput(e.to_string()))?;
-    let objects: Vec<&str> = objects.iter().map(|s| s.trim()).filter(|s| !s.is_empty()).collect();
-    let result = registry.extract(tool, &frame, &objects, instruction).map_err(|e| {
-        if e.is_bad_input() { anyhow::Error::new(BadInput(e.to_string())) } else { anyhow::Error::new(e) }
-    })?;
+    let objects: Vec<&str> = objects
+        .iter()
+        .map(|s| s.trim())
+        .filter(|s| !s.is_empty())
+        .collect();
+    let result = registry
+        .extract(tool, &frame, &objects, instruction)
+        .map_err(|e| {
+            if e.is_bad_input() {
+                anyhow::Error::new(BadInput(e.to_string()))
+            } else {
+                anyhow::Error::new(e)
+            }
+        })?;
     if json {
         let value = result.world.to_json(&result.tool, result.elapsed_s);
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
-        println!("{} in {:.2} ms (world frame):", result.tool, result.elapsed_s * 1e3);
+        println!(
+            "{} in {:.2} ms (world frame):",
+            result.tool,
+            result.elapsed_s * 1e3
+        );
         for (object, value) in &result.world.objects {
             println!("  {object}: {value}");
         }
@@ -165,7 +211,12 @@ struct Target {
     config: serde_json::Value,
 }
 
-fn check(registry: &Registry, targets: &[String], junit: Option<&Path>, timeout: u64) -> Result<ExitCode> {
+fn check(
+    registry: &Registry,
+    targets: &[String],
+    junit: Option<&Path>,
+    timeout: u64,
+) -> Result<ExitCode> {
     let mut reports = Vec::new();
     let mut chosen = Vec::new();
     if targets.is_empty() {
@@ -176,11 +227,7 @@ fn check(registry: &Registry, targets: &[String], junit: Option<&Path>, timeout:
                 problem.message.clone(),
             ));
         }
-        chosen.extend(registry.tools.iter().map(|t| Target {
-            name: t.name().to_string(),
-            library: t.library.clone(),
-            config: t.config.clone(),
-        }));
+        chosen.extend(registry.tools.iter().map(Target::registered));
     }
     for target in targets {
         chosen.push(resolve_target(registry, target)?);
@@ -188,7 +235,10 @@ fn check(registry: &Registry, targets: &[String], junit: Option<&Path>, timeout:
     let exe = std::env::current_exe().context("cannot find the trex-host executable to re-run")?;
     for target in chosen {
         let mut command = std::process::Command::new(&exe);
-        command.arg("__check-one").arg(&target.library).arg(target.config.to_string());
+        command
+            .arg("__check-one")
+            .arg(&target.library)
+            .arg(target.config.to_string());
         reports.push(trex_conformance::run_isolated(
             command,
             &target.name,
@@ -206,14 +256,34 @@ fn check(registry: &Registry, targets: &[String], junit: Option<&Path>, timeout:
     }
     let failed = reports.iter().filter(|r| !r.passed()).count();
     println!("{} passed, {} failed", reports.len() - failed, failed);
-    Ok(if failed == 0 { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+impl Target {
+    /// A registered tool, with its `[conformance]` options handed to the kit under the key it
+    /// reads (and strips before the plugin sees the config).
+    fn registered(tool: &trex_host::registry::RegisteredTool) -> Target {
+        let mut config = tool.config.clone();
+        if let (Some(options), Some(map)) = (&tool.conformance, config.as_object_mut()) {
+            map.insert(trex_conformance::OPTIONS_KEY.to_string(), options.clone());
+        }
+        Target {
+            name: tool.name().to_string(),
+            library: tool.library.clone(),
+            config,
+        }
+    }
 }
 
 fn resolve_target(registry: &Registry, target: &str) -> Result<Target> {
     let looks_like_path = target.contains('/') || target.ends_with(".so");
     if !looks_like_path {
         let tool = registry.get(target).map_err(|e| BadInput(e.to_string()))?;
-        return Ok(Target { name: tool.name().to_string(), library: tool.library.clone(), config: tool.config.clone() });
+        return Ok(Target::registered(tool));
     }
     Ok(Target {
         name: target.to_string(),

@@ -78,7 +78,9 @@ fn to_world_json(representation: &Representation, w: &Matrix4) -> Value {
                 .collect();
             json!({"kind": "vectors", "vectors": vectors})
         }
-        Representation::Pose(pose) => json!({"kind": "pose", "pose": rows(&multiply(w, &pose.matrix))}),
+        Representation::Pose(pose) => {
+            json!({"kind": "pose", "pose": rows(&multiply(w, &pose.matrix))})
+        }
         Representation::SubImage(s) => json!({
             "kind": "sub_image",
             "offset": s.offset,
@@ -104,7 +106,9 @@ mod tests {
     use super::*;
     use trex_plugin_api::{Pose, Vector3};
 
-    const SHIFT_AND_TURN: Matrix4 = [0.0, -1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0, 0.0, 1.0];
+    const SHIFT_AND_TURN: Matrix4 = [
+        0.0, -1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0, 0.0, 1.0,
+    ];
 
     #[test]
     fn points_vectors_and_poses_move_to_the_world() {
@@ -112,11 +116,28 @@ mod tests {
         assert_eq!(transform_point(&SHIFT_AND_TURN, p), [1.0, 3.0, 3.0]);
         let extraction = Extraction::new()
             .with("a", Representation::Points(vec![p].into()))
-            .with("b", Representation::Vectors(vec![Vector3 { start: Point3::new(0.0, 0.0, 0.0), end: p }].into()))
-            .with("c", Representation::Pose(Pose { matrix: trex_plugin_api::IDENTITY }));
+            .with(
+                "b",
+                Representation::Vectors(
+                    vec![Vector3 {
+                        start: Point3::new(0.0, 0.0, 0.0),
+                        end: p,
+                    }]
+                    .into(),
+                ),
+            )
+            .with(
+                "c",
+                Representation::Pose(Pose {
+                    matrix: trex_plugin_api::IDENTITY,
+                }),
+            );
         let world = WorldExtraction::from_camera(&extraction, &SHIFT_AND_TURN).to_json("T", 0.5);
         assert_eq!(world["objects"]["a"]["points"], json!([[1.0, 3.0, 3.0]]));
-        assert_eq!(world["objects"]["b"]["vectors"][0]["start"], json!([1.0, 2.0, 3.0]));
+        assert_eq!(
+            world["objects"]["b"]["vectors"][0]["start"],
+            json!([1.0, 2.0, 3.0])
+        );
         assert_eq!(world["objects"]["c"]["pose"], json!(rows(&SHIFT_AND_TURN)));
         assert_eq!(world["elapsed_s"], json!(0.5));
     }

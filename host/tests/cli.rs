@@ -12,20 +12,50 @@ const BLOCKS: [&str; 3] = ["red block", "green block", "blue block"];
 #[test]
 fn tools_json_is_the_papers_registry_format() {
     let tmp = tempfile::tempdir().unwrap();
-    let out = trex_host(&workspace().join("registry.d"), &tmp.path().join("h.json"), &["tools", "--json"]);
+    let out = trex_host(
+        &workspace().join("registry.d"),
+        &tmp.path().join("h.json"),
+        &["tools", "--json"],
+    );
     assert!(out.status.success(), "{}", stderr(&out));
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
-    let tools = json["tool_registry"].as_array().expect("tool_registry array");
-    let center = tools.iter().find(|t| t["tool_name"] == "CenterPointExtractor").expect("CenterPointExtractor");
-    let mut keys: Vec<&str> = center.as_object().unwrap().keys().map(String::as_str).collect();
+    let tools = json["tool_registry"]
+        .as_array()
+        .expect("tool_registry array");
+    let center = tools
+        .iter()
+        .find(|t| t["tool_name"] == "CenterPointExtractor")
+        .expect("CenterPointExtractor");
+    let mut keys: Vec<&str> = center
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .collect();
     keys.sort();
     assert_eq!(
         keys,
-        ["avg_historical_exec_time_s", "implementation_summary", "input", "output", "output_format", "tool_name"]
+        [
+            "avg_historical_exec_time_s",
+            "implementation_summary",
+            "input",
+            "output",
+            "output_format",
+            "tool_name"
+        ]
     );
-    assert_eq!(center["input"], serde_json::json!(["rgb_image", "depth_image", "object_list"]));
-    assert_eq!(center["output_format"], serde_json::json!([{"x": "float", "y": "float", "z": "float"}, "..."]));
-    assert!(center["avg_historical_exec_time_s"].as_f64().is_some(), "the prior is shown before any call");
+    assert_eq!(
+        center["input"],
+        serde_json::json!(["rgb_image", "depth_image", "object_list"])
+    );
+    assert_eq!(
+        center["output_format"],
+        serde_json::json!([{"x": "float", "y": "float", "z": "float"}, "..."])
+    );
+    assert!(
+        center["avg_historical_exec_time_s"].as_f64().is_some(),
+        "the prior is shown before any call"
+    );
 }
 
 #[test]
@@ -34,7 +64,12 @@ fn extract_finds_the_blocks_and_history_keeps_the_measured_mean() {
     let frame = tmp.path().join("frame");
     let scene = blocks_frame(&frame);
     let registry = tmp.path().join("registry.d");
-    register(&registry, "center-point.toml", &plugin("trex_center_point"), "backend = \"color\"");
+    register(
+        &registry,
+        "center-point.toml",
+        &plugin("trex_center_point"),
+        "backend = \"color\"",
+    );
     let history = tmp.path().join("state/history.json");
 
     let mut elapsed = Vec::new();
@@ -42,17 +77,33 @@ fn extract_finds_the_blocks_and_history_keeps_the_measured_mean() {
         let out = trex_host(
             &registry,
             &history,
-            &["extract", "--tool", "CenterPointExtractor", "--frame", frame.to_str().unwrap(), "--objects", &BLOCKS.join(","), "--json"],
+            &[
+                "extract",
+                "--tool",
+                "CenterPointExtractor",
+                "--frame",
+                frame.to_str().unwrap(),
+                "--objects",
+                &BLOCKS.join(","),
+                "--json",
+            ],
         );
         assert!(out.status.success(), "{}", stderr(&out));
         let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
         assert_eq!(json["tool"], "CenterPointExtractor");
         for name in BLOCKS {
             let p = &json["objects"][name]["points"][0];
-            let p = [p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap()];
+            let p = [
+                p[0].as_f64().unwrap(),
+                p[1].as_f64().unwrap(),
+                p[2].as_f64().unwrap(),
+            ];
             let truth = scene.truth_top_center(name).unwrap();
             let error = distance(p, truth);
-            println!("{name}: world {p:?}, top-face centre {truth:?}, error {:.1} mm", error * 1e3);
+            println!(
+                "{name}: world {p:?}, top-face centre {truth:?}, error {:.1} mm",
+                error * 1e3
+            );
             assert!(error < 0.02, "{name} is {error} m from its top-face centre");
         }
         elapsed.push(json["elapsed_s"].as_f64().unwrap());
@@ -60,9 +111,14 @@ fn extract_finds_the_blocks_and_history_keeps_the_measured_mean() {
     // A new process sees the running mean of exactly those calls.
     let out = trex_host(&registry, &history, &["tools", "--json"]);
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
-    let avg = json["tool_registry"][0]["avg_historical_exec_time_s"].as_f64().unwrap();
+    let avg = json["tool_registry"][0]["avg_historical_exec_time_s"]
+        .as_f64()
+        .unwrap();
     let mean = elapsed.iter().sum::<f64>() / 3.0;
-    assert!((avg - mean).abs() < 1e-9, "history mean {avg} != measured mean {mean}");
+    assert!(
+        (avg - mean).abs() < 1e-9,
+        "history mean {avg} != measured mean {mean}"
+    );
 }
 
 #[test]
@@ -72,19 +128,50 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
     let center = plugin("trex_center_point");
     register(&registry, "a-center-point.toml", &center, "");
     register(&registry, "b-duplicate.toml", &center, "");
-    register(&registry, "c-foreign.toml", &plugin("trex_test_not_a_plugin"), "");
-    register(&registry, "d-wrong-abi.toml", &plugin("trex_test_wrong_abi"), "");
-    fs::write(registry.join("e-missing.toml"), "library = \"libtrex_not_built_yet.so\"\n").unwrap();
-    fs::write(registry.join("f-syntax.toml"), "library = \"x.so\"\n\n[config\nk = 1\n").unwrap();
-    fs::write(registry.join("g-unknown-key.toml"), "library = \"x.so\"\nlibary = \"y\"\n").unwrap();
-    fs::write(registry.join("h-not-elf.toml"), "library = \"garbage.so\"\n").unwrap();
+    register(
+        &registry,
+        "c-foreign.toml",
+        &plugin("trex_test_not_a_plugin"),
+        "",
+    );
+    register(
+        &registry,
+        "d-wrong-abi.toml",
+        &plugin("trex_test_wrong_abi"),
+        "",
+    );
+    fs::write(
+        registry.join("e-missing.toml"),
+        "library = \"libtrex_not_built_yet.so\"\n",
+    )
+    .unwrap();
+    fs::write(
+        registry.join("f-syntax.toml"),
+        "library = \"x.so\"\n\n[config\nk = 1\n",
+    )
+    .unwrap();
+    fs::write(
+        registry.join("g-unknown-key.toml"),
+        "library = \"x.so\"\nlibary = \"y\"\n",
+    )
+    .unwrap();
+    fs::write(
+        registry.join("h-not-elf.toml"),
+        "library = \"garbage.so\"\n",
+    )
+    .unwrap();
     fs::write(registry.join("garbage.so"), "this is not a shared library").unwrap();
     fs::write(registry.join("notes.txt"), "ignored: not a .toml").unwrap();
 
     let out = trex_host(&registry, &tmp.path().join("h.json"), &["tools", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
-    let names: Vec<&str> = json["tool_registry"].as_array().unwrap().iter().map(|t| t["tool_name"].as_str().unwrap()).collect();
+    let names: Vec<&str> = json["tool_registry"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["tool_name"].as_str().unwrap())
+        .collect();
     assert_eq!(names, ["CenterPointExtractor"]);
     let err = stderr(&out);
     println!("{err}");
@@ -92,14 +179,23 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
         ("b-duplicate.toml", "already registered by"),
         ("c-foreign.toml", "is not a trex plugin"),
         ("d-wrong-abi.toml", "incompatible"),
-        ("e-missing.toml", "cargo build --release -p trex-not-built-yet"),
+        (
+            "e-missing.toml",
+            "cargo build --release -p trex-not-built-yet",
+        ),
         ("f-syntax.toml:3", ""),
         ("g-unknown-key.toml", "libary"),
         ("h-not-elf.toml", "cannot be opened as a shared library"),
     ];
     for (file, phrase) in expect {
-        let line = err.lines().find(|l| l.contains(file)).unwrap_or_else(|| panic!("no report for {file} in:\n{err}"));
-        assert!(line.contains(phrase), "{file}: expected '{phrase}' in: {line}");
+        let line = err
+            .lines()
+            .find(|l| l.contains(file))
+            .unwrap_or_else(|| panic!("no report for {file} in:\n{err}"));
+        assert!(
+            line.contains(phrase),
+            "{file}: expected '{phrase}' in: {line}"
+        );
     }
 }
 
@@ -107,15 +203,32 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
 fn check_reports_a_crashing_plugin_and_still_checks_the_others() {
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    register(&registry, "a-abort.toml", &plugin("trex_test_misbehaving"), "fault = \"abort\"");
-    register(&registry, "b-center-point.toml", &plugin("trex_center_point"), "");
+    register(
+        &registry,
+        "a-abort.toml",
+        &plugin("trex_test_misbehaving"),
+        "fault = \"abort\"",
+    );
+    register(
+        &registry,
+        "b-center-point.toml",
+        &plugin("trex_center_point"),
+        "",
+    );
     let junit = tmp.path().join("junit.xml");
-    let out = trex_host(&registry, &tmp.path().join("h.json"), &["check", "--junit", junit.to_str().unwrap()]);
+    let out = trex_host(
+        &registry,
+        &tmp.path().join("h.json"),
+        &["check", "--junit", junit.to_str().unwrap()],
+    );
     let text = stdout(&out);
     println!("{text}\n{}", stderr(&out));
     assert_eq!(out.status.code(), Some(1), "a failed check exits 1");
     assert!(text.contains("SIGABRT"), "the abort is named:\n{text}");
-    assert!(text.contains("PASS"), "CenterPointExtractor was still checked:\n{text}");
+    assert!(
+        text.contains("PASS"),
+        "CenterPointExtractor was still checked:\n{text}"
+    );
     assert!(text.contains("1 passed, 1 failed"), "{text}");
     let xml = fs::read_to_string(&junit).unwrap();
     assert!(xml.contains("<failure"), "{xml}");
@@ -129,7 +242,10 @@ fn a_corrupt_history_is_set_aside_and_reported() {
     let out = trex_host(&workspace().join("registry.d"), &history, &["tools"]);
     assert!(out.status.success());
     assert!(stderr(&out).contains("unreadable"), "{}", stderr(&out));
-    let aside = fs::read_dir(tmp.path()).unwrap().filter_map(|e| e.ok()).find(|e| e.file_name().to_string_lossy().contains(".corrupt-"));
+    let aside = fs::read_dir(tmp.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.file_name().to_string_lossy().contains(".corrupt-"));
     assert!(aside.is_some(), "the corrupt file is kept");
 }
 
@@ -137,13 +253,31 @@ fn a_corrupt_history_is_set_aside_and_reported() {
 fn bad_frames_and_bad_requests_are_clear_errors() {
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    register(&registry, "center-point.toml", &plugin("trex_center_point"), "");
+    register(
+        &registry,
+        "center-point.toml",
+        &plugin("trex_center_point"),
+        "",
+    );
     let history = tmp.path().join("h.json");
     let good = tmp.path().join("good");
     blocks_frame(&good);
 
     let run = |frame: &std::path::Path, tool: &str, objects: &str| {
-        trex_host(&registry, &history, &["extract", "--tool", tool, "--frame", frame.to_str().unwrap(), "--objects", objects, "--json"])
+        trex_host(
+            &registry,
+            &history,
+            &[
+                "extract",
+                "--tool",
+                tool,
+                "--frame",
+                frame.to_str().unwrap(),
+                "--objects",
+                objects,
+                "--json",
+            ],
+        )
     };
     let broken = |name: &str, change: &dyn Fn(&std::path::Path)| {
         let dir = tmp.path().join(name);
@@ -152,19 +286,33 @@ fn bad_frames_and_bad_requests_are_clear_errors() {
         dir
     };
     let cases: Vec<(std::path::PathBuf, &str)> = vec![
-        (broken("no-camera", &|d| fs::remove_file(d.join("camera.json")).unwrap()), "camera.json: missing"),
         (
-            broken("small-depth", &|d| image::ImageBuffer::<image::Luma<u16>, _>::new(32, 24).save(d.join("depth.png")).unwrap()),
+            broken("no-camera", &|d| {
+                fs::remove_file(d.join("camera.json")).unwrap()
+            }),
+            "camera.json: missing",
+        ),
+        (
+            broken("small-depth", &|d| {
+                image::ImageBuffer::<image::Luma<u16>, _>::new(32, 24)
+                    .save(d.join("depth.png"))
+                    .unwrap()
+            }),
             "depth.png: is 32x24 but rgb.png is 640x480",
         ),
         (
-            broken("8-bit-depth", &|d| image::GrayImage::new(640, 480).save(d.join("depth.png")).unwrap()),
+            broken("8-bit-depth", &|d| {
+                image::GrayImage::new(640, 480)
+                    .save(d.join("depth.png"))
+                    .unwrap()
+            }),
             "must be 16-bit single channel",
         ),
         (
             broken("skewed-pose", &|d| {
                 let path = d.join("camera.json");
-                let mut camera: Value = serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
+                let mut camera: Value =
+                    serde_json::from_str(&fs::read_to_string(&path).unwrap()).unwrap();
                 camera["world_from_camera"][0][1] = serde_json::json!(0.5);
                 fs::write(&path, camera.to_string()).unwrap();
             }),
@@ -174,14 +322,28 @@ fn bad_frames_and_bad_requests_are_clear_errors() {
     for (dir, phrase) in cases {
         let out = run(&dir, "CenterPointExtractor", "red block");
         assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
-        assert!(stderr(&out).contains(phrase), "expected '{phrase}' in: {}", stderr(&out));
+        assert!(
+            stderr(&out).contains(phrase),
+            "expected '{phrase}' in: {}",
+            stderr(&out)
+        );
     }
 
     let out = run(&good, "NoSuchTool", "red block");
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("no tool named 'NoSuchTool' in the registry (registered: CenterPointExtractor)"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains(
+            "no tool named 'NoSuchTool' in the registry (registered: CenterPointExtractor)"
+        ),
+        "{}",
+        stderr(&out)
+    );
 
     let out = run(&good, "CenterPointExtractor", "purple block");
     assert_eq!(out.status.code(), Some(2));
-    assert!(stderr(&out).contains("not found (purple block)"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("not found (purple block)"),
+        "{}",
+        stderr(&out)
+    );
 }

@@ -29,10 +29,19 @@ fn an_outside_plugin_is_listed_and_passes_check() {
 
     let out = trex_host(&registry, &history, &["tools", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(stdout(&out).contains("\"NearestPointExtractor\""), "{}", stdout(&out));
+    assert!(
+        stdout(&out).contains("\"NearestPointExtractor\""),
+        "{}",
+        stdout(&out)
+    );
 
     let out = trex_host(&registry, &history, &["check", "NearestPointExtractor"]);
     println!("{}", stdout(&out));
-    assert!(out.status.success(), "check failed:\n{}\n{}", stdout(&out), stderr(&out));
+    assert!(
+        out.status.success(),
+        "check failed:\n{}\n{}",
+        stdout(&out),
+        stderr(&out)
+    );
     assert!(stdout(&out).contains("1 passed, 0 failed"));
 }

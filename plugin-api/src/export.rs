@@ -52,14 +52,22 @@ struct Guarded<P> {
 }
 
 impl<P: Plugin> Tool for Guarded<P> {
-    fn extract(&self, request: &Request<'_>, host: &HostRef<'_>) -> RResult<Extraction, PluginError> {
+    fn extract(
+        &self,
+        request: &Request<'_>,
+        host: &HostRef<'_>,
+    ) -> RResult<Extraction, PluginError> {
         guard(|| {
             request.check_frame()?;
             if self.needs_objects && request.objects.is_empty() {
-                return Err(PluginError::bad_input("no objects given; this tool needs an object list"));
+                return Err(PluginError::bad_input(
+                    "no objects given; this tool needs an object list",
+                ));
             }
             if self.needs_instruction && request.instruction().is_none() {
-                return Err(PluginError::bad_input("no instruction given; this tool needs one"));
+                return Err(PluginError::bad_input(
+                    "no instruction given; this tool needs one",
+                ));
             }
             self.plugin.extract(request, &Host::new(host))
         })
@@ -82,7 +90,10 @@ extern "C" fn open_shim<P: Plugin>(config_json: RStr<'_>) -> RResult<ToolBox, Pl
         let manifest = P::manifest();
         let tool = Guarded {
             plugin: P::open(&config)?,
-            needs_objects: manifest.input_kinds().into_iter().any(InputKind::names_objects),
+            needs_objects: manifest
+                .input_kinds()
+                .into_iter()
+                .any(InputKind::names_objects),
             needs_instruction: manifest.needs(InputKind::Instruction),
         };
         Ok(Tool_TO::from_value(tool, TD_Opaque))

@@ -27,10 +27,15 @@ fn matches_at(template: &Value, value: &Value, at: &str) -> Result<(), String> {
             Some(ty) => declared(ty, map.get("shape"), value, at),
             None => {
                 let Value::Object(obj) = value else {
-                    return Err(format!("{at}: expected an object, found {}", type_name(value)));
+                    return Err(format!(
+                        "{at}: expected an object, found {}",
+                        type_name(value)
+                    ));
                 };
                 for (key, t) in map {
-                    let v = obj.get(key).ok_or_else(|| format!("{at}: missing key '{key}'"))?;
+                    let v = obj
+                        .get(key)
+                        .ok_or_else(|| format!("{at}: missing key '{key}'"))?;
                     matches_at(t, v, &format!("{at}.{key}"))?;
                 }
                 Ok(())
@@ -53,7 +58,10 @@ fn leaf(t: &str, value: &Value, at: &str) -> Result<(), String> {
 
 fn array(items: &[Value], value: &Value, at: &str) -> Result<(), String> {
     let Value::Array(values) = value else {
-        return Err(format!("{at}: expected an array, found {}", type_name(value)));
+        return Err(format!(
+            "{at}: expected an array, found {}",
+            type_name(value)
+        ));
     };
     let repeated = items.last().and_then(Value::as_str) == Some("...");
     if repeated {
@@ -66,7 +74,11 @@ fn array(items: &[Value], value: &Value, at: &str) -> Result<(), String> {
         return Ok(());
     }
     if items.len() != values.len() {
-        return Err(format!("{at}: expected {} elements, found {}", items.len(), values.len()));
+        return Err(format!(
+            "{at}: expected {} elements, found {}",
+            items.len(),
+            values.len()
+        ));
     }
     for (i, (t, v)) in items.iter().zip(values).enumerate() {
         matches_at(t, v, &format!("{at}[{i}]"))?;
@@ -89,10 +101,12 @@ fn declared(ty: &str, shape: Option<&Value>, value: &Value, at: &str) -> Result<
         },
         // Dicts and images have free-form keys in the paper's notation: only the kind of value
         // is checked.
-        _ => value
-            .is_object()
-            .then_some(())
-            .ok_or_else(|| format!("{at}: expected {ty} (an object), found {}", type_name(value))),
+        _ => value.is_object().then_some(()).ok_or_else(|| {
+            format!(
+                "{at}: expected {ty} (an object), found {}",
+                type_name(value)
+            )
+        }),
     }
 }
 
@@ -101,12 +115,19 @@ fn dims_match(ty: &str, dims: &[Value], value: &Value, at: &str) -> Result<(), S
         return leaf(ty, value, at);
     };
     let Value::Array(values) = value else {
-        return Err(format!("{at}: expected an array, found {}", type_name(value)));
+        return Err(format!(
+            "{at}: expected an array, found {}",
+            type_name(value)
+        ));
     };
     if let Some(n) = first.as_u64()
-        && values.len() as u64 != n {
-            return Err(format!("{at}: expected {n} elements, found {}", values.len()));
-        }
+        && values.len() as u64 != n
+    {
+        return Err(format!(
+            "{at}: expected {n} elements, found {}",
+            values.len()
+        ));
+    }
     for (i, v) in values.iter().enumerate() {
         dims_match(ty, rest, v, &format!("{at}[{i}]"))?;
     }
@@ -127,18 +148,31 @@ fn type_name(value: &Value) -> &'static str {
 /// A representative value of `kind`, in template shape: a manifest's format must describe it.
 pub fn sample(kind: RepresentationKind) -> Value {
     let p = Point3::new(0.1, 0.2, 0.3);
-    let identity = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+    let identity = [
+        1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+    ];
     let names = |n: &[&str]| n.iter().map(|s| RString::from(*s)).collect::<RVec<_>>();
     let representation = match kind {
         RepresentationKind::Points => Representation::Points(vec![p, p].into()),
-        RepresentationKind::Vectors => Representation::Vectors(vec![Vector3 { start: p, end: Point3::new(0.2, 0.2, 0.3) }].into()),
+        RepresentationKind::Vectors => Representation::Vectors(
+            vec![Vector3 {
+                start: p,
+                end: Point3::new(0.2, 0.2, 0.3),
+            }]
+            .into(),
+        ),
         RepresentationKind::Pose => Representation::Pose(Pose { matrix: identity }),
         RepresentationKind::SubImage => Representation::SubImage(SubImage {
             offset: [0, 0],
             width: 1,
             height: 1,
             rgb: vec![0, 0, 0].into(),
-            intrinsics: crate::Intrinsics { fx: 1.0, fy: 1.0, cx: 0.0, cy: 0.0 },
+            intrinsics: crate::Intrinsics {
+                fx: 1.0,
+                fy: 1.0,
+                cx: 0.0,
+                cy: 0.0,
+            },
         }),
         RepresentationKind::StateMachine => Representation::StateMachine(StateMachine {
             states: names(&["closed", "open"]),
@@ -158,9 +192,18 @@ mod tests {
     #[test]
     fn paper_templates_describe_their_kinds() {
         let cases = [
-            (json!([{"x": "float", "y": "float", "z": "float"}, "..."]), RepresentationKind::Points),
-            (json!({"type": "float", "shape": [4, 4]}), RepresentationKind::Pose),
-            (json!({"type": "RGB_image", "shape": ["H", "W", 3]}), RepresentationKind::SubImage),
+            (
+                json!([{"x": "float", "y": "float", "z": "float"}, "..."]),
+                RepresentationKind::Points,
+            ),
+            (
+                json!({"type": "float", "shape": [4, 4]}),
+                RepresentationKind::Pose,
+            ),
+            (
+                json!({"type": "RGB_image", "shape": ["H", "W", 3]}),
+                RepresentationKind::SubImage,
+            ),
             (
                 json!([{"start_point": {"x": "float", "y": "float", "z": "float"},
                         "end_point": {"x": "float", "y": "float", "z": "float"}}, "..."]),
@@ -171,7 +214,10 @@ mod tests {
                        "transitions": [{"from": "state", "to": "state", "trigger": "string"}, "..."]}}),
                 RepresentationKind::StateMachine,
             ),
-            (json!({"type": "array", "shape": ["object_id_1", "object_id_2", "..."]}), RepresentationKind::Order),
+            (
+                json!({"type": "array", "shape": ["object_id_1", "object_id_2", "..."]}),
+                RepresentationKind::Order,
+            ),
         ];
         for (template, kind) in cases {
             assert_eq!(matches(&template, &sample(kind)), Ok(()), "{kind}");

@@ -42,7 +42,11 @@ impl Intrinsics {
     }
 
     fn is_valid(&self) -> bool {
-        [self.fx, self.fy, self.cx, self.cy].iter().all(|v| v.is_finite()) && self.fx > 0.0 && self.fy > 0.0
+        [self.fx, self.fy, self.cx, self.cy]
+            .iter()
+            .all(|v| v.is_finite())
+            && self.fx > 0.0
+            && self.fy > 0.0
     }
 }
 
@@ -112,7 +116,12 @@ impl<'a> Request<'a> {
 
     /// The region to search: the `roi` clipped to the image, or the whole image.
     pub fn search_region(&self) -> Roi {
-        let full = Roi { x: 0, y: 0, width: self.width, height: self.height };
+        let full = Roi {
+            x: 0,
+            y: 0,
+            width: self.width,
+            height: self.height,
+        };
         match self.roi {
             ROption::RSome(r) => {
                 let x = r.x.min(self.width);
@@ -163,7 +172,9 @@ impl<'a> Request<'a> {
             )));
         }
         if !self.world_from_camera.iter().all(|v| v.is_finite()) {
-            return Err(PluginError::bad_input("world_from_camera has non-finite entries"));
+            return Err(PluginError::bad_input(
+                "world_from_camera has non-finite entries",
+            ));
         }
         Ok(())
     }

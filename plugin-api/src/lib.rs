@@ -159,13 +159,16 @@ mod repr;
 pub use error::{ErrorKind, PluginError};
 pub use export::Plugin;
 pub use frame::{Intrinsics, Request, Roi};
-pub use host::{CompletionRequest, Host, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel, OfflineServices};
+pub use host::{
+    CompletionRequest, Host, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel,
+    OfflineServices,
+};
 pub use loader::{LoadError, abi_version, load};
 pub use manifest::{InputKind, Manifest};
 pub use module::{PluginMod, PluginModRef, Tool, Tool_TO, ToolBox};
 pub use repr::{
-    Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind, StateMachine, SubImage,
-    Transition, Vector3, rigid_transform_problem,
+    Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind,
+    StateMachine, SubImage, Transition, Vector3, rigid_transform_problem,
 };
 
 /// Re-exported for the code [`export_plugin!`] writes, and for hosts that build requests.
@@ -174,4 +177,6 @@ pub use abi_stable as __abi;
 pub use abi_stable::std_types;
 
 /// The identity transform, row-major.
-pub const IDENTITY: [f64; 16] = [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0];
+pub const IDENTITY: [f64; 16] = [
+    1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+];

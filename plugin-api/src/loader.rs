@@ -16,7 +16,9 @@ pub enum LoadError {
          (a plugin calls trex_plugin_api::export_plugin!)"
     )]
     NotAPlugin { path: PathBuf },
-    #[error("{path} is incompatible with this host's plugin ABI ({detail}); rebuild it against this trex-plugin-api")]
+    #[error(
+        "{path} is incompatible with this host's plugin ABI ({detail}); rebuild it against this trex-plugin-api"
+    )]
     Incompatible { path: PathBuf, detail: String },
     #[error("{path}: the plugin failed to initialise: {detail}")]
     Init { path: PathBuf, detail: String },
@@ -26,7 +28,9 @@ pub enum LoadError {
 /// per-path header loading); libraries are never unloaded, so the module is `'static`.
 pub fn load(path: &Path) -> Result<PluginModRef, LoadError> {
     if !path.exists() {
-        return Err(LoadError::Missing { path: path.to_path_buf() });
+        return Err(LoadError::Missing {
+            path: path.to_path_buf(),
+        });
     }
     let header = lib_header_from_path(path).map_err(|e| classify(path, e))?;
     header
@@ -36,31 +40,42 @@ pub fn load(path: &Path) -> Result<PluginModRef, LoadError> {
 
 fn classify(path: &Path, error: LibraryError) -> LoadError {
     let path = path.to_path_buf();
-    let detail = one_line(&error.to_string());
+    let incompatible = |detail: String| LoadError::Incompatible {
+        path: path.clone(),
+        detail,
+    };
     match error {
-        LibraryError::OpenError { err, .. } => LoadError::Open { path, reason: one_line(&err.to_string()) },
+        LibraryError::OpenError { err, .. } => LoadError::Open {
+            path,
+            reason: one_line(&err.to_string()),
+        },
         LibraryError::GetSymbolError { .. } => LoadError::NotAPlugin { path },
-        LibraryError::ParseVersionError(_)
-        | LibraryError::IncompatibleVersionNumber { .. }
-        | LibraryError::AbiInstability(_)
-        | LibraryError::InvalidAbiHeader(_)
-        | LibraryError::InvalidCAbi { .. } => LoadError::Incompatible { path, detail: incompatibility(&detail) },
-        LibraryError::RootModule { .. } | LibraryError::Many(_) => LoadError::Init { path, detail },
+        LibraryError::IncompatibleVersionNumber {
+            library_name,
+            expected_version,
+            actual_version,
+        } => incompatible(format!(
+            "it was built against {library_name} {actual_version}, this host has {expected_version}"
+        )),
+        // abi_stable's layout reports run to hundreds of lines; what matters is that they differ.
+        LibraryError::AbiInstability(_) => {
+            incompatible("the layout of its root module differs from this host's".to_string())
+        }
+        LibraryError::InvalidAbiHeader(header) => incompatible(format!(
+            "it was built with an incompatible abi_stable (ABI header {header:?})"
+        )),
+        LibraryError::InvalidCAbi { .. } => {
+            incompatible("it was built by a compiler with a different C ABI".to_string())
+        }
+        LibraryError::ParseVersionError(e) => incompatible(format!(
+            "its version is unreadable: {}",
+            one_line(&e.to_string())
+        )),
+        other @ (LibraryError::RootModule { .. } | LibraryError::Many(_)) => LoadError::Init {
+            path,
+            detail: one_line(&other.to_string()),
+        },
     }
-}
-
-/// abi_stable's layout reports run to hundreds of lines; keep the first few that say what
-/// differs.
-fn incompatibility(detail: &str) -> String {
-    const MAX: usize = 400;
-    if detail.len() <= MAX {
-        return detail.to_string();
-    }
-    let mut cut = MAX;
-    while !detail.is_char_boundary(cut) {
-        cut -= 1;
-    }
-    format!("{}…", &detail[..cut])
 }
 
 fn one_line(text: &str) -> String {
@@ -69,5 +84,9 @@ fn one_line(text: &str) -> String {
 
 /// The plugin ABI's name and version, as the host reports it.
 pub fn abi_version() -> String {
-    format!("{} {}", PluginModRef::NAME, PluginModRef::VERSION_STRINGS.version)
+    format!(
+        "{} {}",
+        PluginModRef::NAME,
+        PluginModRef::VERSION_STRINGS.version
+    )
 }

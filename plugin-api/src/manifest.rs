@@ -50,7 +50,10 @@ impl InputKind {
 
     /// Inputs through which the caller names the objects to extract.
     pub fn names_objects(self) -> bool {
-        matches!(self, InputKind::ObjectList | InputKind::PredefinedObjectId | InputKind::Object)
+        matches!(
+            self,
+            InputKind::ObjectList | InputKind::PredefinedObjectId | InputKind::Object
+        )
     }
 }
 
@@ -128,7 +131,10 @@ impl Manifest {
 
     /// The declared inputs that are in the vocabulary.
     pub fn input_kinds(&self) -> Vec<InputKind> {
-        self.inputs.iter().filter_map(|i| InputKind::parse(i)).collect()
+        self.inputs
+            .iter()
+            .filter_map(|i| InputKind::parse(i))
+            .collect()
     }
 
     pub fn needs(&self, input: InputKind) -> bool {
@@ -150,8 +156,13 @@ impl Manifest {
         let name = self.name.trim();
         if name.is_empty() {
             problems.push("name is empty".to_string());
-        } else if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
-            problems.push(format!("name '{name}' must be letters, digits, '_' or '-' only"));
+        } else if !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            problems.push(format!(
+                "name '{name}' must be letters, digits, '_' or '-' only"
+            ));
         }
         if self.version.trim().is_empty() {
             problems.push("version is empty".to_string());
@@ -162,7 +173,10 @@ impl Manifest {
         let known: Vec<&str> = InputKind::ALL.iter().map(|k| k.as_str()).collect();
         for (i, input) in self.inputs.iter().enumerate() {
             if InputKind::parse(input).is_none() {
-                problems.push(format!("unknown input kind '{input}' (known: {})", known.join(", ")));
+                problems.push(format!(
+                    "unknown input kind '{input}' (known: {})",
+                    known.join(", ")
+                ));
             }
             if self.inputs.iter().take(i).any(|j| j == input) {
                 problems.push(format!("input '{input}' is declared twice"));
@@ -184,18 +198,22 @@ impl Manifest {
             Err(e) => problems.push(format!("output format is not JSON: {e}")),
             Ok(template) => {
                 if let Some(kind) = kind
-                    && let Err(why) = format::matches(&template, &format::sample(kind)) {
-                        problems.push(format!("output format does not describe {kind}: {why}"));
-                    }
+                    && let Err(why) = format::matches(&template, &format::sample(kind))
+                {
+                    problems.push(format!("output format does not describe {kind}: {why}"));
+                }
             }
         }
         if self.summary.trim().is_empty() {
             problems.push("implementation summary is empty".to_string());
         }
         if let ROption::RSome(prior) = self.exec_time_prior_s
-            && !(prior.is_finite() && prior >= 0.0) {
-                problems.push(format!("execution-time prior {prior} is not a non-negative number"));
-            }
+            && !(prior.is_finite() && prior >= 0.0)
+        {
+            problems.push(format!(
+                "execution-time prior {prior} is not a non-negative number"
+            ));
+        }
         problems
     }
 }

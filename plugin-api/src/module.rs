@@ -38,7 +38,11 @@ impl RootModule for PluginModRef {
 #[sabi_trait]
 pub trait Tool: Send + Sync {
     #[sabi(last_prefix_field)]
-    fn extract(&self, request: &Request<'_>, host: &HostRef<'_>) -> RResult<Extraction, PluginError>;
+    fn extract(
+        &self,
+        request: &Request<'_>,
+        host: &HostRef<'_>,
+    ) -> RResult<Extraction, PluginError>;
 }
 
 /// An opened tool owned by the host.

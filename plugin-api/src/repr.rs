@@ -232,11 +232,17 @@ impl Representation {
                     problems.push("state machine has no states".to_string());
                 }
                 if !known(&m.current) {
-                    problems.push(format!("current state '{}' is not one of the states", m.current));
+                    problems.push(format!(
+                        "current state '{}' is not one of the states",
+                        m.current
+                    ));
                 }
                 for t in m.transitions.iter() {
                     if !known(&t.from) || !known(&t.to) {
-                        problems.push(format!("transition {} -> {} names an unknown state", t.from, t.to));
+                        problems.push(format!(
+                            "transition {} -> {} names an unknown state",
+                            t.from, t.to
+                        ));
                     }
                 }
             }
@@ -309,7 +315,10 @@ impl Extraction {
     }
 
     pub fn get(&self, object: &str) -> Option<&Representation> {
-        self.objects.iter().find(|o| o.object == object).map(|o| &o.representation)
+        self.objects
+            .iter()
+            .find(|o| o.object == object)
+            .map(|o| &o.representation)
     }
 
     /// Everything wrong with this result for a tool that declared `kind` and was asked for
@@ -325,7 +334,10 @@ impl Extraction {
                 problems.push(format!("'{name}' appears twice"));
             }
             if !asked.is_empty() && !asked.contains(&name) {
-                problems.push(format!("'{name}' was not asked for (asked: {})", asked.join(", ")));
+                problems.push(format!(
+                    "'{name}' was not asked for (asked: {})",
+                    asked.join(", ")
+                ));
             }
             if o.representation.kind() != kind {
                 problems.push(format!(
@@ -334,10 +346,16 @@ impl Extraction {
                 ));
             }
             if let ROption::RSome(score) = o.score
-                && !(0.0..=1.0).contains(&score) {
-                    problems.push(format!("'{name}' has score {score}, outside [0, 1]"));
-                }
-            problems.extend(o.representation.problems().into_iter().map(|p| format!("'{name}': {p}")));
+                && !(0.0..=1.0).contains(&score)
+            {
+                problems.push(format!("'{name}' has score {score}, outside [0, 1]"));
+            }
+            problems.extend(
+                o.representation
+                    .problems()
+                    .into_iter()
+                    .map(|p| format!("'{name}': {p}")),
+            );
         }
         for object in asked {
             if !self.objects.iter().any(|o| o.object == *object) {

@@ -83,10 +83,12 @@ impl Report {
     /// One line per check (`PASS loads — …`), then the timings if there are any. Reasons
     /// that span lines (a crashed plugin's stderr) are folded onto one.
     pub fn write_text(&self, w: &mut impl Write) -> io::Result<()> {
+        let verdict = if self.passed() { "passed" } else { "FAILED" };
+        writeln!(w, "{} ({}): {verdict}", self.tool, self.library.display())?;
         for check in &self.checks {
             writeln!(
                 w,
-                "{} {} — {}",
+                "  {} {} — {}",
                 check.status,
                 check.name,
                 one_line(&check.reason)
@@ -95,7 +97,7 @@ impl Report {
         if let Some(t) = &self.timing {
             writeln!(
                 w,
-                "timing: {} calls, p50 {:.3} ms, p95 {:.3} ms",
+                "  timing: {} calls, p50 {:.3} ms, p95 {:.3} ms",
                 t.calls,
                 t.p50_s * 1e3,
                 t.p95_s * 1e3
@@ -129,7 +131,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn text_has_one_line_per_check_then_timing() {
+    fn text_has_a_verdict_then_one_line_per_check_then_timing() {
         let report = Report {
             tool: "T".into(),
             library: "/x/libt.so".into(),
@@ -149,8 +151,8 @@ mod tests {
         let text = String::from_utf8(out).expect("UTF-8");
         assert_eq!(
             text,
-            "PASS loads — ok\nFAIL output — bad | worse\nSKIP no depth — no depth input\n\
-             timing: 5 calls, p50 1.200 ms, p95 2.000 ms\n"
+            "T (/x/libt.so): FAILED\n  PASS loads — ok\n  FAIL output — bad | worse\n  \
+             SKIP no depth — no depth input\n  timing: 5 calls, p50 1.200 ms, p95 2.000 ms\n"
         );
         assert!(!report.passed());
     }

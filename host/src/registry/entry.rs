@@ -12,6 +12,9 @@ pub struct Entry {
     pub library: String,
     /// The `[config]` table as JSON (an empty object when absent).
     pub config: serde_json::Value,
+    /// The `[conformance]` table: what `check` should ask this tool for (objects, instruction)
+    /// when the block fixture's defaults do not fit it. Never passed to the plugin.
+    pub conformance: Option<serde_json::Value>,
 }
 
 #[derive(Deserialize)]
@@ -20,6 +23,8 @@ struct EntryToml {
     library: String,
     #[serde(default)]
     config: Option<toml::Table>,
+    #[serde(default)]
+    conformance: Option<toml::Table>,
 }
 
 /// Why a registry file is unusable. Every message starts with the file (and line) at fault.
@@ -28,39 +33,69 @@ pub enum EntryError {
     #[error("{file}: cannot read: {reason}")]
     Read { file: PathBuf, reason: String },
     #[error("{file}:{line}: {reason}")]
-    Syntax { file: PathBuf, line: usize, reason: String },
+    Syntax {
+        file: PathBuf,
+        line: usize,
+        reason: String,
+    },
     #[error("{file}: {reason}")]
     Invalid { file: PathBuf, reason: String },
     #[error(
         "{file}: library '{library}' not found (looked in {looked}); build it with \
          `cargo build --release -p {package}` (or the package that builds it), or fix `library`"
     )]
-    LibraryMissing { file: PathBuf, library: String, looked: String, package: String },
+    LibraryMissing {
+        file: PathBuf,
+        library: String,
+        looked: String,
+        package: String,
+    },
 }
 
 impl Entry {
     pub fn read(file: &Path) -> Result<Entry, EntryError> {
-        let text = std::fs::read_to_string(file)
-            .map_err(|e| EntryError::Read { file: file.to_path_buf(), reason: e.to_string() })?;
+        let text = std::fs::read_to_string(file).map_err(|e| EntryError::Read {
+            file: file.to_path_buf(),
+            reason: e.to_string(),
+        })?;
         Self::parse(file, &text)
     }
 
     pub fn parse(file: &Path, text: &str) -> Result<Entry, EntryError> {
         let parsed: EntryToml = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(1);
-            EntryError::Syntax { file: file.to_path_buf(), line, reason: e.message().trim().to_string() }
+            EntryError::Syntax {
+                file: file.to_path_buf(),
+                line,
+                reason: e.message().trim().to_string(),
+            }
         })?;
         if parsed.library.trim().is_empty() {
-            return Err(EntryError::Invalid { file: file.to_path_buf(), reason: "`library` is empty".into() });
-        }
-        let config = match parsed.config {
-            Some(table) => serde_json::to_value(table).map_err(|e| EntryError::Invalid {
+            return Err(EntryError::Invalid {
                 file: file.to_path_buf(),
-                reason: format!("[config] cannot be passed as JSON: {e}"),
-            })?,
+                reason: "`library` is empty".into(),
+            });
+        }
+        let as_json = |table: toml::Table, name: &str| {
+            serde_json::to_value(table).map_err(|e| EntryError::Invalid {
+                file: file.to_path_buf(),
+                reason: format!("[{name}] cannot be passed as JSON: {e}"),
+            })
+        };
+        let config = match parsed.config {
+            Some(table) => as_json(table, "config")?,
             None => serde_json::Value::Object(Default::default()),
         };
-        Ok(Entry { file: file.to_path_buf(), library: parsed.library, config })
+        let conformance = parsed
+            .conformance
+            .map(|t| as_json(t, "conformance"))
+            .transpose()?;
+        Ok(Entry {
+            file: file.to_path_buf(),
+            library: parsed.library,
+            config,
+            conformance,
+        })
     }
 
     /// Finds the library: relative to the TOML file first, then in the cargo output folders
@@ -69,7 +104,11 @@ impl Entry {
         let written = Path::new(&self.library);
         let toml_dir = self.file.parent().unwrap_or(Path::new("."));
         if written.is_absolute() {
-            return if written.exists() { Ok(written.to_path_buf()) } else { Err(self.missing(&[written.to_path_buf()])) };
+            return if written.exists() {
+                Ok(written.to_path_buf())
+            } else {
+                Err(self.missing(&[written.to_path_buf()]))
+            };
         }
         let candidates = library_candidates(toml_dir, written);
         candidates
@@ -80,7 +119,11 @@ impl Entry {
     }
 
     fn missing(&self, looked: &[PathBuf]) -> EntryError {
-        let looked = looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+        let looked = looked
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ");
         EntryError::LibraryMissing {
             file: self.file.clone(),
             library: self.library.clone(),
@@ -92,7 +135,9 @@ impl Entry {
 
 fn library_candidates(toml_dir: &Path, library: &Path) -> Vec<PathBuf> {
     let mut candidates = vec![toml_dir.join(library)];
-    let Some(file_name) = library.file_name() else { return candidates };
+    let Some(file_name) = library.file_name() else {
+        return candidates;
+    };
     let mut push = |dir: PathBuf| {
         let path = dir.join(file_name);
         if !candidates.contains(&path) {
@@ -107,7 +152,10 @@ fn library_candidates(toml_dir: &Path, library: &Path) -> Vec<PathBuf> {
         push(target.join("debug"));
     }
     let absolute = std::path::absolute(toml_dir).unwrap_or_else(|_| toml_dir.to_path_buf());
-    for dir in absolute.ancestors().filter(|d| d.join("Cargo.toml").is_file()) {
+    for dir in absolute
+        .ancestors()
+        .filter(|d| d.join("Cargo.toml").is_file())
+    {
         push(dir.join("target/release"));
         push(dir.join("target/debug"));
     }
@@ -123,12 +171,16 @@ fn own_target_dir() -> Option<PathBuf> {
         dir = dir.parent()?;
     }
     let profile = dir.file_name()?.to_str()?;
-    (matches!(profile, "debug" | "release") || dir.parent()?.file_name()? == "target").then(|| dir.to_path_buf())
+    (matches!(profile, "debug" | "release") || dir.parent()?.file_name()? == "target")
+        .then(|| dir.to_path_buf())
 }
 
 /// `libtrex_center_point.so` → `trex-center-point`, the usual package for that library.
 fn package_guess(library: &str) -> String {
-    let stem = Path::new(library).file_stem().and_then(|s| s.to_str()).unwrap_or(library);
+    let stem = Path::new(library)
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or(library);
     stem.strip_prefix("lib").unwrap_or(stem).replace('_', "-")
 }
 
@@ -142,23 +194,38 @@ mod tests {
 
     #[test]
     fn syntax_errors_name_file_and_line() {
-        let err = Entry::parse(Path::new("r/x.toml"), "library = \"a.so\"\n[config]\nk = = 3\n").unwrap_err();
+        let err = Entry::parse(
+            Path::new("r/x.toml"),
+            "library = \"a.so\"\n[config]\nk = = 3\n",
+        )
+        .unwrap_err();
         let text = err.to_string();
         assert!(text.starts_with("r/x.toml:3: "), "{text}");
     }
 
     #[test]
     fn unknown_keys_and_missing_library_are_errors() {
-        let err = Entry::parse(Path::new("x.toml"), "libary = \"a.so\"\n").unwrap_err().to_string();
+        let err = Entry::parse(Path::new("x.toml"), "libary = \"a.so\"\n")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("libary"), "{err}");
-        let err = Entry::parse(Path::new("x.toml"), "[config]\n").unwrap_err().to_string();
+        let err = Entry::parse(Path::new("x.toml"), "[config]\n")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("library"), "{err}");
     }
 
     #[test]
     fn config_becomes_json() {
-        let entry = Entry::parse(Path::new("x.toml"), "library = \"a.so\"\n[config]\nbackend = \"color\"\nmin = 3\n").unwrap();
-        assert_eq!(entry.config, serde_json::json!({"backend": "color", "min": 3}));
+        let entry = Entry::parse(
+            Path::new("x.toml"),
+            "library = \"a.so\"\n[config]\nbackend = \"color\"\nmin = 3\n",
+        )
+        .unwrap();
+        assert_eq!(
+            entry.config,
+            serde_json::json!({"backend": "color", "min": 3})
+        );
     }
 
     #[test]
@@ -167,7 +234,18 @@ mod tests {
         let file = dir.path().join("t.toml");
         let entry = Entry::parse(&file, "library = \"libtrex_nothing_here.so\"\n").unwrap();
         let err = entry.resolve_library().unwrap_err().to_string();
-        assert!(err.contains("cargo build --release -p trex-nothing-here"), "{err}");
-        assert!(err.contains(&dir.path().join("libtrex_nothing_here.so").display().to_string()), "{err}");
+        assert!(
+            err.contains("cargo build --release -p trex-nothing-here"),
+            "{err}"
+        );
+        assert!(
+            err.contains(
+                &dir.path()
+                    .join("libtrex_nothing_here.so")
+                    .display()
+                    .to_string()
+            ),
+            "{err}"
+        );
     }
 }

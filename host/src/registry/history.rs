@@ -35,7 +35,11 @@ pub struct History {
 #[derive(Debug, thiserror::Error)]
 pub enum HistoryError {
     #[error("history {path}: {action}: {source}")]
-    Io { path: PathBuf, action: &'static str, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        action: &'static str,
+        source: std::io::Error,
+    },
 }
 
 /// The outcome of reading the history file.
@@ -76,8 +80,15 @@ pub fn record(path: &Path, samples: &[(String, f64)]) -> Result<Loaded, HistoryE
     Ok(loaded)
 }
 
-fn io<'p>(path: &'p Path, action: &'static str) -> impl FnOnce(std::io::Error) -> HistoryError + 'p {
-    move |source| HistoryError::Io { path: path.to_path_buf(), action, source }
+fn io<'p>(
+    path: &'p Path,
+    action: &'static str,
+) -> impl FnOnce(std::io::Error) -> HistoryError + 'p {
+    move |source| HistoryError::Io {
+        path: path.to_path_buf(),
+        action,
+        source,
+    }
 }
 
 /// Holds an exclusive lock on `<path>.lock` until dropped (the OS releases it with the file).
@@ -100,18 +111,33 @@ fn read_or_set_aside(path: &Path) -> Result<Loaded, HistoryError> {
     let bytes = match fs::read(path) {
         Ok(bytes) => bytes,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Ok(Loaded { history: History { version: VERSION, ..History::default() }, warning: None });
+            return Ok(Loaded {
+                history: History {
+                    version: VERSION,
+                    ..History::default()
+                },
+                warning: None,
+            });
         }
         Err(e) => return Err(io(path, "cannot read")(e)),
     };
     match parse(&bytes) {
-        Ok(history) => Ok(Loaded { history, warning: None }),
+        Ok(history) => Ok(Loaded {
+            history,
+            warning: None,
+        }),
         Err(reason) => {
-            let stamp = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+            let stamp = SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
             let aside = sidecar(path, &format!(".corrupt-{stamp}"));
             fs::rename(path, &aside).map_err(io(path, "cannot move the corrupt file aside"))?;
             Ok(Loaded {
-                history: History { version: VERSION, ..History::default() },
+                history: History {
+                    version: VERSION,
+                    ..History::default()
+                },
                 warning: Some(format!(
                     "history {} was unreadable ({reason}); moved it to {} and started a new one",
                     path.display(),

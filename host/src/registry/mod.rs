@@ -23,6 +23,8 @@ pub struct RegisteredTool {
     pub file: PathBuf,
     pub library: PathBuf,
     pub config: Value,
+    /// The registry file's `[conformance]` options for `check`.
+    pub conformance: Option<Value>,
     module: PluginModRef,
     opened: OnceLock<Result<ToolBox, PluginError>>,
 }
@@ -129,7 +131,8 @@ impl Registry {
     fn load_entry(&self, file: &Path) -> Result<RegisteredTool, String> {
         let entry = Entry::read(file).map_err(|e| e.to_string())?;
         let library = entry.resolve_library().map_err(|e| e.to_string())?;
-        let module = trex_plugin_api::load(&library).map_err(|e| format!("{}: {e}", file.display()))?;
+        let module =
+            trex_plugin_api::load(&library).map_err(|e| format!("{}: {e}", file.display()))?;
         let manifest = (module.manifest())()
             .into_result()
             .map_err(|e| format!("{}: the plugin's manifest() failed: {e}", file.display()))?;
@@ -155,16 +158,25 @@ impl Registry {
             file: file.to_path_buf(),
             library,
             config: entry.config,
+            conformance: entry.conformance,
             module,
             opened: OnceLock::new(),
         })
     }
 
     pub fn get(&self, name: &str) -> Result<&RegisteredTool, RegistryError> {
-        self.tools.iter().find(|t| t.name() == name).ok_or_else(|| RegistryError::UnknownTool {
-            name: name.to_string(),
-            known: self.tools.iter().map(|t| t.name()).collect::<Vec<_>>().join(", "),
-        })
+        self.tools
+            .iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| RegistryError::UnknownTool {
+                name: name.to_string(),
+                known: self
+                    .tools
+                    .iter()
+                    .map(|t| t.name())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
     }
 
     /// The measured mean for `tool`, else its manifest's prior.
@@ -213,7 +225,10 @@ impl Registry {
         instruction: &str,
     ) -> Result<ToolResult, RegistryError> {
         let registered = self.get(name)?;
-        let plugin_error = |error| RegistryError::Plugin { tool: name.to_string(), error };
+        let plugin_error = |error| RegistryError::Plugin {
+            tool: name.to_string(),
+            error,
+        };
         let tool = registered.tool().map_err(plugin_error)?;
         let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
         let request = frame.request(&names, instruction);
@@ -222,22 +237,41 @@ impl Registry {
         let start = Instant::now();
         let result = tool.extract(&request, &handle).into_result();
         let elapsed_s = start.elapsed().as_secs_f64();
-        if result.as_ref().map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true) {
+        if result
+            .as_ref()
+            .map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true)
+        {
             self.note_sample(name, elapsed_s);
         }
         let camera = result.map_err(plugin_error)?;
-        let kind = registered.manifest.kind().expect("manifest was validated at load");
-        let asked: &[&str] = if registered.manifest.input_kinds().into_iter().any(|k| k.names_objects()) {
+        let kind = registered
+            .manifest
+            .kind()
+            .expect("manifest was validated at load");
+        let asked: &[&str] = if registered
+            .manifest
+            .input_kinds()
+            .into_iter()
+            .any(|k| k.names_objects())
+        {
             objects
         } else {
             &[]
         };
         let problems = camera.problems(kind, asked);
         if !problems.is_empty() {
-            return Err(RegistryError::Garbage { tool: name.to_string(), problems });
+            return Err(RegistryError::Garbage {
+                tool: name.to_string(),
+                problems,
+            });
         }
         let world = WorldExtraction::from_camera(&camera, &frame.world_from_camera);
-        Ok(ToolResult { tool: name.to_string(), elapsed_s, camera, world })
+        Ok(ToolResult {
+            tool: name.to_string(),
+            elapsed_s,
+            camera,
+            world,
+        })
     }
 
     fn note_sample(&self, tool: &str, seconds: f64) {
@@ -245,7 +279,10 @@ impl Registry {
         let stats = history.tools.entry(tool.to_string()).or_default();
         stats.calls += 1;
         stats.total_s += seconds;
-        self.pending.lock().unwrap_or_else(|e| e.into_inner()).push((tool.to_string(), seconds));
+        self.pending
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push((tool.to_string(), seconds));
     }
 
     /// Writes the samples taken since the last flush to the history file (merged with what
@@ -274,7 +311,8 @@ impl Drop for Registry {
 }
 
 fn toml_files(dir: &Path) -> Result<Vec<PathBuf>, RegistryError> {
-    let read = std::fs::read_dir(dir).map_err(|e| RegistryError::Dir(dir.to_path_buf(), e.to_string()))?;
+    let read =
+        std::fs::read_dir(dir).map_err(|e| RegistryError::Dir(dir.to_path_buf(), e.to_string()))?;
     let mut files: Vec<PathBuf> = read
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())

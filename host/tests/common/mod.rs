@@ -7,20 +7,30 @@ use std::process::{Command, Output};
 use trex_conformance::fixtures::Scene;
 
 pub fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
 }
 
 /// `target/<profile>`, from this test binary's path (`target/<profile>/deps/<test>`).
 pub fn profile_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable");
-    exe.parent().and_then(Path::parent).expect("target/<profile>").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>")
+        .to_path_buf()
 }
 
 /// A cdylib of this workspace. Cargo does not build other packages' cdylibs for a test run,
 /// hence the README's `cargo build --workspace` before `cargo test`.
 pub fn plugin(lib_name: &str) -> PathBuf {
     let path = profile_dir().join(format!("lib{lib_name}.so"));
-    assert!(path.is_file(), "{} is missing: run `cargo build --workspace` before the tests", path.display());
+    assert!(
+        path.is_file(),
+        "{} is missing: run `cargo build --workspace` before the tests",
+        path.display()
+    );
     path
 }
 
@@ -46,7 +56,10 @@ pub fn stderr(output: &Output) -> String {
 /// Writes a registry file for `library` with a `[config]` body.
 pub fn register(registry: &Path, file: &str, library: &Path, config: &str) {
     std::fs::create_dir_all(registry).expect("registry dir");
-    let text = format!("library = {:?}\n[config]\n{config}\n", library.display().to_string());
+    let text = format!(
+        "library = {:?}\n[config]\n{config}\n",
+        library.display().to_string()
+    );
     std::fs::write(registry.join(file), text).expect("write registry file");
 }
 
