@@ -90,7 +90,33 @@ fn main() {
         fixture.width, fixture.height
     );
 
-    // (a) Overhead: the same small job, called directly and through the ABI.
+    // (a) Overhead. First a request the tool refuses at once ("mug" names no colour), so the
+    // figure is the call itself; then the same small real job both ways.
+    let mug = [RStr::from_str("mug")];
+    let refused = fixture.request(&mug, "");
+    let (refused_direct, _) = measure(201, 2000, || {
+        std::hint::black_box(
+            direct
+                .extract(&refused, &Host::new(&handle))
+                .expect_err("refused"),
+        );
+    });
+    let (refused_abi, _) = measure(201, 2000, || {
+        std::hint::black_box(
+            through_abi
+                .extract(&refused, &handle)
+                .into_result()
+                .expect_err("refused"),
+        );
+    });
+    println!("(a) per-call overhead with a 640x480 RGB-D frame, request refused at once:");
+    println!("    direct call          median {}", us(refused_direct));
+    println!("    through the ABI      median {}", us(refused_abi));
+    println!(
+        "    ABI overhead         {} median (goal <= 2 µs)",
+        us(refused_abi - refused_direct)
+    );
+
     let mut small = fixture.request(&objects, "");
     small.roi = ROption::RSome(roi_around(&scene, "red block", 12));
     let samples = 201;
@@ -109,7 +135,7 @@ fn main() {
                 .expect("ABI call"),
         );
     });
-    println!("(a) per-call overhead, 24x24 search region of a 640x480 frame:");
+    println!("    the same, on a 24x24 search region around the red block:");
     println!(
         "    direct call          median {}  p95 {}",
         us(direct_p50),
@@ -121,7 +147,7 @@ fn main() {
         us(abi_p95)
     );
     println!(
-        "    ABI overhead         {} median (goal <= 2 µs)",
+        "    difference           {} median",
         us(abi_p50 - direct_p50)
     );
 
@@ -154,7 +180,7 @@ fn main() {
         );
     });
     println!(
-        "    Registry::extract    median {} (full frame: the tool's work included)",
+        "    Registry::extract    median {} (one object, full frame: ABI call + timing + result checks + world frame)",
         ms(host_p50)
     );
 
