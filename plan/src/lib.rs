@@ -1,0 +1,288 @@
+//! The Chain-of-Grounding plan (`plan.json`, DESIGN.md "CoG plan"): what every part after
+//! planning reads. A VLM writes it (hints → constraints → a tool per object → constraint
+//! code) or a person does; bundled plans live in `host/assets/plans/`.
+//!
+//! This crate holds the types and the structural checks that need nothing but the plan
+//! itself. Checks against the live registry and the constraint engine are the host's.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    pub instruction: String,
+    pub stages: Vec<Stage>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Stage {
+    pub name: String,
+    /// Representation-agnostic operational hints (CoG phase 1).
+    #[serde(default)]
+    pub hints: Vec<String>,
+    /// Natural-language spatial constraints with their objects (phase 2), each naming the
+    /// function in `code` that scores it.
+    #[serde(default)]
+    pub constraints: Vec<Constraint>,
+    /// A tool per object (phase 3).
+    #[serde(default)]
+    pub tools: Vec<ToolChoice>,
+    /// The stage's constraint functions, one script (phase 4).
+    #[serde(default)]
+    pub code: String,
+    /// The object this stage grasps at its end, if any.
+    #[serde(default)]
+    pub grasp: Option<String>,
+    /// True if the stage ends by opening the gripper.
+    #[serde(default)]
+    pub release: bool,
+    /// A policy script for stages whose constraints depend on states or orders.
+    #[serde(default)]
+    pub policy: Option<String>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstraintKind {
+    /// Must hold at the end of the stage.
+    Subgoal,
+    /// Must hold all along the stage.
+    Path,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Constraint {
+    pub text: String,
+    #[serde(default)]
+    pub objects: Vec<String>,
+    #[serde(rename = "type")]
+    pub kind: ConstraintKind,
+    #[serde(rename = "fn")]
+    pub function: String,
+}
+
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Granularity {
+    #[default]
+    Coarse,
+    /// Crop around the object first and extract on the crop.
+    Fine,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ToolChoice {
+    pub object: String,
+    pub tool: String,
+    #[serde(default)]
+    pub granularity: Granularity,
+    /// An optional pixel region `[x, y, width, height]` to search.
+    #[serde(default)]
+    pub region: Option<[u32; 4]>,
+    #[serde(default)]
+    pub why: String,
+}
+
+/// A structural problem, located by stage and field (e.g. `stages[1].constraints[0].fn`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{at}: {message}")]
+pub struct PlanProblem {
+    pub at: String,
+    pub message: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("{path}: cannot read: {reason}")]
+    Read { path: String, reason: String },
+    #[error("{source_name}:{line}:{column}: not a plan: {message}")]
+    Parse {
+        source_name: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+}
+
+impl Plan {
+    pub fn from_file(path: &Path) -> Result<Plan, PlanError> {
+        let text = std::fs::read_to_string(path).map_err(|e| PlanError::Read {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_json_str(&path.display().to_string(), &text)
+    }
+
+    /// Parses a plan; `source_name` names it in errors (a file, "VLM answer", …).
+    pub fn from_json_str(source_name: &str, text: &str) -> Result<Plan, PlanError> {
+        serde_json::from_str(text).map_err(|e| PlanError::Parse {
+            source_name: source_name.to_string(),
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Problems visible without the registry or the engine: no stages, empty or duplicate
+    /// names, constraints naming no function, tools for no object, a grasp of an object no
+    /// tool extracts in that stage.
+    pub fn problems(&self) -> Vec<PlanProblem> {
+        let mut problems = Vec::new();
+        let mut problem = |at: String, message: String| problems.push(PlanProblem { at, message });
+        if self.stages.is_empty() {
+            problem("stages".into(), "the plan has no stages".into());
+        }
+        for (i, stage) in self.stages.iter().enumerate() {
+            let at = format!("stages[{i}]");
+            if stage.name.trim().is_empty() {
+                problem(format!("{at}.name"), "is empty".into());
+            }
+            if self.stages[..i].iter().any(|s| s.name == stage.name) {
+                problem(
+                    format!("{at}.name"),
+                    format!("'{}' names an earlier stage too", stage.name),
+                );
+            }
+            for (j, c) in stage.constraints.iter().enumerate() {
+                if !is_identifier(&c.function) {
+                    problem(
+                        format!("{at}.constraints[{j}].fn"),
+                        format!("'{}' is not a function name", c.function),
+                    );
+                }
+            }
+            for (j, t) in stage.tools.iter().enumerate() {
+                if t.object.trim().is_empty() {
+                    problem(format!("{at}.tools[{j}].object"), "is empty".into());
+                }
+                if t.tool.trim().is_empty() {
+                    problem(format!("{at}.tools[{j}].tool"), "is empty".into());
+                }
+                if stage.tools[..j].iter().any(|u| u.object == t.object) {
+                    problem(
+                        format!("{at}.tools[{j}].object"),
+                        format!("'{}' has a tool already in this stage", t.object),
+                    );
+                }
+            }
+            if let Some(object) = &stage.grasp {
+                if !stage.tools.iter().any(|t| &t.object == object) {
+                    problem(
+                        format!("{at}.grasp"),
+                        format!("'{object}' is grasped but no tool in this stage extracts it"),
+                    );
+                }
+            }
+            if stage.grasp.is_some() && stage.release {
+                problem(
+                    format!("{at}.release"),
+                    "a stage cannot both grasp and release".into(),
+                );
+            }
+        }
+        problems
+    }
+
+    /// Every (object, tool) pair of the plan, first use first.
+    pub fn tool_uses(&self) -> Vec<(&str, &ToolChoice)> {
+        self.stages
+            .iter()
+            .flat_map(|s| s.tools.iter().map(move |t| (s.name.as_str(), t)))
+            .collect()
+    }
+}
+
+impl Stage {
+    pub fn functions(&self, kind: ConstraintKind) -> impl Iterator<Item = &str> {
+        self.constraints
+            .iter()
+            .filter(move |c| c.kind == kind)
+            .map(|c| c.function.as_str())
+    }
+}
+
+fn is_identifier(name: &str) -> bool {
+    let mut chars = name.chars();
+    chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const STACK: &str = r#"{
+      "instruction": "put the red block on the green block",
+      "stages": [
+        {"name": "grasp red block", "hints": ["approach from above"],
+         "constraints": [{"text": "the gripper is at the red block", "objects": ["red block"], "type": "subgoal", "fn": "at_red"}],
+         "tools": [{"object": "red block", "tool": "CenterPointExtractor", "granularity": "coarse", "why": "a point is enough"}],
+         "code": "fn at_red(ee, reps) { norm(ee.pos - reps[\"red block\"].point) }",
+         "grasp": "red block"},
+        {"name": "place on green block",
+         "constraints": [{"text": "red block 5 cm above green", "objects": ["red block", "green block"], "type": "subgoal", "fn": "above"}],
+         "tools": [{"object": "red block", "tool": "CenterPointExtractor"}, {"object": "green block", "tool": "CenterPointExtractor"}],
+         "code": "fn above(ee, reps) { 0.0 }",
+         "release": true}
+      ]}"#;
+
+    #[test]
+    fn a_well_formed_plan_parses_with_no_problems() {
+        let plan = Plan::from_json_str("stack", STACK).unwrap();
+        assert_eq!(plan.stages.len(), 2);
+        assert_eq!(
+            plan.stages[0]
+                .functions(ConstraintKind::Subgoal)
+                .collect::<Vec<_>>(),
+            ["at_red"]
+        );
+        assert_eq!(plan.stages[1].tools[0].granularity, Granularity::Coarse);
+        assert!(plan.problems().is_empty(), "{:?}", plan.problems());
+    }
+
+    #[test]
+    fn parse_errors_have_a_position_and_unknown_fields_are_refused() {
+        let err = Plan::from_json_str(
+            "vlm",
+            "{\"instruction\": \"x\", \"stages\": [{\"name\": \"a\", \"grip\": 1}]}",
+        )
+        .unwrap_err();
+        let text = err.to_string();
+        assert!(text.starts_with("vlm:1:"), "{text}");
+        assert!(text.contains("grip"), "{text}");
+    }
+
+    #[test]
+    fn structural_problems_name_stage_and_field() {
+        let mut plan = Plan::from_json_str("stack", STACK).unwrap();
+        plan.stages[1].name = plan.stages[0].name.clone();
+        plan.stages[0].grasp = Some("blue block".into());
+        plan.stages[1].constraints[0].function = "not a name".into();
+        let problems: Vec<String> = plan.problems().iter().map(|p| p.to_string()).collect();
+        assert!(
+            problems.contains(
+                &"stages[1].name: 'grasp red block' names an earlier stage too".to_string()
+            ),
+            "{problems:?}"
+        );
+        assert!(
+            problems.contains(
+                &"stages[0].grasp: 'blue block' is grasped but no tool in this stage extracts it"
+                    .to_string()
+            ),
+            "{problems:?}"
+        );
+        assert!(
+            problems.contains(
+                &"stages[1].constraints[0].fn: 'not a name' is not a function name".to_string()
+            ),
+            "{problems:?}"
+        );
+    }
+}
