@@ -162,16 +162,7 @@ fn main() {
     )
     .expect("write registry");
     let registry = Registry::load(dir.path(), &dir.path().join("history.json")).expect("registry");
-    let frame = Frame {
-        dir: dir.path().to_path_buf(),
-        width: fixture.width,
-        height: fixture.height,
-        rgb: fixture.rgb.clone(),
-        depth: fixture.depth.clone(),
-        intrinsics: fixture.intrinsics,
-        world_from_camera: fixture.world_from_camera,
-        depth_scale: fixture.depth_scale,
-    };
+    let frame: &Frame = &fixture;
     let (host_p50, _) = measure(51, 20, || {
         std::hint::black_box(
             registry

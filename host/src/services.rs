@@ -1,6 +1,6 @@
 //! The services the host offers plugins during a call (plugin ABI `HostServices`).
 
-use crate::frame::Frame;
+use trex_frame::Frame;
 use trex_plugin_api::{
     HostRef, HostServices, HostServices_TO, LogLevel, PluginError,
     std_types::{RResult, RStr, RString},

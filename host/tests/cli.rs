@@ -355,17 +355,41 @@ fn a_plugin_that_panics_or_answers_garbage_is_an_error_naming_it() {
     blocks_frame(&frame);
     for (fault, phrase) in [
         ("panic", "MisbehavingPoints: internal: plugin panicked"),
-        ("nan", "MisbehavingPoints returned an unusable result: 'red block': a point has non-finite coordinates"),
-        ("wrong_kind", "MisbehavingPoints returned an unusable result: 'red block' is a pose but the tool declares points"),
+        (
+            "nan",
+            "MisbehavingPoints returned an unusable result: 'red block': a point has non-finite coordinates",
+        ),
+        (
+            "wrong_kind",
+            "MisbehavingPoints returned an unusable result: 'red block' is a pose but the tool declares points",
+        ),
     ] {
         let registry = tmp.path().join(fault);
-        register(&registry, "misbehaving.toml", &plugin("trex_test_misbehaving"), &format!("fault = {fault:?}"));
+        register(
+            &registry,
+            "misbehaving.toml",
+            &plugin("trex_test_misbehaving"),
+            &format!("fault = {fault:?}"),
+        );
         let out = trex_host(
             &registry,
             &tmp.path().join("h.json"),
-            &["extract", "--tool", "MisbehavingPoints", "--frame", frame.to_str().unwrap(), "--objects", "red block", "--json"],
+            &[
+                "extract",
+                "--tool",
+                "MisbehavingPoints",
+                "--frame",
+                frame.to_str().unwrap(),
+                "--objects",
+                "red block",
+                "--json",
+            ],
         );
         assert_eq!(out.status.code(), Some(1), "{fault}: {}", stderr(&out));
-        assert!(stderr(&out).contains(phrase), "{fault}: expected '{phrase}' in: {}", stderr(&out));
+        assert!(
+            stderr(&out).contains(phrase),
+            "{fault}: expected '{phrase}' in: {}",
+            stderr(&out)
+        );
     }
 }

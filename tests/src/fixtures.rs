@@ -8,11 +8,7 @@
 //!
 //! Frames: OpenCV camera axes (x right, y down, z forward); world z up, metres, radians.
 
-use std::fs;
-use std::io;
-use std::path::Path;
-use trex_plugin_api::std_types::{ROption, RStr};
-use trex_plugin_api::{Intrinsics, Request};
+use trex_plugin_api::Intrinsics;
 
 /// The depth unit of rendered and written frames, as a RealSense D435i reports it.
 pub const DEPTH_SCALE: f64 = 0.001;
@@ -361,162 +357,13 @@ impl Scene {
     }
 }
 
-/// One RGB-D observation, in memory.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Frame {
-    pub width: u32,
-    pub height: u32,
-    /// RGB8, row-major.
-    pub rgb: Vec<u8>,
-    /// Metres, camera z (not ray length), row-major; 0.0 = no reading.
-    pub depth: Vec<f32>,
-    pub intrinsics: Intrinsics,
-    /// Row-major 4×4.
-    pub world_from_camera: [f64; 16],
-    /// Metres per unit of the written 16-bit depth image.
-    pub depth_scale: f64,
-}
-
-impl Frame {
-    /// A plugin request borrowing this frame (no region of interest).
-    pub fn request<'a>(&'a self, objects: &'a [RStr<'a>], instruction: &'a str) -> Request<'a> {
-        Request {
-            width: self.width,
-            height: self.height,
-            rgb: self.rgb.as_slice().into(),
-            depth: self.depth.as_slice().into(),
-            intrinsics: self.intrinsics,
-            world_from_camera: self.world_from_camera,
-            roi: ROption::RNone,
-            objects: objects.into(),
-            instruction: instruction.into(),
-        }
-    }
-
-    /// The world-frame point seen at pixel `(u, v)`, or `None` without a depth reading.
-    pub fn world_point(&self, u: u32, v: u32) -> Option<[f64; 3]> {
-        if u >= self.width || v >= self.height {
-            return None;
-        }
-        let z = f64::from(self.depth[(v * self.width + u) as usize]);
-        if !(z.is_finite() && z > 0.0) {
-            return None;
-        }
-        let p = self.intrinsics.back_project(f64::from(u), f64::from(v), z);
-        let m = &self.world_from_camera;
-        Some([
-            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
-            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
-        ])
-    }
-
-    /// Writes the frame directory the host reads: `rgb.png`, `depth.png` (16-bit, value =
-    /// round(depth / depth_scale), 0 = no reading) and `camera.json`. Creates `dir` if needed.
-    pub fn write_dir(&self, dir: &Path) -> io::Result<()> {
-        fs::create_dir_all(dir)?;
-        let rgb = image::RgbImage::from_raw(self.width, self.height, self.rgb.clone()).ok_or_else(
-            || {
-                invalid(format!(
-                    "rgb has {} bytes, not {}x{}x3",
-                    self.rgb.len(),
-                    self.width,
-                    self.height
-                ))
-            },
-        )?;
-        rgb.save_with_format(dir.join("rgb.png"), image::ImageFormat::Png)
-            .map_err(io::Error::other)?;
-        let units: Vec<u16> = self.depth.iter().map(|&d| self.depth_units(d)).collect();
-        let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
-            self.width,
-            self.height,
-            units,
-        )
-        .ok_or_else(|| {
-            invalid(format!(
-                "depth has {} values, not {}x{}",
-                self.depth.len(),
-                self.width,
-                self.height
-            ))
-        })?;
-        depth
-            .save_with_format(dir.join("depth.png"), image::ImageFormat::Png)
-            .map_err(io::Error::other)?;
-        fs::write(dir.join("camera.json"), self.camera_json())
-    }
-
-    fn depth_units(&self, d: f32) -> u16 {
-        let units = (f64::from(d) / self.depth_scale).round();
-        if units.is_finite() && units > 0.0 {
-            units.min(f64::from(u16::MAX)) as u16
-        } else {
-            0
-        }
-    }
-
-    fn camera_json(&self) -> String {
-        let m = &self.world_from_camera;
-        let rows: Vec<&[f64]> = m.chunks(4).collect();
-        let json = serde_json::json!({
-            "width": self.width,
-            "height": self.height,
-            "fx": self.intrinsics.fx,
-            "fy": self.intrinsics.fy,
-            "cx": self.intrinsics.cx,
-            "cy": self.intrinsics.cy,
-            "depth_scale": self.depth_scale,
-            "world_from_camera": rows,
-        });
-        // Serialising a json! value cannot fail; the fallback keeps the function total.
-        serde_json::to_string_pretty(&json).unwrap_or_else(|_| json.to_string())
-    }
-
-    /// Zeroes about `fraction` of the depth pixels, chosen by a seeded generator: the same
-    /// seed gives the same holes.
-    pub fn with_depth_holes(mut self, fraction: f64, seed: u64) -> Frame {
-        let mut rng = SplitMix64(seed);
-        for d in &mut self.depth {
-            if rng.next_unit() < fraction {
-                *d = 0.0;
-            }
-        }
-        self
-    }
-
-    /// The same frame with no depth readings at all.
-    pub fn empty_depth(mut self) -> Frame {
-        self.depth.iter_mut().for_each(|d| *d = 0.0);
-        self
-    }
-}
-
-fn invalid(message: String) -> io::Error {
-    io::Error::new(io::ErrorKind::InvalidData, message)
-}
-
-/// SplitMix64: tiny, any seed (including 0) is fine, and good enough to scatter holes.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn next_unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+pub use trex_frame::Frame;
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::fs;
+    use trex_plugin_api::std_types::RStr;
 
     fn pixel(frame: &Frame, u: u32, v: u32) -> [u8; 3] {
         let i = 3 * (v * frame.width + u) as usize;

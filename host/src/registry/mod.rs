@@ -4,7 +4,6 @@
 pub mod entry;
 pub mod history;
 
-use crate::frame::Frame;
 use crate::services::CallServices;
 use crate::world::WorldExtraction;
 pub use entry::{Entry, EntryError};
@@ -12,6 +11,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
+use trex_frame::Frame;
 use trex_plugin_api::{
     ErrorKind, Extraction, Manifest, PluginError, PluginModRef, ToolBox,
     std_types::{RStr, RString},

@@ -1,6 +1,10 @@
-//! Frame directories: `rgb.png`, 16-bit `depth.png` and `camera.json`, as DESIGN.md fixes.
+//! RGB-D frames and frame directories (`rgb.png`, 16-bit `depth.png`, `camera.json`, as
+//! DESIGN.md fixes): the reader the host uses and the writer renderers use, in one place so
+//! the two cannot drift apart.
 
 use serde::Deserialize;
+use std::fs;
+use std::io;
 use std::path::{Path, PathBuf};
 use trex_plugin_api::{
     Intrinsics, Request,
@@ -9,9 +13,8 @@ use trex_plugin_api::{
 
 /// One RGB-D observation, loaded and checked. Depth is converted to metres once, here, so
 /// that every tool call borrows the same buffers.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
-    pub dir: PathBuf,
     pub width: u32,
     pub height: u32,
     /// Row-major RGB8.
@@ -149,7 +152,6 @@ impl Frame {
             .map(|&d| (f64::from(d) * scale) as f32)
             .collect();
         Ok(Frame {
-            dir: dir.to_path_buf(),
             width,
             height,
             rgb,
@@ -173,6 +175,104 @@ impl Frame {
             objects: objects.into(),
             instruction: instruction.into(),
         }
+    }
+
+    /// The world-frame point seen at pixel `(u, v)`, or `None` without a depth reading.
+    pub fn world_point(&self, u: u32, v: u32) -> Option<[f64; 3]> {
+        if u >= self.width || v >= self.height {
+            return None;
+        }
+        let z = f64::from(self.depth[(v * self.width + u) as usize]);
+        if !(z.is_finite() && z > 0.0) {
+            return None;
+        }
+        let p = self.intrinsics.back_project(f64::from(u), f64::from(v), z);
+        let m = &self.world_from_camera;
+        Some([
+            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
+            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
+            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
+        ])
+    }
+
+    /// Writes the frame directory the host reads: `rgb.png`, `depth.png` (16-bit, value =
+    /// round(depth / depth_scale), 0 = no reading) and `camera.json`. Creates `dir` if needed.
+    pub fn write_dir(&self, dir: &Path) -> io::Result<()> {
+        fs::create_dir_all(dir)?;
+        let rgb = image::RgbImage::from_raw(self.width, self.height, self.rgb.clone()).ok_or_else(
+            || {
+                invalid(format!(
+                    "rgb has {} bytes, not {}x{}x3",
+                    self.rgb.len(),
+                    self.width,
+                    self.height
+                ))
+            },
+        )?;
+        rgb.save_with_format(dir.join("rgb.png"), image::ImageFormat::Png)
+            .map_err(io::Error::other)?;
+        let units: Vec<u16> = self.depth.iter().map(|&d| self.depth_units(d)).collect();
+        let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+            self.width,
+            self.height,
+            units,
+        )
+        .ok_or_else(|| {
+            invalid(format!(
+                "depth has {} values, not {}x{}",
+                self.depth.len(),
+                self.width,
+                self.height
+            ))
+        })?;
+        depth
+            .save_with_format(dir.join("depth.png"), image::ImageFormat::Png)
+            .map_err(io::Error::other)?;
+        fs::write(dir.join("camera.json"), self.camera_json())
+    }
+
+    fn depth_units(&self, d: f32) -> u16 {
+        let units = (f64::from(d) / self.depth_scale).round();
+        if units.is_finite() && units > 0.0 {
+            units.min(f64::from(u16::MAX)) as u16
+        } else {
+            0
+        }
+    }
+
+    fn camera_json(&self) -> String {
+        let m = &self.world_from_camera;
+        let rows: Vec<&[f64]> = m.chunks(4).collect();
+        let json = serde_json::json!({
+            "width": self.width,
+            "height": self.height,
+            "fx": self.intrinsics.fx,
+            "fy": self.intrinsics.fy,
+            "cx": self.intrinsics.cx,
+            "cy": self.intrinsics.cy,
+            "depth_scale": self.depth_scale,
+            "world_from_camera": rows,
+        });
+        // Serialising a json! value cannot fail; the fallback keeps the function total.
+        serde_json::to_string_pretty(&json).unwrap_or_else(|_| json.to_string())
+    }
+
+    /// Zeroes about `fraction` of the depth pixels, chosen by a seeded generator: the same
+    /// seed gives the same holes.
+    pub fn with_depth_holes(mut self, fraction: f64, seed: u64) -> Frame {
+        let mut rng = SplitMix64(seed);
+        for d in &mut self.depth {
+            if rng.next_unit() < fraction {
+                *d = 0.0;
+            }
+        }
+        self
+    }
+
+    /// The same frame with no depth readings at all.
+    pub fn empty_depth(mut self) -> Frame {
+        self.depth.iter_mut().for_each(|d| *d = 0.0);
+        self
     }
 }
 
@@ -236,5 +336,72 @@ fn read_depth(path: &Path) -> Result<(u32, u32, Vec<u16>), FrameError> {
                 other.color()
             ),
         }),
+    }
+}
+
+fn invalid(message: String) -> io::Error {
+    io::Error::new(io::ErrorKind::InvalidData, message)
+}
+
+/// SplitMix64: tiny, any seed (including 0) is fine, and good enough to scatter holes.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    fn next_unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small_frame() -> Frame {
+        let (width, height) = (4u32, 3u32);
+        Frame {
+            width,
+            height,
+            rgb: (0..width * height * 3)
+                .map(|i| (i * 7 % 256) as u8)
+                .collect(),
+            depth: (0..width * height)
+                .map(|i| if i == 5 { 0.0 } else { 0.5 + 0.001 * i as f32 })
+                .collect(),
+            intrinsics: Intrinsics {
+                fx: 100.0,
+                fy: 110.0,
+                cx: 2.0,
+                cy: 1.5,
+            },
+            world_from_camera: [
+                0.0, -1.0, 0.0, 0.3, 1.0, 0.0, 0.0, -0.2, 0.0, 0.0, 1.0, 0.8, 0.0, 0.0, 0.0, 1.0,
+            ],
+            depth_scale: 0.001,
+        }
+    }
+
+    #[test]
+    fn a_written_frame_reads_back_identically() {
+        let dir = std::env::temp_dir().join(format!("trex-frame-roundtrip-{}", std::process::id()));
+        let frame = small_frame();
+        frame.write_dir(&dir).unwrap();
+        let read = Frame::load(&dir).unwrap();
+        let _ = fs::remove_dir_all(&dir);
+        assert_eq!(read.rgb, frame.rgb);
+        assert_eq!(read.intrinsics, frame.intrinsics);
+        assert_eq!(read.world_from_camera, frame.world_from_camera);
+        for (a, b) in read.depth.iter().zip(&frame.depth) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+        assert_eq!(read.world_point(1, 1), None, "pixel 5 has no reading");
     }
 }
