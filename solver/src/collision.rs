@@ -1,0 +1,565 @@
+//! The collision world, in the world frame: analytic shapes (what a simulator knows), a point
+//! cloud (what a depth frame gives) behind a distance grid, and the table plane. Queries are
+//! signed distances of spheres, because everything the solver moves (gripper, held object,
+//! arm links) is approximated by spheres.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A solid shape in its own frame. Cylinders and capsules have their axis along local z.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Shape {
+    Sphere { radius: f64 },
+    Box { half_extents: [f64; 3] },
+    Cylinder { radius: f64, half_length: f64 },
+    Capsule { radius: f64, half_length: f64 },
+}
+
+impl Shape {
+    /// Signed distance from a point given in the shape's frame: negative inside.
+    pub fn signed_distance_local(&self, p: &Point3<f64>) -> f64 {
+        match *self {
+            Shape::Sphere { radius } => p.coords.norm() - radius,
+            Shape::Box { half_extents: h } => {
+                let q = Vector3::new(p.x.abs() - h[0], p.y.abs() - h[1], p.z.abs() - h[2]);
+                let outside = q.map(|v| v.max(0.0)).norm();
+                let inside = q.x.max(q.y).max(q.z).min(0.0);
+                outside + inside
+            }
+            Shape::Cylinder {
+                radius,
+                half_length,
+            } => {
+                let radial = p.coords.xy().norm() - radius;
+                let axial = p.z.abs() - half_length;
+                let outside = (radial.max(0.0).powi(2) + axial.max(0.0).powi(2)).sqrt();
+                outside + radial.max(axial).min(0.0)
+            }
+            Shape::Capsule {
+                radius,
+                half_length,
+            } => {
+                let z = p.z.clamp(-half_length, half_length);
+                (p.coords - Vector3::new(0.0, 0.0, z)).norm() - radius
+            }
+        }
+    }
+
+    /// Radius of a sphere about the shape's origin that contains it.
+    pub fn bounding_radius(&self) -> f64 {
+        match *self {
+            Shape::Sphere { radius } => radius,
+            Shape::Box { half_extents: h } => Vector3::from(h).norm(),
+            Shape::Cylinder {
+                radius,
+                half_length,
+            } => (radius * radius + half_length * half_length).sqrt(),
+            Shape::Capsule {
+                radius,
+                half_length,
+            } => radius + half_length,
+        }
+    }
+}
+
+/// One solid in the scene, optionally named after the object it is (so the solver can leave
+/// out the object being grasped or held).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SceneShape {
+    pub object: Option<String>,
+    pub world_from_shape: Isometry3<f64>,
+    pub shape: Shape,
+}
+
+impl SceneShape {
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        self.shape
+            .signed_distance_local(&self.world_from_shape.inverse_transform_point(p))
+    }
+}
+
+/// A region the solver must ignore: the object being grasped (in its grasp stage) or held.
+/// Shapes named after the object are dropped; so are cloud points within `radius` of any centre.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Exclusion {
+    pub object: String,
+    pub centres: Vec<Point3<f64>>,
+    pub radius: f64,
+}
+
+impl Exclusion {
+    fn covers(&self, p: &Point3<f64>) -> bool {
+        self.centres
+            .iter()
+            .any(|c| (p - c).norm_squared() <= self.radius * self.radius)
+    }
+}
+
+/// Everything the robot must not touch, in the world frame.
+#[derive(Clone, Debug, Default)]
+pub struct CollisionWorld {
+    /// Height of the table top; everything below it is solid.
+    pub table_height: Option<f64>,
+    pub shapes: Vec<SceneShape>,
+    /// Observed points (e.g. a back-projected depth frame), world frame.
+    pub cloud: Vec<Point3<f64>>,
+    /// Cell size of the distance grid built over the cloud, metres.
+    pub cloud_cell: f64,
+}
+
+impl CollisionWorld {
+    pub fn empty() -> CollisionWorld {
+        CollisionWorld {
+            cloud_cell: 0.01,
+            ..Default::default()
+        }
+    }
+
+    pub fn with_table(mut self, height: f64) -> CollisionWorld {
+        self.table_height = Some(height);
+        self
+    }
+
+    pub fn with_shape(
+        mut self,
+        object: Option<&str>,
+        world_from_shape: Isometry3<f64>,
+        shape: Shape,
+    ) -> CollisionWorld {
+        self.shapes.push(SceneShape {
+            object: object.map(str::to_string),
+            world_from_shape,
+            shape,
+        });
+        self
+    }
+
+    pub fn with_cloud(mut self, points: Vec<Point3<f64>>) -> CollisionWorld {
+        self.cloud = points;
+        self
+    }
+
+    /// The scene as one stage sees it: without the excluded objects, with the cloud behind a
+    /// distance grid. Building the grid is the expensive part (milliseconds), so a plan builds
+    /// one view per distinct exclusion set.
+    pub fn view(&self, exclusions: &[Exclusion]) -> SceneView {
+        let shapes = self
+            .shapes
+            .iter()
+            .filter(|s| {
+                !exclusions.iter().any(|e| {
+                    s.object.as_deref() == Some(e.object.as_str())
+                        || (s.object.is_none()
+                            && e.covers(&Point3::from(s.world_from_shape.translation.vector)))
+                })
+            })
+            .cloned()
+            .collect();
+        let kept: Vec<Point3<f64>> = self
+            .cloud
+            .iter()
+            .filter(|p| !exclusions.iter().any(|e| e.covers(p)))
+            .copied()
+            .collect();
+        let cell = if self.cloud_cell > 0.0 {
+            self.cloud_cell
+        } else {
+            0.01
+        };
+        SceneView {
+            table_height: self.table_height,
+            shapes,
+            grid: DistanceGrid::build(&kept, cell, CLOUD_TRUNCATION),
+        }
+    }
+}
+
+/// The distance grid reaches this far beyond the cloud; no cost term looks further.
+const CLOUD_TRUNCATION: f64 = 0.25;
+
+/// The scene for one stage: what signed-distance queries run against.
+#[derive(Clone, Debug)]
+pub struct SceneView {
+    pub table_height: Option<f64>,
+    pub shapes: Vec<SceneShape>,
+    grid: Option<DistanceGrid>,
+}
+
+impl SceneView {
+    /// Signed distance from a world point to the nearest solid (negative inside a shape or
+    /// below the table; the cloud has no inside, so its distance is never negative).
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        let mut d = f64::INFINITY;
+        if let Some(h) = self.table_height {
+            d = p.z - h;
+        }
+        for s in &self.shapes {
+            d = d.min(s.signed_distance(p));
+        }
+        if let Some(grid) = &self.grid {
+            d = d.min(grid.distance(p));
+        }
+        d
+    }
+
+    /// Signed distance of a sphere: the gap between its surface and the scene.
+    pub fn sphere_distance(&self, centre: &Point3<f64>, radius: f64) -> f64 {
+        self.signed_distance(centre) - radius
+    }
+
+    /// Like `signed_distance`, ignoring the table: for links that stand on it (the base).
+    pub fn signed_distance_above_table(&self, p: &Point3<f64>) -> f64 {
+        let mut d = f64::INFINITY;
+        for s in &self.shapes {
+            d = d.min(s.signed_distance(p));
+        }
+        if let Some(grid) = &self.grid {
+            d = d.min(grid.distance(p));
+        }
+        d
+    }
+}
+
+/// Unsigned distance to the nearest cloud point on a regular grid (exact Euclidean distance
+/// transform between cell centres), read back by trilinear interpolation: O(1) a query.
+#[derive(Clone, Debug)]
+pub struct DistanceGrid {
+    origin: Point3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    distance: Vec<f32>,
+    padding: f64,
+}
+
+/// Refuse grids larger than this many cells (~200 MB of f32): crop the cloud first.
+const MAX_GRID_CELLS: usize = 50_000_000;
+
+impl DistanceGrid {
+    /// `None` for an empty cloud. The grid spans the cloud's bounding box padded by
+    /// `truncation`; outside it the distance is at least the padding.
+    pub fn build(points: &[Point3<f64>], cell: f64, truncation: f64) -> Option<DistanceGrid> {
+        let first = points.first()?;
+        let (mut lo, mut hi) = (first.coords, first.coords);
+        for p in points {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let pad = Vector3::repeat(truncation + cell);
+        let origin = Point3::from(lo - pad);
+        let extent = hi + pad - origin.coords;
+        let mut dims = [0usize; 3];
+        for (a, dim) in dims.iter_mut().enumerate() {
+            *dim = ((extent[a] / cell).ceil() as usize).max(1) + 1;
+        }
+        let mut cell = cell;
+        while dims.iter().product::<usize>() > MAX_GRID_CELLS {
+            // A huge cloud is coarsened rather than refused: collision stays conservative
+            // through the half-cell correction below.
+            cell *= 1.5;
+            for (a, dim) in dims.iter_mut().enumerate() {
+                *dim = ((extent[a] / cell).ceil() as usize).max(1) + 1;
+            }
+        }
+        let [nx, ny, nz] = dims;
+        let far = f32::MAX / 4.0;
+        let mut sq = vec![far; nx * ny * nz];
+        for p in points {
+            let i = ((p.x - origin.x) / cell).round() as usize;
+            let j = ((p.y - origin.y) / cell).round() as usize;
+            let k = ((p.z - origin.z) / cell).round() as usize;
+            if i < nx && j < ny && k < nz {
+                sq[(k * ny + j) * nx + i] = 0.0;
+            }
+        }
+        edt_axis(&mut sq, dims, 0);
+        edt_axis(&mut sq, dims, 1);
+        edt_axis(&mut sq, dims, 2);
+        // Cell centres stand in for the points: a point may be half a cell diagonal closer.
+        let slack = (0.5 * 3f64.sqrt() * cell) as f32;
+        let distance = sq
+            .into_iter()
+            .map(|s| ((s.sqrt() * cell as f32) - slack).max(0.0))
+            .collect();
+        Some(DistanceGrid {
+            origin,
+            cell,
+            dims,
+            distance,
+            padding: truncation,
+        })
+    }
+
+    pub fn distance(&self, p: &Point3<f64>) -> f64 {
+        let rel = (p - self.origin) / self.cell;
+        let [nx, ny, nz] = self.dims;
+        let max = [nx as f64 - 1.0, ny as f64 - 1.0, nz as f64 - 1.0];
+        let clamped = Vector3::new(
+            rel.x.clamp(0.0, max[0]),
+            rel.y.clamp(0.0, max[1]),
+            rel.z.clamp(0.0, max[2]),
+        );
+        // Outside the grid, the cloud's bounding box (the grid less its padding) bounds the
+        // distance from below.
+        let outside = (rel - clamped).norm() * self.cell;
+        if outside > 0.0 {
+            return outside + self.padding;
+        }
+        let (i, j, k) = (
+            (clamped.x.floor() as usize).min(nx.saturating_sub(2)),
+            (clamped.y.floor() as usize).min(ny.saturating_sub(2)),
+            (clamped.z.floor() as usize).min(nz.saturating_sub(2)),
+        );
+        let (fx, fy, fz) = (
+            (clamped.x - i as f64).clamp(0.0, 1.0),
+            (clamped.y - j as f64).clamp(0.0, 1.0),
+            (clamped.z - k as f64).clamp(0.0, 1.0),
+        );
+        let at = |di: usize, dj: usize, dk: usize| -> f64 {
+            let (ii, jj, kk) = (
+                (i + di).min(nx - 1),
+                (j + dj).min(ny - 1),
+                (k + dk).min(nz - 1),
+            );
+            self.distance[(kk * ny + jj) * nx + ii] as f64
+        };
+        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+        let c00 = lerp(at(0, 0, 0), at(1, 0, 0), fx);
+        let c10 = lerp(at(0, 1, 0), at(1, 1, 0), fx);
+        let c01 = lerp(at(0, 0, 1), at(1, 0, 1), fx);
+        let c11 = lerp(at(0, 1, 1), at(1, 1, 1), fx);
+        let d = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        d
+    }
+}
+
+/// One pass of Felzenszwalb & Huttenlocher's 1-D squared distance transform along `axis`
+/// (distances in cells).
+fn edt_axis(sq: &mut [f32], dims: [usize; 3], axis: usize) {
+    let n = dims[axis];
+    let stride = match axis {
+        0 => 1,
+        1 => dims[0],
+        _ => dims[0] * dims[1],
+    };
+    let (outer_a, outer_b) = match axis {
+        0 => (dims[1], dims[2]),
+        1 => (dims[0], dims[2]),
+        _ => (dims[0], dims[1]),
+    };
+    let mut f = vec![0f32; n];
+    let mut out = vec![0f32; n];
+    let mut v = vec![0usize; n];
+    let mut z = vec![0f32; n + 1];
+    for b in 0..outer_b {
+        for a in 0..outer_a {
+            let base = match axis {
+                0 => (b * dims[1] + a) * dims[0],
+                1 => b * dims[0] * dims[1] + a,
+                _ => b * dims[0] + a,
+            };
+            for (q, fq) in f.iter_mut().enumerate() {
+                *fq = sq[base + q * stride];
+            }
+            lower_envelope(&f, &mut out, &mut v, &mut z);
+            for (q, o) in out.iter().enumerate() {
+                sq[base + q * stride] = *o;
+            }
+        }
+    }
+}
+
+fn lower_envelope(f: &[f32], out: &mut [f32], v: &mut [usize], z: &mut [f32]) {
+    let n = f.len();
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f32::NEG_INFINITY;
+    z[1] = f32::INFINITY;
+    let intersect = |q: usize, p: usize| -> f32 {
+        let (qf, pf) = (q as f32, p as f32);
+        ((f[q] + qf * qf) - (f[p] + pf * pf)) / (2.0 * qf - 2.0 * pf)
+    };
+    for q in 1..n {
+        let mut s = intersect(q, v[k]);
+        while s <= z[k] {
+            if k == 0 {
+                break;
+            }
+            k -= 1;
+            s = intersect(q, v[k]);
+        }
+        if s <= z[k] {
+            // k == 0 and the new parabola dominates the first one everywhere.
+            v[0] = q;
+            z[1] = f32::INFINITY;
+            continue;
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f32::INFINITY;
+    }
+    k = 0;
+    for (q, o) in out.iter_mut().enumerate() {
+        while z[k + 1] < q as f32 {
+            k += 1;
+        }
+        let d = q as f32 - v[k] as f32;
+        *o = d * d + f[v[k]];
+    }
+}
+
+/// Back-projects a depth image (metres, 0 = no reading) through pinhole intrinsics into world
+/// points, keeping every `stride`-th pixel in each direction.
+#[allow(clippy::too_many_arguments)]
+pub fn cloud_from_depth(
+    depth_m: &[f32],
+    width: usize,
+    height: usize,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    world_from_camera: &Isometry3<f64>,
+    stride: usize,
+) -> Vec<Point3<f64>> {
+    let stride = stride.max(1);
+    let mut points = Vec::new();
+    for v in (0..height).step_by(stride) {
+        for u in (0..width).step_by(stride) {
+            let Some(&z) = depth_m.get(v * width + u) else {
+                continue;
+            };
+            if !(z.is_finite() && z > 0.0) {
+                continue;
+            }
+            let z = z as f64;
+            let camera = Point3::new((u as f64 - cx) * z / fx, (v as f64 - cy) * z / fy, z);
+            points.push(world_from_camera * camera);
+        }
+    }
+    points
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn box_distance_is_signed_and_exact_on_faces_and_corners() {
+        let b = Shape::Box {
+            half_extents: [0.1, 0.2, 0.3],
+        };
+        assert!((b.signed_distance_local(&Point3::new(0.3, 0.0, 0.0)) - 0.2).abs() < 1e-12);
+        assert!((b.signed_distance_local(&Point3::origin()) + 0.1).abs() < 1e-12);
+        let corner = b.signed_distance_local(&Point3::new(0.2, 0.3, 0.3));
+        assert!((corner - 2f64.sqrt() * 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cylinder_and_capsule_distances() {
+        let c = Shape::Cylinder {
+            radius: 0.05,
+            half_length: 0.1,
+        };
+        assert!((c.signed_distance_local(&Point3::new(0.15, 0.0, 0.0)) - 0.1).abs() < 1e-12);
+        assert!((c.signed_distance_local(&Point3::new(0.0, 0.0, 0.3)) - 0.2).abs() < 1e-12);
+        assert!((c.signed_distance_local(&Point3::new(0.0, 0.0, 0.0)) + 0.05).abs() < 1e-12);
+        let k = Shape::Capsule {
+            radius: 0.05,
+            half_length: 0.1,
+        };
+        assert!((k.signed_distance_local(&Point3::new(0.0, 0.0, 0.25)) - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn posed_shapes_table_and_exclusions() {
+        let pose = Isometry3::from_parts(
+            Translation3::new(0.5, 0.0, 0.1),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+        );
+        let world = CollisionWorld::empty()
+            .with_table(0.0)
+            .with_shape(
+                Some("block"),
+                pose,
+                Shape::Box {
+                    half_extents: [0.2, 0.05, 0.05],
+                },
+            )
+            .with_shape(
+                None,
+                Translation3::new(-0.5, 0.0, 0.1).into(),
+                Shape::Sphere { radius: 0.05 },
+            );
+        let view = world.view(&[]);
+        // Rotated 90° about z: the long side runs along world y.
+        assert!((view.signed_distance(&Point3::new(0.5, 0.3, 0.1)) - 0.1).abs() < 1e-9);
+        assert!((view.signed_distance(&Point3::new(0.0, 0.0, 0.5)) - 0.5).abs() < 1e-9);
+        assert!(view.signed_distance(&Point3::new(0.0, 0.0, -0.01)) < 0.0);
+        let without = world.view(&[Exclusion {
+            object: "block".into(),
+            centres: vec![Point3::new(-0.5, 0.0, 0.1)],
+            radius: 0.02,
+        }]);
+        assert_eq!(without.shapes.len(), 0);
+    }
+
+    #[test]
+    fn distance_grid_matches_brute_force_within_a_cell() {
+        let mut points = Vec::new();
+        let mut s = 7u64;
+        for _ in 0..500 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let x = (s >> 11) as f64 / (1u64 << 53) as f64;
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let y = (s >> 11) as f64 / (1u64 << 53) as f64;
+            points.push(Point3::new(0.3 * x, 0.3 * y, 0.05 * (x + y)));
+        }
+        let grid = DistanceGrid::build(&points, 0.01, 0.25).unwrap();
+        for q in [
+            Point3::new(0.15, 0.15, 0.2),
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(-0.1, 0.1, 0.05),
+        ] {
+            let exact = points
+                .iter()
+                .map(|p| (p - q).norm())
+                .fold(f64::INFINITY, f64::min);
+            let got = grid.distance(&q);
+            // Conservative (never further than the truth) and within about one cell of it.
+            assert!(got <= exact + 1e-9, "{q}: grid {got} > exact {exact}");
+            assert!(got >= exact - 0.02, "{q}: grid {got} ≪ exact {exact}");
+        }
+        // Outside the grid only the bound from below is promised.
+        let far = Point3::new(0.9, 0.9, 0.9);
+        let exact = points.iter().map(|p| (p - far).norm()).fold(f64::INFINITY, f64::min);
+        assert!(grid.distance(&far) <= exact && grid.distance(&far) > 0.25);
+    }
+
+    #[test]
+    fn excluded_cloud_points_leave_the_grid() {
+        let world = CollisionWorld::empty().with_cloud(vec![Point3::new(0.5, 0.0, 0.1)]);
+        let near = Point3::new(0.5, 0.0, 0.15);
+        assert!(world.view(&[]).signed_distance(&near) < 0.06);
+        let view = world.view(&[Exclusion {
+            object: "thing".into(),
+            centres: vec![Point3::new(0.5, 0.0, 0.1)],
+            radius: 0.03,
+        }]);
+        assert!(view.signed_distance(&near).is_infinite());
+    }
+
+    #[test]
+    fn depth_back_projection_uses_the_camera_pose() {
+        let depth = vec![0.0, 1.0, 0.0, 0.0];
+        let pose: Isometry3<f64> = Translation3::new(0.0, 0.0, 1.0).into();
+        let points = cloud_from_depth(&depth, 2, 2, 1.0, 1.0, 1.0, 0.0, &pose, 1);
+        assert_eq!(points, vec![Point3::new(0.0, 0.0, 2.0)]);
+    }
+}

@@ -1,0 +1,301 @@
+//! Derivative-free minimisation for costs that are cheap (microseconds), low-dimensional and
+//! only piecewise smooth (`max(0, c)` hinges, IK branch switches): Nelder–Mead with the
+//! dimension-adaptive coefficients of Gao & Han (2012) and restarts from the best vertex, and
+//! a small deterministic random generator for the global phase.
+
+/// A minimiser's answer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Minimum {
+    pub x: Vec<f64>,
+    pub f: f64,
+    pub evaluations: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NelderMead {
+    /// Hard budget of cost evaluations, restarts included.
+    pub max_evaluations: usize,
+    /// Converged when the spread of the simplex's values is below this…
+    pub f_tolerance: f64,
+    /// …and its largest edge from the best vertex is below this (in the variables' units).
+    pub x_tolerance: f64,
+    /// Fresh simplices built about the best point after convergence: NM can stall on a
+    /// collapsed simplex, and a restart costs only n+1 evaluations when it was a true minimum.
+    pub restarts: usize,
+    /// Stop as soon as a value at or below this is seen.
+    pub target: f64,
+}
+
+impl Default for NelderMead {
+    fn default() -> Self {
+        NelderMead {
+            max_evaluations: 1000,
+            f_tolerance: 1e-9,
+            x_tolerance: 1e-6,
+            restarts: 2,
+            target: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl NelderMead {
+    /// Minimises `f` from `x0` with an initial simplex of axis steps `step` (one per variable).
+    /// A cost that errs stops the search and the error is returned.
+    pub fn minimise<E>(
+        &self,
+        f: &mut impl FnMut(&[f64]) -> Result<f64, E>,
+        x0: &[f64],
+        step: &[f64],
+    ) -> Result<Minimum, E> {
+        let n = x0.len();
+        let mut evaluations = 0usize;
+        let mut best = Minimum {
+            x: x0.to_vec(),
+            f: f(x0)?,
+            evaluations: 0,
+        };
+        evaluations += 1;
+        if n == 0 {
+            best.evaluations = evaluations;
+            return Ok(best);
+        }
+        let nf = n as f64;
+        let (alpha, beta, gamma, delta) = if n >= 2 {
+            (1.0, 1.0 + 2.0 / nf, 0.75 - 1.0 / (2.0 * nf), 1.0 - 1.0 / nf)
+        } else {
+            (1.0, 2.0, 0.5, 0.5)
+        };
+        let mut scale = 1.0;
+        for _restart in 0..=self.restarts {
+            if evaluations >= self.max_evaluations || best.f <= self.target {
+                break;
+            }
+            let start_f = best.f;
+            // Simplex: the best point and one step along each axis.
+            let mut simplex: Vec<(Vec<f64>, f64)> = Vec::with_capacity(n + 1);
+            simplex.push((best.x.clone(), best.f));
+            for i in 0..n {
+                if evaluations >= self.max_evaluations {
+                    break;
+                }
+                let mut x = best.x.clone();
+                x[i] += step[i] * scale;
+                let fx = f(&x)?;
+                evaluations += 1;
+                simplex.push((x, fx));
+            }
+            if simplex.len() < n + 1 {
+                break;
+            }
+            let mut centroid = vec![0.0; n];
+            let mut trial = vec![0.0; n];
+            loop {
+                simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+                if simplex[0].1 <= self.target || evaluations >= self.max_evaluations {
+                    break;
+                }
+                if self.converged(&simplex) {
+                    break;
+                }
+                centroid.iter_mut().for_each(|c| *c = 0.0);
+                for (x, _) in &simplex[..n] {
+                    for (c, xi) in centroid.iter_mut().zip(x) {
+                        *c += xi / nf;
+                    }
+                }
+                let worst = simplex[n].1;
+                let second_worst = simplex[n - 1].1;
+                let bestf = simplex[0].1;
+                let point = |t: f64, trial: &mut Vec<f64>, simplex: &[(Vec<f64>, f64)]| {
+                    for i in 0..n {
+                        trial[i] = centroid[i] + t * (simplex[n].0[i] - centroid[i]);
+                    }
+                };
+                point(-alpha, &mut trial, &simplex);
+                let fr = f(&trial)?;
+                evaluations += 1;
+                if fr < bestf {
+                    let reflected = trial.clone();
+                    point(-alpha * beta, &mut trial, &simplex);
+                    let fe = f(&trial)?;
+                    evaluations += 1;
+                    simplex[n] = if fe < fr {
+                        (trial.clone(), fe)
+                    } else {
+                        (reflected, fr)
+                    };
+                    continue;
+                }
+                if fr < second_worst {
+                    simplex[n] = (trial.clone(), fr);
+                    continue;
+                }
+                // Contract outside if the reflection helped a little, inside otherwise.
+                let (t, reference) = if fr < worst {
+                    (-alpha * gamma, fr)
+                } else {
+                    (gamma, worst)
+                };
+                point(t, &mut trial, &simplex);
+                let fc = f(&trial)?;
+                evaluations += 1;
+                if fc < reference {
+                    simplex[n] = (trial.clone(), fc);
+                    continue;
+                }
+                // Shrink towards the best vertex.
+                let (head, tail) = simplex.split_at_mut(1);
+                for (x, fx) in tail.iter_mut() {
+                    for (xi, bi) in x.iter_mut().zip(&head[0].0) {
+                        *xi = bi + delta * (*xi - bi);
+                    }
+                    *fx = f(x)?;
+                    evaluations += 1;
+                }
+            }
+            simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+            if simplex[0].1 < best.f {
+                best.x = simplex[0].0.clone();
+                best.f = simplex[0].1;
+            }
+            // A restart that found nothing better means a true minimum: stop. Otherwise the
+            // next simplex is smaller, matching how far the search has come.
+            if best.f >= start_f - self.f_tolerance && _restart > 0 {
+                break;
+            }
+            scale *= 0.25;
+        }
+        best.evaluations = evaluations;
+        Ok(best)
+    }
+
+    fn converged(&self, simplex: &[(Vec<f64>, f64)]) -> bool {
+        let n = simplex.len() - 1;
+        let spread = simplex[n].1 - simplex[0].1;
+        if !(spread.abs() <= self.f_tolerance) && spread.is_finite() {
+            return false;
+        }
+        let size = simplex[1..]
+            .iter()
+            .map(|(x, _)| {
+                x.iter()
+                    .zip(&simplex[0].0)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        size <= self.x_tolerance
+    }
+}
+
+/// SplitMix64: small, fast, seedable, and good enough to scatter starting points.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u = self.uniform().max(1e-300);
+        let v = self.uniform();
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::convert::Infallible;
+
+    fn rosenbrock(x: &[f64]) -> Result<f64, Infallible> {
+        Ok(x.windows(2)
+            .map(|w| 100.0 * (w[1] - w[0] * w[0]).powi(2) + (1.0 - w[0]).powi(2))
+            .sum())
+    }
+
+    #[test]
+    fn finds_the_rosenbrock_minimum_in_four_dimensions() {
+        let nm = NelderMead {
+            max_evaluations: 5000,
+            ..Default::default()
+        };
+        let m = nm
+            .minimise(&mut rosenbrock, &[-1.2, 1.0, -1.2, 1.0], &[0.5; 4])
+            .unwrap();
+        assert!(m.f < 1e-8, "{m:?}");
+        assert!(m.evaluations <= 5000);
+    }
+
+    #[test]
+    fn handles_kinks_like_constraint_hinges() {
+        // 200·|x − p| + a small pull elsewhere: the minimum sits exactly on the kink at p.
+        let p = [0.3, -0.2, 0.5];
+        let mut f = |x: &[f64]| -> Result<f64, Infallible> {
+            let d: f64 = x
+                .iter()
+                .zip(&p)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            Ok(200.0 * d + x.iter().map(|v| v * v).sum::<f64>())
+        };
+        let m = NelderMead::default()
+            .minimise(&mut f, &[0.0; 3], &[0.1; 3])
+            .unwrap();
+        let d: f64 =
+            m.x.iter()
+                .zip(&p)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+        assert!(d < 1e-5, "{m:?}");
+    }
+
+    #[test]
+    fn errors_stop_the_search() {
+        let mut calls = 0;
+        let mut f = |_: &[f64]| -> Result<f64, &'static str> {
+            calls += 1;
+            if calls > 3 { Err("boom") } else { Ok(1.0) }
+        };
+        assert_eq!(
+            NelderMead::default().minimise(&mut f, &[0.0, 0.0], &[1.0, 1.0]),
+            Err("boom")
+        );
+        assert_eq!(calls, 4);
+    }
+
+    #[test]
+    fn rng_is_deterministic_and_uniform_enough() {
+        let mut a = Rng::new(42);
+        let mut b = Rng::new(42);
+        let xs: Vec<f64> = (0..10_000).map(|_| a.uniform()).collect();
+        assert!(
+            xs.iter()
+                .zip((0..10_000).map(|_| b.uniform()))
+                .all(|(x, y)| *x == y)
+        );
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        assert!((mean - 0.5).abs() < 0.02);
+    }
+}

@@ -1,0 +1,186 @@
+//! `trajectory.json` (DESIGN.md "Action sequence"): per stage the waypoints — world pose
+//! (4×4 row-major), gripper command, joint positions, time from the start of the plan — and
+//! the solver's report. Poses are FK of the joint positions (× the base pose), always.
+
+use serde::{Deserialize, Serialize};
+
+/// What the gripper does at a waypoint.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperCommand {
+    Open,
+    Close,
+    /// Keep whatever the gripper is doing.
+    Hold,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct Waypoint {
+    /// World pose of the TCP, 4×4 row-major.
+    pub pose: [[f64; 4]; 4],
+    pub gripper: GripperCommand,
+    /// Joint positions, radians.
+    pub joints: Vec<f64>,
+    /// Seconds from the start of the plan.
+    pub time: f64,
+}
+
+/// The outcome of one stage.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum StageStatus {
+    /// Every constraint holds, the subgoal is reachable, the path is collision-free and the
+    /// trajectory passed the safety check.
+    Solved,
+    /// Some constraint could not be satisfied (residuals in the report).
+    Unsatisfied,
+    /// The constraints can be met, but not by a pose the robot reaches without collision.
+    Unreachable,
+    /// A trajectory was found but the safety check refused it (reason in the report).
+    Unsafe,
+    /// The stage's script failed to compile or failed at run time (message in the report).
+    Error,
+}
+
+impl StageStatus {
+    pub fn is_solved(self) -> bool {
+        self == StageStatus::Solved
+    }
+}
+
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstraintRole {
+    Subgoal,
+    Path,
+}
+
+/// The final cost of one constraint function: at the subgoal for subgoal constraints, the
+/// worst along the path for path constraints.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct ConstraintCost {
+    #[serde(rename = "fn")]
+    pub function: String,
+    #[serde(rename = "type")]
+    pub role: ConstraintRole,
+    pub cost: f64,
+    pub satisfied: bool,
+}
+
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum IkStatus {
+    /// Every waypoint has an IK solution within the joint limits.
+    Ok,
+    /// The subgoal pose has no IK solution within the joint limits.
+    NoSolution,
+    /// Not reached (the stage failed earlier).
+    NotRun,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct StageReport {
+    pub costs: Vec<ConstraintCost>,
+    /// Smallest signed distance between the moving geometry (gripper, held object, arm) and
+    /// the scene over the trajectory, metres; `null` when the scene is empty.
+    pub min_collision_distance: Option<f64>,
+    pub ik: IkStatus,
+    pub subgoal_time_s: f64,
+    pub path_time_s: f64,
+    pub solve_time_s: f64,
+    /// Cost-function evaluations, subgoal and path together.
+    pub evaluations: usize,
+    /// Why the stage is not solved (unsafe reason, script error, …).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub reason: Option<String>,
+}
+
+impl StageReport {
+    pub fn empty() -> StageReport {
+        StageReport {
+            costs: Vec::new(),
+            min_collision_distance: None,
+            ik: IkStatus::NotRun,
+            subgoal_time_s: 0.0,
+            path_time_s: 0.0,
+            solve_time_s: 0.0,
+            evaluations: 0,
+            reason: None,
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct StageTrajectory {
+    pub name: String,
+    pub status: StageStatus,
+    pub waypoints: Vec<Waypoint>,
+    pub report: StageReport,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct PlanTrajectory {
+    pub instruction: String,
+    /// The robot base in the world, 4×4 row-major (identity when world = base).
+    pub world_from_base: [[f64; 4]; 4],
+    /// True when every stage is solved. Stages after the first failed one are not attempted.
+    pub complete: bool,
+    pub stages: Vec<StageTrajectory>,
+}
+
+impl PlanTrajectory {
+    /// The `trajectory.json` text.
+    pub fn to_json(&self) -> String {
+        // Plain data with finite numbers (non-finite ones are replaced before this point):
+        // serialisation cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+
+    pub fn from_json(text: &str) -> Result<PlanTrajectory, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_round_trip_with_the_documented_names() {
+        let plan = PlanTrajectory {
+            instruction: "lift".into(),
+            world_from_base: [
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, 1.0, 0.0],
+                [0.0, 0.0, 0.0, 1.0],
+            ],
+            complete: true,
+            stages: vec![StageTrajectory {
+                name: "grasp".into(),
+                status: StageStatus::Solved,
+                waypoints: vec![Waypoint {
+                    pose: [[0.0; 4]; 4],
+                    gripper: GripperCommand::Close,
+                    joints: vec![0.0; 6],
+                    time: 1.5,
+                }],
+                report: StageReport {
+                    costs: vec![ConstraintCost {
+                        function: "at_block".into(),
+                        role: ConstraintRole::Subgoal,
+                        cost: 0.0,
+                        satisfied: true,
+                    }],
+                    ..StageReport::empty()
+                },
+            }],
+        };
+        let text = plan.to_json();
+        assert!(text.contains("\"status\": \"solved\""), "{text}");
+        assert!(text.contains("\"gripper\": \"close\""), "{text}");
+        assert!(text.contains("\"fn\": \"at_block\""), "{text}");
+        assert!(text.contains("\"type\": \"subgoal\""), "{text}");
+        assert_eq!(PlanTrajectory::from_json(&text).unwrap(), plan);
+    }
+}
