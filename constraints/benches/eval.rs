@@ -1,0 +1,127 @@
+//! Per-call cost of constraint evaluation. A plain timing harness (no criterion): each case
+//! runs in batches and prints the median time per call.
+//!
+//! `cargo bench -p trex-constraints`
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use trex_constraints::{Engine, Isometry3, Point3, Rep, Reps, Vector3};
+
+const SCRIPT: &str = r#"
+fn above(ee, reps) {
+    let target = reps["green block"].point + vec3(0, 0, 0.05);
+    norm(ee.pos - target)
+}
+fn tilt(ee, reps) {
+    abs(angle(reps["cup"].vector.dir, vec3(0, 0, 1)) - rad(60))
+}
+fn top_down(ee, reps) {
+    1 - dot(ee.z, vec3(0, 0, -1))
+}
+fn same_orientation(ee, reps) {
+    let a = reps["plush cat"].pose;
+    rot_angle(ee, a) + distance(ee.pos, a.pos + vec3(0.1, 0, 0))
+}
+fn zero(ee, reps) { 0.0 }
+fn make_vec(ee, reps) { vec3(0, 0, 1); 0.0 }
+fn make_vecf(ee, reps) { vec3(0.0, 0.0, 1.0); 0.0 }
+fn get_pos(ee, reps) { ee.pos; 0.0 }
+fn get_rep(ee, reps) { reps["green block"]; 0.0 }
+fn arith(ee, reps) { 1.0 + 2.0 * 3.0 - 1.0 }
+fn centroid(ee, reps) {
+    distance(ee.pos, mean(reps["cloud"].points))
+}
+"#;
+
+fn reps() -> Reps {
+    let mut reps = Reps::default();
+    reps.insert(
+        "green block",
+        Rep::Points(vec![Point3::new(0.4, 0.1, 0.02)]),
+    );
+    reps.insert(
+        "cup",
+        Rep::Vectors(vec![(
+            Point3::new(0.5, 0.0, 0.0),
+            Point3::new(0.5, 0.0, 0.1),
+        )]),
+    );
+    reps.insert(
+        "plush cat",
+        Rep::Pose(Isometry3::new(
+            Vector3::new(0.3, -0.2, 0.05),
+            Vector3::new(0.0, 0.0, 0.7),
+        )),
+    );
+    let cloud = (0..20)
+        .map(|i| Point3::new(0.3 + 0.001 * i as f64, 0.0, 0.1))
+        .collect();
+    reps.insert("cloud", Rep::Points(cloud));
+    reps
+}
+
+/// (median, fastest) over `batches` of the mean time per call within a batch of `per_batch`
+/// calls. The fastest batch is the least disturbed by other work on a shared machine.
+fn timing_ns(batches: usize, per_batch: usize, mut f: impl FnMut()) -> (f64, f64) {
+    let mut times: Vec<f64> = (0..batches)
+        .map(|_| {
+            let start = Instant::now();
+            for _ in 0..per_batch {
+                f();
+            }
+            start.elapsed().as_nanos() as f64 / per_batch as f64
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    (times[times.len() / 2], times[0])
+}
+
+fn report(what: &str, (median, fastest): (f64, f64)) {
+    println!(
+        "  {what:<28} median {:>7.2} µs   fastest batch {:>7.2} µs",
+        median / 1000.0,
+        fastest / 1000.0
+    );
+}
+
+fn main() {
+    let engine = Engine::default();
+    let script = engine
+        .compile("bench", SCRIPT)
+        .expect("the bench script compiles");
+    let reps = reps();
+    let mut eval = script.bind(&engine, &reps);
+    let ee = Isometry3::new(Vector3::new(0.4, 0.1, 0.2), Vector3::new(3.0, 0.0, 0.0));
+
+    println!("constraint evaluation, median per call:");
+    for function in [
+        "zero",
+        "make_vec",
+        "make_vecf",
+        "get_pos",
+        "get_rep",
+        "arith",
+        "above",
+        "tilt",
+        "top_down",
+        "same_orientation",
+        "centroid",
+    ] {
+        // Warm up, and fail loudly rather than time an error path.
+        eval.cost(function, &ee)
+            .expect("the bench function evaluates");
+        let t = timing_ns(51, 2_000, || {
+            black_box(eval.cost(black_box(function), black_box(&ee)).ok());
+        });
+        report(&format!("cost {function}"), t);
+    }
+    let t = timing_ns(51, 2_000, || {
+        eval.set_reps(black_box(&reps));
+    });
+    report("set_reps (4 objects)", t);
+    let t = timing_ns(21, 200, || {
+        black_box(engine.compile("bench", black_box(SCRIPT)).ok());
+    });
+    report("compile (whole script)", t);
+}

@@ -1,0 +1,523 @@
+//! The sandboxed engine: compile a stage's script once, evaluate its cost functions many times.
+
+use std::collections::BTreeSet;
+use std::sync::Arc;
+
+use nalgebra::Isometry3;
+use rhai::{ASTNode, CallFnOptions, Dynamic, EvalAltResult, Expr, Scope};
+
+use crate::prelude;
+use crate::reps::Reps;
+use crate::values::{PoseVal, RepsVal};
+
+/// Resource limits for one cost call. Each is enforced by the engine; exceeding one is a
+/// [`ConstraintError::Limit`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Limits {
+    /// Operations (roughly: expressions and statements evaluated) per call.
+    pub max_operations: u64,
+    /// Nesting of function calls (script recursion included).
+    pub max_call_levels: usize,
+    /// Bytes of any one string.
+    pub max_string_size: usize,
+    /// Elements of any one array.
+    pub max_array_size: usize,
+    /// Entries of any one object map.
+    pub max_map_size: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            // A cost function is a handful of vector operations; 100k operations is a few
+            // milliseconds of looping and stops a runaway script long before it hurts a solve.
+            max_operations: 100_000,
+            max_call_levels: 32,
+            max_string_size: 10_000,
+            max_array_size: 10_000,
+            max_map_size: 1_000,
+        }
+    }
+}
+
+/// Nesting depth of expressions, at top level and inside functions. Fixed (not in [`Limits`])
+/// because it guards the parser's own recursion, not the cost of a call.
+pub const MAX_EXPR_DEPTH: usize = 64;
+
+/// An error from compiling or evaluating a constraint script. Every one names the stage, and
+/// (for evaluation) the function called.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConstraintError {
+    #[error("stage \"{stage}\": the constraint code does not compile{}: {message}", at_line(*line))]
+    Compile {
+        stage: String,
+        line: Option<usize>,
+        message: String,
+    },
+    #[error(
+        "stage \"{stage}\": the constraint code has no function {function}(ee, reps); it has {}",
+        list(available)
+    )]
+    UnknownFunction {
+        stage: String,
+        function: String,
+        available: Vec<String>,
+    },
+    #[error("stage \"{stage}\", function {function}{}: {message}", at_line(*line))]
+    Runtime {
+        stage: String,
+        function: String,
+        line: Option<usize>,
+        message: String,
+    },
+    #[error("stage \"{stage}\", function {function}: stopped at the limit on {what} ({limit}){}", at_line(*line))]
+    Limit {
+        stage: String,
+        function: String,
+        /// `operations`, `call depth`, `string size`, `array size`, `map size` or `variables`.
+        what: String,
+        limit: u64,
+        line: Option<usize>,
+    },
+    #[error(
+        "stage \"{stage}\", function {function}: returned {found}; a cost must be a finite number or a bool"
+    )]
+    BadResult {
+        stage: String,
+        function: String,
+        found: String,
+    },
+}
+
+impl ConstraintError {
+    pub fn stage(&self) -> &str {
+        match self {
+            ConstraintError::Compile { stage, .. }
+            | ConstraintError::UnknownFunction { stage, .. }
+            | ConstraintError::Runtime { stage, .. }
+            | ConstraintError::Limit { stage, .. }
+            | ConstraintError::BadResult { stage, .. } => stage,
+        }
+    }
+
+    /// The function called, for evaluation errors.
+    pub fn function(&self) -> Option<&str> {
+        match self {
+            ConstraintError::Compile { .. } => None,
+            ConstraintError::UnknownFunction { function, .. }
+            | ConstraintError::Runtime { function, .. }
+            | ConstraintError::Limit { function, .. }
+            | ConstraintError::BadResult { function, .. } => Some(function),
+        }
+    }
+
+    /// The script line at fault, when known.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            ConstraintError::Compile { line, .. }
+            | ConstraintError::Runtime { line, .. }
+            | ConstraintError::Limit { line, .. } => *line,
+            ConstraintError::UnknownFunction { .. } | ConstraintError::BadResult { .. } => None,
+        }
+    }
+}
+
+fn at_line(line: Option<usize>) -> String {
+    line.map(|l| format!(" (line {l})")).unwrap_or_default()
+}
+
+fn list(names: &[String]) -> String {
+    if names.is_empty() {
+        "none".to_owned()
+    } else {
+        names.join(", ")
+    }
+}
+
+type Logger = Arc<dyn Fn(&str) + Send + Sync>;
+
+/// The constraint-script engine: the sandbox, the limits and the prelude. `Send + Sync`: share
+/// one between solver threads.
+pub struct Engine {
+    rhai: rhai::Engine,
+    limits: Limits,
+}
+
+impl Default for Engine {
+    fn default() -> Self {
+        Engine::new(Limits::default())
+    }
+}
+
+impl Engine {
+    /// A sandboxed engine: a raw Rhai engine (no file, network, module or time access exists
+    /// in it), the few standard packages scripts need, the prelude, and `limits`. `print` and
+    /// `debug` go nowhere until [`Engine::with_logger`].
+    pub fn new(limits: Limits) -> Engine {
+        use rhai::packages::{
+            ArithmeticPackage, BasicArrayPackage, BasicIteratorPackage, BasicMapPackage,
+            BasicMathPackage, BasicStringPackage, LogicPackage, MoreStringPackage, Package,
+        };
+        let mut rhai = rhai::Engine::new_raw();
+        // Deliberately not LanguageCorePackage: it brings `sleep` (wall time outside the
+        // operation limit), `exit` and `parse_json`, none of which a cost function needs.
+        // The packages are flattened into one module: every call that misses the prelude
+        // (operators on numbers, with fast operators off) then costs one lookup, not eight.
+        let mut standard = rhai::Module::new();
+        for package in [
+            ArithmeticPackage::new().as_shared_module(),
+            LogicPackage::new().as_shared_module(),
+            BasicMathPackage::new().as_shared_module(),
+            BasicArrayPackage::new().as_shared_module(),
+            BasicMapPackage::new().as_shared_module(),
+            BasicIteratorPackage::new().as_shared_module(),
+            BasicStringPackage::new().as_shared_module(),
+            MoreStringPackage::new().as_shared_module(),
+        ] {
+            standard.combine_flatten((*package).clone());
+        }
+        rhai.register_global_module(standard.into());
+        // With fast operators on, int/int `/` would bypass the prelude's float division.
+        rhai.set_fast_operators(false);
+        rhai.disable_symbol("eval");
+        // Full optimisation evaluates prelude calls on constants once, at compile time:
+        // `vec3(0, 0, 0.05)`, `rad(60)`, `up()` become constants. Every prelude function is pure.
+        rhai.set_optimization_level(rhai::OptimizationLevel::Full);
+        // An undefined variable is then a compile error, found before any solve starts.
+        rhai.set_strict_variables(true);
+        rhai.set_max_operations(limits.max_operations);
+        rhai.set_max_call_levels(limits.max_call_levels);
+        rhai.set_max_expr_depths(MAX_EXPR_DEPTH, MAX_EXPR_DEPTH);
+        rhai.set_max_string_size(limits.max_string_size);
+        rhai.set_max_array_size(limits.max_array_size);
+        rhai.set_max_map_size(limits.max_map_size);
+        rhai.on_print(|_| {});
+        rhai.on_debug(|_, _, _| {});
+        prelude::register(&mut rhai);
+        Engine { rhai, limits }
+    }
+
+    /// Routes the scripts' `print(x)` and `debug(x)` to `logger` (never to stdout).
+    /// `debug` lines carry the stage and line: `[stage line 3] text`.
+    pub fn with_logger(mut self, logger: impl Fn(&str) + Send + Sync + 'static) -> Engine {
+        let logger: Logger = Arc::new(logger);
+        let print = Arc::clone(&logger);
+        self.rhai.on_print(move |text| print(text));
+        self.rhai.on_debug(move |text, source, pos| {
+            let stage = source.unwrap_or("?");
+            match pos.line() {
+                Some(line) => logger(&format!("[{stage} line {line}] {text}")),
+                None => logger(&format!("[{stage}] {text}")),
+            }
+        });
+        self
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Compiles one stage's script. The top level may only define functions: a script has no
+    /// side effects at load, and constants belong inside the functions that use them.
+    pub fn compile(&self, stage: &str, code: &str) -> Result<StageScript, ConstraintError> {
+        let compile_error = |line: Option<usize>, message: String| ConstraintError::Compile {
+            stage: stage.to_owned(),
+            line,
+            message,
+        };
+        let mut ast = self.rhai.compile(code).map_err(|err| {
+            let mut message = err.err_type().to_string();
+            if message.contains("'eval'") {
+                message.push_str(": constraint scripts cannot evaluate code");
+            }
+            compile_error(err.position().line(), message)
+        })?;
+        if let Some(statement) = ast.statements().first() {
+            return Err(compile_error(
+                statement.position().line(),
+                "only `fn name(ee, reps) { … }` definitions may appear at the top level; \
+                 move this statement (constants too) inside the functions that use it"
+                    .to_owned(),
+            ));
+        }
+        ast.set_source(stage);
+
+        let functions: Vec<String> = ast
+            .iter_functions()
+            .filter(|f| f.params.len() == 2 && f.access == rhai::FnAccess::Public)
+            .map(|f| f.name.to_owned())
+            .collect();
+        // The names the cost functions call their second parameter (usually `reps`).
+        let mut reps_params: BTreeSet<String> = ast
+            .iter_functions()
+            .filter(|f| f.params.len() == 2)
+            .map(|f| f.params[1].to_owned())
+            .collect();
+        reps_params.insert("reps".to_owned());
+        let fields_read = literal_reps_reads(&ast, &reps_params);
+
+        Ok(StageScript {
+            stage: stage.to_owned(),
+            ast,
+            functions,
+            fields_read,
+        })
+    }
+
+    /// Markdown documentation of everything a script can use, for the VLM's prompt.
+    pub fn prelude_doc() -> &'static str {
+        prelude::DOC
+    }
+}
+
+/// Every `reps["literal"]` (and `reps["literal"].field`) in the script, as (name, field).
+fn literal_reps_reads(
+    ast: &rhai::AST,
+    reps_params: &BTreeSet<String>,
+) -> Vec<(String, Option<String>)> {
+    let mut reads = BTreeSet::new();
+    ast.walk(&mut |path: &[ASTNode]| {
+        if let Some(ASTNode::Expr(Expr::Index(index, ..))) = path.last()
+            && let Expr::Variable(variable, ..) = &index.lhs
+            && reps_params.contains(variable.1.as_str())
+        {
+            // Rhai chains nest to the right: `reps["a"].point.x` is
+            // Index(reps, Dot("a", Dot(point, x))).
+            match &index.rhs {
+                Expr::StringConstant(name, ..) => {
+                    reads.insert((name.to_string(), None));
+                }
+                Expr::Dot(rest, ..) | Expr::Index(rest, ..) => {
+                    if let Expr::StringConstant(name, ..) = &rest.lhs {
+                        reads.insert((name.to_string(), first_property(&rest.rhs)));
+                    }
+                }
+                _ => {}
+            }
+        }
+        true
+    });
+    reads.into_iter().collect()
+}
+
+/// The first property name of a dot chain (`point` in `point.x`, `points` in `points[0]`).
+fn first_property(expr: &Expr) -> Option<String> {
+    match expr {
+        Expr::Property(property, ..) => Some(property.2.to_string()),
+        Expr::Dot(chain, ..) | Expr::Index(chain, ..) => first_property(&chain.lhs),
+        _ => None,
+    }
+}
+
+/// What to try instead, for the mistakes a script writer makes most: a function the prelude
+/// lacks, or a property a type lacks.
+fn hint(err: &EvalAltResult, message: &str) -> Option<&'static str> {
+    if let EvalAltResult::ErrorFunctionNotFound(..) = err {
+        return Some("no such function for these argument types in the prelude");
+    }
+    let properties = [
+        (
+            "'object'",
+            "reps[\"name\"] has .name, .kind and by kind: points .point .points; vectors .vector \
+             .vectors; pose .pose; state_machine .state .states .transitions; order .order",
+        ),
+        ("'vec3'", "a vec3 has .x .y .z"),
+        ("'pose'", "a pose (ee or .pose) has .pos .x .y .z"),
+        ("'vector'", "a vector has .start .end .dir .length"),
+    ];
+    if let EvalAltResult::ErrorDotExpr(..) = err {
+        return properties
+            .iter()
+            .find(|(ty, _)| message.ends_with(ty))
+            .map(|(_, hint)| *hint);
+    }
+    None
+}
+
+/// One stage's compiled script. `Send + Sync`; compile once, bind and evaluate many times.
+pub struct StageScript {
+    stage: String,
+    ast: rhai::AST,
+    functions: Vec<String>,
+    fields_read: Vec<(String, Option<String>)>,
+}
+
+impl StageScript {
+    pub fn stage(&self) -> &str {
+        &self.stage
+    }
+
+    /// The functions of the form `fn name(ee, reps)` (two parameters, not private), in
+    /// definition order.
+    pub fn functions(&self) -> Vec<String> {
+        self.functions.clone()
+    }
+
+    pub fn has_function(&self, name: &str) -> bool {
+        self.functions.iter().any(|f| f == name)
+    }
+
+    /// The object names the script reads as `reps["literal"]`, sorted, without duplicates.
+    /// Best effort: a name computed at run time is not seen.
+    pub fn reps_read(&self) -> Vec<String> {
+        let names: BTreeSet<&str> = self.fields_read.iter().map(|(n, _)| n.as_str()).collect();
+        names.into_iter().map(str::to_owned).collect()
+    }
+
+    /// The fields read directly on those objects, as (object, field), e.g. ("cup", "vector")
+    /// for `reps["cup"].vector.dir`: CoG checks each field against the kind its tool outputs
+    /// (see [`crate::Rep::fields_of_kind`]). Best effort, like [`StageScript::reps_read`].
+    pub fn reps_fields_read(&self) -> Vec<(String, String)> {
+        self.fields_read
+            .iter()
+            .filter_map(|(n, f)| f.as_ref().map(|f| (n.clone(), f.clone())))
+            .collect()
+    }
+
+    /// Prepares evaluation against `reps`, converting them to script values once.
+    pub fn bind<'a>(&'a self, engine: &'a Engine, reps: &Reps) -> Evaluator<'a> {
+        Evaluator {
+            engine,
+            script: self,
+            scope: Scope::new(),
+            reps: RepsVal::new(reps),
+        }
+    }
+}
+
+/// Evaluates one stage's cost functions against one set of representations.
+pub struct Evaluator<'a> {
+    engine: &'a Engine,
+    script: &'a StageScript,
+    scope: Scope<'static>,
+    reps: RepsVal,
+}
+
+impl Evaluator<'_> {
+    /// Replaces the representations (e.g. after the grasped object moved).
+    pub fn set_reps(&mut self, reps: &Reps) {
+        self.reps = RepsVal::new(reps);
+    }
+
+    /// Calls `fn function(ee, reps)` and returns its cost: a number as f64, a bool as
+    /// 0 (true, satisfied) or 1 (false). NaN, infinity and other types are errors.
+    pub fn cost(&mut self, function: &str, ee: &Isometry3<f64>) -> Result<f64, ConstraintError> {
+        let script = self.script;
+        if !script.has_function(function) {
+            return Err(ConstraintError::UnknownFunction {
+                stage: script.stage.clone(),
+                function: function.to_owned(),
+                available: script.functions(),
+            });
+        }
+        let options = CallFnOptions::new().eval_ast(false).rewind_scope(true);
+        let result = self
+            .engine
+            .rhai
+            .call_fn_with_options::<Dynamic>(
+                options,
+                &mut self.scope,
+                &script.ast,
+                function,
+                (PoseVal::from_isometry(ee), self.reps.clone()),
+            )
+            .map_err(|err| self.error(function, *err))?;
+        self.to_cost(function, result)
+    }
+
+    fn to_cost(&self, function: &str, result: Dynamic) -> Result<f64, ConstraintError> {
+        let cost = if let Ok(x) = result.as_float() {
+            x
+        } else if let Ok(n) = result.as_int() {
+            n as f64
+        } else if let Ok(b) = result.as_bool() {
+            if b { 0.0 } else { 1.0 }
+        } else {
+            let found = if result.is_unit() {
+                "() (nothing: does the function end with its cost, without a `;`?)".to_owned()
+            } else {
+                format!("a {}", self.engine.rhai.map_type_name(result.type_name()))
+            };
+            return Err(self.bad_result(function, found));
+        };
+        if cost.is_nan() {
+            return Err(self.bad_result(function, "NaN".to_owned()));
+        }
+        if cost.is_infinite() {
+            return Err(self.bad_result(function, format!("{cost}")));
+        }
+        Ok(cost)
+    }
+
+    fn bad_result(&self, function: &str, found: String) -> ConstraintError {
+        ConstraintError::BadResult {
+            stage: self.script.stage.clone(),
+            function: function.to_owned(),
+            found,
+        }
+    }
+
+    /// Turns a Rhai error into a ConstraintError naming the stage, the function and the line of
+    /// the innermost failure (inside a helper function, if that is where it failed).
+    fn error(&self, function: &str, err: EvalAltResult) -> ConstraintError {
+        let stage = self.script.stage.clone();
+        let function = function.to_owned();
+        let outer_line = err.position().line();
+        let mut helpers = Vec::new();
+        let mut err = err;
+        while let EvalAltResult::ErrorInFunctionCall(name, _, inner, _) = err {
+            helpers.push(name);
+            err = *inner;
+        }
+        let line = err.position().line().or(outer_line);
+        let limits = &self.engine.limits;
+        let limit = |what: &str, limit: u64| ConstraintError::Limit {
+            stage: stage.clone(),
+            function: function.clone(),
+            what: what.to_owned(),
+            limit,
+            line,
+        };
+        match &err {
+            EvalAltResult::ErrorTooManyOperations(..) => {
+                return limit("operations", limits.max_operations);
+            }
+            EvalAltResult::ErrorStackOverflow(..) => {
+                return limit("call depth", limits.max_call_levels as u64);
+            }
+            EvalAltResult::ErrorTooManyVariables(..) => {
+                return limit("variables", self.engine.rhai.max_variables() as u64);
+            }
+            EvalAltResult::ErrorDataTooLarge(what, ..) => {
+                return if what.contains("string") {
+                    limit("string size", limits.max_string_size as u64)
+                } else if what.contains("map") {
+                    limit("map size", limits.max_map_size as u64)
+                } else {
+                    limit("array size", limits.max_array_size as u64)
+                };
+            }
+            _ => {}
+        }
+        err.clear_position();
+        let mut message = match &err {
+            // A script's own `throw "…"`, and the prelude's errors: the text alone reads best.
+            EvalAltResult::ErrorRuntime(value, ..) if value.is_string() => value.to_string(),
+            other => other.to_string(),
+        };
+        if let Some(hint) = hint(&err, &message) {
+            message.push_str("; ");
+            message.push_str(hint);
+        }
+        // Rhai already unwrapped the called function itself: these are its helpers, outermost first.
+        if !helpers.is_empty() {
+            message.push_str(&format!(" (in {})", helpers.join(" → ")));
+        }
+        ConstraintError::Runtime {
+            stage,
+            function,
+            line,
+            message,
+        }
+    }
+}

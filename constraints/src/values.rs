@@ -1,0 +1,275 @@
+//! The script-side values: vec3, pose, vector, object and reps, as Rhai custom types.
+//!
+//! Representations are converted to these once per `bind`/`set_reps`; each evaluation then
+//! only clones reference-counted handles.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use rhai::{Array, Dynamic, EvalAltResult, ImmutableString, Map, Position};
+
+use crate::reps::{Rep, Reps};
+
+/// A 3-vector (point or direction) in the world frame. Script type name `vec3`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Vec3(pub Vector3<f64>);
+
+impl From<Point3<f64>> for Vec3 {
+    fn from(p: Point3<f64>) -> Self {
+        Vec3(p.coords)
+    }
+}
+
+impl fmt::Display for Vec3 {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "vec3({}, {}, {})", self.0.x, self.0.y, self.0.z)
+    }
+}
+
+/// A rigid pose: position and rotation. Script type name `pose`; the end effector `ee` and a
+/// representation's `.pose` are both of this type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PoseVal {
+    pub pos: Vector3<f64>,
+    /// Columns are the unit axes x, y, z of the frame, in world coordinates.
+    pub rot: Matrix3<f64>,
+}
+
+impl PoseVal {
+    pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
+        PoseVal {
+            pos: iso.translation.vector,
+            rot: iso.rotation.to_rotation_matrix().into_inner(),
+        }
+    }
+
+    pub fn axis(&self, i: usize) -> Vec3 {
+        Vec3(self.rot.column(i).into_owned())
+    }
+}
+
+impl fmt::Display for PoseVal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "pose(pos: {}, x: {}, y: {}, z: {})",
+            Vec3(self.pos),
+            self.axis(0),
+            self.axis(1),
+            self.axis(2)
+        )
+    }
+}
+
+/// A vector representation: from `start` to `end`. Script type name `vector`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct VectorVal {
+    pub start: Vector3<f64>,
+    pub end: Vector3<f64>,
+}
+
+impl fmt::Display for VectorVal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "vector(start: {}, end: {})",
+            Vec3(self.start),
+            Vec3(self.end)
+        )
+    }
+}
+
+/// One object of `reps`, with its fields already converted to script values.
+/// Script type name `object`.
+#[derive(Debug, Clone)]
+pub(crate) struct ObjectVal(Arc<ObjectData>);
+
+#[derive(Debug)]
+struct ObjectData {
+    name: ImmutableString,
+    kind: &'static str,
+    /// Field name → value, for the fields this kind has (see [`Rep::fields`]).
+    fields: BTreeMap<&'static str, Dynamic>,
+    /// Why a listed field cannot be read (an empty points list has no `.point`).
+    empty: BTreeMap<&'static str, String>,
+}
+
+impl ObjectVal {
+    fn new(name: &str, rep: &Rep) -> ObjectVal {
+        let mut fields = BTreeMap::new();
+        let mut empty = BTreeMap::new();
+        match rep {
+            Rep::Points(points) => {
+                let array: Array = points
+                    .iter()
+                    .map(|p| Dynamic::from(Vec3::from(*p)))
+                    .collect();
+                match array.first() {
+                    Some(first) => {
+                        fields.insert("point", first.clone());
+                    }
+                    None => {
+                        empty.insert("point", "its points list is empty".to_owned());
+                    }
+                }
+                fields.insert("points", Dynamic::from_array(array));
+            }
+            Rep::Vectors(vectors) => {
+                let array: Array = vectors
+                    .iter()
+                    .map(|(s, e)| {
+                        Dynamic::from(VectorVal {
+                            start: s.coords,
+                            end: e.coords,
+                        })
+                    })
+                    .collect();
+                match array.first() {
+                    Some(first) => {
+                        fields.insert("vector", first.clone());
+                    }
+                    None => {
+                        empty.insert("vector", "its vectors list is empty".to_owned());
+                    }
+                }
+                fields.insert("vectors", Dynamic::from_array(array));
+            }
+            Rep::Pose(pose) => {
+                fields.insert("pose", Dynamic::from(PoseVal::from_isometry(pose)));
+            }
+            Rep::StateMachine {
+                states,
+                current,
+                transitions,
+            } => {
+                fields.insert("state", Dynamic::from(current.clone()));
+                let states: Array = states.iter().map(|s| Dynamic::from(s.clone())).collect();
+                fields.insert("states", Dynamic::from_array(states));
+                let transitions: Array = transitions
+                    .iter()
+                    .map(|t| {
+                        let mut map = Map::new();
+                        map.insert("from".into(), Dynamic::from(t.from.clone()));
+                        map.insert("to".into(), Dynamic::from(t.to.clone()));
+                        map.insert("trigger".into(), Dynamic::from(t.trigger.clone()));
+                        Dynamic::from_map(map)
+                    })
+                    .collect();
+                fields.insert("transitions", Dynamic::from_array(transitions));
+            }
+            Rep::Order(order) => {
+                let order: Array = order.iter().map(|s| Dynamic::from(s.clone())).collect();
+                fields.insert("order", Dynamic::from_array(order));
+            }
+        }
+        ObjectVal(Arc::new(ObjectData {
+            name: name.into(),
+            kind: rep.kind(),
+            fields,
+            empty,
+        }))
+    }
+
+    pub fn name(&self) -> ImmutableString {
+        self.0.name.clone()
+    }
+
+    pub fn kind(&self) -> &'static str {
+        self.0.kind
+    }
+
+    /// `object.field`, or an error naming the object, its kind and the fields it does have.
+    pub fn field(&self, field: &str) -> Result<Dynamic, Box<EvalAltResult>> {
+        if let Some(value) = self.0.fields.get(field) {
+            return Ok(value.clone());
+        }
+        let data = &self.0;
+        let message = match data.empty.get(field) {
+            Some(why) => format!("reps[\"{}\"] has no .{field}: {why}", data.name),
+            None => {
+                let has: Vec<String> = Rep::fields_of_kind(data.kind)
+                    .unwrap_or(&[])
+                    .iter()
+                    .map(|f| format!(".{f}"))
+                    .collect();
+                format!(
+                    "reps[\"{}\"] is a {} representation: it has {}, not .{field}",
+                    data.name,
+                    data.kind,
+                    has.join(" and ")
+                )
+            }
+        };
+        Err(runtime_error(message))
+    }
+}
+
+impl fmt::Display for ObjectVal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "object(\"{}\", {})", self.0.name, self.0.kind)
+    }
+}
+
+/// All objects, by name. Script type name `reps`; read with `reps["name"]`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct RepsVal(Arc<BTreeMap<String, ObjectVal>>);
+
+impl RepsVal {
+    pub fn new(reps: &Reps) -> RepsVal {
+        RepsVal(Arc::new(
+            reps.0
+                .iter()
+                .map(|(name, rep)| (name.clone(), ObjectVal::new(name, rep)))
+                .collect(),
+        ))
+    }
+
+    /// `reps["name"]`, or an error that lists what the objects are.
+    pub fn object(&self, name: &str) -> Result<ObjectVal, Box<EvalAltResult>> {
+        if let Some(object) = self.0.get(name) {
+            return Ok(object.clone());
+        }
+        let have: Vec<String> = self
+            .0
+            .values()
+            .map(|o| format!("\"{}\" ({})", o.name(), o.kind()))
+            .collect();
+        let have = if have.is_empty() {
+            "there are no objects".to_owned()
+        } else {
+            format!("it has {}", have.join(", "))
+        };
+        Err(runtime_error(format!(
+            "reps has no object \"{name}\"; {have}"
+        )))
+    }
+
+    pub fn contains(&self, name: &str) -> bool {
+        self.0.contains_key(name)
+    }
+
+    pub fn names(&self) -> Array {
+        self.0.keys().map(|k| Dynamic::from(k.clone())).collect()
+    }
+}
+
+impl fmt::Display for RepsVal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let names: Vec<String> = self
+            .0
+            .values()
+            .map(|o| format!("\"{}\": {}", o.name(), o.kind()))
+            .collect();
+        write!(f, "reps{{{}}}", names.join(", "))
+    }
+}
+
+/// A script run-time error whose position the engine fills in at the call site.
+pub(crate) fn runtime_error(message: impl Into<String>) -> Box<EvalAltResult> {
+    Box::new(EvalAltResult::ErrorRuntime(
+        Dynamic::from(message.into()),
+        Position::NONE,
+    ))
+}
