@@ -256,6 +256,91 @@ pub fn back_project_robust(
     Some(request.intrinsics.back_project(u, v, z))
 }
 
+/// The unit surface normal at pixel `(u, v)` from the depth image, facing the camera: the
+/// cross product of the back-projected neighbours `step` pixels left/right and up/down.
+/// `None` where a neighbour has no reading or lies more than `max_jump_m` off in depth (a
+/// silhouette, where the neighbours are on different surfaces).
+pub fn normal_at(
+    request: &Request<'_>,
+    (u, v): (u32, u32),
+    step: u32,
+    max_jump_m: f64,
+) -> Option<[f64; 3]> {
+    if u < step || v < step || u + step >= request.width || v + step >= request.height {
+        return None;
+    }
+    let centre = request.depth_at(u, v)?;
+    let at = |x: u32, y: u32| {
+        request
+            .point_at(x, y)
+            .filter(|p| (p.z - centre).abs() <= max_jump_m)
+    };
+    let (l, r) = (at(u - step, v)?, at(u + step, v)?);
+    let (t, b) = (at(u, v - step)?, at(u, v + step)?);
+    let dx = [r.x - l.x, r.y - l.y, r.z - l.z];
+    let dy = [b.x - t.x, b.y - t.y, b.z - t.z];
+    let mut n = [
+        dx[1] * dy[2] - dx[2] * dy[1],
+        dx[2] * dy[0] - dx[0] * dy[2],
+        dx[0] * dy[1] - dx[1] * dy[0],
+    ];
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if !(len > 0.0) {
+        return None;
+    }
+    // Towards the camera: against the viewing ray through the pixel.
+    let ray = request
+        .intrinsics
+        .back_project(f64::from(u), f64::from(v), 1.0);
+    let sign = if n[0] * ray.x + n[1] * ray.y + n[2] * ray.z > 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    for c in &mut n {
+        *c *= sign / len;
+    }
+    Some(n)
+}
+
+/// Free-space test of a hypothesised surface: of `points` (camera frame) that project into
+/// the image onto depth readings, how many sit in front of what the camera actually saw by
+/// more than `margin_m` — the camera sees *through* where the hypothesis puts matter, so
+/// the hypothesis is wrong there. The nearest reading of a 3×3 window is used, so a point on
+/// a silhouette is not condemned for a pixel of misalignment. Returns (violations, checked).
+pub fn free_space_violations(
+    request: &Request<'_>,
+    points: impl IntoIterator<Item = [f64; 3]>,
+    margin_m: f64,
+) -> (usize, usize) {
+    let (mut violations, mut checked) = (0, 0);
+    let (w, h) = (i64::from(request.width), i64::from(request.height));
+    for p in points {
+        let Some((u, v)) = request.intrinsics.project(Point3::new(p[0], p[1], p[2])) else {
+            continue;
+        };
+        let (u, v) = (u.round() as i64, v.round() as i64);
+        if u < 0 || v < 0 || u >= w || v >= h {
+            continue;
+        }
+        let mut nearest = f64::INFINITY;
+        for y in (v - 1).max(0)..=(v + 1).min(h - 1) {
+            for x in (u - 1).max(0)..=(u + 1).min(w - 1) {
+                if let Some(d) = request.depth_at(x as u32, y as u32) {
+                    nearest = nearest.min(d);
+                }
+            }
+        }
+        if nearest.is_finite() {
+            checked += 1;
+            if nearest > p[2] + margin_m {
+                violations += 1;
+            }
+        }
+    }
+    (violations, checked)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

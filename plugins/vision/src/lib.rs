@@ -10,18 +10,35 @@
 //!   box and centroid, and size filtering.
 //! * [`geometry`]: back-projection of pixels to camera-frame points, robust statistics
 //!   (median, MAD), robust centroids and robust depth around a pixel.
+//! * [`config`]: reading a tool's `[config]` table with errors naming the key.
+//! * [`segment`]: one named object's pixels (colour word or configured range, largest
+//!   component) and the 3D points of its visible surface — the segmentation every classical
+//!   tool shares, with the same config keys.
+//! * [`cloud`]: PCA, spacing-limited and farthest-point sampling, voxel downsampling,
+//!   k-means.
+//! * [`kdtree`]: a static 3D k-d tree for nearest neighbours.
+//! * [`icp`]: Kabsch (SVD), point-to-point and point-to-plane ICP with outlier rejection,
+//!   PCA-based initial guesses, fitness.
+//! * [`ply`]: PLY point clouds and meshes (ASCII and binary), sampled into surface points.
 //! * [`server`]: a blocking client for an open-vocabulary detector server (Grounding-DINO
 //!   style, plain HTTP).
 //!
 //! Everything here is deterministic and allocation-conscious: the per-pixel loops allocate
 //! nothing, so a plugin built from these parts stays within a few milliseconds on 640×480.
 
+pub mod cloud;
 pub mod color;
 pub mod components;
+pub mod config;
 pub mod geometry;
+pub mod icp;
+pub mod kdtree;
 pub mod mask;
+pub mod ply;
+pub mod segment;
 pub mod server;
 
 pub use color::{ColorRange, HsvRange, colour_in_name};
 pub use components::{Component, Connectivity, Labeling};
 pub use mask::Mask;
+pub use segment::{Segment, Segmenter, SurfacePoints};
