@@ -357,6 +357,316 @@ impl Scene {
     }
 }
 
+/// A point on an object's surface with its outward unit normal, in the object's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceSample {
+    pub point: [f64; 3],
+    pub normal: [f64; 3],
+}
+
+/// How [`write_ply`] encodes the vertex list.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlyEncoding {
+    Ascii,
+    BinaryLittleEndian,
+}
+
+/// Writes `samples` as a PLY point cloud with normals (`x y z nx ny nz`, float32 in binary).
+pub fn write_ply(
+    path: &std::path::Path,
+    samples: &[SurfaceSample],
+    encoding: PlyEncoding,
+) -> std::io::Result<()> {
+    let format = match encoding {
+        PlyEncoding::Ascii => "ascii",
+        PlyEncoding::BinaryLittleEndian => "binary_little_endian",
+    };
+    let mut out = format!(
+        "ply\nformat {format} 1.0\ncomment trex fixture object surface, metres\n\
+         element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
+         property float nx\nproperty float ny\nproperty float nz\nend_header\n",
+        samples.len()
+    )
+    .into_bytes();
+    for s in samples {
+        let values = [s.point, s.normal].concat();
+        match encoding {
+            PlyEncoding::Ascii => {
+                let words: Vec<String> = values.iter().map(|v| format!("{v}")).collect();
+                out.extend(words.join(" ").bytes());
+                out.push(b'\n');
+            }
+            PlyEncoding::BinaryLittleEndian => {
+                for v in values {
+                    out.extend((v as f32).to_le_bytes());
+                }
+            }
+        }
+    }
+    std::fs::write(path, out)
+}
+
+impl BoxObject {
+    pub fn new(name: &str, center: [f64; 3], size: [f64; 3], yaw: f64, color: [u8; 3]) -> Self {
+        BoxObject {
+            name: name.to_string(),
+            center,
+            size,
+            yaw,
+            color,
+        }
+    }
+
+    /// The box's own axis `i` (0, 1, 2 = its x, y, z) in the world frame.
+    pub fn axis(&self, i: usize) -> [f64; 3] {
+        let (sin, cos) = self.yaw.sin_cos();
+        match i {
+            0 => [cos, sin, 0.0],
+            1 => [-sin, cos, 0.0],
+            _ => [0.0, 0.0, 1.0],
+        }
+    }
+
+    /// `world_from_box`, row-major: the box's frame has its origin at the centre and its axes
+    /// along the edges.
+    pub fn world_from_box(&self) -> [f64; 16] {
+        let (x, y, z) = (self.axis(0), self.axis(1), self.axis(2));
+        let c = self.center;
+        [
+            x[0], y[0], z[0], c[0], //
+            x[1], y[1], z[1], c[1], //
+            x[2], y[2], z[2], c[2], //
+            0.0, 0.0, 0.0, 1.0,
+        ]
+    }
+
+    /// World point → box frame.
+    fn to_local(&self, p: [f64; 3]) -> [f64; 3] {
+        let d = sub(p, self.center);
+        [
+            dot(d, self.axis(0)),
+            dot(d, self.axis(1)),
+            dot(d, self.axis(2)),
+        ]
+    }
+
+    /// Whether a world point is inside the box or on its boundary.
+    fn holds(&self, p: [f64; 3]) -> bool {
+        let q = self.to_local(p);
+        (0..3).all(|i| q[i].abs() <= self.size[i] / 2.0 + 1e-9)
+    }
+
+    /// The distance from a world point to the box's surface (inside or out).
+    pub fn surface_distance(&self, p: [f64; 3]) -> f64 {
+        let q = self.to_local(p);
+        let h = self.size.map(|s| s / 2.0);
+        let out: Vec<f64> = (0..3).map(|i| (q[i].abs() - h[i]).max(0.0)).collect();
+        let outside = dot([out[0], out[1], out[2]], [out[0], out[1], out[2]]).sqrt();
+        if outside > 0.0 {
+            outside
+        } else {
+            (0..3)
+                .map(|i| h[i] - q[i].abs())
+                .fold(f64::INFINITY, f64::min)
+        }
+    }
+
+    /// Points on the box's faces about `spacing` apart, with outward normals, in the world.
+    fn surface(&self, spacing: f64) -> Vec<([f64; 3], [f64; 3])> {
+        let h = self.size.map(|s| s / 2.0);
+        let mut out = Vec::new();
+        for axis in 0..3 {
+            let (a, b) = ((axis + 1) % 3, (axis + 2) % 3);
+            let na = (self.size[a] / spacing).ceil().max(1.0) as usize;
+            let nb = (self.size[b] / spacing).ceil().max(1.0) as usize;
+            for side in [-1.0, 1.0] {
+                for i in 0..=na {
+                    for j in 0..=nb {
+                        let mut local = [0.0; 3];
+                        local[axis] = side * h[axis];
+                        local[a] = -h[a] + self.size[a] * i as f64 / na as f64;
+                        local[b] = -h[b] + self.size[b] * j as f64 / nb as f64;
+                        let mut n = [0.0; 3];
+                        n[axis] = side;
+                        let world =
+                            (0..3).fold(self.center, |p, k| add_scaled(p, self.axis(k), local[k]));
+                        let normal =
+                            (0..3).fold([0.0; 3], |v, k| add_scaled(v, self.axis(k), n[k]));
+                        out.push((world, normal));
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Row-major 4×4 product `a · b`.
+pub fn compose(a: &[f64; 16], b: &[f64; 16]) -> [f64; 16] {
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[4 * r + c] = (0..4).map(|k| a[4 * r + k] * b[4 * k + c]).sum();
+        }
+    }
+    out
+}
+
+/// The inverse of a row-major rigid transform.
+pub fn invert_rigid(m: &[f64; 16]) -> [f64; 16] {
+    let t = [m[3], m[7], m[11]];
+    let mut out = [0.0; 16];
+    for r in 0..3 {
+        for c in 0..3 {
+            out[4 * r + c] = m[4 * c + r];
+        }
+        out[4 * r + 3] = -(0..3).map(|k| m[4 * k + r] * t[k]).sum::<f64>();
+    }
+    out[15] = 1.0;
+    out
+}
+
+/// A row-major rigid transform applied to a point.
+pub fn transform_point(m: &[f64; 16], p: [f64; 3]) -> [f64; 3] {
+    [
+        m[0] * p[0] + m[1] * p[1] + m[2] * p[2] + m[3],
+        m[4] * p[0] + m[5] * p[1] + m[6] * p[2] + m[7],
+        m[8] * p[0] + m[9] * p[1] + m[10] * p[2] + m[11],
+    ]
+}
+
+/// A row-major rigid transform applied to a direction.
+pub fn transform_direction(m: &[f64; 16], d: [f64; 3]) -> [f64; 3] {
+    [
+        m[0] * d[0] + m[1] * d[1] + m[2] * d[2],
+        m[4] * d[0] + m[5] * d[1] + m[6] * d[2],
+        m[8] * d[0] + m[9] * d[1] + m[10] * d[2],
+    ]
+}
+
+impl Scene {
+    /// `objects` on the grey table of [`Scene::blocks`], seen by its camera.
+    pub fn on_table(objects: Vec<BoxObject>) -> Scene {
+        Scene {
+            objects,
+            ..Scene::blocks()
+        }
+    }
+
+    /// Five objects on the table of [`Scene::blocks`], seen by its camera: three 5 cm cubes
+    /// (red, green, blue), a cyan L-shaped bracket (two bars, non-symmetric: for 6D pose) and
+    /// a yellow hammer (a long handle with a wider, taller head at one end: for principal
+    /// axes and "the thicker end"). Both compound objects are several boxes with one name;
+    /// an object's frame is the frame of its first box ([`Scene::truth_pose`]).
+    pub fn workbench() -> Scene {
+        let cube = |name: &str, x: f64, y: f64, yaw: f64, color: [u8; 3]| {
+            BoxObject::new(name, [x, y, 0.025], [0.05, 0.05, 0.05], yaw, color)
+        };
+        let mut objects = vec![
+            cube("red block", 0.45, -0.10, 0.35, [200, 30, 30]),
+            cube("green block", 0.55, 0.12, -0.6, [30, 170, 60]),
+            cube("blue block", 0.33, 0.17, 0.9, [40, 60, 200]),
+        ];
+        objects.extend(compound(
+            "cyan bracket",
+            [0.30, -0.13, 0.015],
+            0.4,
+            [20, 180, 190],
+            &[
+                ([0.0, 0.0, 0.0], [0.12, 0.03, 0.03]),
+                ([-0.045, 0.0525, 0.0], [0.03, 0.075, 0.03]),
+            ],
+        ));
+        objects.extend(compound(
+            "yellow hammer",
+            [0.64, -0.06, 0.0125],
+            2.2,
+            [220, 190, 30],
+            &[
+                ([0.0, 0.0, 0.0], [0.18, 0.025, 0.025]),
+                ([0.1075, 0.0, 0.005], [0.035, 0.08, 0.035]),
+            ],
+        ));
+        Scene::on_table(objects)
+    }
+
+    /// Every box named `name` (a compound object has several).
+    pub fn parts(&self, name: &str) -> Vec<&BoxObject> {
+        self.objects.iter().filter(|o| o.name == name).collect()
+    }
+
+    /// `world_from_object` of the named object, row-major: the frame of its first box.
+    pub fn truth_pose(&self, name: &str) -> Option<[f64; 16]> {
+        self.object(name).map(BoxObject::world_from_box)
+    }
+
+    /// `camera_from_object` of the named object, row-major: what a pose estimator should
+    /// report.
+    pub fn truth_pose_in_camera(&self, name: &str) -> Option<[f64; 16]> {
+        let world_from_object = self.truth_pose(name)?;
+        Some(compose(
+            &invert_rigid(&self.camera.world_from_camera),
+            &world_from_object,
+        ))
+    }
+
+    /// The named object's outer surface sampled about `spacing` apart, with outward normals,
+    /// in the object's frame: a model point cloud for pose estimation. Where two boxes of a
+    /// compound touch, the hidden faces are left out.
+    pub fn model_surface(&self, name: &str, spacing: f64) -> Option<Vec<SurfaceSample>> {
+        let parts = self.parts(name);
+        let object_from_world = invert_rigid(&parts.first()?.world_from_box());
+        let mut samples = Vec::new();
+        for (i, part) in parts.iter().enumerate() {
+            for (p, n) in part.surface(spacing) {
+                let hidden = parts
+                    .iter()
+                    .enumerate()
+                    .any(|(j, other)| j != i && other.holds(p));
+                if !hidden {
+                    samples.push(SurfaceSample {
+                        point: transform_point(&object_from_world, p),
+                        normal: transform_direction(&object_from_world, n),
+                    });
+                }
+            }
+        }
+        Some(samples)
+    }
+
+    /// The distance from a world point to the named object's surface (the nearest of its
+    /// boxes), or `None` for an unknown name.
+    pub fn surface_distance(&self, name: &str, world: [f64; 3]) -> Option<f64> {
+        self.parts(name)
+            .iter()
+            .map(|b| b.surface_distance(world))
+            .reduce(f64::min)
+    }
+}
+
+/// The boxes of a compound object: `parts` are (centre, size) in the object's frame, whose
+/// origin is `origin` in the world and which is turned by `yaw` about world z.
+pub fn compound(
+    name: &str,
+    origin: [f64; 3],
+    yaw: f64,
+    color: [u8; 3],
+    parts: &[([f64; 3], [f64; 3])],
+) -> Vec<BoxObject> {
+    let (sin, cos) = yaw.sin_cos();
+    parts
+        .iter()
+        .map(|(c, size)| {
+            let center = [
+                origin[0] + cos * c[0] - sin * c[1],
+                origin[1] + sin * c[0] + cos * c[1],
+                origin[2] + c[2],
+            ];
+            BoxObject::new(name, center, *size, yaw, color)
+        })
+        .collect()
+}
+
 pub use trex_frame::Frame;
 
 #[cfg(test)]
@@ -479,6 +789,102 @@ mod tests {
         let left = holed.depth.iter().filter(|&&d| d > 0.0).count() as f64 / had as f64;
         assert!((left - 0.75).abs() < 0.01, "{left}");
         assert!(frame.empty_depth().depth.iter().all(|&d| d == 0.0));
+    }
+
+    #[test]
+    fn workbench_objects_are_all_visible_and_apart() {
+        let scene = Scene::workbench();
+        let frame = scene.render();
+        let names = [
+            "red block",
+            "green block",
+            "blue block",
+            "cyan bracket",
+            "yellow hammer",
+        ];
+        for name in names {
+            let parts = scene.parts(name);
+            assert!(!parts.is_empty(), "{name}");
+            for part in parts {
+                let top = [
+                    part.center[0],
+                    part.center[1],
+                    part.center[2] + part.size[2] / 2.0,
+                ];
+                let (u, v) = scene.camera.project(top).expect("in front");
+                assert!(
+                    (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+                    "{name}"
+                );
+                let p = frame
+                    .world_point(u.round() as u32, v.round() as u32)
+                    .expect("depth");
+                assert!(
+                    scene.surface_distance(name, p).expect("known") < 2e-3,
+                    "{name}: the pixel over its top sees {p:?}"
+                );
+            }
+        }
+        // No two objects' boxes overlap (their footprints' circumscribed circles are apart).
+        for (i, a) in scene.objects.iter().enumerate() {
+            for b in &scene.objects[i + 1..] {
+                if a.name != b.name {
+                    let r = |o: &BoxObject| o.size[0].hypot(o.size[1]) / 2.0;
+                    let d = (a.center[0] - b.center[0]).hypot(a.center[1] - b.center[1]);
+                    assert!(d > r(a) + r(b), "{} and {} overlap", a.name, b.name);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn model_surfaces_are_in_the_object_frame_and_skip_hidden_faces() {
+        let scene = Scene::workbench();
+        let pose = scene.truth_pose("cyan bracket").expect("bracket");
+        let samples = scene.model_surface("cyan bracket", 0.005).expect("bracket");
+        assert!(samples.len() > 500, "{}", samples.len());
+        for s in &samples {
+            let world = transform_point(&pose, s.point);
+            let d = scene
+                .surface_distance("cyan bracket", world)
+                .expect("known");
+            assert!(d < 1e-9, "{s:?} is {d} m off the surface");
+        }
+        // The arms touch on the plane y = +0.015 of the first arm, for x in [-0.06, -0.03]:
+        // no sample lies strictly inside that contact patch.
+        assert!(!samples.iter().any(|s| {
+            let [x, y, z] = s.point;
+            (y - 0.015).abs() < 1e-9 && x > -0.0599 && x < -0.0301 && z.abs() < 0.0149
+        }));
+        // The camera-frame truth is the world truth seen from the camera.
+        let cam = scene.truth_pose_in_camera("cyan bracket").expect("bracket");
+        let back = compose(&scene.camera.world_from_camera, &cam);
+        for (a, b) in back.iter().zip(&pose) {
+            assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn ply_files_are_written_in_both_encodings() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let samples = Scene::blocks()
+            .model_surface("red block", 0.01)
+            .expect("red");
+        for (encoding, name) in [
+            (PlyEncoding::Ascii, "a.ply"),
+            (PlyEncoding::BinaryLittleEndian, "b.ply"),
+        ] {
+            let path = dir.path().join(name);
+            write_ply(&path, &samples, encoding).expect("written");
+            let bytes = fs::read(&path).expect("read back");
+            let text = String::from_utf8_lossy(&bytes);
+            assert!(text.starts_with("ply\n"));
+            assert!(text.contains(&format!("element vertex {}", samples.len())));
+            if encoding == PlyEncoding::BinaryLittleEndian {
+                let header = text.find("end_header\n").expect("header") + "end_header\n".len();
+                assert_eq!(bytes.len() - header, samples.len() * 6 * 4);
+            }
+        }
     }
 
     #[test]
