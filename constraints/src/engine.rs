@@ -230,6 +230,12 @@ impl Engine {
             if message.contains("'eval'") {
                 message.push_str(": constraint scripts cannot evaluate code");
             }
+            if message.starts_with("Undefined variable") {
+                message.push_str(
+                    " (a function sees only its parameters and its own variables: define \
+                     constants inside the function)",
+                );
+            }
             compile_error(err.position().line(), message)
         })?;
         if let Some(statement) = ast.statements().first() {
@@ -242,11 +248,12 @@ impl Engine {
         }
         ast.set_source(stage);
 
-        let functions: Vec<String> = ast
+        let mut functions: Vec<String> = ast
             .iter_functions()
             .filter(|f| f.params.len() == 2 && f.access == rhai::FnAccess::Public)
             .map(|f| f.name.to_owned())
             .collect();
+        functions.sort();
         // The names the cost functions call their second parameter (usually `reps`).
         let mut reps_params: BTreeSet<String> = ast
             .iter_functions()
@@ -347,8 +354,7 @@ impl StageScript {
         &self.stage
     }
 
-    /// The functions of the form `fn name(ee, reps)` (two parameters, not private), in
-    /// definition order.
+    /// The functions of the form `fn name(ee, reps)` (two parameters, not private), sorted.
     pub fn functions(&self) -> Vec<String> {
         self.functions.clone()
     }

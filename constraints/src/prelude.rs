@@ -338,10 +338,16 @@ fn register_poses(engine: &mut rhai::Engine) {
         Vec3(p.rot.transpose() * (world.0 - p.pos))
     });
     engine.register_fn("rot_angle", |a: PoseVal, b: PoseVal| {
-        // The angle of the relative rotation Raᵀ·Rb, from its trace; clamped because rounding
-        // can push the cosine just past ±1.
-        let cos = (((a.rot.transpose() * b.rot).trace() - 1.0) / 2.0).clamp(-1.0, 1.0);
-        cos.acos()
+        // The angle θ of the relative rotation R = Raᵀ·Rb: trace(R) − 1 = 2 cos θ and the
+        // skew part of R has norm 2 sin θ. atan2 of the two stays exact near θ = 0, where
+        // acos of the trace alone loses half the digits (1e-8 rad for equal orientations).
+        let r = a.rot.transpose() * b.rot;
+        let skew = nalgebra::Vector3::new(
+            r[(2, 1)] - r[(1, 2)],
+            r[(0, 2)] - r[(2, 0)],
+            r[(1, 0)] - r[(0, 1)],
+        );
+        skew.norm().atan2(r.trace() - 1.0)
     });
     engine.register_fn("to_string", |p: &mut PoseVal| p.to_string());
     engine.register_fn("to_debug", |p: &mut PoseVal| p.to_string());

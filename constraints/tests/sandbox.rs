@@ -1,0 +1,446 @@
+//! Untrusted scripts: limits, forbidden features, precise errors, and an engine that survives.
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use trex_constraints::{ConstraintError, Engine, Isometry3, Limits};
+
+/// Generous even for a debug build on a loaded 2-core machine; each case prints its time.
+const QUICK: Duration = Duration::from_secs(2);
+
+fn run(engine: &Engine, code: &str) -> Result<f64, ConstraintError> {
+    let script = engine.compile("stage 2", code)?;
+    let reps = common::scene();
+    let mut evaluator = script.bind(engine, &reps);
+    evaluator.cost("f", &Isometry3::identity())
+}
+
+/// Runs `code`'s `f` and checks it stops at the limit on `what`, quickly.
+fn assert_limit(engine: &Engine, what: &str, code: &str) {
+    let start = Instant::now();
+    let result = run(engine, code);
+    let elapsed = start.elapsed();
+    println!("{what:<12} stopped after {elapsed:?}: {result:?}");
+    match result {
+        Err(ConstraintError::Limit {
+            stage,
+            function,
+            what: w,
+            ..
+        }) => {
+            assert_eq!(
+                (stage.as_str(), function.as_str(), w.as_str()),
+                ("stage 2", "f", what)
+            );
+        }
+        other => panic!("expected the {what} limit for\n{code}\ngot {other:?}"),
+    }
+    assert!(elapsed < QUICK, "took {elapsed:?}");
+}
+
+#[test]
+fn endless_loops_stop_at_the_operation_limit() {
+    let engine = Engine::default();
+    assert_limit(&engine, "operations", "fn f(ee, reps) { loop { } }");
+    assert_limit(
+        &engine,
+        "operations",
+        "fn f(ee, reps) { let i = 0; while true { i += 1; } i }",
+    );
+    assert_limit(
+        &engine,
+        "operations",
+        "fn f(ee, reps) { let s = 0; for i in 0..1000000000 { s += i; } s }",
+    );
+    // Recursion that stays shallow but never ends in time.
+    assert_limit(
+        &engine,
+        "operations",
+        "fn fib(n) { if n < 2 { n } else { fib(n - 1) + fib(n - 2) } }\nfn f(ee, reps) { fib(25) }",
+    );
+}
+
+#[test]
+fn the_operation_limit_is_per_call_and_configurable() {
+    let engine = Engine::new(Limits {
+        max_operations: 1_000,
+        ..Limits::default()
+    });
+    let err = run(
+        &engine,
+        "fn f(ee, reps) { let s = 0; for i in 0..10000 { s += i; } s }",
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("operations (1000)"), "{err}");
+
+    // 30k operations a call, ten calls: the budget does not accumulate across calls.
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "s",
+            "fn f(ee, reps) { let s = 0; for i in 0..5000 { s += i; } s }",
+        )
+        .expect("compiles");
+    let reps = common::scene();
+    let mut evaluator = script.bind(&engine, &reps);
+    for _ in 0..10 {
+        assert_eq!(
+            evaluator
+                .cost("f", &Isometry3::identity())
+                .expect("within the limit"),
+            12497500.0
+        );
+    }
+}
+
+#[test]
+fn unbounded_recursion_stops_at_the_call_depth_limit() {
+    let engine = Engine::default();
+    assert_limit(
+        &engine,
+        "call depth",
+        "fn down(n) { down(n + 1) }\nfn f(ee, reps) { down(0) }",
+    );
+    assert_limit(&engine, "call depth", "fn f(ee, reps) { f(ee, reps) }");
+    assert_limit(
+        &engine,
+        "call depth",
+        "fn ping(n) { pong(n) }\nfn pong(n) { ping(n) }\nfn f(ee, reps) { ping(1) }",
+    );
+}
+
+#[test]
+fn huge_strings_arrays_and_maps_stop_at_the_size_limits() {
+    let engine = Engine::default();
+    assert_limit(
+        &engine,
+        "string size",
+        "fn f(ee, reps) { let s = \"x\"; loop { s += s; } }",
+    );
+    assert_limit(
+        &engine,
+        "string size",
+        "fn f(ee, reps) { let s = \"x\"; s.pad(100000000, \"y\"); 0 }",
+    );
+    assert_limit(
+        &engine,
+        "array size",
+        "fn f(ee, reps) { let a = []; loop { a.push(1); } }",
+    );
+    assert_limit(
+        &engine,
+        "array size",
+        "fn f(ee, reps) { let a = []; a.pad(100000000, 0); 0 }",
+    );
+    assert_limit(
+        &engine,
+        "array size",
+        "fn f(ee, reps) { let a = [1]; loop { a += a; } }",
+    );
+    // Rhai checks a map's size when the map is next used (passed to a function, returned), not
+    // on each insertion: a map that is filled and dropped stops at the operation limit
+    // instead. Memory stays bounded by the operation limit either way.
+    assert_limit(
+        &engine,
+        "map size",
+        "fn f(ee, reps) { let m = #{}; for i in 0..5000 { m[\"k\" + i] = i; } m.len() }",
+    );
+}
+
+fn assert_compile_error(code: &str, expect: &str) {
+    let start = Instant::now();
+    let result = Engine::default().compile("stage 3", code);
+    println!(
+        "rejected in {:?}: {:?}",
+        start.elapsed(),
+        result.as_ref().err()
+    );
+    match result {
+        Err(ConstraintError::Compile {
+            stage,
+            message,
+            line,
+        }) => {
+            assert_eq!(stage, "stage 3");
+            assert!(line.is_some(), "no line for {code}");
+            assert!(message.contains(expect), "`{code}`: {message}");
+        }
+        Err(other) => panic!("`{code}`: expected a compile error, got {other}"),
+        Ok(_) => panic!("`{code}` compiled"),
+    }
+}
+
+#[test]
+fn import_and_eval_do_not_compile() {
+    assert_compile_error("import \"x\" as x;\nfn f(ee, reps) { 0 }", "import");
+    assert_compile_error("fn f(ee, reps) {\n  import \"std\" as s;\n  0\n}", "import");
+    assert_compile_error("fn f(ee, reps) { eval(\"1 + 1\") }", "eval");
+    assert_compile_error("fn f(ee, reps) { let e = eval; 0 }", "eval");
+}
+
+#[test]
+fn eval_through_a_function_pointer_fails_at_run_time() {
+    let engine = Engine::default();
+    for code in [
+        "fn f(ee, reps) { Fn(\"eval\").call(\"1\") }",
+        "fn f(ee, reps) { call(Fn(\"eval\"), \"1\") }",
+    ] {
+        let result = run(&engine, code);
+        assert!(
+            matches!(&result, Err(ConstraintError::Runtime { function, .. }) if function == "f"),
+            "`{code}`: {result:?}"
+        );
+    }
+}
+
+#[test]
+fn there_is_no_file_process_clock_or_module_access() {
+    let engine = Engine::default();
+    // Paths (`std::fs::read`) need modules, which are compiled out: a compile error.
+    for code in [
+        "fn f(ee, reps) { std::fs::read(\"/etc/passwd\") }",
+        "fn f(ee, reps) { std::process::Command::new(\"sh\") }",
+    ] {
+        let start = Instant::now();
+        let result = engine.compile("stage 4", code);
+        println!(
+            "rejected in {:?}: {:?}",
+            start.elapsed(),
+            result.as_ref().err()
+        );
+        assert!(
+            matches!(result, Err(ConstraintError::Compile { .. })),
+            "`{code}` compiled"
+        );
+    }
+    // Everything else a script might try is simply not there.
+    for call in [
+        "open(\"/etc/passwd\")",
+        "read_file(\"/etc/passwd\")",
+        "File(\"/etc/passwd\")",
+        "system(\"ls\")",
+        "exec(\"ls\")",
+        "spawn(\"ls\")",
+        "http_get(\"http://example.com\")",
+        "sleep(10)",
+        "timestamp()",
+        "exit()",
+        "parse_json(\"{}\")",
+        "\"/etc/passwd\".open()",
+    ] {
+        let start = Instant::now();
+        let result = run(&engine, &format!("fn f(ee, reps) {{\n  {call}\n}}"));
+        println!("{call:<32} failed in {:?}: {result:?}", start.elapsed());
+        match result {
+            Err(ConstraintError::Runtime {
+                stage,
+                function,
+                line,
+                message,
+            }) => {
+                assert_eq!(
+                    (stage.as_str(), function.as_str(), line),
+                    ("stage 2", "f", Some(2))
+                );
+                assert!(message.contains("Function not found"), "{call}: {message}");
+            }
+            // Some names are reserved words in Rhai (`spawn`): rejected before anything runs.
+            Err(ConstraintError::Compile { stage, line, .. }) => {
+                assert_eq!((stage.as_str(), line), ("stage 2", Some(2)));
+            }
+            other => panic!("`{call}`: expected an error, got {other:?}"),
+        }
+        assert!(start.elapsed() < QUICK);
+    }
+}
+
+#[test]
+fn a_top_level_with_side_effects_is_rejected() {
+    assert_compile_error("print(\"loaded\");\nfn f(ee, reps) { 0 }", "top level");
+    assert_compile_error("fn f(ee, reps) { 0 }\nlet x = 1;", "top level");
+    assert_compile_error("const K = 0.05;\nfn f(ee, reps) { 0 }", "top level");
+    // Using it is caught first, and the message says where constants go.
+    assert_compile_error("const K = 0.05;\nfn f(ee, reps) { K }", "inside");
+    assert_compile_error("fn f(ee, reps) { 0 }\nloop { }", "top level");
+    let err = Engine::default()
+        .compile("s", "fn f(ee, reps) { 0 }\n\nf(1, 2);")
+        .err()
+        .expect("rejected");
+    assert_eq!(err.line(), Some(3), "{err}");
+}
+
+#[test]
+fn compile_errors_name_the_stage_and_line() {
+    let err = Engine::default()
+        .compile("lift", "fn f(ee, reps) {\n  let a = 1;\n  a +* 2\n}")
+        .err()
+        .expect("does not parse");
+    assert_eq!((err.stage(), err.line()), ("lift", Some(3)), "{err}");
+    assert!(err.to_string().starts_with("stage \"lift\""), "{err}");
+    // Undefined variables are caught at compile time.
+    let err = Engine::default()
+        .compile("lift", "fn f(ee, reps) {\n  target + 1\n}")
+        .err()
+        .expect("rejected");
+    assert!(
+        err.to_string().contains("target") && err.line() == Some(2),
+        "{err}"
+    );
+    // Expressions nested beyond the depth limit.
+    let deep = format!(
+        "fn f(ee, reps) {{ {}1{} }}",
+        "(".repeat(500),
+        ")".repeat(500)
+    );
+    assert!(matches!(
+        Engine::default().compile("deep", &deep),
+        Err(ConstraintError::Compile { .. })
+    ));
+}
+
+#[test]
+fn runtime_errors_name_stage_function_and_the_line_inside_helpers() {
+    let engine = Engine::default();
+    let code = "fn helper(v) {\n  normalize(v)\n}\n\nfn f(ee, reps) {\n  let d = helper(vec3(0, 0, 0));\n  d.z\n}";
+    let err = run(&engine, code).unwrap_err();
+    match &err {
+        ConstraintError::Runtime {
+            stage,
+            function,
+            line,
+            message,
+        } => {
+            assert_eq!(
+                (stage.as_str(), function.as_str(), *line),
+                ("stage 2", "f", Some(2))
+            );
+            assert!(
+                message.contains("helper") && message.contains("zero length"),
+                "{message}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    let text = err.to_string();
+    assert!(
+        text.contains("stage \"stage 2\"")
+            && text.contains("function f")
+            && text.contains("line 2"),
+        "{text}"
+    );
+
+    let err = run(&engine, "fn f(ee, reps) {\n  throw \"no grasp\";\n}").unwrap_err();
+    assert!(err.to_string().ends_with("(line 2): no grasp"), "{err}");
+}
+
+#[test]
+fn an_unknown_function_lists_the_available_ones() {
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "place",
+            "fn above(ee, reps) { 0 }\nfn level(ee, reps) { 0 }\nfn helper(x) { x }",
+        )
+        .expect("compiles");
+    assert_eq!(script.functions(), vec!["above", "level"]);
+    assert!(script.has_function("above") && !script.has_function("helper"));
+    let reps = common::scene();
+    let err = script
+        .bind(&engine, &reps)
+        .cost("helper", &Isometry3::identity())
+        .unwrap_err();
+    match &err {
+        ConstraintError::UnknownFunction {
+            stage,
+            function,
+            available,
+        } => {
+            assert_eq!((stage.as_str(), function.as_str()), ("place", "helper"));
+            assert_eq!(available, &vec!["above".to_owned(), "level".to_owned()]);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(err.to_string().contains("above, level"), "{err}");
+}
+
+#[test]
+fn the_engine_keeps_working_after_failures() {
+    let engine = Engine::default();
+    let reps = common::scene();
+    let script = engine
+        .compile(
+            "s",
+            "fn spin(ee, reps) { loop { } }\nfn deep(ee, reps) { deep(ee, reps) }\nfn ok(ee, reps) { ee.pos.z }",
+        )
+        .expect("compiles");
+    let mut evaluator = script.bind(&engine, &reps);
+    let ee = Isometry3::translation(0.0, 0.0, 0.25);
+    for _ in 0..3 {
+        assert!(matches!(
+            evaluator.cost("spin", &ee),
+            Err(ConstraintError::Limit { .. })
+        ));
+        assert!(matches!(
+            evaluator.cost("deep", &ee),
+            Err(ConstraintError::Limit { .. })
+        ));
+        assert_eq!(evaluator.cost("ok", &ee).expect("still evaluates"), 0.25);
+    }
+    // A failed compile leaves the engine usable for the next plan's script.
+    assert!(engine.compile("bad", "fn f(ee, reps) {").is_err());
+    assert!(engine.compile("bad", "print(1);").is_err());
+    assert_eq!(
+        run(&engine, "fn f(ee, reps) { 3/2 }").expect("evaluates"),
+        1.5
+    );
+}
+
+#[test]
+fn scripts_cannot_leak_state_between_calls() {
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "s",
+            "fn f(ee, reps) { let a = reps[\"red block\"].points; a.push(vec3(0, 0, 0)); a.len() }",
+        )
+        .expect("compiles");
+    let reps = common::scene();
+    let mut evaluator = script.bind(&engine, &reps);
+    // The array is a copy each call: the representation itself never grows.
+    for _ in 0..3 {
+        assert_eq!(
+            evaluator
+                .cost("f", &Isometry3::identity())
+                .expect("evaluates"),
+            3.0
+        );
+    }
+}
+
+#[test]
+fn one_engine_serves_many_threads() {
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "s",
+            "fn f(ee, reps) { distance(ee.pos, reps[\"green block\"].point) }",
+        )
+        .expect("compiles");
+    let reps = common::scene();
+    std::thread::scope(|scope| {
+        for t in 0..2 {
+            let (engine, script, reps) = (&engine, &script, &reps);
+            scope.spawn(move || {
+                let mut evaluator = script.bind(engine, reps);
+                for i in 0..200 {
+                    let x = 0.5 + 0.001 * (i + t) as f64;
+                    let cost = evaluator
+                        .cost("f", &Isometry3::translation(x, 0.1, 0.025))
+                        .expect("evaluates");
+                    assert!((cost - (x - 0.5)).abs() < 1e-12);
+                }
+            });
+        }
+    });
+}
