@@ -236,3 +236,14 @@ fn home_can_be_replaced_but_only_within_limits() {
     );
     assert_eq!(robot.with_home(vec![0.1; 6]).unwrap().home(), vec![0.1; 6]);
 }
+
+#[test]
+fn robot_is_clone_send_sync() {
+    fn shareable<T: Clone + Send + Sync + 'static>() {}
+    shareable::<Robot>();
+    let robot = Robot::ur5e();
+    let q = robot.home();
+    let here = robot.fk(&q);
+    let there = std::thread::spawn(move || robot.fk(&q)).join().unwrap();
+    assert_eq!(here, there);
+}
