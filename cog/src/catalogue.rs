@@ -1,0 +1,94 @@
+//! The live registry as CoG sees it: what each tool needs and outputs (for validation), and the
+//! registry JSON in the paper's format with measured times (for the prompt). The host builds
+//! it from its `Registry`; this crate does not load plugins.
+
+use serde_json::Value;
+
+/// One registered tool.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CatalogueTool {
+    pub name: String,
+    /// From the manifest's vocabulary: `rgb_image`, `depth_image`, `object_list`,
+    /// `instruction`, `predefined_object_id`, `object`.
+    pub inputs: Vec<String>,
+    /// `points`, `vectors`, `pose`, `sub_image`, `state_machine` or `order`.
+    pub output_kind: String,
+}
+
+impl CatalogueTool {
+    pub fn new(name: &str, inputs: &[&str], output_kind: &str) -> CatalogueTool {
+        CatalogueTool {
+            name: name.to_string(),
+            inputs: inputs.iter().map(|s| s.to_string()).collect(),
+            output_kind: output_kind.to_string(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Catalogue {
+    pub tools: Vec<CatalogueTool>,
+    /// `{"tool_registry": [...]}`, exactly as shown to the VLM.
+    pub registry_json: Value,
+}
+
+impl Catalogue {
+    pub fn new(tools: Vec<CatalogueTool>, registry_json: Value) -> Catalogue {
+        Catalogue {
+            tools,
+            registry_json,
+        }
+    }
+
+    pub fn get(&self, name: &str) -> Option<&CatalogueTool> {
+        self.tools.iter().find(|t| t.name == name)
+    }
+
+    pub fn names(&self) -> Vec<&str> {
+        self.tools.iter().map(|t| t.name.as_str()).collect()
+    }
+}
+
+/// What the scene can give a tool. The plan itself supplies the object names (`object_list`,
+/// `object`); a registered tool that takes `predefined_object_id` has its models in its own
+/// config, so that input counts as supplied too.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Capabilities {
+    pub rgb_image: bool,
+    pub depth_image: bool,
+    /// A non-empty instruction.
+    pub instruction: bool,
+    /// The image's width and height, to check regions against.
+    pub image_size: Option<(u32, u32)>,
+}
+
+impl Capabilities {
+    /// A frame directory (RGB and depth) and an instruction.
+    pub fn frame(width: u32, height: u32, instruction: &str) -> Capabilities {
+        Capabilities {
+            rgb_image: true,
+            depth_image: true,
+            instruction: !instruction.trim().is_empty(),
+            image_size: Some((width, height)),
+        }
+    }
+
+    /// Whether `input` can be supplied, and if not, why not.
+    pub fn supplies(&self, input: &str) -> Result<(), String> {
+        let missing = |what: &str| Err(format!("needs {input}, but {what}"));
+        match input {
+            "rgb_image" if !self.rgb_image => missing("the frame has no RGB image"),
+            "depth_image" if !self.depth_image => missing("the frame has no depth image"),
+            "instruction" if !self.instruction => missing("the instruction is empty"),
+            "rgb_image"
+            | "depth_image"
+            | "instruction"
+            | "object_list"
+            | "object"
+            | "predefined_object_id" => Ok(()),
+            other => Err(format!(
+                "needs '{other}', an input this host does not know how to supply"
+            )),
+        }
+    }
+}

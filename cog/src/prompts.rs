@@ -1,0 +1,183 @@
+//! Prompt templates: versioned text files (`host/assets/prompts/cog-v1/*.md`) with
+//! `{{placeholder}}`s for the registry JSON, the prelude documentation, worked examples and
+//! the task. A template that names a placeholder nobody fills is an error, not a prompt with
+//! a hole in it.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The templates a prompt set must have.
+pub const REQUIRED: [&str; 10] = [
+    "system.md",
+    "single.md",
+    "phase1.md",
+    "phase2.md",
+    "phase3.md",
+    "phase4.md",
+    "no-cog.md",
+    "repair.md",
+    "reanswer.md",
+    "examples.md",
+];
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PromptError {
+    #[error("{0}: cannot read the prompt directory: {1}")]
+    Dir(String, String),
+    #[error("prompt set {version}: {file} is missing")]
+    Missing { version: String, file: String },
+    #[error("prompt set {version}: {file}: no value for placeholder {{{{{name}}}}}")]
+    Unfilled {
+        version: String,
+        file: String,
+        name: String,
+    },
+}
+
+/// A prompt set: its version (the directory name) and its templates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prompts {
+    version: String,
+    files: BTreeMap<String, String>,
+}
+
+impl Prompts {
+    /// Templates given as (file name, text), e.g. compiled in with `include_str!`.
+    pub fn from_files(version: &str, files: &[(&str, &str)]) -> Result<Prompts, PromptError> {
+        let prompts = Prompts {
+            version: version.to_string(),
+            files: files
+                .iter()
+                .map(|(name, text)| (name.to_string(), text.to_string()))
+                .collect(),
+        };
+        prompts.check_complete()?;
+        Ok(prompts)
+    }
+
+    /// Every `*.md` of `dir`; the version is the directory's name.
+    pub fn from_dir(dir: &Path) -> Result<Prompts, PromptError> {
+        let unreadable =
+            |e: std::io::Error| PromptError::Dir(dir.display().to_string(), e.to_string());
+        let mut files = BTreeMap::new();
+        for entry in std::fs::read_dir(dir).map_err(unreadable)? {
+            let path = entry.map_err(unreadable)?.path();
+            if path.extension().is_some_and(|x| x == "md")
+                && let Some(name) = path.file_name().and_then(|n| n.to_str())
+            {
+                files.insert(
+                    name.to_string(),
+                    std::fs::read_to_string(&path).map_err(unreadable)?,
+                );
+            }
+        }
+        let version = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let prompts = Prompts { version, files };
+        prompts.check_complete()?;
+        Ok(prompts)
+    }
+
+    fn check_complete(&self) -> Result<(), PromptError> {
+        match REQUIRED.iter().find(|f| !self.files.contains_key(**f)) {
+            Some(file) => Err(PromptError::Missing {
+                version: self.version.clone(),
+                file: file.to_string(),
+            }),
+            None => Ok(()),
+        }
+    }
+
+    pub fn version(&self) -> &str {
+        &self.version
+    }
+
+    /// `file` with every `{{name}}` replaced by its value in `vars`. Values are inserted as
+    /// they are: a value containing `{{…}}` is not expanded again.
+    pub fn render(&self, file: &str, vars: &Vars) -> Result<String, PromptError> {
+        let template = self.files.get(file).ok_or_else(|| PromptError::Missing {
+            version: self.version.clone(),
+            file: file.to_string(),
+        })?;
+        let mut out = String::with_capacity(template.len());
+        let mut rest = template.as_str();
+        while let Some(start) = rest.find("{{") {
+            out.push_str(&rest[..start]);
+            let after = &rest[start + 2..];
+            let Some(end) = after.find("}}") else {
+                out.push_str(&rest[start..]);
+                rest = "";
+                break;
+            };
+            let name = after[..end].trim();
+            let value = vars.get(name).ok_or_else(|| PromptError::Unfilled {
+                version: self.version.clone(),
+                file: file.to_string(),
+                name: name.to_string(),
+            })?;
+            out.push_str(value);
+            rest = &after[end + 2..];
+        }
+        out.push_str(rest);
+        Ok(out)
+    }
+}
+
+/// Placeholder values.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Vars(BTreeMap<String, String>);
+
+impl Vars {
+    pub fn set(&mut self, name: &str, value: impl Into<String>) -> &mut Vars {
+        self.0.insert(name.to_string(), value.into());
+        self
+    }
+
+    pub fn with(mut self, name: &str, value: impl Into<String>) -> Vars {
+        self.set(name, value);
+        self
+    }
+
+    pub fn get(&self, name: &str) -> Option<&str> {
+        self.0.get(name).map(String::as_str)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(extra: &[(&str, &str)]) -> Result<Prompts, PromptError> {
+        let mut files: Vec<(&str, &str)> = REQUIRED.iter().map(|f| (*f, "x")).collect();
+        files.extend_from_slice(extra);
+        Prompts::from_files("test", &files)
+    }
+
+    #[test]
+    fn placeholders_are_filled_once_and_unfilled_ones_are_errors() {
+        let mut files: Vec<(&str, &str)> = REQUIRED.iter().map(|f| (*f, "x")).collect();
+        files[0].1 = "a {{ who }} b {{what}}";
+        let prompts = Prompts::from_files("v", &files).unwrap();
+        let vars = Vars::default().with("who", "{{what}}").with("what", "ok");
+        assert_eq!(
+            prompts.render("system.md", &vars).unwrap(),
+            "a {{what}} b ok"
+        );
+        let err = prompts
+            .render("system.md", &Vars::default().with("who", "me"))
+            .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "prompt set v: system.md: no value for placeholder {{what}}"
+        );
+    }
+
+    #[test]
+    fn a_set_without_a_required_file_is_refused() {
+        assert!(set(&[]).is_ok());
+        let err = Prompts::from_files("v", &[("system.md", "x")]).unwrap_err();
+        assert_eq!(err.to_string(), "prompt set v: single.md is missing");
+    }
+}

@@ -1,0 +1,638 @@
+//! What the VLM must answer: the JSON schemas (strict structured output) and the answer types
+//! they describe, one per CoG phase, the single-call answer that holds the four phases in
+//! order, and the plan itself (the `--no-cog` ablation and repairs).
+//!
+//! The schemas mirror `trex_plan`'s types field for field (its serde names, every property
+//! required, optional values nullable, `additionalProperties: false`, as strict mode demands);
+//! a test serialises a full plan and checks the plan schema names exactly its keys, so the two
+//! cannot drift apart.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use trex_plan::{Constraint, Plan, PlanProblem, Stage, ToolChoice};
+
+use crate::client::AnswerSchema;
+
+/// Phase 1: the stages, each with its representation-agnostic operational hints, and what the
+/// gripper does at its end.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Decomposition {
+    pub stages: Vec<StageOutline>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StageOutline {
+    pub name: String,
+    pub hints: Vec<String>,
+    pub grasp: Option<String>,
+    pub release: bool,
+}
+
+/// Phase 2: per stage, the natural-language spatial constraints with their objects.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Constraints {
+    pub stages: Vec<StageConstraints>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StageConstraints {
+    pub stage: String,
+    pub constraints: Vec<Constraint>,
+}
+
+/// Phase 3: per stage, a tool for every object its constraints involve.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ToolSelection {
+    pub stages: Vec<StageTools>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StageTools {
+    pub stage: String,
+    pub tools: Vec<ToolChoice>,
+}
+
+/// Phase 4: per stage, the constraint functions (one script) and an optional policy.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Code {
+    pub stages: Vec<StageCode>,
+}
+
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StageCode {
+    pub stage: String,
+    pub code: String,
+    pub policy: Option<String>,
+}
+
+/// The single-call answer: the four phases, in the order the model must write them.
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SingleAnswer {
+    pub phase1_decomposition: Decomposition,
+    pub phase2_constraints: Constraints,
+    pub phase3_tools: ToolSelection,
+    pub phase4_code: Code,
+}
+
+/// One CoG phase, for the staged mode and for naming things in transcripts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    Decomposition,
+    Constraints,
+    Tools,
+    Code,
+}
+
+impl Phase {
+    pub const ALL: [Phase; 4] = [
+        Phase::Decomposition,
+        Phase::Constraints,
+        Phase::Tools,
+        Phase::Code,
+    ];
+
+    /// The prompt file and schema name stem: `phase1` … `phase4`.
+    pub fn key(self) -> &'static str {
+        match self {
+            Phase::Decomposition => "phase1",
+            Phase::Constraints => "phase2",
+            Phase::Tools => "phase3",
+            Phase::Code => "phase4",
+        }
+    }
+
+    /// The field that holds this phase in the single-call answer.
+    pub fn field(self) -> &'static str {
+        match self {
+            Phase::Decomposition => "phase1_decomposition",
+            Phase::Constraints => "phase2_constraints",
+            Phase::Tools => "phase3_tools",
+            Phase::Code => "phase4_code",
+        }
+    }
+
+    pub fn schema(self) -> AnswerSchema {
+        let schema = match self {
+            Phase::Decomposition => decomposition_schema(),
+            Phase::Constraints => constraints_schema(),
+            Phase::Tools => tools_schema(),
+            Phase::Code => code_schema(),
+        };
+        AnswerSchema {
+            name: format!("cog_{}", self.field()),
+            schema,
+        }
+    }
+}
+
+pub fn single_schema() -> AnswerSchema {
+    let phases: Vec<(&str, Value)> = Phase::ALL
+        .iter()
+        .map(|p| (p.field(), p.schema().schema))
+        .collect();
+    AnswerSchema {
+        name: "cog_single".into(),
+        schema: object(&phases),
+    }
+}
+
+pub fn plan_schema() -> AnswerSchema {
+    let stage = object(&[
+        ("name", string()),
+        ("hints", array(string())),
+        ("constraints", array(constraint_schema())),
+        ("tools", array(tool_schema())),
+        ("code", string()),
+        ("grasp", nullable_string()),
+        ("release", boolean()),
+        ("policy", nullable_string()),
+    ]);
+    AnswerSchema {
+        name: "trex_plan".into(),
+        schema: object(&[("instruction", string()), ("stages", array(stage))]),
+    }
+}
+
+fn decomposition_schema() -> Value {
+    object(&[(
+        "stages",
+        array(object(&[
+            ("name", string()),
+            ("hints", array(string())),
+            ("grasp", nullable_string()),
+            ("release", boolean()),
+        ])),
+    )])
+}
+
+fn constraints_schema() -> Value {
+    per_stage("constraints", constraint_schema())
+}
+
+fn tools_schema() -> Value {
+    per_stage("tools", tool_schema())
+}
+
+fn code_schema() -> Value {
+    object(&[(
+        "stages",
+        array(object(&[
+            ("stage", string()),
+            ("code", string()),
+            ("policy", nullable_string()),
+        ])),
+    )])
+}
+
+fn per_stage(field: &str, item: Value) -> Value {
+    object(&[(
+        "stages",
+        array(object(&[("stage", string()), (field, array(item))])),
+    )])
+}
+
+fn constraint_schema() -> Value {
+    object(&[
+        ("text", string()),
+        ("objects", array(string())),
+        (
+            "type",
+            json!({"type": "string", "enum": ["subgoal", "path"]}),
+        ),
+        ("fn", string()),
+    ])
+}
+
+fn tool_schema() -> Value {
+    object(&[
+        ("object", string()),
+        ("tool", string()),
+        (
+            "granularity",
+            json!({"type": "string", "enum": ["coarse", "fine"]}),
+        ),
+        (
+            "region",
+            json!({"type": ["array", "null"], "items": {"type": "integer"},
+                   "description": "pixel box [x, y, width, height] to search, or null for the whole image"}),
+        ),
+        ("why", string()),
+    ])
+}
+
+/// A strict-mode object: every property required, no others allowed, properties in order.
+fn object(properties: &[(&str, Value)]) -> Value {
+    let mut map = serde_json::Map::new();
+    for (name, schema) in properties {
+        map.insert((*name).to_string(), schema.clone());
+    }
+    let required: Vec<&str> = properties.iter().map(|(n, _)| *n).collect();
+    json!({"type": "object", "properties": map, "required": required, "additionalProperties": false})
+}
+
+fn array(items: Value) -> Value {
+    json!({"type": "array", "items": items})
+}
+
+fn string() -> Value {
+    json!({"type": "string"})
+}
+
+fn nullable_string() -> Value {
+    json!({"type": ["string", "null"]})
+}
+
+fn boolean() -> Value {
+    json!({"type": "boolean"})
+}
+
+/// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
+/// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
+pub fn extract_json(text: &str) -> Result<Value, String> {
+    let trimmed = text.trim();
+    if trimmed.is_empty() {
+        return Err("the answer is empty".into());
+    }
+    let whole = serde_json::from_str::<Value>(trimmed);
+    if let Ok(value) = whole {
+        return Ok(value);
+    }
+    if let Some(fenced) = fenced_block(trimmed)
+        && let Ok(value) = serde_json::from_str::<Value>(fenced)
+    {
+        return Ok(value);
+    }
+    if let Some(object) = first_object(trimmed)
+        && let Ok(value) = serde_json::from_str::<Value>(object)
+    {
+        return Ok(value);
+    }
+    let reason = whole.err().map(|e| e.to_string()).unwrap_or_default();
+    Err(format!("the answer is not JSON ({reason})"))
+}
+
+fn fenced_block(text: &str) -> Option<&str> {
+    let start = text.find("```")?;
+    let after = &text[start + 3..];
+    // Skip the info string (`json`) up to the end of the fence line.
+    let body_start = after.find('\n')? + 1;
+    let body = &after[body_start..];
+    let end = body.find("```")?;
+    Some(body[..end].trim())
+}
+
+/// The first `{ … }` whose braces balance, outside JSON strings.
+fn first_object(text: &str) -> Option<&str> {
+    let start = text.find('{')?;
+    let mut depth = 0usize;
+    let mut in_string = false;
+    let mut escaped = false;
+    for (i, c) in text[start..].char_indices() {
+        if in_string {
+            match c {
+                _ if escaped => escaped = false,
+                '\\' => escaped = true,
+                '"' => in_string = false,
+                _ => {}
+            }
+            continue;
+        }
+        match c {
+            '"' => in_string = true,
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(&text[start..start + i + 1]);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Parses an answer into `T` (and the JSON it came as), with an error fit to show the model:
+/// where, and what is wrong.
+pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), String> {
+    let value = extract_json(text)?;
+    match serde_json::from_value(value.clone()) {
+        Ok(typed) => Ok((typed, value)),
+        Err(e) => Err(format!("the JSON does not match the schema: {e}")),
+    }
+}
+
+/// Builds the plan from the four phases. Later phases name their stages; each must list the
+/// stages of phase 1, in the same order, and nothing else.
+pub fn assemble(
+    instruction: &str,
+    decomposition: &Decomposition,
+    constraints: &Constraints,
+    tools: &ToolSelection,
+    code: &Code,
+) -> Result<Plan, Vec<PlanProblem>> {
+    let names: Vec<&str> = decomposition
+        .stages
+        .iter()
+        .map(|s| s.name.as_str())
+        .collect();
+    let mut problems = Vec::new();
+    check_stage_names(
+        Phase::Constraints,
+        &names,
+        constraints.stages.iter().map(|s| s.stage.as_str()),
+        &mut problems,
+    );
+    check_stage_names(
+        Phase::Tools,
+        &names,
+        tools.stages.iter().map(|s| s.stage.as_str()),
+        &mut problems,
+    );
+    check_stage_names(
+        Phase::Code,
+        &names,
+        code.stages.iter().map(|s| s.stage.as_str()),
+        &mut problems,
+    );
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    let stages = decomposition
+        .stages
+        .iter()
+        .enumerate()
+        .map(|(i, outline)| Stage {
+            name: outline.name.clone(),
+            hints: outline.hints.clone(),
+            constraints: constraints.stages[i].constraints.clone(),
+            tools: tools.stages[i].tools.clone(),
+            code: code.stages[i].code.clone(),
+            grasp: outline.grasp.clone(),
+            release: outline.release,
+            policy: code.stages[i].policy.clone(),
+        })
+        .collect();
+    Ok(Plan {
+        instruction: instruction.to_string(),
+        stages,
+    })
+}
+
+fn check_stage_names<'a>(
+    phase: Phase,
+    names: &[&str],
+    listed: impl Iterator<Item = &'a str>,
+    problems: &mut Vec<PlanProblem>,
+) {
+    let listed: Vec<&str> = listed.collect();
+    for (i, name) in listed.iter().enumerate() {
+        let expected = names.get(i);
+        if expected != Some(name) {
+            problems.push(PlanProblem {
+                at: format!("{}.stages[{i}].stage", phase.field()),
+                message: match expected {
+                    Some(expected) => format!(
+                        "is '{name}', but stage {} of phase1_decomposition is '{expected}'",
+                        i + 1
+                    ),
+                    None => format!(
+                        "'{name}' is not a stage of phase1_decomposition, which has {} stages",
+                        names.len()
+                    ),
+                },
+            });
+        }
+    }
+    for (i, name) in names.iter().enumerate().skip(listed.len()) {
+        problems.push(PlanProblem {
+            at: format!("{}.stages", phase.field()),
+            message: format!("has no entry for stage {} '{name}'", i + 1),
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trex_plan::{ConstraintKind, Granularity};
+
+    fn full_plan() -> Plan {
+        Plan {
+            instruction: "i".into(),
+            stages: vec![Stage {
+                name: "s".into(),
+                hints: vec!["h".into()],
+                constraints: vec![Constraint {
+                    text: "t".into(),
+                    objects: vec!["o".into()],
+                    kind: ConstraintKind::Subgoal,
+                    function: "f".into(),
+                }],
+                tools: vec![ToolChoice {
+                    object: "o".into(),
+                    tool: "T".into(),
+                    granularity: Granularity::Fine,
+                    region: Some([1, 2, 3, 4]),
+                    why: "w".into(),
+                }],
+                code: "fn f(ee, reps) { 0 }".into(),
+                grasp: Some("o".into()),
+                release: false,
+                policy: Some("p".into()),
+            }],
+        }
+    }
+
+    /// Every object in `value` has exactly the properties `schema` lists, recursively.
+    fn same_keys(schema: &Value, value: &Value, at: &str) {
+        match value {
+            Value::Object(map) => {
+                let properties = schema["properties"].as_object().expect(at);
+                let mut want: Vec<&String> = properties.keys().collect();
+                let mut have: Vec<&String> = map.keys().collect();
+                want.sort();
+                have.sort();
+                assert_eq!(want, have, "at {at}");
+                let required: Vec<&str> = schema["required"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_str().unwrap())
+                    .collect();
+                assert_eq!(
+                    required.len(),
+                    properties.len(),
+                    "strict: all required at {at}"
+                );
+                assert_eq!(schema["additionalProperties"], json!(false), "at {at}");
+                for (k, v) in map {
+                    same_keys(&properties[k], v, &format!("{at}.{k}"));
+                }
+            }
+            Value::Array(items) => {
+                for item in items {
+                    if item.is_object() {
+                        same_keys(&schema["items"], item, &format!("{at}[]"));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn the_plan_schema_names_exactly_the_plan_types_fields() {
+        let plan = serde_json::to_value(full_plan()).unwrap();
+        same_keys(&plan_schema().schema, &plan, "plan");
+    }
+
+    #[test]
+    fn the_phase_schemas_name_exactly_the_answer_types_fields() {
+        let plan = full_plan();
+        let s = &plan.stages[0];
+        let single = SingleAnswer {
+            phase1_decomposition: Decomposition {
+                stages: vec![StageOutline {
+                    name: s.name.clone(),
+                    hints: s.hints.clone(),
+                    grasp: s.grasp.clone(),
+                    release: s.release,
+                }],
+            },
+            phase2_constraints: Constraints {
+                stages: vec![StageConstraints {
+                    stage: s.name.clone(),
+                    constraints: s.constraints.clone(),
+                }],
+            },
+            phase3_tools: ToolSelection {
+                stages: vec![StageTools {
+                    stage: s.name.clone(),
+                    tools: s.tools.clone(),
+                }],
+            },
+            phase4_code: Code {
+                stages: vec![StageCode {
+                    stage: s.name.clone(),
+                    code: s.code.clone(),
+                    policy: s.policy.clone(),
+                }],
+            },
+        };
+        let value = serde_json::to_value(&single).unwrap();
+        same_keys(&single_schema().schema, &value, "single");
+        let single_schema = single_schema();
+        let order: Vec<&String> = single_schema.schema["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .collect();
+        assert_eq!(
+            order,
+            [
+                "phase1_decomposition",
+                "phase2_constraints",
+                "phase3_tools",
+                "phase4_code"
+            ]
+        );
+        let rebuilt = assemble(
+            "i",
+            &single.phase1_decomposition,
+            &single.phase2_constraints,
+            &single.phase3_tools,
+            &single.phase4_code,
+        )
+        .unwrap();
+        assert_eq!(rebuilt, plan);
+    }
+
+    #[test]
+    fn json_is_found_in_fences_and_prose() {
+        assert_eq!(extract_json(" {\"a\": 1} ").unwrap(), json!({"a": 1}));
+        assert_eq!(
+            extract_json("Here it is:\n```json\n{\"a\": [1, 2]}\n```\nDone.").unwrap(),
+            json!({"a": [1, 2]})
+        );
+        assert_eq!(
+            extract_json("Sure! {\"a\": \"}{\"} hope that helps").unwrap(),
+            json!({"a": "}{"})
+        );
+        let err = extract_json("I cannot do that.").unwrap_err();
+        assert!(err.starts_with("the answer is not JSON"), "{err}");
+    }
+
+    #[test]
+    fn stage_names_of_later_phases_must_follow_phase_one() {
+        let d = Decomposition {
+            stages: vec![
+                StageOutline {
+                    name: "grasp".into(),
+                    hints: vec![],
+                    grasp: None,
+                    release: false,
+                },
+                StageOutline {
+                    name: "place".into(),
+                    hints: vec![],
+                    grasp: None,
+                    release: true,
+                },
+            ],
+        };
+        let c = Constraints {
+            stages: vec![
+                StageConstraints {
+                    stage: "grasp".into(),
+                    constraints: vec![],
+                },
+                StageConstraints {
+                    stage: "lift".into(),
+                    constraints: vec![],
+                },
+            ],
+        };
+        let t = ToolSelection {
+            stages: vec![StageTools {
+                stage: "grasp".into(),
+                tools: vec![],
+            }],
+        };
+        let k = Code {
+            stages: vec![
+                StageCode {
+                    stage: "grasp".into(),
+                    code: String::new(),
+                    policy: None,
+                },
+                StageCode {
+                    stage: "place".into(),
+                    code: String::new(),
+                    policy: None,
+                },
+            ],
+        };
+        let problems: Vec<String> = assemble("i", &d, &c, &t, &k)
+            .unwrap_err()
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        assert_eq!(
+            problems,
+            [
+                "phase2_constraints.stages[1].stage: is 'lift', but stage 2 of phase1_decomposition is 'place'",
+                "phase3_tools.stages: has no entry for stage 2 'place'",
+            ]
+        );
+    }
+}

@@ -1,0 +1,146 @@
+//! The record of one planning run: every prompt as sent (images as placeholders), every raw
+//! answer, every parse and validation error, timings and token usage. Written next to
+//! `plan.json` so that a bad plan can be traced to the call that produced it.
+
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+use crate::client::{ChatAnswer, ChatRequest, Usage};
+
+#[derive(Serialize, Clone, Debug, Default, PartialEq)]
+pub struct Transcript {
+    /// `single`, `staged`, `no-cog`, or `plan-file` for a hand-written plan.
+    pub mode: String,
+    pub model: Option<String>,
+    pub prompts: Option<String>,
+    pub instruction: String,
+    pub calls: Vec<Call>,
+    /// The problems found in each candidate plan, in order; the last is empty when a plan
+    /// was accepted.
+    pub validations: Vec<Validation>,
+    pub accepted: bool,
+    /// Why no plan was accepted, if none was.
+    pub failure: Option<String>,
+    pub total_s: f64,
+    /// Summed over the calls that reported usage.
+    pub usage: Option<Usage>,
+}
+
+#[derive(Serialize, Clone, Debug, Default, PartialEq)]
+pub struct Call {
+    /// `single`, `phase1` … `phase4`, `no-cog`, `repair`, with ` (re-answer)` for a call that
+    /// asks again after an unparseable answer.
+    pub name: String,
+    pub schema: Option<String>,
+    pub messages: Vec<TranscriptMessage>,
+    pub answer: Option<String>,
+    /// The VLM call failed (HTTP, timeout, refusal, …).
+    pub error: Option<String>,
+    /// The answer came but could not be read as the schema's JSON.
+    pub parse_error: Option<String>,
+    pub elapsed_s: f64,
+    pub attempts: u32,
+    pub finish_reason: Option<String>,
+    pub usage: Option<Usage>,
+    /// The server refused `response_format`; the schema went into the prompt.
+    pub schema_in_prompt: bool,
+}
+
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct TranscriptMessage {
+    pub role: &'static str,
+    pub text: String,
+    pub image: Option<String>,
+}
+
+#[derive(Serialize, Clone, Debug, PartialEq)]
+pub struct Validation {
+    /// The call whose answer was checked.
+    pub after: String,
+    pub problems: Vec<String>,
+}
+
+impl Call {
+    pub fn new(name: &str, request: &ChatRequest) -> Call {
+        Call {
+            name: name.to_string(),
+            schema: request.schema.as_ref().map(|s| s.name.clone()),
+            messages: request
+                .messages
+                .iter()
+                .map(|m| TranscriptMessage {
+                    role: m.role.as_str(),
+                    text: m.text.clone(),
+                    image: m
+                        .image
+                        .as_ref()
+                        .map(|i| format!("[image/png, {} base64 bytes]", i.base64_len())),
+                })
+                .collect(),
+            ..Call::default()
+        }
+    }
+
+    pub fn answered(&mut self, answer: &ChatAnswer) {
+        self.answer = Some(answer.text.clone());
+        self.elapsed_s = answer.elapsed_s;
+        self.attempts = answer.attempts;
+        self.finish_reason = answer.finish_reason.clone();
+        self.usage = answer.usage;
+        self.schema_in_prompt = answer.schema_in_prompt;
+    }
+}
+
+impl Transcript {
+    pub fn new(mode: &str, instruction: &str) -> Transcript {
+        Transcript {
+            mode: mode.to_string(),
+            instruction: instruction.to_string(),
+            ..Transcript::default()
+        }
+    }
+
+    pub fn add_usage(&mut self, usage: Option<Usage>) {
+        if let Some(u) = usage {
+            let total = self.usage.get_or_insert_with(Usage::default);
+            total.prompt_tokens += u.prompt_tokens;
+            total.completion_tokens += u.completion_tokens;
+            total.total_tokens += u.total_tokens;
+        }
+    }
+
+    /// Pretty JSON, passed through `redact` as a whole: whatever went into the transcript, the
+    /// key cannot come out of it.
+    pub fn to_json_string(&self, redact: &dyn Fn(&str) -> String) -> String {
+        let text = serde_json::to_string_pretty(self)
+            .unwrap_or_else(|e| format!("{{\"error\": \"cannot encode the transcript: {e}\"}}"));
+        redact(&text)
+    }
+
+    pub fn write(&self, path: &Path, redact: &dyn Fn(&str) -> String) -> std::io::Result<()> {
+        std::fs::write(path, self.to_json_string(redact) + "\n")
+    }
+}
+
+/// Where the transcript of `plan.json` goes: `plan.transcript.json` beside it.
+pub fn path_for(plan_path: &Path) -> PathBuf {
+    let stem = plan_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "plan".to_string());
+    plan_path.with_file_name(format!("{stem}.transcript.json"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_transcript_sits_beside_the_plan() {
+        assert_eq!(
+            path_for(Path::new("out/plan.json")),
+            Path::new("out/plan.transcript.json")
+        );
+        assert_eq!(path_for(Path::new("p")), Path::new("p.transcript.json"));
+    }
+}

@@ -1,0 +1,127 @@
+//! Validation against the registry and the constraint engine: the bundled example plans pass,
+//! and a deliberate mistake in each validated field is reported precisely.
+
+mod common;
+
+use common::{catalogue, example_plan, host_assets};
+use trex_cog::{Capabilities, Plan, validate};
+use trex_constraints::Engine;
+
+fn problems(plan: &Plan) -> Vec<String> {
+    problems_with(plan, &Capabilities::frame(640, 480, &plan.instruction))
+}
+
+fn problems_with(plan: &Plan, capabilities: &Capabilities) -> Vec<String> {
+    validate(plan, &catalogue(), capabilities, &Engine::default())
+        .iter()
+        .map(ToString::to_string)
+        .collect()
+}
+
+#[test]
+fn the_example_plans_validate() {
+    for name in [
+        "stack-blocks.json",
+        "place-toy-upright.json",
+        "insert-tool-handle-up.json",
+    ] {
+        let plan = example_plan(name);
+        assert_eq!(problems(&plan), Vec::<String>::new(), "{name}");
+    }
+}
+
+#[test]
+fn the_prompts_worked_example_is_the_bundled_stacking_plan() {
+    let examples =
+        std::fs::read_to_string(host_assets().join("prompts/cog-v1/examples.md")).unwrap();
+    let start = examples.find("```json\n").unwrap() + "```json\n".len();
+    let end = start + examples[start..].find("\n```").unwrap();
+    let plan = Plan::from_json_str("examples.md", &examples[start..end]).unwrap();
+    assert_eq!(plan, example_plan("stack-blocks.json"));
+}
+
+#[test]
+fn each_mistake_is_reported_by_stage_and_field() {
+    let mut plan = example_plan("stack-blocks.json");
+    // An unknown tool.
+    plan.stages[0].tools[0].tool = "CentrePointExtractor".into();
+    // A constraint naming a function the code lacks.
+    plan.stages[1].constraints[1].function = "keep_down".into();
+    // Code reading an object no tool of the stage extracts, and a field of the wrong kind.
+    plan.stages[1].code = plan.stages[1]
+        .code
+        .replace("reps[\"green block\"].point", "reps[\"blue block\"].point")
+        .replace("reps[\"red block\"].point", "reps[\"red block\"].pose.pos");
+    assert_eq!(
+        problems(&plan),
+        [
+            "stages[0].tools[0].tool: 'CentrePointExtractor' is not a registered tool; choose one of: \
+             CenterPointExtractor, SE3PoseEstimator, VLMTaskVectorExtractor, LocalSubImageExtractor",
+            "stages[1].constraints[1].fn: 'keep_down' is not defined in stages[1].code as fn keep_down(ee, reps); \
+             it defines red_on_green, stay_down",
+            "stages[1].code: reads reps[\"blue block\"], but no tool in this stage extracts 'blue block' \
+             (tools extract: red block, green block)",
+            "stages[1].code: reads reps[\"red block\"].pose, but 'red block' comes from CenterPointExtractor \
+             which outputs points (readable: .point, .points)",
+        ]
+    );
+}
+
+#[test]
+fn code_that_does_not_compile_names_the_line() {
+    let mut plan = example_plan("stack-blocks.json");
+    plan.stages[1].code =
+        "fn red_on_green(ee, reps) {\n    let x = ;\n}\nfn stay_down(ee, reps) { 0 }".into();
+    let found = problems(&plan);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(
+        found[0].starts_with("stages[1].code: does not compile (line 2): "),
+        "{found:?}"
+    );
+}
+
+#[test]
+fn inputs_the_scene_cannot_supply_are_reported() {
+    let plan = example_plan("insert-tool-handle-up.json");
+    let no_depth = Capabilities {
+        depth_image: false,
+        instruction: false,
+        ..Capabilities::frame(640, 480, "")
+    };
+    let found = problems_with(&plan, &no_depth);
+    assert!(found.contains(
+        &"stages[0].tools[0].tool: VLMTaskVectorExtractor needs instruction, but the instruction is empty".to_string()
+    ), "{found:?}");
+    assert!(found.contains(
+        &"stages[1].tools[1].tool: CenterPointExtractor needs depth_image, but the frame has no depth image".to_string()
+    ), "{found:?}");
+}
+
+#[test]
+fn regions_objects_and_unreadable_kinds_are_checked() {
+    let mut plan = example_plan("stack-blocks.json");
+    plan.stages[0].tools[0].region = Some([600, 0, 100, 50]);
+    plan.stages[1].constraints[0].objects.push("table".into());
+    plan.stages[1].tools[1].tool = "LocalSubImageExtractor".into();
+    assert_eq!(
+        problems(&plan),
+        [
+            "stages[0].tools[0].region: [600, 0, 100, 50] is not a non-empty box inside the 640×480 image",
+            "stages[1].constraints[0].objects: 'table' has no tool in this stage; add it to tools \
+             (tools extract: red block, green block)",
+            "stages[1].code: reads reps[\"green block\"].point, but 'green block' comes from \
+             LocalSubImageExtractor which outputs sub_image, which constraint code cannot read",
+        ]
+    );
+}
+
+#[test]
+fn structural_problems_come_first_from_the_plan_itself() {
+    let mut plan = example_plan("stack-blocks.json");
+    plan.stages[0].grasp = Some("green block".into());
+    let found = problems(&plan);
+    assert_eq!(
+        found,
+        ["stages[0].grasp: 'green block' is grasped but no tool in this stage extracts it"]
+    );
+}
