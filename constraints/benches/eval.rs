@@ -124,4 +124,8 @@ fn main() {
         black_box(engine.compile("bench", black_box(SCRIPT)).ok());
     });
     report("compile (whole script)", t);
+    let t = timing_ns(11, 10, || {
+        black_box(Engine::default());
+    });
+    report("Engine::new", t);
 }

@@ -154,6 +154,12 @@ const SAMPLES: &[(&str, f64)] = &[
         3.0,
     ),
     ("let s = 0; for i in 0..4 { s += i; } s", 6.0),
+    ("let f = |p| p.z; f.call(vec3(1, 2, 3))", 3.0),
+    (
+        "[vec3(0, 0, 1), vec3(0, 0, -1)].filter(|p| p.z > 0).len()",
+        1.0,
+    ),
+    ("[1, 2, 3].map(|x| x * 2)[2]", 6.0),
     // The end effector (identity pose in these samples).
     ("norm(ee.pos)", 0.0),
     ("ee.x.x + ee.y.y + ee.z.z", 3.0),

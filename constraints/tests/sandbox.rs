@@ -214,7 +214,9 @@ fn there_is_no_file_process_clock_or_module_access() {
             "`{code}` compiled"
         );
     }
-    // Everything else a script might try is simply not there.
+    // Everything else a script might try is simply not there: a call to a function that
+    // does not exist is rejected at compile time (`unknown function`), and one whose name
+    // is only known at run time fails when it runs.
     for call in [
         "open(\"/etc/passwd\")",
         "read_file(\"/etc/passwd\")",
@@ -228,6 +230,8 @@ fn there_is_no_file_process_clock_or_module_access() {
         "exit()",
         "parse_json(\"{}\")",
         "\"/etc/passwd\".open()",
+        "Fn(\"open\").call(\"/etc/passwd\")",
+        "call(Fn(\"sys\" + \"tem\"), \"ls\")",
     ] {
         let start = Instant::now();
         let result = run(&engine, &format!("fn f(ee, reps) {{\n  {call}\n}}"));
@@ -245,9 +249,17 @@ fn there_is_no_file_process_clock_or_module_access() {
                 );
                 assert!(message.contains("Function not found"), "{call}: {message}");
             }
-            // Some names are reserved words in Rhai (`spawn`): rejected before anything runs.
-            Err(ConstraintError::Compile { stage, line, .. }) => {
+            Err(ConstraintError::Compile {
+                stage,
+                line,
+                message,
+            }) => {
                 assert_eq!((stage.as_str(), line), ("stage 2", Some(2)));
+                // `spawn` is a reserved word in Rhai; the rest are unknown functions.
+                assert!(
+                    message.contains("unknown function") || message.contains("reserved"),
+                    "{message}"
+                );
             }
             other => panic!("`{call}`: expected an error, got {other:?}"),
         }
@@ -268,6 +280,44 @@ fn a_top_level_with_side_effects_is_rejected() {
         .err()
         .expect("rejected");
     assert_eq!(err.line(), Some(3), "{err}");
+}
+
+#[test]
+fn calls_to_functions_that_do_not_exist_are_compile_errors() {
+    assert_compile_error(
+        "fn f(ee, reps) {\n  angle_between(ee.z, up())\n}",
+        "unknown function `angle_between`",
+    );
+    assert_compile_error(
+        "fn f(ee, reps) {\n  ee.z.length_of()\n}",
+        "unknown function `length_of`",
+    );
+    assert_compile_error(
+        "fn f(ee, reps) {\n  norm(ee.z, up())\n}",
+        "`norm` takes 1 argument(s), not 2",
+    );
+    assert_compile_error(
+        "fn gap(a, b) { norm(a - b) }\nfn f(ee, reps) {\n  gap(ee.pos)\n}",
+        "`gap` takes 2 argument(s), not 1",
+    );
+    assert_compile_error(
+        "fn f(ee, reps) {\n  let g = |x| x * 2;\n  g(3)\n}",
+        "unknown function `g`",
+    );
+    // What does exist compiles: prelude, packages, methods, closures, helpers, keywords.
+    let engine = Engine::default();
+    for code in [
+        "fn f(ee, reps) { ee.z.norm() + norm(ee.z) }",
+        "fn f(ee, reps) { let g = |x| x * 2; g.call(3) }",
+        "fn f(ee, reps) { [1, 2].map(|x| x * 2).len() + [3, 1].reduce(|a, b| a + b, 0) }",
+        "fn gap(a, b) { norm(a - b) }\nfn f(ee, reps) { gap(ee.pos, up()) }",
+        "fn f(ee, reps) { print(type_of(1)); debug(is_def_fn(\"f\", 2)); 0 }",
+        "fn f(ee, reps) { let a = [1, 2]; a.push(3); if a.contains(2) && 2 in a { a.len() } else { 0 } }",
+    ] {
+        engine
+            .compile("s", code)
+            .unwrap_or_else(|e| panic!("`{code}`: {e}"));
+    }
 }
 
 #[test]
