@@ -144,10 +144,10 @@ impl CollisionWorld {
     /// distance grid. Building the grid is the expensive part (milliseconds), so a plan builds
     /// one view per distinct exclusion set.
     pub fn view(&self, exclusions: &[Exclusion]) -> SceneView {
-        let shapes = self
+        let shapes: Vec<SceneShape> = self
             .shapes
             .iter()
-            .filter(|s| {
+            .filter(|s: &&SceneShape| {
                 !exclusions.iter().any(|e| {
                     s.object.as_deref() == Some(e.object.as_str())
                         || (s.object.is_none()
@@ -167,9 +167,19 @@ impl CollisionWorld {
         } else {
             0.01
         };
+        let bounds = shapes
+            .iter()
+            .map(|s: &SceneShape| {
+                (
+                    Point3::from(s.world_from_shape.translation.vector),
+                    s.shape.bounding_radius(),
+                )
+            })
+            .collect();
         SceneView {
             table_height: self.table_height,
             shapes,
+            bounds,
             grid: DistanceGrid::build(&kept, cell, CLOUD_TRUNCATION),
         }
     }
@@ -181,12 +191,27 @@ const CLOUD_TRUNCATION: f64 = 0.25;
 /// The scene for one stage: what signed-distance queries run against.
 #[derive(Clone, Debug)]
 pub struct SceneView {
-    pub table_height: Option<f64>,
-    pub shapes: Vec<SceneShape>,
+    table_height: Option<f64>,
+    shapes: Vec<SceneShape>,
+    /// Bounding sphere (centre, radius) of each shape, for the broad phase.
+    bounds: Vec<(Point3<f64>, f64)>,
     grid: Option<DistanceGrid>,
 }
 
 impl SceneView {
+    pub fn shapes(&self) -> &[SceneShape] {
+        &self.shapes
+    }
+
+    pub fn table_height(&self) -> Option<f64> {
+        self.table_height
+    }
+
+    /// Nothing to collide with at all.
+    pub fn is_empty(&self) -> bool {
+        self.table_height.is_none() && self.shapes.is_empty() && self.grid.is_none()
+    }
+
     /// Signed distance from a world point to the nearest solid (negative inside a shape or
     /// below the table; the cloud has no inside, so its distance is never negative).
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
@@ -194,11 +219,21 @@ impl SceneView {
         if let Some(h) = self.table_height {
             d = p.z - h;
         }
-        for s in &self.shapes {
-            d = d.min(s.signed_distance(p));
-        }
+        d = d.min(self.shapes_distance(p, d));
         if let Some(grid) = &self.grid {
             d = d.min(grid.distance(p));
+        }
+        d
+    }
+
+    /// Nearest shape, or `bound` if none is nearer. A shape's bounding sphere bounds its
+    /// distance from below, so most shapes cost one norm.
+    fn shapes_distance(&self, p: &Point3<f64>, bound: f64) -> f64 {
+        let mut d = bound;
+        for (s, (centre, radius)) in self.shapes.iter().zip(&self.bounds) {
+            if (p - centre).norm() - radius < d {
+                d = d.min(s.signed_distance(p));
+            }
         }
         d
     }
@@ -210,10 +245,7 @@ impl SceneView {
 
     /// Like `signed_distance`, ignoring the table: for links that stand on it (the base).
     pub fn signed_distance_above_table(&self, p: &Point3<f64>) -> f64 {
-        let mut d = f64::INFINITY;
-        for s in &self.shapes {
-            d = d.min(s.signed_distance(p));
-        }
+        let mut d = self.shapes_distance(p, f64::INFINITY);
         if let Some(grid) = &self.grid {
             d = d.min(grid.distance(p));
         }
@@ -503,7 +535,7 @@ mod tests {
             centres: vec![Point3::new(-0.5, 0.0, 0.1)],
             radius: 0.02,
         }]);
-        assert_eq!(without.shapes.len(), 0);
+        assert_eq!(without.shapes().len(), 0);
     }
 
     #[test]
@@ -538,7 +570,10 @@ mod tests {
         }
         // Outside the grid only the bound from below is promised.
         let far = Point3::new(0.9, 0.9, 0.9);
-        let exact = points.iter().map(|p| (p - far).norm()).fold(f64::INFINITY, f64::min);
+        let exact = points
+            .iter()
+            .map(|p| (p - far).norm())
+            .fold(f64::INFINITY, f64::min);
         assert!(grid.distance(&far) <= exact && grid.distance(&far) > 0.25);
     }
 

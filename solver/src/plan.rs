@@ -1,0 +1,455 @@
+//! A whole plan: stage by stage, subgoal then path, waypoints timed within the speed limits,
+//! each stage's trajectory gated by the safety check. The robot state (joints, the held
+//! object) carries from one stage into the next; the first stage that is not solved ends the
+//! plan, because nothing after it could be executed.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use trex_constraints::{Engine, Limits, Reps, StageScript};
+use trex_plan::{ConstraintKind, Plan, Stage};
+use trex_robot::Robot;
+
+use crate::body::BodyModel;
+use crate::collision::{CollisionWorld, Exclusion, SceneView};
+use crate::path::{PathStatus, solve_path};
+use crate::pose::to_rows;
+use crate::problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
+use crate::safety::{SafetyLimits, check_trajectory};
+use crate::subgoal::{SubgoalStatus, solve_subgoal};
+use crate::trajectory::{
+    ConstraintCost, ConstraintRole, GripperCommand, IkStatus, PlanTrajectory, StageReport,
+    StageStatus, StageTrajectory, Waypoint,
+};
+
+/// The safety check allows contact (a held object standing on the table at the start of its
+/// stage has distance 0) up to rounding, never penetration beyond this (metres).
+pub const SAFETY_CONTACT_TOLERANCE: f64 = 1e-4;
+
+/// Solves every stage of `plan` from joints `start_q`. Bad inputs (joints of the wrong length
+/// or outside the limits, a non-finite base pose) are errors; everything a stage can get wrong
+/// (script errors, unsatisfiable or unreachable goals, unsafe trajectories) is reported in
+/// that stage's status and report.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_plan(
+    robot: &Robot,
+    world_from_base: &Isometry3<f64>,
+    start_q: &[f64],
+    plan: &Plan,
+    reps: &Reps,
+    world: &CollisionWorld,
+    options: &SolverOptions,
+) -> Result<PlanTrajectory, SolveError> {
+    check_inputs(robot, world_from_base, start_q)?;
+    let engine = Engine::new(Limits::default());
+    let body = BodyModel::new(robot);
+    let mut state = RobotState {
+        q: start_q.to_vec(),
+        time: 0.0,
+        reps: reps.clone(),
+        held: None,
+        last: None,
+        ever_grasped: Vec::new(),
+    };
+    let mut views: HashMap<Vec<String>, SceneView> = HashMap::new();
+    let mut stages = Vec::with_capacity(plan.stages.len());
+    for stage in &plan.stages {
+        let out = solve_stage(
+            robot,
+            &body,
+            world_from_base,
+            stage,
+            &engine,
+            world,
+            &mut views,
+            &mut state,
+            options,
+        );
+        let solved = out.status.is_solved();
+        stages.push(out);
+        if !solved {
+            break;
+        }
+    }
+    Ok(PlanTrajectory {
+        instruction: plan.instruction.clone(),
+        world_from_base: to_rows(world_from_base),
+        complete: stages.len() == plan.stages.len() && stages.iter().all(|s| s.status.is_solved()),
+        stages,
+    })
+}
+
+fn check_inputs(
+    robot: &Robot,
+    world_from_base: &Isometry3<f64>,
+    start_q: &[f64],
+) -> Result<(), SolveError> {
+    if !world_from_base
+        .to_homogeneous()
+        .iter()
+        .all(|v| v.is_finite())
+    {
+        return Err(SolveError::BadBase);
+    }
+    if start_q.len() != robot.dof() {
+        return Err(SolveError::BadStart(format!(
+            "{} values for a {}-joint robot",
+            start_q.len(),
+            robot.dof()
+        )));
+    }
+    if !robot.within_limits(start_q) {
+        return Err(SolveError::BadStart(format!(
+            "{start_q:?} is outside the joint limits"
+        )));
+    }
+    Ok(())
+}
+
+/// What carries from one stage to the next.
+struct RobotState {
+    q: Vec<f64>,
+    time: f64,
+    /// Representations as last known: a held object's as at its grasp.
+    reps: Reps,
+    held: Option<Held>,
+    last: Option<Waypoint>,
+    /// Objects picked up so far: their observed points are stale wherever the object went.
+    ever_grasped: Vec<String>,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn solve_stage(
+    robot: &Robot,
+    body: &BodyModel,
+    world_from_base: &Isometry3<f64>,
+    stage: &Stage,
+    engine: &Engine,
+    world: &CollisionWorld,
+    views: &mut HashMap<Vec<String>, SceneView>,
+    state: &mut RobotState,
+    options: &SolverOptions,
+) -> StageTrajectory {
+    let started = Instant::now();
+    let mut out = StageTrajectory {
+        name: stage.name.clone(),
+        status: StageStatus::Error,
+        waypoints: Vec::new(),
+        report: StageReport::empty(),
+    };
+    let script = match compile(engine, stage) {
+        Ok(s) => s,
+        Err(message) => {
+            out.report.reason = Some(message);
+            return out;
+        }
+    };
+    let mut excluded: Vec<String> = state.ever_grasped.clone();
+    excluded.extend(stage.grasp.iter().cloned());
+    excluded.sort();
+    excluded.dedup();
+    let scene = views.entry(excluded.clone()).or_insert_with(|| {
+        let exclusions: Vec<Exclusion> = excluded
+            .iter()
+            .map(|o| exclusion_for(o, &state.reps, options.exclusion_radius))
+            .collect();
+        world.view(&exclusions)
+    });
+    let problem = StageProblem {
+        name: stage.name.clone(),
+        robot,
+        body,
+        world_from_base: *world_from_base,
+        scene,
+        reps: &state.reps,
+        subgoal_functions: stage
+            .functions(ConstraintKind::Subgoal)
+            .map(str::to_string)
+            .collect(),
+        path_functions: stage
+            .functions(ConstraintKind::Path)
+            .map(str::to_string)
+            .collect(),
+        objects: stage
+            .constraints
+            .iter()
+            .flat_map(|c| c.objects.iter().cloned())
+            .collect(),
+        grasp: stage.grasp.clone(),
+        release: stage.release,
+        held: state.held.clone(),
+    };
+    let mut eval = script.bind(engine, &state.reps);
+    let outcome = plan_stage(&problem, &mut eval, state, options);
+    out.report.solve_time_s = started.elapsed().as_secs_f64();
+    match outcome {
+        Err(e) => {
+            out.report.reason = Some(e.to_string());
+            out
+        }
+        Ok(mut planned) => {
+            planned.report.solve_time_s = started.elapsed().as_secs_f64();
+            if planned.status == StageStatus::Solved {
+                let limits = SafetyLimits {
+                    workspace: options.workspace,
+                    scene_margin: -SAFETY_CONTACT_TOLERANCE,
+                    self_margin: 0.0,
+                    max_joint_step: options.max_joint_step,
+                    fk_tolerance: 1e-9,
+                };
+                if let Err(reason) = check_trajectory(
+                    robot,
+                    body,
+                    world_from_base,
+                    scene,
+                    state.held.as_ref(),
+                    &planned.waypoints,
+                    state.last.as_ref(),
+                    &limits,
+                ) {
+                    planned.status = StageStatus::Unsafe;
+                    planned.report.reason = Some(format!("safety check: {reason}"));
+                }
+            }
+            drop(problem);
+            if planned.status == StageStatus::Solved {
+                advance(
+                    state,
+                    scene,
+                    robot,
+                    world_from_base,
+                    &planned,
+                    stage,
+                    options,
+                );
+            }
+            planned
+        }
+    }
+}
+
+fn compile(engine: &Engine, stage: &Stage) -> Result<StageScript, String> {
+    let script = engine
+        .compile(&stage.name, &stage.code)
+        .map_err(|e| e.to_string())?;
+    for c in &stage.constraints {
+        if !script.has_function(&c.function) {
+            return Err(format!(
+                "stage \"{}\": constraint \"{}\" names function {}, which the code does not define (it has: {})",
+                stage.name,
+                c.text,
+                c.function,
+                script.functions().join(", ")
+            ));
+        }
+    }
+    Ok(script)
+}
+
+/// The stage's subgoal, path and timed waypoints (before the safety check).
+fn plan_stage(
+    problem: &StageProblem<'_>,
+    eval: &mut trex_constraints::Evaluator<'_>,
+    state: &RobotState,
+    options: &SolverOptions,
+) -> Result<StageTrajectory, SolveError> {
+    let mut out = StageTrajectory {
+        name: problem.name.clone(),
+        status: StageStatus::Solved,
+        waypoints: Vec::new(),
+        report: StageReport::empty(),
+    };
+    let roles = problem.all_functions();
+    let sub = solve_subgoal(problem, eval, &state.q, None, options)?;
+    out.report.subgoal_time_s = sub.time_s;
+    out.report.evaluations = sub.evaluations;
+    out.report.costs = costs_report(&roles, &sub.costs, &[], options);
+    out.report.min_collision_distance = finite(sub.min_distance);
+    out.report.ik = if sub.q.is_some() {
+        IkStatus::Ok
+    } else {
+        IkStatus::NoSolution
+    };
+    let goal_q = match (&sub.status, &sub.q) {
+        (SubgoalStatus::Solved, Some(q)) => q.clone(),
+        (status, _) => {
+            out.status = match status {
+                SubgoalStatus::Unsatisfied => StageStatus::Unsatisfied,
+                _ => StageStatus::Unreachable,
+            };
+            out.report.reason = Some(subgoal_reason(&sub, &roles, options));
+            return Ok(out);
+        }
+    };
+    let path = solve_path(problem, eval, &state.q, &sub.pose, &goal_q, options)?;
+    out.report.path_time_s = path.time_s;
+    out.report.evaluations += path.evaluations;
+    out.report.costs = costs_report(&roles, &sub.costs, &path.path_costs, options);
+    out.report.min_collision_distance = finite(sub.min_distance.min(path.min_distance));
+    if let PathStatus::Failed { reason, constraint } = &path.status {
+        out.status = if *constraint {
+            StageStatus::Unsatisfied
+        } else {
+            StageStatus::Unreachable
+        };
+        out.report.reason = Some(format!("no path: {reason}"));
+        return Ok(out);
+    }
+    out.waypoints = timed_waypoints(problem, &path.joints, state.time, options);
+    Ok(out)
+}
+
+fn subgoal_reason(
+    sub: &crate::subgoal::SubgoalResult,
+    roles: &[(String, ConstraintRole)],
+    options: &SolverOptions,
+) -> String {
+    let unmet: Vec<String> = roles
+        .iter()
+        .zip(&sub.costs)
+        .filter(|(_, c)| **c > options.constraint_tolerance)
+        .map(|((f, _), c)| format!("{f} = {c:.4}"))
+        .collect();
+    let mut parts = Vec::new();
+    if !unmet.is_empty() {
+        parts.push(format!("constraints not met: {}", unmet.join(", ")));
+    }
+    if sub.q.is_none() {
+        parts.push("the best pose has no IK solution within the joint limits".to_string());
+    }
+    if sub.min_distance < 0.0 {
+        parts.push(format!(
+            "the best pose collides ({:.4} m)",
+            sub.min_distance
+        ));
+    }
+    if parts.is_empty() {
+        parts
+            .push("the constraints can be met, but not at a reachable, collision-free pose".into());
+    }
+    format!("subgoal: {}", parts.join("; "))
+}
+
+fn costs_report(
+    roles: &[(String, ConstraintRole)],
+    at_subgoal: &[f64],
+    along_path: &[f64],
+    options: &SolverOptions,
+) -> Vec<ConstraintCost> {
+    let n_sub = roles
+        .iter()
+        .filter(|(_, r)| *r == ConstraintRole::Subgoal)
+        .count();
+    roles
+        .iter()
+        .enumerate()
+        .map(|(i, (f, role))| {
+            let mut cost = at_subgoal.get(i).copied().unwrap_or(0.0);
+            if *role == ConstraintRole::Path
+                && let Some(c) = along_path.get(i - n_sub)
+            {
+                cost = cost.max(*c);
+            }
+            let cost = if cost.is_finite() { cost } else { f64::MAX };
+            ConstraintCost {
+                function: f.clone(),
+                role: *role,
+                cost,
+                satisfied: cost <= options.constraint_tolerance,
+            }
+        })
+        .collect()
+}
+
+fn finite(d: f64) -> Option<f64> {
+    d.is_finite().then_some(d)
+}
+
+/// Waypoints for the joint path, timed so that no joint exceeds `speed_fraction` of its limit
+/// and the TCP no `max_tcp_speed`; grasp stages end with a close, release stages with an open.
+fn timed_waypoints(
+    problem: &StageProblem<'_>,
+    joints: &[Vec<f64>],
+    start_time: f64,
+    options: &SolverOptions,
+) -> Vec<Waypoint> {
+    let speeds = problem.robot.max_joint_speed();
+    let mut time = start_time;
+    let mut out: Vec<Waypoint> = Vec::with_capacity(joints.len() + 1);
+    let mut prev_tcp = None;
+    for (i, q) in joints.iter().enumerate() {
+        let tcp = problem.tcp(q);
+        if i > 0 {
+            let joint_time = q
+                .iter()
+                .zip(&joints[i - 1])
+                .zip(speeds)
+                .map(|((a, b), v)| (a - b).abs() / (v * options.speed_fraction))
+                .fold(0.0, f64::max);
+            let tcp_time = prev_tcp.map_or(0.0, |p: Isometry3<f64>| {
+                (tcp.translation.vector - p.translation.vector).norm() / options.max_tcp_speed
+            });
+            time += joint_time.max(tcp_time);
+        }
+        prev_tcp = Some(tcp);
+        out.push(Waypoint {
+            pose: to_rows(&tcp),
+            gripper: GripperCommand::Hold,
+            joints: q.clone(),
+            time,
+        });
+    }
+    let action = if problem.grasp.is_some() {
+        Some(GripperCommand::Close)
+    } else if problem.release {
+        Some(GripperCommand::Open)
+    } else {
+        None
+    };
+    if let (Some(action), Some(last)) = (action, out.last().cloned()) {
+        out.push(Waypoint {
+            gripper: action,
+            time: last.time + options.gripper_time,
+            ..last
+        });
+    }
+    out
+}
+
+/// After a solved stage: the robot is at its last waypoint, holding what it grasped, and a
+/// released object is where the hand put it.
+fn advance(
+    state: &mut RobotState,
+    scene: &SceneView,
+    robot: &Robot,
+    world_from_base: &Isometry3<f64>,
+    planned: &StageTrajectory,
+    stage: &Stage,
+    options: &SolverOptions,
+) {
+    let Some(last) = planned.waypoints.last() else {
+        return;
+    };
+    state.q = last.joints.clone();
+    state.time = last.time;
+    state.last = Some(last.clone());
+    let ee = world_from_base * robot.fk(&state.q);
+    if stage.release
+        && let Some(held) = state.held.take()
+    {
+        state.reps = state.reps.moved_with(&held.object, &held.delta(&ee));
+    }
+    if let Some(object) = &stage.grasp {
+        state.held = Some(Held::new(
+            object,
+            ee,
+            &state.reps,
+            options.held_object_radius,
+            scene,
+        ));
+        if !state.ever_grasped.contains(object) {
+            state.ever_grasped.push(object.clone());
+        }
+    }
+}

@@ -1,0 +1,248 @@
+//! One stage as the optimisers see it: the robot, the scene without the grasped or held
+//! object, the representations (the held object's moving rigidly with the hand), the stage's
+//! constraint functions, and the options every solver phase shares.
+
+use nalgebra::{Isometry3, Point3};
+use trex_constraints::{ConstraintError, Evaluator, Rep, Reps};
+use trex_robot::Robot;
+
+use crate::body::BodyModel;
+use crate::collision::{Exclusion, SceneView};
+
+/// Tunables of the solver. The defaults are the ones the reference problems and the bench use.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverOptions {
+    /// A constraint holds when its cost is at most this (1 mm for the usual distance costs;
+    /// ReKep's 1e-4 asks for a precision no extraction delivers).
+    pub constraint_tolerance: f64,
+    /// Seed of every random choice: the same inputs give the same trajectory.
+    pub seed: u64,
+    /// Cost evaluations the subgoal search may spend in all (global + local).
+    pub subgoal_evaluations: usize,
+    /// Candidate poses scored in the subgoal's global phase.
+    pub global_samples: usize,
+    /// Best distinct candidates refined by the local phase (it stops at the first success).
+    pub local_starts: usize,
+    /// Cost evaluations the path search may spend on free control points.
+    pub path_evaluations: usize,
+    /// Clearance the cost pushes towards (metres): distances below it cost.
+    pub collision_margin: f64,
+    /// Clearance every path sample must keep from the scene away from its ends (metres).
+    pub path_clearance: f64,
+    /// Radius of the sphere placed at each point of a held object's representation.
+    pub held_object_radius: f64,
+    /// Cloud points (and unnamed shapes) within this of a grasped or held object's
+    /// representation are left out of its collision scene.
+    pub exclusion_radius: f64,
+    /// Grasp approach: the pre-grasp pose is this far back along the approach axis.
+    pub approach_distance: f64,
+    /// Path sampling: at most this far (m) and this much turn (rad) between samples.
+    pub sample_step: f64,
+    pub sample_turn: f64,
+    /// Box trust region (rad per joint) of the smoothing QP about the collision-free path.
+    pub smoothing_trust: f64,
+    /// Fraction of each joint's speed limit the timing uses.
+    pub speed_fraction: f64,
+    /// Cap on the TCP's speed (m/s).
+    pub max_tcp_speed: f64,
+    /// Time allowed for the gripper to open or close (s).
+    pub gripper_time: f64,
+    /// TCP workspace in the world frame (min, max corners).
+    pub workspace: ([f64; 3], [f64; 3]),
+    /// Largest joint step (rad) between consecutive path samples: more is a branch flip.
+    pub max_joint_step: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            constraint_tolerance: 1e-3,
+            seed: 0x7472_6578,
+            subgoal_evaluations: 5000,
+            global_samples: 200,
+            local_starts: 4,
+            path_evaluations: 3000,
+            collision_margin: 0.05,
+            path_clearance: 0.01,
+            held_object_radius: 0.02,
+            exclusion_radius: 0.06,
+            approach_distance: 0.05,
+            sample_step: 0.02,
+            sample_turn: 0.1,
+            smoothing_trust: 0.02,
+            speed_fraction: 0.5,
+            max_tcp_speed: 0.25,
+            gripper_time: 0.5,
+            workspace: ([-1.2, -1.2, -0.05], [1.2, 1.2, 1.3]),
+            max_joint_step: 0.35,
+        }
+    }
+}
+
+/// A grasped object travelling with the hand.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Held {
+    pub object: String,
+    /// World TCP pose when the object was grasped (its representation in `reps` is as
+    /// observed then): at TCP pose T it is at `T · ee_at_grasp⁻¹` applied to that.
+    pub ee_at_grasp: Isometry3<f64>,
+    /// Collision spheres of the object in the TCP frame.
+    pub spheres: Vec<(Point3<f64>, f64)>,
+}
+
+impl Held {
+    /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each anchor point of its
+    /// representation, as large as `radius` but never larger than that point's clearance in
+    /// `scene` at the grasp (less 2 mm) — a cup's base point stands on the table, and a
+    /// sphere about it would start the next stage in collision.
+    pub fn new(
+        object: &str,
+        ee_at_grasp: Isometry3<f64>,
+        reps: &Reps,
+        radius: f64,
+        scene: &SceneView,
+    ) -> Held {
+        let inverse = ee_at_grasp.inverse();
+        let spheres = reps
+            .get(object)
+            .map(anchor_points)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|p| {
+                let r = radius.min(scene.signed_distance(&p) - 0.002).max(0.0);
+                (inverse * p, r)
+            })
+            .collect();
+        Held {
+            object: object.to_string(),
+            ee_at_grasp,
+            spheres,
+        }
+    }
+
+    /// The world motion the object has made when the TCP is at `ee`.
+    pub fn delta(&self, ee: &Isometry3<f64>) -> Isometry3<f64> {
+        ee * self.ee_at_grasp.inverse()
+    }
+}
+
+/// The points that stand for a representation's extent: its points, both ends of its vectors,
+/// a pose's origin.
+pub fn anchor_points(rep: &Rep) -> Vec<Point3<f64>> {
+    match rep {
+        Rep::Points(points) => points.clone(),
+        Rep::Vectors(vectors) => vectors.iter().flat_map(|(s, e)| [*s, *e]).collect(),
+        Rep::Pose(pose) => vec![Point3::from(pose.translation.vector)],
+        Rep::StateMachine { .. } | Rep::Order(_) => Vec::new(),
+    }
+}
+
+/// An exclusion for `object` around its representation in `reps` (none if it has no geometry).
+pub fn exclusion_for(object: &str, reps: &Reps, radius: f64) -> Exclusion {
+    Exclusion {
+        object: object.to_string(),
+        centres: reps.get(object).map(anchor_points).unwrap_or_default(),
+        radius,
+    }
+}
+
+/// One stage, ready for `solve_subgoal` and `solve_path`.
+pub struct StageProblem<'a> {
+    pub name: String,
+    pub robot: &'a Robot,
+    pub body: &'a BodyModel,
+    pub world_from_base: Isometry3<f64>,
+    /// The scene without the stage's grasped object and the held one.
+    pub scene: &'a SceneView,
+    /// Representations at the start of the stage (a held object as at its grasp).
+    pub reps: &'a Reps,
+    pub subgoal_functions: Vec<String>,
+    pub path_functions: Vec<String>,
+    /// Objects named by the stage's constraints: the global phase seeds near them.
+    pub objects: Vec<String>,
+    /// The object this stage grasps at its end: top-down preference and a straight approach.
+    pub grasp: Option<String>,
+    pub release: bool,
+    pub held: Option<Held>,
+}
+
+impl StageProblem<'_> {
+    pub fn base_from_world(&self) -> Isometry3<f64> {
+        self.world_from_base.inverse()
+    }
+
+    /// Points the script at the representations as they are with the TCP at `ee` (only a
+    /// held object moves).
+    pub(crate) fn update_reps(&self, eval: &mut Evaluator<'_>, ee: &Isometry3<f64>) {
+        if let Some(held) = &self.held {
+            eval.set_reps(&self.reps.moved_with(&held.object, &held.delta(ee)));
+        }
+    }
+
+    /// Costs of `functions` at `ee`, into `out`.
+    pub(crate) fn costs(
+        &self,
+        eval: &mut Evaluator<'_>,
+        ee: &Isometry3<f64>,
+        functions: &[String],
+        out: &mut Vec<f64>,
+    ) -> Result<(), ConstraintError> {
+        out.clear();
+        for f in functions {
+            out.push(eval.cost(f, ee)?);
+        }
+        Ok(())
+    }
+
+    /// Calls `visit(signed distance)` for every hand and held-object sphere at TCP pose `ee`.
+    pub(crate) fn hand_distances(&self, ee: &Isometry3<f64>, mut visit: impl FnMut(f64)) {
+        for (c, r) in &self.body.hand {
+            visit(self.scene.sphere_distance(&(ee * c), *r));
+        }
+        if let Some(held) = &self.held {
+            for (c, r) in &held.spheres {
+                visit(self.scene.sphere_distance(&(ee * c), *r));
+            }
+        }
+    }
+
+    /// Smallest hand/held distance at `ee`.
+    pub fn hand_clearance(&self, ee: &Isometry3<f64>) -> f64 {
+        let mut d = f64::INFINITY;
+        self.hand_distances(ee, |di| d = d.min(di));
+        d
+    }
+
+    /// World TCP pose for joint values `q`.
+    pub fn tcp(&self, q: &[f64]) -> Isometry3<f64> {
+        self.world_from_base * self.robot.fk(q)
+    }
+
+    /// Every function of the stage (subgoal first), with its role.
+    pub fn all_functions(&self) -> Vec<(String, crate::trajectory::ConstraintRole)> {
+        use crate::trajectory::ConstraintRole;
+        self.subgoal_functions
+            .iter()
+            .map(|f| (f.clone(), ConstraintRole::Subgoal))
+            .chain(
+                self.path_functions
+                    .iter()
+                    .map(|f| (f.clone(), ConstraintRole::Path)),
+            )
+            .collect()
+    }
+}
+
+/// Errors of the solver's entry points. Script errors name the stage and function (see
+/// `trex_constraints::ConstraintError`).
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    #[error(transparent)]
+    Constraint(#[from] ConstraintError),
+    #[error("start joints: {0}")]
+    BadStart(String),
+    #[error("world_from_base is not a finite rigid transform")]
+    BadBase,
+    #[error("stage \"{stage}\": {message}")]
+    Stage { stage: String, message: String },
+}

@@ -1,0 +1,463 @@
+//! The reference problems of the solver issue, each from random start configurations (seeded):
+//! every stage solved, every trajectory passing the safety check again here, and every
+//! waypoint pose equal to FK of its joints. Run optimised for the full 100 trials:
+//! `cargo test --release -p trex-solver --test reference -- --nocapture`.
+
+mod common;
+
+use common::*;
+use nalgebra::{Isometry3, Matrix4, Point3, Vector3};
+use trex_robot::Robot;
+use trex_solver::{
+    BodyModel, CollisionWorld, PlanTrajectory, SafetyLimits, Shape, SolverOptions, StageStatus,
+    check_trajectory, solve_plan,
+};
+
+fn fk_consistent(robot: &Robot, trajectory: &PlanTrajectory) {
+    for stage in &trajectory.stages {
+        for (i, w) in stage.waypoints.iter().enumerate() {
+            let m: Matrix4<f64> = robot.fk(&w.joints).to_homogeneous();
+            for r in 0..4 {
+                for c in 0..4 {
+                    assert!(
+                        (w.pose[r][c] - m[(r, c)]).abs() < 1e-9,
+                        "stage {} waypoint {i}: pose is not FK of its joints",
+                        stage.name
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// Re-runs the safety check on every stage of a solved plan, against the full scene without
+/// the objects the plan grasps (what the solver's own check saw, at most).
+fn safe_again(
+    robot: &Robot,
+    world: &CollisionWorld,
+    trajectory: &PlanTrajectory,
+    grasped: &[(&str, Point3<f64>)],
+) {
+    let body = BodyModel::new(robot);
+    let exclusions: Vec<_> = grasped
+        .iter()
+        .map(|(o, p)| trex_solver::Exclusion {
+            object: o.to_string(),
+            centres: vec![*p],
+            radius: 0.06,
+        })
+        .collect();
+    let scene = world.view(&exclusions);
+    let options = SolverOptions::default();
+    let limits = SafetyLimits {
+        workspace: options.workspace,
+        scene_margin: -trex_solver::plan::SAFETY_CONTACT_TOLERANCE,
+        self_margin: 0.0,
+        max_joint_step: options.max_joint_step,
+        fk_tolerance: 1e-9,
+    };
+    let mut previous = None;
+    for stage in &trajectory.stages {
+        // The held object is not re-modelled here: hand and arm against the rest of the scene.
+        check_trajectory(
+            robot,
+            &body,
+            &Isometry3::identity(),
+            &scene,
+            None,
+            &stage.waypoints,
+            previous,
+            &limits,
+        )
+        .unwrap_or_else(|e| panic!("stage {}: {e}", stage.name));
+        previous = stage.waypoints.last();
+    }
+}
+
+struct Tally {
+    solved: usize,
+    trials: usize,
+    total: Vec<f64>,
+    subgoal: Vec<f64>,
+    path: Vec<f64>,
+}
+
+impl Tally {
+    fn new() -> Tally {
+        Tally {
+            solved: 0,
+            trials: 0,
+            total: vec![],
+            subgoal: vec![],
+            path: vec![],
+        }
+    }
+    fn add(&mut self, t: &PlanTrajectory) {
+        self.trials += 1;
+        if t.complete {
+            self.solved += 1;
+        }
+        for s in &t.stages {
+            self.total.push(s.report.solve_time_s);
+            self.subgoal.push(s.report.subgoal_time_s);
+            self.path.push(s.report.path_time_s);
+        }
+    }
+    fn print(&mut self, name: &str) {
+        println!(
+            "{name}: {}/{} solved; per stage median: solve {:.2} ms, subgoal {:.2} ms, path {:.2} ms",
+            self.solved,
+            self.trials,
+            1e3 * median(&mut self.total),
+            1e3 * median(&mut self.subgoal),
+            1e3 * median(&mut self.path)
+        );
+    }
+}
+
+fn describe(t: &PlanTrajectory) -> String {
+    t.stages
+        .iter()
+        .map(|s| {
+            format!(
+                "{}: {:?} {:?} {:?}",
+                s.name, s.status, s.report.reason, s.report.costs
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+#[test]
+fn pick_and_place_with_points() {
+    let robot = Robot::ur5e();
+    let p = pick_and_place();
+    let options = SolverOptions::default();
+    let mut tally = Tally::new();
+    for (i, q) in random_starts(&robot, &p.world, trials(), 1)
+        .iter()
+        .enumerate()
+    {
+        let t = solve_plan(
+            &robot,
+            &Isometry3::identity(),
+            q,
+            &p.plan,
+            &p.reps,
+            &p.world,
+            &options,
+        )
+        .unwrap();
+        tally.add(&t);
+        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        fk_consistent(&robot, &t);
+        let red = Point3::new(0.45, -0.15, 0.025);
+        safe_again(&robot, &p.world, &t, &[("red block", red)]);
+        // Where the red block ends up: carried from the grasp pose to the release pose.
+        let pose = |w: &trex_solver::Waypoint| robot.fk(&w.joints);
+        let grasp = pose(t.stages[0].waypoints.last().unwrap());
+        let release = pose(t.stages[1].waypoints.last().unwrap());
+        let placed = release * grasp.inverse() * red;
+        let wanted = Point3::new(0.40, 0.20, 0.025 + 0.05);
+        assert!(
+            (placed - wanted).norm() < 2e-3,
+            "trial {i}: placed at {placed}"
+        );
+        // Grasp approach: the last waypoints close in along the gripper axis, top-down.
+        assert!(
+            (grasp.rotation * Vector3::z()).z < -0.9,
+            "trial {i}: grasp not top-down"
+        );
+        assert_eq!(
+            t.stages[0].waypoints.last().unwrap().gripper,
+            trex_solver::GripperCommand::Close
+        );
+        assert_eq!(
+            t.stages[1].waypoints.last().unwrap().gripper,
+            trex_solver::GripperCommand::Open
+        );
+    }
+    tally.print(p.name);
+    assert_eq!(tally.solved, tally.trials);
+}
+
+#[test]
+fn offset_with_the_same_orientation_with_poses() {
+    let robot = Robot::ur5e();
+    let p = same_orientation();
+    let options = SolverOptions::default();
+    let mut tally = Tally::new();
+    for (i, q) in random_starts(&robot, &p.world, trials(), 2)
+        .iter()
+        .enumerate()
+    {
+        let t = solve_plan(
+            &robot,
+            &Isometry3::identity(),
+            q,
+            &p.plan,
+            &p.reps,
+            &p.world,
+            &options,
+        )
+        .unwrap();
+        tally.add(&t);
+        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        fk_consistent(&robot, &t);
+        safe_again(
+            &robot,
+            &p.world,
+            &t,
+            &[("box", Point3::new(0.50, -0.20, 0.025))],
+        );
+    }
+    tally.print(p.name);
+    assert_eq!(tally.solved, tally.trials);
+}
+
+#[test]
+fn tilt_a_cup_over_another_with_vectors() {
+    let robot = Robot::ur5e();
+    let p = tilt_cup();
+    let options = SolverOptions::default();
+    let mut tally = Tally::new();
+    for (i, q) in random_starts(&robot, &p.world, trials(), 3)
+        .iter()
+        .enumerate()
+    {
+        let t = solve_plan(
+            &robot,
+            &Isometry3::identity(),
+            q,
+            &p.plan,
+            &p.reps,
+            &p.world,
+            &options,
+        )
+        .unwrap();
+        tally.add(&t);
+        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        fk_consistent(&robot, &t);
+        safe_again(
+            &robot,
+            &p.world,
+            &t,
+            &[("cup", Point3::new(0.45, -0.20, 0.05))],
+        );
+    }
+    tally.print(p.name);
+    assert_eq!(tally.solved, tally.trials);
+}
+
+#[test]
+fn reach_past_a_box_with_a_centimetre_of_clearance() {
+    let robot = Robot::ur5e();
+    let p = reach_past_obstacle();
+    let options = SolverOptions::default();
+    let body = BodyModel::new(&robot);
+    let target = Point3::from(Vector3::from(REACH_TARGET));
+    let mut tally = Tally::new();
+    let mut detours = 0;
+    // Starts far enough from the target that the box fits between, clear of it.
+    let candidates = random_starts(&robot, &p.world, 10 * trials(), 4);
+    let mut used = 0;
+    for q in &candidates {
+        if used == trials() {
+            break;
+        }
+        let start = Point3::from(robot.fk(q).translation.vector);
+        if (start - target).norm() < 0.4 {
+            continue;
+        }
+        let obstacle = obstacle_for(&start);
+        let world = p.world.clone().with_shape(
+            Some("obstacle"),
+            obstacle,
+            Shape::Box {
+                half_extents: OBSTACLE_HALF,
+            },
+        );
+        let box_only = CollisionWorld::empty().with_shape(
+            None,
+            obstacle,
+            Shape::Box {
+                half_extents: OBSTACLE_HALF,
+            },
+        );
+        let box_scene = box_only.view(&[]);
+        let (mut frames, mut centres) = (Vec::new(), Vec::new());
+        body.world_spheres(&robot, &Isometry3::identity(), q, &mut frames, &mut centres);
+        let clear_at_start = body
+            .spheres
+            .iter()
+            .zip(&centres)
+            .all(|(s, c)| box_scene.sphere_distance(c, s.radius) > 0.03);
+        if !clear_at_start {
+            continue;
+        }
+        used += 1;
+        let t = solve_plan(
+            &robot,
+            &Isometry3::identity(),
+            q,
+            &p.plan,
+            &p.reps,
+            &world,
+            &options,
+        )
+        .unwrap();
+        tally.add(&t);
+        assert!(t.complete, "trial {used} from {q:?}: {}", describe(&t));
+        fk_consistent(&robot, &t);
+        safe_again(&robot, &world, &t, &[]);
+        // The box is cleared by at least 1 cm at every waypoint, by every sphere of the robot.
+        let mut closest = f64::INFINITY;
+        for w in &t.stages[0].waypoints {
+            body.world_spheres(
+                &robot,
+                &Isometry3::identity(),
+                &w.joints,
+                &mut frames,
+                &mut centres,
+            );
+            for (s, c) in body.spheres.iter().zip(&centres) {
+                closest = closest.min(box_scene.sphere_distance(c, s.radius));
+            }
+        }
+        assert!(
+            closest >= 0.01 - 1e-9,
+            "trial {used}: the path comes within {closest} m of the box"
+        );
+        if t.stages[0].report.min_collision_distance.is_some() {
+            detours += 1;
+        }
+    }
+    assert_eq!(used, trials(), "not enough suitable starts");
+    tally.print(p.name);
+    println!("  ({detours} trials reported a collision distance)");
+    assert_eq!(tally.solved, tally.trials);
+}
+
+#[test]
+fn a_target_two_metres_away_is_unreachable() {
+    let robot = Robot::ur5e();
+    let p = unreachable_target();
+    let options = SolverOptions::default();
+    let mut times = vec![];
+    let n = trials();
+    let mut unreachable = 0;
+    for q in random_starts(&robot, &p.world, n, 5) {
+        let t = solve_plan(
+            &robot,
+            &Isometry3::identity(),
+            &q,
+            &p.plan,
+            &p.reps,
+            &p.world,
+            &options,
+        )
+        .unwrap();
+        let stage = &t.stages[0];
+        times.push(stage.report.solve_time_s);
+        assert_eq!(stage.status, StageStatus::Unreachable, "{}", describe(&t));
+        assert!(!t.complete);
+        assert!(stage.waypoints.is_empty());
+        // The residual is reported: the TCP stays about a metre short.
+        assert!(stage.report.costs[0].cost > 0.5 && !stage.report.costs[0].satisfied);
+        unreachable += 1;
+    }
+    println!(
+        "{}: {unreachable}/{n} reported unreachable; median {:.2} ms",
+        p.name,
+        1e3 * median(&mut times)
+    );
+}
+
+#[test]
+fn an_endless_script_fails_cleanly_and_the_next_plan_solves() {
+    let robot = Robot::ur5e();
+    let bad = endless_loop();
+    let good = pick_and_place();
+    let options = SolverOptions::default();
+    let q = robot.home();
+    let started = std::time::Instant::now();
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &q,
+        &bad.plan,
+        &bad.reps,
+        &bad.world,
+        &options,
+    )
+    .unwrap();
+    let elapsed = started.elapsed().as_secs_f64();
+    let stage = &t.stages[0];
+    assert_eq!(stage.status, StageStatus::Error);
+    let reason = stage.report.reason.clone().unwrap_or_default();
+    assert!(
+        reason.contains("spin forever") && reason.contains("spin") && reason.contains("limit"),
+        "{reason}"
+    );
+    println!("{}: failed in {:.1} ms: {reason}", bad.name, 1e3 * elapsed);
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &q,
+        &good.plan,
+        &good.reps,
+        &good.world,
+        &options,
+    )
+    .unwrap();
+    assert!(t.complete, "{}", describe(&t));
+}
+
+#[test]
+fn compile_errors_name_the_stage_and_later_plans_still_solve() {
+    let robot = Robot::ur5e();
+    let mut p = pick_and_place();
+    p.plan.stages[1].code = "fn above_green(ee, reps) { distance(".into();
+    let options = SolverOptions::default();
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &robot.home(),
+        &p.plan,
+        &p.reps,
+        &p.world,
+        &options,
+    )
+    .unwrap();
+    assert_eq!(t.stages[0].status, StageStatus::Solved);
+    assert_eq!(t.stages[1].status, StageStatus::Error);
+    let reason = t.stages[1].report.reason.clone().unwrap();
+    assert!(reason.contains("place on green block"), "{reason}");
+    let good = pick_and_place();
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &robot.home(),
+        &good.plan,
+        &good.reps,
+        &good.world,
+        &options,
+    )
+    .unwrap();
+    assert!(t.complete);
+    // And the JSON is what the host writes.
+    let text = t.to_json();
+    assert_eq!(PlanTrajectory::from_json(&text).unwrap(), t);
+}
+
+#[test]
+fn zz_debug_one() {
+    let robot = Robot::ur5e();
+    let p = unreachable_target();
+    let starts = random_starts(&robot, &p.world, 1, 5);
+    let options = SolverOptions::default();
+    for q in &starts {
+        let t = solve_plan(&robot, &Isometry3::identity(), q, &p.plan, &p.reps, &p.world, &options).unwrap();
+        eprintln!("{}", describe(&t));
+    }
+}
