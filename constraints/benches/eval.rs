@@ -79,7 +79,7 @@ fn timing_ns(batches: usize, per_batch: usize, mut f: impl FnMut()) -> (f64, f64
 
 fn report(what: &str, (median, fastest): (f64, f64)) {
     println!(
-        "  {what:<28} median {:>7.2} µs   fastest batch {:>7.2} µs",
+        "  {what:<31} median {:>7.2} µs   fastest batch {:>7.2} µs",
         median / 1000.0,
         fastest / 1000.0
     );
@@ -119,7 +119,25 @@ fn main() {
     let t = timing_ns(51, 2_000, || {
         eval.set_reps(black_box(&reps));
     });
-    report("set_reps (4 objects)", t);
+    report("set_reps (4 objects, same)", t);
+    let moved = [
+        reps.moved_with("cup", &Isometry3::translation(0.0, 0.0, 0.01)),
+        reps.moved_with("cup", &Isometry3::translation(0.0, 0.0, 0.02)),
+    ];
+    let mut i = 0;
+    let t = timing_ns(51, 2_000, || {
+        i += 1;
+        eval.set_reps(black_box(&moved[i % 2]));
+    });
+    report("set_reps (4 objects, 1 moved)", t);
+    let t = timing_ns(51, 2_000, || {
+        i += 1;
+        black_box(reps.moved_with(
+            "cup",
+            &Isometry3::translation(0.0, 0.0, 0.01 * (i % 2) as f64),
+        ));
+    });
+    report("Reps::moved_with (4 objects)", t);
     let t = timing_ns(21, 200, || {
         black_box(engine.compile("bench", black_box(SCRIPT)).ok());
     });

@@ -514,9 +514,10 @@ pub struct Evaluator<'a> {
 }
 
 impl Evaluator<'_> {
-    /// Replaces the representations (e.g. after the grasped object moved).
+    /// Replaces the representations (e.g. after the grasped object moved). Objects equal to
+    /// the ones bound before are kept as they are, so moving one object converts only it.
     pub fn set_reps(&mut self, reps: &Reps) {
-        self.reps = RepsVal::new(reps);
+        self.reps.update(reps);
     }
 
     /// Calls `fn function(ee, reps)` and returns its cost: a number as f64, a bool as

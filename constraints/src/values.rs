@@ -88,6 +88,9 @@ pub(crate) struct ObjectVal(Arc<ObjectData>);
 
 #[derive(Debug)]
 struct ObjectData {
+    /// What the fields were made from: `RepsVal::update` rebuilds only objects whose source
+    /// changed.
+    source: Rep,
     name: ImmutableString,
     kind: &'static str,
     /// Field name → value, for the fields this kind has (see [`Rep::fields`]).
@@ -165,6 +168,7 @@ impl ObjectVal {
             }
         }
         ObjectVal(Arc::new(ObjectData {
+            source: rep.clone(),
             name: name.into(),
             kind: rep.kind(),
             fields,
@@ -224,6 +228,21 @@ impl RepsVal {
                 .map(|(name, rep)| (name.clone(), ObjectVal::new(name, rep)))
                 .collect(),
         ))
+    }
+
+    /// Makes these the script values of `reps`, rebuilding only the objects that changed: the
+    /// solver updates after every move of a grasped object, and usually one object moved.
+    pub fn update(&mut self, reps: &Reps) {
+        let objects = Arc::make_mut(&mut self.0);
+        if !objects.keys().eq(reps.0.keys()) {
+            *self = RepsVal::new(reps);
+            return;
+        }
+        for (object, (name, rep)) in objects.values_mut().zip(&reps.0) {
+            if object.0.source != *rep {
+                *object = ObjectVal::new(name, rep);
+            }
+        }
     }
 
     /// `reps["name"]`, or an error that lists what the objects are.

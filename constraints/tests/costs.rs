@@ -290,3 +290,34 @@ fn the_script_lists_its_functions_and_the_representations_it_reads() {
         ]
     );
 }
+
+#[test]
+fn set_reps_follows_moved_added_and_removed_objects() {
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "s",
+            "fn z(ee, reps) { reps[\"red block\"].point.z }\nfn n(ee, reps) { reps.names().len() }",
+        )
+        .expect("compiles");
+    let mut reps = scene();
+    let mut evaluator = script.bind(&engine, &reps);
+    let at = Isometry3::identity();
+    assert!((evaluator.cost("z", &at).unwrap() - 0.025).abs() < 1e-12);
+    evaluator.set_reps(&reps.moved_with("red block", &Isometry3::translation(0.0, 0.0, 0.1)));
+    assert!((evaluator.cost("z", &at).unwrap() - 0.125).abs() < 1e-12);
+    reps.insert("plate", Rep::Points(vec![Point3::origin()]));
+    evaluator.set_reps(&reps);
+    assert_eq!(evaluator.cost("n", &at).unwrap(), 7.0);
+    assert!((evaluator.cost("z", &at).unwrap() - 0.025).abs() < 1e-12);
+    reps.0.remove("red block");
+    evaluator.set_reps(&reps);
+    assert_eq!(evaluator.cost("n", &at).unwrap(), 6.0);
+    assert!(
+        evaluator
+            .cost("z", &at)
+            .unwrap_err()
+            .to_string()
+            .contains("no object \"red block\"")
+    );
+}
