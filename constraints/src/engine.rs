@@ -547,6 +547,8 @@ impl Evaluator<'_> {
     }
 
     fn to_cost(&self, function: &str, result: Dynamic) -> Result<f64, ConstraintError> {
+        // A value captured by a closure is shared; read it as a plain value.
+        let result = result.flatten();
         let cost = if let Ok(x) = result.as_float() {
             x
         } else if let Ok(n) = result.as_int() {
