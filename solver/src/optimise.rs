@@ -1,7 +1,8 @@
 //! Derivative-free minimisation for costs that are cheap (microseconds), low-dimensional and
 //! only piecewise smooth (`max(0, c)` hinges, IK branch switches): Nelder–Mead with the
-//! dimension-adaptive coefficients of Gao & Han (2012) and restarts from the best vertex, and
-//! a small deterministic random generator for the global phase.
+//! dimension-adaptive coefficients of Gao & Han (2012) and restarts from the best vertex;
+//! Levenberg–Marquardt with finite differences for sums of squares; and a small
+//! deterministic random generator for the global phase.
 
 /// A minimiser's answer.
 #[derive(Clone, Debug, PartialEq)]
@@ -188,6 +189,117 @@ impl NelderMead {
     }
 }
 
+/// Levenberg–Marquardt on a residual vector with forward-difference Jacobians: the local
+/// phase for costs that are sums of squares. Constraint costs of the usual kinds (distances,
+/// angles) are cones, on which a Gauss–Newton step lands exactly, so a handful of iterations
+/// (each n + 1 evaluations) reaches what Nelder–Mead approaches in hundreds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevenbergMarquardt {
+    pub max_evaluations: usize,
+    /// Stop when an accepted step changes no variable by more than this.
+    pub x_tolerance: f64,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub f_tolerance: f64,
+    /// Forward-difference step per variable.
+    pub difference_step: f64,
+}
+
+impl Default for LevenbergMarquardt {
+    fn default() -> Self {
+        LevenbergMarquardt {
+            max_evaluations: 400,
+            x_tolerance: 1e-9,
+            f_tolerance: 1e-10,
+            difference_step: 1e-7,
+        }
+    }
+}
+
+impl LevenbergMarquardt {
+    /// Minimises ‖r(x)‖² from `x0`; `residuals` fills its output vector (same length every
+    /// call). The answer's `f` is ‖r‖² at `x`.
+    pub fn minimise<E>(
+        &self,
+        residuals: &mut impl FnMut(&[f64], &mut Vec<f64>) -> Result<(), E>,
+        x0: &[f64],
+    ) -> Result<Minimum, E> {
+        use nalgebra::{DMatrix, DVector};
+        let n = x0.len();
+        let mut x = x0.to_vec();
+        let mut r = Vec::new();
+        residuals(&x, &mut r)?;
+        let mut evaluations = 1;
+        let mut cost: f64 = r.iter().map(|v| v * v).sum();
+        let m = r.len();
+        let mut lambda = 1e-6;
+        let mut trial = vec![0.0; n];
+        let mut r_trial = Vec::with_capacity(m);
+        let mut jac = DMatrix::<f64>::zeros(m, n);
+        'outer: while evaluations + n + 1 <= self.max_evaluations && cost.is_finite() {
+            for j in 0..n {
+                trial.copy_from_slice(&x);
+                let h = self.difference_step * x[j].abs().max(1.0);
+                trial[j] += h;
+                residuals(&trial, &mut r_trial)?;
+                evaluations += 1;
+                for i in 0..m {
+                    jac[(i, j)] = (r_trial[i] - r[i]) / h;
+                }
+            }
+            let rv = DVector::from_column_slice(&r);
+            let g = jac.tr_mul(&rv);
+            let a = jac.tr_mul(&jac);
+            // Levenberg's damping λ·s·I (s the largest curvature), not Marquardt's λ·diag(A):
+            // with it a step onto a cone's tangent plane is the shortest one, which for a
+            // cone (a distance or angle constraint) lands on its apex.
+            let scale = (0..n).map(|k| a[(k, k)]).fold(1e-12, f64::max);
+            loop {
+                if evaluations >= self.max_evaluations {
+                    break 'outer;
+                }
+                let mut damped = a.clone();
+                for k in 0..n {
+                    damped[(k, k)] += lambda * scale;
+                }
+                let Some(step) = damped.cholesky().map(|c| c.solve(&(-&g))) else {
+                    lambda *= 10.0;
+                    if lambda > 1e12 {
+                        break 'outer;
+                    }
+                    continue;
+                };
+                for k in 0..n {
+                    trial[k] = x[k] + step[k];
+                }
+                residuals(&trial, &mut r_trial)?;
+                evaluations += 1;
+                let new_cost: f64 = r_trial.iter().map(|v| v * v).sum();
+                if new_cost < cost {
+                    let gain = (cost - new_cost) / cost.max(1e-300);
+                    let largest = step.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+                    x.copy_from_slice(&trial);
+                    std::mem::swap(&mut r, &mut r_trial);
+                    cost = new_cost;
+                    lambda = (lambda / 3.0).max(1e-9);
+                    if largest < self.x_tolerance || gain < self.f_tolerance {
+                        break 'outer;
+                    }
+                    break;
+                }
+                lambda *= 4.0;
+                if lambda > 1e12 {
+                    break 'outer;
+                }
+            }
+        }
+        Ok(Minimum {
+            x,
+            f: cost,
+            evaluations,
+        })
+    }
+}
+
 /// SplitMix64: small, fast, seedable, and good enough to scatter starting points.
 #[derive(Clone, Debug)]
 pub struct Rng(u64);
@@ -269,6 +381,49 @@ mod tests {
                 .sum::<f64>()
                 .sqrt();
         assert!(d < 1e-5, "{m:?}");
+    }
+
+    #[test]
+    fn levenberg_marquardt_lands_on_cones_and_valleys() {
+        // A cone (a distance constraint) plus a small quadratic pull: the minimum is within
+        // (pull/weight)² of the cone's tip.
+        let p = [0.3, -0.2, 0.5, 0.1, 0.0, -0.4];
+        let mut r = |x: &[f64], out: &mut Vec<f64>| -> Result<(), Infallible> {
+            out.clear();
+            let d = x
+                .iter()
+                .zip(&p)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            out.push(200.0 * d);
+            out.extend(x.iter().map(|v| v * 1.0));
+            Ok(())
+        };
+        let m = LevenbergMarquardt::default()
+            .minimise(&mut r, &[0.0; 6])
+            .unwrap();
+        let d =
+            m.x.iter()
+                .zip(&p)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+        assert!(d < 1e-4, "{m:?}");
+        assert!(m.evaluations < 150, "{m:?}");
+        let mut rosen = |x: &[f64], out: &mut Vec<f64>| -> Result<(), Infallible> {
+            out.clear();
+            out.push(10.0 * (x[1] - x[0] * x[0]));
+            out.push(1.0 - x[0]);
+            Ok(())
+        };
+        let m = LevenbergMarquardt::default()
+            .minimise(&mut rosen, &[-1.2, 1.0])
+            .unwrap();
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-6 && (m.x[1] - 1.0).abs() < 1e-6,
+            "{m:?}"
+        );
     }
 
     #[test]

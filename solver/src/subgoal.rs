@@ -8,7 +8,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use trex_constraints::Evaluator;
 
-use crate::optimise::{NelderMead, Rng};
+use crate::optimise::{LevenbergMarquardt, NelderMead, Rng};
 use crate::pose::{params_from_pose, pose_from_params, rotation_angle};
 use crate::problem::{SolveError, SolverOptions, StageProblem, anchor_points};
 
@@ -33,6 +33,8 @@ const IK_FAILURE: f64 = 40.0;
 const W_OUT_OF_REACH: f64 = 400.0;
 /// The arm's own margin: keeps the goal configuration clear of obstacles beside the hand.
 const W_ARM_MARGIN: f64 = 2.0;
+/// Weight of penetration in the local phase's feasibility residuals: as strong as a constraint.
+const W_HARD: f64 = 200.0;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SubgoalStatus {
@@ -121,6 +123,50 @@ impl<'p, 'a> Objective<'p, 'a> {
             centres: Vec::new(),
             evaluations: 0,
         }
+    }
+
+    /// Residuals whose squares vanish exactly on the feasible set: constraint violations,
+    /// penetrations (counted from `CONTACT_BUFFER`), and no IK solution (with the slope back
+    /// into reach).
+    fn feasibility(
+        &mut self,
+        eval: &mut Evaluator<'_>,
+        pose: &Isometry3<f64>,
+        out: &mut Vec<f64>,
+    ) -> Result<(), SolveError> {
+        self.evaluations += 1;
+        out.clear();
+        let problem = self.problem;
+        problem.update_reps(eval, pose);
+        let mut costs = std::mem::take(&mut self.costs);
+        problem.costs(eval, pose, &self.functions, &mut costs)?;
+        out.extend(costs.iter().map(|c| W_CONSTRAINT * c.max(0.0)));
+        self.costs = costs;
+        problem.hand_distances(pose, |d| out.push(W_HARD * (CONTACT_BUFFER - d).max(0.0)));
+        let target = problem.base_from_world() * pose;
+        match problem.robot.ik(&target, &self.start_q) {
+            Ok(solution) => {
+                problem.body.world_spheres(
+                    problem.robot,
+                    &problem.world_from_base,
+                    &solution.q,
+                    &mut self.frames,
+                    &mut self.centres,
+                );
+                let arm = problem
+                    .body
+                    .arm_scene_distance(problem.scene, &self.centres);
+                out.push(W_HARD * (CONTACT_BUFFER - arm).max(0.0));
+                out.push(0.0);
+            }
+            Err(_) => {
+                let wrist = pose * Point3::new(0.0, 0.0, -self.wrist_offset);
+                let beyond = ((wrist - self.shoulder).norm() - self.reach).max(0.0);
+                out.push(0.0);
+                out.push(IK_FAILURE + W_OUT_OF_REACH * beyond);
+            }
+        }
+        Ok(())
     }
 
     /// The scalar the optimisers minimise.
@@ -240,31 +286,36 @@ pub fn solve_subgoal(
     scored.sort_by(|a, b| a.0.total_cmp(&b.0));
     let starts = distinct(&scored, options.local_starts.max(1));
 
-    // Local phase from each start until one succeeds.
-    let mut best: Option<(f64, Isometry3<f64>)> = None;
+    // Local phase: from each start, Levenberg–Marquardt onto the feasible set (constraints
+    // met, no penetration, reachable) — the shortest move from a good start, so the
+    // regularisers that ranked the starts keep their say. The best success wins.
+    let mut best: Option<(bool, f64, Isometry3<f64>)> = None;
     let per_start = (budget - objective.evaluations.min(budget)) / starts.len().max(1);
     for start in starts {
         let reference = start.rotation;
         let x0 = params_from_pose(&start, &reference);
-        let nm = NelderMead {
-            max_evaluations: per_start.max(50),
-            f_tolerance: 1e-8,
-            x_tolerance: 1e-5,
-            restarts: 2,
-            target: f64::NEG_INFINITY,
+        let lm = LevenbergMarquardt {
+            max_evaluations: per_start.max(20),
+            ..Default::default()
         };
-        let mut f = |x: &[f64]| objective.value(eval, &pose_from_params(x, &reference));
-        let m = nm.minimise(&mut f, &x0, &[0.04, 0.04, 0.04, 0.25, 0.25, 0.25])?;
+        let mut r = |x: &[f64], out: &mut Vec<f64>| {
+            objective.feasibility(eval, &pose_from_params(x, &reference), out)
+        };
+        let m = lm.minimise(&mut r, &x0)?;
         let pose = pose_from_params(&m.x, &reference);
-        if best.as_ref().is_none_or(|(bf, _)| m.f < *bf) {
-            best = Some((m.f, pose));
-        }
         let score = objective.score(eval, &pose, true)?;
-        if is_success(&score, options) {
-            break;
+        let success = is_success(&score, options);
+        let better = match &best {
+            None => true,
+            Some((was_success, f, _)) => {
+                (success && !was_success) || (success == *was_success && score.total < *f)
+            }
+        };
+        if better {
+            best = Some((success, score.total, pose));
         }
     }
-    let pose = best.map(|(_, p)| p).unwrap_or(objective.start_pose);
+    let pose = best.map(|(_, _, p)| p).unwrap_or(objective.start_pose);
     let score = objective.score(eval, &pose, true)?;
     let status = if is_success(&score, options) {
         SubgoalStatus::Solved

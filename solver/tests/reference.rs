@@ -453,11 +453,37 @@ fn compile_errors_name_the_stage_and_later_plans_still_solve() {
 #[test]
 fn zz_debug_one() {
     let robot = Robot::ur5e();
-    let p = unreachable_target();
-    let starts = random_starts(&robot, &p.world, 1, 5);
     let options = SolverOptions::default();
-    for q in &starts {
-        let t = solve_plan(&robot, &Isometry3::identity(), q, &p.plan, &p.reps, &p.world, &options).unwrap();
-        eprintln!("{}", describe(&t));
+    let p = same_orientation();
+    let starts = random_starts(&robot, &p.world, 8, 2);
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &starts[7],
+        &p.plan,
+        &p.reps,
+        &p.world,
+        &options,
+    )
+    .unwrap();
+    eprintln!("POSES {}", describe(&t));
+    for s in &t.stages {
+        eprintln!("{:?}", s.report);
+    }
+    let p = tilt_cup();
+    let starts = random_starts(&robot, &p.world, 1, 3);
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &starts[0],
+        &p.plan,
+        &p.reps,
+        &p.world,
+        &options,
+    )
+    .unwrap();
+    eprintln!("CUP {}", describe(&t));
+    for s in &t.stages {
+        eprintln!("{:?}", s.report);
     }
 }
