@@ -83,6 +83,54 @@ pub struct SingleAnswer {
     pub phase4_code: Code,
 }
 
+impl SingleAnswer {
+    /// The four phases that make up `plan`: the inverse of [`assemble`].
+    pub fn from_plan(plan: &Plan) -> SingleAnswer {
+        let stages = &plan.stages;
+        SingleAnswer {
+            phase1_decomposition: Decomposition {
+                stages: stages
+                    .iter()
+                    .map(|s| StageOutline {
+                        name: s.name.clone(),
+                        hints: s.hints.clone(),
+                        grasp: s.grasp.clone(),
+                        release: s.release,
+                    })
+                    .collect(),
+            },
+            phase2_constraints: Constraints {
+                stages: stages
+                    .iter()
+                    .map(|s| StageConstraints {
+                        stage: s.name.clone(),
+                        constraints: s.constraints.clone(),
+                    })
+                    .collect(),
+            },
+            phase3_tools: ToolSelection {
+                stages: stages
+                    .iter()
+                    .map(|s| StageTools {
+                        stage: s.name.clone(),
+                        tools: s.tools.clone(),
+                    })
+                    .collect(),
+            },
+            phase4_code: Code {
+                stages: stages
+                    .iter()
+                    .map(|s| StageCode {
+                        stage: s.name.clone(),
+                        code: s.code.clone(),
+                        policy: s.policy.clone(),
+                    })
+                    .collect(),
+            },
+        }
+    }
+}
+
 /// One CoG phase, for the staged mode and for naming things in transcripts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
@@ -499,36 +547,7 @@ mod tests {
     #[test]
     fn the_phase_schemas_name_exactly_the_answer_types_fields() {
         let plan = full_plan();
-        let s = &plan.stages[0];
-        let single = SingleAnswer {
-            phase1_decomposition: Decomposition {
-                stages: vec![StageOutline {
-                    name: s.name.clone(),
-                    hints: s.hints.clone(),
-                    grasp: s.grasp.clone(),
-                    release: s.release,
-                }],
-            },
-            phase2_constraints: Constraints {
-                stages: vec![StageConstraints {
-                    stage: s.name.clone(),
-                    constraints: s.constraints.clone(),
-                }],
-            },
-            phase3_tools: ToolSelection {
-                stages: vec![StageTools {
-                    stage: s.name.clone(),
-                    tools: s.tools.clone(),
-                }],
-            },
-            phase4_code: Code {
-                stages: vec![StageCode {
-                    stage: s.name.clone(),
-                    code: s.code.clone(),
-                    policy: s.policy.clone(),
-                }],
-            },
-        };
+        let single = SingleAnswer::from_plan(&plan);
         let value = serde_json::to_value(&single).unwrap();
         same_keys(&single_schema().schema, &value, "single");
         let single_schema = single_schema();

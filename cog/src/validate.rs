@@ -53,44 +53,39 @@ impl StageCheck<'_> {
     fn tools(&mut self, capabilities: &Capabilities) {
         let catalogue = self.catalogue;
         for (j, choice) in self.stage.tools.iter().enumerate() {
-            let Some(tool) = catalogue.get(&choice.tool) else {
-                if !choice.tool.trim().is_empty() {
+            match catalogue.get(&choice.tool) {
+                Some(tool) => {
+                    for input in &tool.inputs {
+                        if let Err(why) = capabilities.supplies(input) {
+                            self.problem(
+                                &format!("tools[{j}].tool"),
+                                format!("{} {why}", tool.name),
+                            );
+                        }
+                    }
+                }
+                // An empty name is a structural problem, reported by Plan::problems.
+                None if choice.tool.trim().is_empty() => {}
+                None => {
                     let known = catalogue.names();
+                    let known = if known.is_empty() {
+                        "(none registered)".to_string()
+                    } else {
+                        known.join(", ")
+                    };
                     self.problem(
                         &format!("tools[{j}].tool"),
                         format!(
-                            "'{}' is not a registered tool; choose one of: {}",
-                            choice.tool,
-                            if known.is_empty() {
-                                "(none registered)".to_string()
-                            } else {
-                                known.join(", ")
-                            }
+                            "'{}' is not a registered tool; choose one of: {known}",
+                            choice.tool
                         ),
                     );
-                }
-                continue;
-            };
-            for input in &tool.inputs {
-                if let Err(why) = capabilities.supplies(input) {
-                    self.problem(&format!("tools[{j}].tool"), format!("{} {why}", tool.name));
                 }
             }
-            if let (Some([x, y, w, h]), Some((width, height))) =
-                (choice.region, capabilities.image_size)
+            if let (Some(region), Some(size)) = (choice.region, capabilities.image_size)
+                && let Some(message) = region_problem(region, size)
             {
-                let inside = w > 0
-                    && h > 0
-                    && u64::from(x) + u64::from(w) <= u64::from(width)
-                    && u64::from(y) + u64::from(h) <= u64::from(height);
-                if !inside {
-                    self.problem(
-                        &format!("tools[{j}].region"),
-                        format!(
-                            "[{x}, {y}, {w}, {h}] is not a non-empty box inside the {width}×{height} image"
-                        ),
-                    );
-                }
+                self.problem(&format!("tools[{j}].region"), message);
             }
         }
     }
@@ -210,6 +205,17 @@ impl StageCheck<'_> {
             )),
         }
     }
+}
+
+/// Why a `[x, y, width, height]` region is not a non-empty box inside the image, if it is not.
+fn region_problem([x, y, w, h]: [u32; 4], (width, height): (u32, u32)) -> Option<String> {
+    let inside = w > 0
+        && h > 0
+        && u64::from(x) + u64::from(w) <= u64::from(width)
+        && u64::from(y) + u64::from(h) <= u64::from(height);
+    (!inside).then(|| {
+        format!("[{x}, {y}, {w}, {h}] is not a non-empty box inside the {width}×{height} image")
+    })
 }
 
 fn function_list<'a>(names: impl Iterator<Item = &'a str>) -> String {

@@ -5,10 +5,7 @@
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
-use trex_cog::schema::{
-    Code, Constraints, Decomposition, SingleAnswer, StageCode, StageConstraints, StageOutline,
-    StageTools, ToolSelection,
-};
+use trex_cog::schema::SingleAnswer;
 use trex_cog::{
     ApiKey, Capabilities, Catalogue, CatalogueTool, Plan, PngImage, Prompts, RetryPolicy, Task,
     VlmClient, VlmConfig,
@@ -104,51 +101,7 @@ pub fn client(url: &str) -> VlmClient {
 
 /// The four phase answers that make up `plan`.
 pub fn phases(plan: &Plan) -> SingleAnswer {
-    SingleAnswer {
-        phase1_decomposition: Decomposition {
-            stages: plan
-                .stages
-                .iter()
-                .map(|s| StageOutline {
-                    name: s.name.clone(),
-                    hints: s.hints.clone(),
-                    grasp: s.grasp.clone(),
-                    release: s.release,
-                })
-                .collect(),
-        },
-        phase2_constraints: Constraints {
-            stages: plan
-                .stages
-                .iter()
-                .map(|s| StageConstraints {
-                    stage: s.name.clone(),
-                    constraints: s.constraints.clone(),
-                })
-                .collect(),
-        },
-        phase3_tools: ToolSelection {
-            stages: plan
-                .stages
-                .iter()
-                .map(|s| StageTools {
-                    stage: s.name.clone(),
-                    tools: s.tools.clone(),
-                })
-                .collect(),
-        },
-        phase4_code: Code {
-            stages: plan
-                .stages
-                .iter()
-                .map(|s| StageCode {
-                    stage: s.name.clone(),
-                    code: s.code.clone(),
-                    policy: s.policy.clone(),
-                })
-                .collect(),
-        },
-    }
+    SingleAnswer::from_plan(plan)
 }
 
 pub fn to_json(value: &impl serde::Serialize) -> String {
