@@ -5,8 +5,13 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::Duration;
-use trex_host::{Frame, Registry, registry::history};
+use trex_cog::{
+    Capabilities, Catalogue, CatalogueTool, Cog, Mode, Options, Plan, PngImage, Prompts, Task,
+    Transcript, VlmClient, VlmConfig,
+};
+use trex_host::{Frame, Registry, registry::history, services};
 
 #[derive(Parser)]
 #[command(
@@ -21,6 +26,14 @@ struct Cli {
     /// History of measured execution times [default: $XDG_STATE_HOME/trex/history.json].
     #[arg(long, global = true)]
     history: Option<PathBuf>,
+    /// An OpenAI-compatible VLM server, e.g. http://localhost:11434/v1, for `plan` and for
+    /// plugins that ask the host for completions [default: $TREX_VLM_URL]. The key comes from
+    /// $TREX_VLM_API_KEY or $OPENAI_API_KEY.
+    #[arg(long, global = true, value_name = "URL")]
+    vlm: Option<String>,
+    /// The VLM's model name [default: $TREX_VLM_MODEL].
+    #[arg(long, global = true)]
+    model: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -57,9 +70,47 @@ enum Command {
         #[arg(long, default_value_t = 120)]
         timeout: u64,
     },
+    /// Plan a task with the Chain of Grounding (or validate a hand-written plan with --plan)
+    /// and write plan.json, with its transcript beside it.
+    Plan {
+        #[arg(long)]
+        instruction: String,
+        #[arg(long)]
+        frame: PathBuf,
+        /// Validate this plan against the registry instead of asking the VLM.
+        #[arg(long = "plan", value_name = "FILE")]
+        plan_file: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "single")]
+        mode: ModeArg,
+        /// The ablation: one simple prompt asking for the plan, no CoG phases.
+        #[arg(long)]
+        no_cog: bool,
+        /// Calls allowed to repair an unreadable answer or an invalid plan.
+        #[arg(long, default_value_t = 2)]
+        repairs: u32,
+        /// λ: how much one second of measured extraction time weighs against success.
+        #[arg(long, default_value_t = 0.1, value_name = "λ")]
+        latency_weight: f64,
+        /// Seconds one VLM request may take.
+        #[arg(long, default_value_t = 180)]
+        vlm_timeout: u64,
+        /// A prompt directory to use instead of the built-in cog-v1 set.
+        #[arg(long, value_name = "DIR")]
+        prompts: Option<PathBuf>,
+        #[arg(short = 'o', long, value_name = "plan.json")]
+        output: PathBuf,
+    },
     /// Internal: the child side of `check`.
     #[command(name = "__check-one", hide = true)]
     CheckOne { library: PathBuf, config: String },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ModeArg {
+    /// One call whose answer holds the four phases in order.
+    Single,
+    /// Four calls, each phase's answer fed to the next.
+    Staged,
 }
 
 /// An error that is the user's input's fault (exit 2) rather than a failed check (exit 1).
@@ -102,6 +153,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
     if let Some(warning) = &registry.history_warning {
         eprintln!("warning: {warning}");
     }
+    let (vlm_url, vlm_model) = (cli.vlm.clone(), cli.model.clone());
     let code = match cli.command {
         Command::Tools { json } => tools(&registry, json)?,
         Command::Extract {
@@ -110,7 +162,42 @@ fn run(cli: Cli) -> Result<ExitCode> {
             objects,
             instruction,
             json,
-        } => extract(&registry, &tool, &frame, &objects, &instruction, json)?,
+        } => {
+            serve_plugins_vlm(vlm_url, vlm_model);
+            extract(&registry, &tool, &frame, &objects, &instruction, json)?
+        }
+        Command::Plan {
+            instruction,
+            frame,
+            plan_file,
+            mode,
+            no_cog,
+            repairs,
+            latency_weight,
+            vlm_timeout,
+            prompts,
+            output,
+        } => {
+            let args = PlanArgs {
+                instruction,
+                frame,
+                plan_file,
+                options: Options {
+                    mode: match mode {
+                        ModeArg::Single => Mode::Single,
+                        ModeArg::Staged => Mode::Staged,
+                    },
+                    no_cog,
+                    repairs,
+                    latency_weight,
+                    ..Options::default()
+                },
+                vlm_timeout: Duration::from_secs(vlm_timeout),
+                prompts,
+                output,
+            };
+            plan(&registry, args, vlm_url, vlm_model)?
+        }
         Command::Check {
             targets,
             junit,
@@ -290,4 +377,190 @@ fn resolve_target(registry: &Registry, target: &str) -> Result<Target> {
         library: PathBuf::from(target),
         config: serde_json::Value::Object(Default::default()),
     })
+}
+
+/// The VLM configured by --vlm/--model or the environment, if any.
+fn vlm_client(
+    url: Option<String>,
+    model: Option<String>,
+    timeout: Option<Duration>,
+) -> Result<Option<Arc<VlmClient>>> {
+    let config = VlmConfig::resolve(url, model).map_err(|e| BadInput(e.to_string()))?;
+    let Some(mut config) = config else {
+        return Ok(None);
+    };
+    if let Some(timeout) = timeout {
+        config.timeout = timeout;
+    }
+    let client = VlmClient::new(config).map_err(|e| BadInput(e.to_string()))?;
+    Ok(Some(Arc::new(client)))
+}
+
+/// Lets plugins ask the host's VLM, when one is configured. A bad configuration is only a
+/// warning here: most tools never ask.
+fn serve_plugins_vlm(url: Option<String>, model: Option<String>) {
+    match vlm_client(url, model, None) {
+        Ok(Some(client)) => {
+            services::set_vlm(client);
+        }
+        Ok(None) => {}
+        Err(e) => eprintln!("warning: plugins get no VLM: {e}"),
+    }
+}
+
+struct PlanArgs {
+    instruction: String,
+    frame: PathBuf,
+    plan_file: Option<PathBuf>,
+    options: Options,
+    vlm_timeout: Duration,
+    prompts: Option<PathBuf>,
+    output: PathBuf,
+}
+
+/// The prompt set compiled into the binary, so that it plans from any directory.
+fn builtin_prompts() -> Result<Prompts> {
+    macro_rules! files {
+        ($($name:literal),*) => {
+            [$(($name, include_str!(concat!("../assets/prompts/cog-v1/", $name)))),*]
+        };
+    }
+    let files = files!(
+        "system.md",
+        "single.md",
+        "phase1.md",
+        "phase2.md",
+        "phase3.md",
+        "phase4.md",
+        "no-cog.md",
+        "repair.md",
+        "reanswer.md",
+        "examples.md"
+    );
+    Ok(Prompts::from_files("cog-v1", &files)?)
+}
+
+/// The live registry as CoG validates against it and shows it to the VLM.
+fn catalogue(registry: &Registry) -> Catalogue {
+    let tools = registry
+        .tools
+        .iter()
+        .map(|t| CatalogueTool {
+            name: t.name().to_string(),
+            inputs: t.manifest.inputs.iter().map(|i| i.to_string()).collect(),
+            output_kind: t.manifest.output_kind.to_string(),
+        })
+        .collect();
+    Catalogue::new(tools, registry.to_json())
+}
+
+fn plan(
+    registry: &Registry,
+    args: PlanArgs,
+    vlm_url: Option<String>,
+    vlm_model: Option<String>,
+) -> Result<ExitCode> {
+    warn_problems(registry);
+    let lambda = args.options.latency_weight;
+    if !(lambda.is_finite() && lambda >= 0.0) {
+        return Err(BadInput(format!(
+            "--latency-weight must be a number ≥ 0, not {lambda}"
+        ))
+        .into());
+    }
+    let frame = Frame::load(&args.frame).map_err(|e| BadInput(e.to_string()))?;
+    let capabilities = Capabilities::frame(frame.width, frame.height, &args.instruction);
+    let catalogue = catalogue(registry);
+    let engine = trex_constraints::Engine::default();
+    let transcript_path = trex_cog::transcript::path_for(&args.output);
+    let mut transcript = Transcript::default();
+    let write_transcript = |transcript: &Transcript, redact: &dyn Fn(&str) -> String| {
+        transcript
+            .write(&transcript_path, redact)
+            .with_context(|| format!("cannot write {}", transcript_path.display()))
+    };
+
+    if let Some(file) = &args.plan_file {
+        if vlm_url.is_some() {
+            return Err(BadInput("give --vlm or --plan, not both".into()).into());
+        }
+        let plan = Plan::from_file(file).map_err(|e| BadInput(e.to_string()))?;
+        if plan.instruction != args.instruction {
+            eprintln!(
+                "warning: {} is for \"{}\", not for --instruction",
+                file.display(),
+                plan.instruction
+            );
+        }
+        let problems =
+            trex_cog::check_plan(&plan, &catalogue, &capabilities, &engine, &mut transcript);
+        write_transcript(&transcript, &|t| t.to_string())?;
+        if !problems.is_empty() {
+            let list: Vec<String> = problems.iter().map(|p| format!("  {p}")).collect();
+            return Err(BadInput(format!(
+                "{}: {} problem(s):\n{}",
+                file.display(),
+                problems.len(),
+                list.join("\n")
+            ))
+            .into());
+        }
+        return write_plan(&args.output, &plan, &transcript_path, &transcript);
+    }
+
+    let client = vlm_client(vlm_url, vlm_model, Some(args.vlm_timeout))?.ok_or_else(|| {
+        BadInput(
+            "plan needs --vlm URL --model M (or TREX_VLM_URL and TREX_VLM_MODEL), or --plan FILE"
+                .into(),
+        )
+    })?;
+    let prompts = match &args.prompts {
+        Some(dir) => Prompts::from_dir(dir).map_err(|e| BadInput(e.to_string()))?,
+        None => builtin_prompts()?,
+    };
+    let png = services::frame_png(&frame).map_err(anyhow::Error::msg)?;
+    let task = Task {
+        instruction: args.instruction.clone(),
+        image: PngImage::from_png_bytes(&png),
+        capabilities,
+    };
+    let cog = Cog {
+        vlm: client.as_ref(),
+        prompts: &prompts,
+        catalogue: &catalogue,
+        engine: &engine,
+    };
+    let result = cog.plan(&task, &args.options, &mut transcript);
+    write_transcript(&transcript, &|t| client.redact(t))?;
+    let plan =
+        result.with_context(|| format!("no plan (transcript: {})", transcript_path.display()))?;
+    write_plan(&args.output, &plan, &transcript_path, &transcript)
+}
+
+fn write_plan(
+    path: &Path,
+    plan: &Plan,
+    transcript_path: &Path,
+    transcript: &Transcript,
+) -> Result<ExitCode> {
+    let json = serde_json::to_string_pretty(plan)?;
+    std::fs::write(path, json + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    println!(
+        "{}: {} stage(s), {} VLM call(s) ({}); transcript {}",
+        path.display(),
+        plan.stages.len(),
+        transcript.calls.len(),
+        transcript.mode,
+        transcript_path.display()
+    );
+    for (i, stage) in plan.stages.iter().enumerate() {
+        let tools: Vec<String> = stage
+            .tools
+            .iter()
+            .map(|t| format!("{} ← {}", t.object, t.tool))
+            .collect();
+        println!("  {}. {}: {}", i + 1, stage.name, tools.join(", "));
+    }
+    Ok(ExitCode::SUCCESS)
 }
