@@ -58,8 +58,8 @@ pub struct RetryPolicy {
     pub base_delay: Duration,
     /// No computed wait is longer than this.
     pub max_delay: Duration,
-    /// A server's `Retry-After` is honoured up to this long; beyond it we would rather fail
-    /// and say so than sit silent for minutes.
+    /// A server's `Retry-After` is honoured up to this long; a server that asks for longer
+    /// gets no retry (an earlier one would only be refused again), and the error says so.
     pub max_retry_after: Duration,
 }
 
@@ -557,12 +557,12 @@ impl VlmClient {
         })
     }
 
-    /// Waits before attempt `attempt + 1`: the server's `Retry-After` if it gave one (capped),
-    /// else exponential backoff with jitter.
+    /// Waits before attempt `attempt + 1`: the server's `Retry-After` if it gave one, else
+    /// exponential backoff with jitter.
     fn delay(&self, attempt: u32, retry_after: Option<Duration>) -> Duration {
         let policy = &self.config.retry;
         if let Some(wait) = retry_after {
-            return wait.min(policy.max_retry_after);
+            return wait;
         }
         let exponential = policy
             .base_delay
@@ -605,6 +605,10 @@ impl Vlm for VlmClient {
                     if attempt >= max_attempts {
                         return Err(with_attempts(error, attempt));
                     }
+                    let cap = self.config.retry.max_retry_after;
+                    if let Some(wait) = retry_after.filter(|w| *w > cap) {
+                        return Err(with_attempts(wait_too_long(error, wait, cap), attempt));
+                    }
                     std::thread::sleep(self.delay(attempt, retry_after));
                 }
             }
@@ -614,6 +618,29 @@ impl Vlm for VlmClient {
 
     fn model(&self) -> &str {
         &self.config.model
+    }
+}
+
+/// `error`, saying that the server asked to wait longer than this client does.
+fn wait_too_long(error: VlmError, wait: Duration, cap: Duration) -> VlmError {
+    let note = format!(
+        " (the server asks to retry after {} s, longer than the {} s this client waits)",
+        wait.as_secs_f64(),
+        cap.as_secs_f64()
+    );
+    match error {
+        VlmError::Http {
+            endpoint,
+            status,
+            message,
+            attempts,
+        } => VlmError::Http {
+            endpoint,
+            status,
+            message: format!("{message}{note}"),
+            attempts,
+        },
+        other => other,
     }
 }
 
@@ -790,7 +817,7 @@ mod tests {
     }
 
     #[test]
-    fn backoff_doubles_with_jitter_and_retry_after_is_capped() {
+    fn backoff_doubles_with_jitter_and_retry_after_is_taken_as_given() {
         let mut config = VlmConfig::new("http://127.0.0.1:9/v1", "m");
         config.retry = RetryPolicy {
             max_attempts: 5,
@@ -808,10 +835,6 @@ mod tests {
         assert_eq!(
             client.delay(1, Some(Duration::from_secs(1))),
             Duration::from_secs(1)
-        );
-        assert_eq!(
-            client.delay(1, Some(Duration::from_secs(600))),
-            Duration::from_secs(2)
         );
     }
 

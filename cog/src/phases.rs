@@ -145,7 +145,7 @@ impl Cog<'_> {
         options: &Options,
         transcript: &mut Transcript,
     ) -> Result<Plan, CogError> {
-        let vars = self.vars(task, options);
+        let vars = self.vars(task, options)?;
         let asker = Asker {
             cog: self,
             task,
@@ -192,25 +192,24 @@ impl Cog<'_> {
         }
     }
 
-    fn vars(&self, task: &Task, options: &Options) -> Vars {
+    /// The placeholders every prompt of the run may use.
+    fn vars(&self, task: &Task, options: &Options) -> Result<Vars, PromptError> {
         let registry = serde_json::to_string_pretty(&self.catalogue.registry_json)
             .unwrap_or_else(|_| self.catalogue.registry_json.to_string());
         let image_size = match task.capabilities.image_size {
             Some((w, h)) => format!("{w}×{h} pixels"),
             None => "unknown size".to_string(),
         };
-        Vars::default()
+        Ok(Vars::default()
             .with("instruction", task.instruction.clone())
             .with("registry_json", registry)
             .with("prelude_doc", Engine::prelude_doc())
             .with(
                 "examples",
-                self.prompts
-                    .render("examples.md", &Vars::default())
-                    .unwrap_or_default(),
+                self.prompts.render("examples.md", &Vars::default())?,
             )
             .with("latency_weight", format!("{}", options.latency_weight))
-            .with("image_size", image_size)
+            .with("image_size", image_size))
     }
 }
 
@@ -327,12 +326,7 @@ impl Asker<'_> {
         budget: &mut Budget,
         transcript: &mut Transcript,
     ) -> Result<(T, Value), CogError> {
-        let mut vars = self.vars.clone();
-        for key in ["previous", "plan", "problems"] {
-            if let Some(value) = extra.get(key) {
-                vars.set(key, value);
-            }
-        }
+        let vars = self.vars.clone().merged(extra);
         let user = Message::user(self.cog.prompts.render(file, &vars)?)
             .with_image(self.task.image.clone());
         let mut request = ChatRequest {

@@ -143,6 +143,13 @@ impl Vars {
     pub fn get(&self, name: &str) -> Option<&str> {
         self.0.get(name).map(String::as_str)
     }
+
+    /// These values, with `other`'s added (and winning where both have one).
+    pub fn merged(mut self, other: &Vars) -> Vars {
+        self.0
+            .extend(other.0.iter().map(|(k, v)| (k.clone(), v.clone())));
+        self
+    }
 }
 
 #[cfg(test)]

@@ -248,3 +248,20 @@ fn a_body_that_is_not_a_completion_is_reported_with_an_excerpt() {
     assert!(matches!(err, VlmError::BadResponse { .. }), "{err:?}");
     assert!(err.to_string().contains("no choices[0]"), "{err}");
 }
+
+#[test]
+fn a_retry_after_longer_than_the_client_waits_is_reported_not_retried() {
+    let server = FakeVlm::start(vec![
+        Reply::error(429, "quota").with_header("Retry-After", "3600"),
+        Reply::content("{\"ok\": true}"),
+    ]);
+    let err = client(&server.url()).chat(&request()).unwrap_err();
+    assert_eq!(server.received().len(), 1);
+    assert!(matches!(err, VlmError::Http { status: 429, .. }), "{err:?}");
+    assert!(
+        err.to_string().contains(
+            "the server asks to retry after 3600 s, longer than the 5 s this client waits"
+        ),
+        "{err}"
+    );
+}
