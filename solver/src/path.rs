@@ -10,7 +10,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use trex_constraints::Evaluator;
 
 use crate::optimise::NelderMead;
-use crate::pose::{densify, interpolate, rotation_angle};
+use crate::pose::{densify, interpolate, pose_error};
 use crate::problem::{SolveError, SolverOptions, StageProblem};
 use crate::smoothing::smooth_joint_path;
 
@@ -25,6 +25,8 @@ const JOINT_JUMP: f64 = 20.0;
 const END_SLOPE: f64 = 0.5;
 /// Distances are compared with this much slack (numerical noise of the sphere queries).
 const CLEARANCE_SLACK: f64 = 1e-6;
+/// Largest joint step between samples of a joint-space route (rad).
+const JOINT_SAMPLE: f64 = 0.05;
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum PathStatus {
@@ -74,6 +76,8 @@ struct Tracer<'p, 'a> {
     /// Clearance at the two ends: samples near an end need only as much as the end has.
     start_clearance: f64,
     end_clearance: f64,
+    /// The end's joints, when fixed (the subgoal's IK solution).
+    end_q: Option<Vec<f64>>,
     costs: Vec<f64>,
     frames: Vec<Isometry3<f64>>,
     centres: Vec<Point3<f64>>,
@@ -96,6 +100,7 @@ impl<'p, 'a> Tracer<'p, 'a> {
             end,
             start_clearance: 0.0,
             end_clearance: 0.0,
+            end_q: end_q.map(<[f64]>::to_vec),
             costs: Vec::new(),
             frames: Vec::new(),
             centres: Vec::new(),
@@ -170,52 +175,83 @@ impl<'p, 'a> Tracer<'p, 'a> {
         poses
     }
 
-    /// IK along `poses` (seeded by each previous sample), scoring everything a path needs.
+    /// IK along `poses`, each sample seeded by the previous one (joint-space continuity);
+    /// the last sample is `end_q` when the end's joints are fixed. Returns the joints and
+    /// how many samples had no solution (they repeat the previous joints).
+    fn ik_chain(&self, poses: &[Isometry3<f64>], seed_q: &[f64]) -> (Vec<Vec<f64>>, usize) {
+        let p = self.problem;
+        let base_from_world = p.base_from_world();
+        let mut joints: Vec<Vec<f64>> = Vec::with_capacity(poses.len());
+        let mut failures = 0;
+        for (i, pose) in poses.iter().enumerate() {
+            let q = if i == 0 {
+                seed_q.to_vec()
+            } else if i + 1 == poses.len()
+                && let Some(end_q) = &self.end_q
+            {
+                end_q.clone()
+            } else {
+                let prev = &joints[i - 1];
+                match p.robot.ik(&(base_from_world * pose), prev) {
+                    Ok(s) => s.q,
+                    Err(_) => {
+                        failures += 1;
+                        prev.clone()
+                    }
+                }
+            };
+            joints.push(q);
+        }
+        (joints, failures)
+    }
+
+    /// A Cartesian route through IK.
     fn trace(
         &mut self,
         eval: &mut Evaluator<'_>,
         poses: &[Isometry3<f64>],
         seed_q: &[f64],
     ) -> Result<Trace, SolveError> {
+        let (joints, failures) = self.ik_chain(poses, seed_q);
+        self.evaluate(eval, poses, joints, failures)
+    }
+
+    /// A joint-space route (poses by FK), e.g. after smoothing.
+    fn trace_joints(
+        &mut self,
+        eval: &mut Evaluator<'_>,
+        joints: Vec<Vec<f64>>,
+    ) -> Result<Trace, SolveError> {
+        let poses: Vec<Isometry3<f64>> = joints.iter().map(|q| self.problem.tcp(q)).collect();
+        self.evaluate(eval, &poses, joints, 0)
+    }
+
+    /// Scores samples (pose, joints) for everything a path needs: continuity, clearance,
+    /// path constraints, length.
+    fn evaluate(
+        &mut self,
+        eval: &mut Evaluator<'_>,
+        poses: &[Isometry3<f64>],
+        joints: Vec<Vec<f64>>,
+        ik_failures: usize,
+    ) -> Result<Trace, SolveError> {
         self.evaluations += 1;
         let p = self.problem;
-        let base_from_world = p.base_from_world();
         let n_path = p.path_functions.len();
         let mut worst = vec![f64::NEG_INFINITY; n_path];
-        let mut joints: Vec<Vec<f64>> = Vec::with_capacity(poses.len());
-        let (mut ik_failures, mut jumps) = (0usize, 0usize);
+        let mut jumps = 0usize;
         let (mut constraint, mut collision, mut short) = (0.0, 0.0, 0.0);
         let mut min_distance = f64::INFINITY;
         let mut length = 0.0;
-        let mut prev = seed_q.to_vec();
-        for (i, pose) in poses.iter().enumerate() {
+        for (i, (pose, q)) in poses.iter().zip(&joints).enumerate() {
             if i > 0 {
-                let (dp, dr) = (
-                    (pose.translation.vector - poses[i - 1].translation.vector).norm(),
-                    rotation_angle(&pose.rotation, &poses[i - 1].rotation),
-                );
+                let (dp, dr) = pose_error(pose, &poses[i - 1]);
                 length += dp + dr;
-            }
-            let q = if i == 0 {
-                seed_q.to_vec()
-            } else {
-                match p.robot.ik(&(base_from_world * pose), &prev) {
-                    Ok(s) => s.q,
-                    Err(_) => {
-                        ik_failures += 1;
-                        prev.clone()
-                    }
+                if max_step(q, &joints[i - 1]) > self.options.max_joint_step {
+                    jumps += 1;
                 }
-            };
-            let step = q
-                .iter()
-                .zip(&prev)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            if step > self.options.max_joint_step {
-                jumps += 1;
             }
-            let d = self.clearance(pose, &q);
+            let d = self.clearance(pose, q);
             min_distance = min_distance.min(d);
             collision += W_COLLISION * (self.options.collision_margin - d).max(0.0);
             short += (self.required(&pose.translation.vector) - d).max(0.0);
@@ -229,8 +265,6 @@ impl<'p, 'a> Tracer<'p, 'a> {
                 }
                 self.costs = costs;
             }
-            prev = q.clone();
-            joints.push(q);
         }
         let tol = self.options.constraint_tolerance;
         let reason = if ik_failures > 0 {
@@ -243,7 +277,7 @@ impl<'p, 'a> Tracer<'p, 'a> {
                 format!("the joints jump between {jumps} neighbouring samples (IK branch change)"),
                 false,
             ))
-        } else if short > 1e-9 {
+        } else if short > 0.0 {
             Some((
                 format!(
                     "the path comes within {:.4} m of the scene (clearance {:.3} m required)",
@@ -281,57 +315,38 @@ impl<'p, 'a> Tracer<'p, 'a> {
         })
     }
 
-    /// Checks a joint path as executed (poses by FK) with the same rules as `trace`.
-    fn check_joints(
-        &mut self,
-        eval: &mut Evaluator<'_>,
-        joints: &[Vec<f64>],
-    ) -> Result<Trace, SolveError> {
-        let p = self.problem;
-        let n_path = p.path_functions.len();
-        let mut worst = vec![f64::NEG_INFINITY; n_path];
-        let mut min_distance = f64::INFINITY;
-        let mut short = 0.0;
-        let mut jumps = 0;
-        for (i, q) in joints.iter().enumerate() {
-            let pose = p.tcp(q);
-            if i > 0 {
-                let step = q
-                    .iter()
-                    .zip(&joints[i - 1])
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max);
-                if step > self.options.max_joint_step {
-                    jumps += 1;
-                }
-            }
-            let d = self.clearance(&pose, q);
-            min_distance = min_distance.min(d);
-            short += (self.required(&pose.translation.vector) - d).max(0.0);
-            if n_path > 0 {
-                p.update_reps(eval, &pose);
-                let mut costs = std::mem::take(&mut self.costs);
-                p.costs(eval, &pose, &p.path_functions, &mut costs)?;
-                for (w, c) in worst.iter_mut().zip(&costs) {
-                    *w = w.max(*c);
-                }
-                self.costs = costs;
+    /// Joint-space polyline start → via… → end, split so that no joint moves more than
+    /// `JOINT_SAMPLE` and the TCP no more than the sample step between samples.
+    fn joint_route(&self, start_q: &[f64], via: &[Vec<f64>], end_q: &[f64]) -> Vec<Vec<f64>> {
+        let mut knots: Vec<&[f64]> = vec![start_q];
+        knots.extend(via.iter().map(|q| q.as_slice()));
+        knots.push(end_q);
+        let mut out = vec![start_q.to_vec()];
+        for w in knots.windows(2) {
+            let tcp_step = pose_error(&self.problem.tcp(w[0]), &self.problem.tcp(w[1])).0;
+            let n = ((max_step(w[0], w[1]) / JOINT_SAMPLE)
+                .max(tcp_step / self.options.sample_step)
+                .ceil() as usize)
+                .max(1);
+            for k in 1..=n {
+                let t = k as f64 / n as f64;
+                out.push(
+                    w[0].iter()
+                        .zip(w[1])
+                        .map(|(a, b)| a + (b - a) * t)
+                        .collect(),
+                );
             }
         }
-        let tol = self.options.constraint_tolerance;
-        let feasible = jumps == 0 && short <= 1e-9 && worst.iter().all(|w| *w <= tol);
-        Ok(Trace {
-            joints: joints.to_vec(),
-            cost: 0.0,
-            feasible,
-            worst: worst
-                .into_iter()
-                .map(|w| if w.is_finite() { w } else { 0.0 })
-                .collect(),
-            min_distance,
-            reason: None,
-        })
+        out
     }
+}
+
+fn max_step(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
 }
 
 /// Plans the path of `problem` from `start_q` to the subgoal `goal` (world TCP pose, with
@@ -351,12 +366,18 @@ pub fn solve_path(
     } else {
         *goal
     };
+    // The free part ends at fixed joints: the subgoal's, or for a grasp the pre-grasp's
+    // nearest them (so the approach stays on the subgoal's IK branch).
     let end_q = if problem.grasp.is_some() {
-        None
+        problem
+            .robot
+            .ik(&(problem.base_from_world() * free_end), goal_q)
+            .ok()
+            .map(|s| s.q)
     } else {
-        Some(goal_q)
+        Some(goal_q.to_vec())
     };
-    let mut tracer = Tracer::new(problem, options, start_q, free_end, end_q);
+    let mut tracer = Tracer::new(problem, options, start_q, free_end, end_q.as_deref());
     let (free, control_points) = search_free_route(&mut tracer, eval, start_q, options)?;
     let mut evaluations = tracer.evaluations;
     if let Some((reason, constraint)) = free.reason.clone() {
@@ -378,7 +399,7 @@ pub fn solve_path(
         let Ok(candidate) = smooth_joint_path(&joints, problem.robot.joint_limits(), trust) else {
             break;
         };
-        let check = tracer.check_joints(eval, &candidate)?;
+        let check = tracer.trace_joints(eval, candidate.clone())?;
         evaluations += 1;
         if check.feasible {
             joints = candidate;
@@ -387,7 +408,7 @@ pub fn solve_path(
         }
         trust *= 0.5;
     }
-    let mut final_trace = tracer.check_joints(eval, &joints)?;
+    let mut final_trace = tracer.trace_joints(eval, joints.clone())?;
 
     // The approach: straight in along the gripper axis.
     let mut approach_start = None;
@@ -460,9 +481,11 @@ fn failed(
     }
 }
 
-/// The straight line if it is feasible; otherwise detours through one or two control points:
-/// structured seeds (over and around the line) scored first, then Nelder–Mead on the best,
-/// keeping the cheapest feasible route seen. Returns the best trace and its control count.
+/// The straight line if it is feasible; otherwise the straight line in joint space, then
+/// detours through one or two control points — Cartesian (IK along the way) and joint-space
+/// (IK at the control points only) — scored from structured seeds over and beside the line,
+/// then Nelder–Mead on the best Cartesian one, keeping the cheapest feasible route seen.
+/// Returns the best trace and its control count.
 fn search_free_route(
     tracer: &mut Tracer<'_, '_>,
     eval: &mut Evaluator<'_>,
@@ -474,8 +497,126 @@ fn search_free_route(
     if line.feasible {
         return Ok((line, 0));
     }
-    let a = tracer.start.translation.vector;
-    let b = tracer.end.translation.vector;
+    let end_q = tracer.end_q.clone();
+    if let Some(end_q) = &end_q {
+        let joints = tracer.joint_route(start_q, &[], end_q);
+        let t = tracer.trace_joints(eval, joints)?;
+        if t.feasible {
+            return Ok((t, 0));
+        }
+    }
+    let seeds = detour_seeds(&tracer.start, &tracer.end);
+    let mut best_feasible: Option<(Trace, usize)> = None;
+    let mut best_any: (Trace, usize) = (line, 0);
+    let keep = |t: Trace,
+                k: usize,
+                best_feasible: &mut Option<(Trace, usize)>,
+                best_any: &mut (Trace, usize)| {
+        if t.feasible {
+            if best_feasible.as_ref().is_none_or(|(b, _)| t.cost < b.cost) {
+                *best_feasible = Some((t, k));
+            }
+        } else if t.cost < best_any.0.cost {
+            *best_any = (t, k);
+        }
+    };
+    let mut scored: Vec<(f64, Vec<Point3<f64>>)> = Vec::new();
+    for via in &seeds {
+        let poses = tracer.route(via);
+        let t = tracer.trace(eval, &poses, start_q)?;
+        scored.push((t.cost, via.clone()));
+        keep(t, via.len(), &mut best_feasible, &mut best_any);
+        // The same detour in joint space: IK at the control points, near the joint line.
+        if let Some(t) = joint_detour(tracer, eval, start_q, end_q.as_deref(), via)? {
+            keep(t, via.len(), &mut best_feasible, &mut best_any);
+        }
+    }
+    if best_feasible.is_none() {
+        scored.sort_by(|x, y| x.0.total_cmp(&y.0));
+        // Refine the best Cartesian seeds until one yields a feasible route.
+        for (_, via) in scored.into_iter().take(2) {
+            if tracer.evaluations >= options.path_evaluations {
+                break;
+            }
+            let k = via.len();
+            let x0: Vec<f64> = via.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+            let nm = NelderMead {
+                max_evaluations: (options.path_evaluations - tracer.evaluations).min(60 * k + 40),
+                f_tolerance: 1e-4,
+                x_tolerance: 2e-3,
+                restarts: 0,
+                target: f64::NEG_INFINITY,
+            };
+            let mut f = |x: &[f64]| -> Result<f64, SolveError> {
+                let via: Vec<Point3<f64>> =
+                    x.chunks(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
+                let poses = tracer.route(&via);
+                let t = tracer.trace(eval, &poses, start_q)?;
+                let mut cost = t.cost;
+                keep(t, k, &mut best_feasible, &mut best_any);
+                if let Some(t) = joint_detour(tracer, eval, start_q, end_q.as_deref(), &via)? {
+                    cost = cost.min(t.cost);
+                    keep(t, k, &mut best_feasible, &mut best_any);
+                }
+                Ok(cost)
+            };
+            nm.minimise(&mut f, &x0, &vec![0.05; 3 * k])?;
+            if best_feasible.is_some() {
+                break;
+            }
+        }
+    }
+    Ok(best_feasible.unwrap_or(best_any))
+}
+
+/// A joint-space route through IK solutions at the Cartesian control points `via` (each
+/// nearest the joint line at its place), if they all have one.
+fn joint_detour(
+    tracer: &mut Tracer<'_, '_>,
+    eval: &mut Evaluator<'_>,
+    start_q: &[f64],
+    end_q: Option<&[f64]>,
+    via: &[Point3<f64>],
+) -> Result<Option<Trace>, SolveError> {
+    let Some(end_q) = end_q else {
+        return Ok(None);
+    };
+    let base_from_world = tracer.problem.base_from_world();
+    let n = via.len() + 1;
+    let via_q: Option<Vec<Vec<f64>>> = via
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let t = (i + 1) as f64 / n as f64;
+            let near: Vec<f64> = start_q
+                .iter()
+                .zip(end_q)
+                .map(|(a, b)| a + (b - a) * t)
+                .collect();
+            let pose = Isometry3::from_parts(
+                Translation3::from(p.coords),
+                interpolate(&tracer.start, &tracer.end, t).rotation,
+            );
+            tracer
+                .problem
+                .robot
+                .ik(&(base_from_world * pose), &near)
+                .ok()
+                .map(|s| s.q)
+        })
+        .collect();
+    let Some(via_q) = via_q else {
+        return Ok(None);
+    };
+    let joints = tracer.joint_route(start_q, &via_q, end_q);
+    tracer.trace_joints(eval, joints).map(Some)
+}
+
+/// Control points for detours: over the line (one point, two points, or straight up from both
+/// ends) and beside it, at a few heights and offsets.
+fn detour_seeds(start: &Isometry3<f64>, end: &Isometry3<f64>) -> Vec<Vec<Point3<f64>>> {
+    let a = start.translation.vector;
+    let b = end.translation.vector;
     let along = b - a;
     let side = {
         let s = Vector3::z().cross(&along);
@@ -502,62 +643,5 @@ fn search_free_route(
             seeds.push(vec![Point3::from(at(0.5) + side * s * sign + up * 0.15)]);
         }
     }
-    let mut best_feasible: Option<(Trace, Vec<Point3<f64>>)> = None;
-    let mut best_any: (Trace, Vec<Point3<f64>>) = (line, Vec::new());
-    let mut scored: Vec<(f64, Vec<Point3<f64>>)> = Vec::new();
-    for via in seeds {
-        let poses = tracer.route(&via);
-        let t = tracer.trace(eval, &poses, start_q)?;
-        scored.push((t.cost, via.clone()));
-        if t.feasible && best_feasible.as_ref().is_none_or(|(b, _)| t.cost < b.cost) {
-            best_feasible = Some((t.clone(), via.clone()));
-        }
-        if t.cost < best_any.0.cost {
-            best_any = (t, via);
-        }
-    }
-    scored.sort_by(|x, y| x.0.total_cmp(&y.0));
-    // Refine the best seed (and the second if the first yields nothing feasible): shorter
-    // feasible routes, or a feasible one where no seed was.
-    for (_, via) in scored.into_iter().take(2) {
-        if tracer.evaluations >= options.path_evaluations {
-            break;
-        }
-        let k = via.len();
-        let x0: Vec<f64> = via.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
-        let nm = NelderMead {
-            max_evaluations: (options.path_evaluations - tracer.evaluations).min(60 * k + 40),
-            f_tolerance: 1e-4,
-            x_tolerance: 2e-3,
-            restarts: 0,
-            target: f64::NEG_INFINITY,
-        };
-        let mut found: Option<(Trace, Vec<Point3<f64>>)> = None;
-        let mut f = |x: &[f64]| -> Result<f64, SolveError> {
-            let via: Vec<Point3<f64>> =
-                x.chunks(3).map(|c| Point3::new(c[0], c[1], c[2])).collect();
-            let poses = tracer.route(&via);
-            let t = tracer.trace(eval, &poses, start_q)?;
-            let cost = t.cost;
-            if t.feasible && found.as_ref().is_none_or(|(b, _)| cost < b.cost) {
-                found = Some((t, via));
-            } else if !t.feasible && found.is_none() && cost < best_any.0.cost {
-                best_any = (t, via);
-            }
-            Ok(cost)
-        };
-        nm.minimise(&mut f, &x0, &vec![0.05; 3 * k])?;
-        if let Some((t, via)) = found
-            && best_feasible.as_ref().is_none_or(|(b, _)| t.cost < b.cost)
-        {
-            best_feasible = Some((t, via));
-        }
-        if best_feasible.is_some() {
-            break;
-        }
-    }
-    Ok(match best_feasible {
-        Some((t, via)) => (t, via.len()),
-        None => (best_any.0, best_any.1.len()),
-    })
+    seeds
 }

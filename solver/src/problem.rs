@@ -60,7 +60,7 @@ impl Default for SolverOptions {
             seed: 0x7472_6578,
             subgoal_evaluations: 5000,
             global_samples: 200,
-            local_starts: 4,
+            local_starts: 6,
             path_evaluations: 3000,
             collision_margin: 0.05,
             path_clearance: 0.01,

@@ -67,6 +67,8 @@ struct Score {
     costs: Vec<f64>,
     q: Option<Vec<f64>>,
     min_distance: f64,
+    /// The arm alone (without hand and held object).
+    arm_distance: f64,
 }
 
 /// The objective, with its buffers.
@@ -77,6 +79,9 @@ struct Objective<'p, 'a> {
     start_pose: Isometry3<f64>,
     home: Vec<f64>,
     margin: f64,
+    /// The clearance the arm (not the hand, which must reach into contact) keeps at the goal:
+    /// the path's, so that the path can end there.
+    arm_clearance: f64,
     /// Constraints and small motion only: "could this be satisfied by any pose at all?"
     relaxed: bool,
     shoulder: Point3<f64>,
@@ -114,6 +119,7 @@ impl<'p, 'a> Objective<'p, 'a> {
             start_pose: problem.tcp(start_q),
             home,
             margin: options.collision_margin,
+            arm_clearance: options.path_clearance,
             relaxed: false,
             shoulder,
             reach,
@@ -156,7 +162,7 @@ impl<'p, 'a> Objective<'p, 'a> {
                 let arm = problem
                     .body
                     .arm_scene_distance(problem.scene, &self.centres);
-                out.push(W_HARD * (CONTACT_BUFFER - arm).max(0.0));
+                out.push(W_HARD * (self.arm_clearance + CONTACT_BUFFER - arm).max(0.0));
                 out.push(0.0);
             }
             Err(_) => {
@@ -198,6 +204,7 @@ impl<'p, 'a> Objective<'p, 'a> {
             total += W_MOTION * (dp + W_MOTION_ROTATION * dr);
         }
         let mut min_distance = f64::INFINITY;
+        let mut arm_distance = f64::INFINITY;
         let mut q_kept = None;
         if !self.relaxed {
             let margin = self.margin;
@@ -235,8 +242,9 @@ impl<'p, 'a> Objective<'p, 'a> {
                         .body
                         .arm_scene_distance(problem.scene, &self.centres);
                     min_distance = min_distance.min(arm);
+                    arm_distance = arm;
                     total += W_ARM_MARGIN * (self.margin - arm).max(0.0)
-                        + W_PENETRATION * (CONTACT_BUFFER - arm).max(0.0);
+                        + W_PENETRATION * (self.arm_clearance + CONTACT_BUFFER - arm).max(0.0);
                     if keep {
                         q_kept = Some(solution.q);
                     }
@@ -253,6 +261,7 @@ impl<'p, 'a> Objective<'p, 'a> {
             costs: if keep { costs.clone() } else { Vec::new() },
             q: q_kept,
             min_distance,
+            arm_distance,
         };
         self.costs = costs;
         Ok(score)
@@ -314,6 +323,10 @@ pub fn solve_subgoal(
         if better {
             best = Some((success, score.total, pose));
         }
+        // The starts are in order of the full objective: the first feasible one is kept.
+        if success {
+            break;
+        }
     }
     let pose = best.map(|(_, _, p)| p).unwrap_or(objective.start_pose);
     let score = objective.score(eval, &pose, true)?;
@@ -349,7 +362,10 @@ fn constraints_met(score: &Score, options: &SolverOptions) -> bool {
 }
 
 fn is_success(score: &Score, options: &SolverOptions) -> bool {
-    constraints_met(score, options) && score.q.is_some() && score.min_distance >= 0.0
+    constraints_met(score, options)
+        && score.q.is_some()
+        && score.min_distance >= 0.0
+        && score.arm_distance >= options.path_clearance
 }
 
 /// Minimises the constraints alone from `from`: can any pose at all satisfy them?
@@ -405,11 +421,19 @@ fn candidates(
         UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
             * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
     };
-    let mut orientations = vec![
-        start.rotation,
-        top_down(yaw),
-        top_down(yaw + std::f64::consts::FRAC_PI_2),
-    ];
+    // The start's orientation, top-down at four yaws, and level approaches pointing away
+    // from the base along and across the way to the objects.
+    let mut orientations = vec![start.rotation];
+    for k in 0..4 {
+        orientations.push(top_down(yaw + k as f64 * std::f64::consts::FRAC_PI_2));
+    }
+    let level = |heading: f64| {
+        // z (approach) horizontal along `heading`, y horizontal, x down.
+        let z = Vector3::new(heading.cos(), heading.sin(), 0.0);
+        let y = Vector3::z().cross(&z);
+        let x = y.cross(&z);
+        UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]))
+    };
     if let Some(w) = warm {
         orientations.push(w.rotation);
     }
@@ -423,8 +447,13 @@ fn candidates(
         }
     }
     for a in &anchors {
+        let heading = a.y.atan2(a.x);
+        let mut at_anchor = orientations.clone();
+        for k in 0..4 {
+            at_anchor.push(level(heading + k as f64 * std::f64::consts::FRAC_PI_2));
+        }
         for dz in [0.0, 0.05, 0.1, 0.2] {
-            for r in &orientations {
+            for r in &at_anchor {
                 out.push(Isometry3::from_parts(
                     Translation3::from(a.coords + Vector3::new(0.0, 0.0, dz)),
                     *r,

@@ -312,7 +312,8 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
         safe_again(&robot, &world, &t, &[]);
         // The box is cleared by at least 1 cm at every waypoint, by every sphere of the robot.
         let mut closest = f64::INFINITY;
-        for w in &t.stages[0].waypoints {
+        let mut worst = (0, String::new());
+        for (k, w) in t.stages[0].waypoints.iter().enumerate() {
             body.world_spheres(
                 &robot,
                 &Isometry3::identity(),
@@ -321,12 +322,20 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
                 &mut centres,
             );
             for (s, c) in body.spheres.iter().zip(&centres) {
-                closest = closest.min(box_scene.sphere_distance(c, s.radius));
+                let d = box_scene.sphere_distance(c, s.radius);
+                if d < closest {
+                    closest = d;
+                    worst = (k, s.link.clone());
+                }
             }
         }
         assert!(
             closest >= 0.01 - 1e-9,
-            "trial {used}: the path comes within {closest} m of the box"
+            "trial {used}: the path comes within {closest} m of the box (waypoint {} of {}, {}): {:?}",
+            worst.0,
+            t.stages[0].waypoints.len(),
+            worst.1,
+            t.stages[0].report
         );
         if t.stages[0].report.min_collision_distance.is_some() {
             detours += 1;
@@ -454,36 +463,33 @@ fn compile_errors_name_the_stage_and_later_plans_still_solve() {
 fn zz_debug_one() {
     let robot = Robot::ur5e();
     let options = SolverOptions::default();
-    let p = same_orientation();
-    let starts = random_starts(&robot, &p.world, 8, 2);
+    let p = reach_past_obstacle();
+    let q = [
+        -0.6780928819050372,
+        -1.9084791710688611,
+        1.3259212413288952,
+        -1.121139685899133,
+        -1.704116413753169,
+        1.011271996314771,
+    ];
+    let start = Point3::from(robot.fk(&q).translation.vector);
+    let world = p.world.clone().with_shape(
+        Some("obstacle"),
+        obstacle_for(&start),
+        Shape::Box {
+            half_extents: OBSTACLE_HALF,
+        },
+    );
+    eprintln!("start {start} target {:?}", REACH_TARGET);
     let t = solve_plan(
         &robot,
         &Isometry3::identity(),
-        &starts[7],
+        &q,
         &p.plan,
         &p.reps,
-        &p.world,
+        &world,
         &options,
     )
     .unwrap();
-    eprintln!("POSES {}", describe(&t));
-    for s in &t.stages {
-        eprintln!("{:?}", s.report);
-    }
-    let p = tilt_cup();
-    let starts = random_starts(&robot, &p.world, 1, 3);
-    let t = solve_plan(
-        &robot,
-        &Isometry3::identity(),
-        &starts[0],
-        &p.plan,
-        &p.reps,
-        &p.world,
-        &options,
-    )
-    .unwrap();
-    eprintln!("CUP {}", describe(&t));
-    for s in &t.stages {
-        eprintln!("{:?}", s.report);
-    }
+    eprintln!("{}", describe(&t));
 }
