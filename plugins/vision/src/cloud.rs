@@ -126,7 +126,8 @@ impl Grid {
 /// in input order: every point of the input is within `spacing` of a chosen one (so the
 /// chosen points cover the surface uniformly at that spacing). Returns indices, in order.
 pub fn spaced_subset(points: &[Vec3], spacing: f64) -> Vec<usize> {
-    if !(spacing > 0.0) {
+    // NaN or non-positive: no spacing to keep.
+    if spacing.is_nan() || spacing <= 0.0 {
         return (0..points.len()).collect();
     }
     let mut grid = Grid::new(spacing);
@@ -143,7 +144,7 @@ pub fn spaced_subset(points: &[Vec3], spacing: f64) -> Vec<usize> {
 /// The centroid of the points in each occupied voxel of side `voxel`, in order of each
 /// voxel's first point.
 pub fn voxel_downsample(points: &[Vec3], voxel: f64) -> Vec<Vec3> {
-    if !(voxel > 0.0) {
+    if voxel.is_nan() || voxel <= 0.0 {
         return points.to_vec();
     }
     let grid = Grid::new(voxel);
@@ -173,7 +174,7 @@ pub fn evenly(n: usize, max: usize) -> Vec<usize> {
 /// row-major, one row per point), starting from row `first`. Each next pick is the row
 /// farthest from every pick so far; ties go to the lower index.
 pub fn farthest_point_sampling(features: &[f64], dim: usize, k: usize, first: usize) -> Vec<usize> {
-    let n = if dim == 0 { 0 } else { features.len() / dim };
+    let n = features.len().checked_div(dim).unwrap_or(0);
     if n == 0 || k == 0 {
         return Vec::new();
     }
@@ -235,7 +236,7 @@ impl KMeans {
 /// [`farthest_point_sampling`]), for at most `iterations` rounds or until no row changes
 /// cluster. An emptied cluster keeps its last centre.
 pub fn kmeans(features: &[f64], dim: usize, init: &[usize], iterations: usize) -> KMeans {
-    let n = if dim == 0 { 0 } else { features.len() / dim };
+    let n = features.len().checked_div(dim).unwrap_or(0);
     let row = |i: usize| &features[i * dim..(i + 1) * dim];
     let mut centers: Vec<f64> = init.iter().flat_map(|&i| row(i).to_vec()).collect();
     let k = init.len();

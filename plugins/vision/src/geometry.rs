@@ -285,7 +285,7 @@ pub fn normal_at(
         dx[0] * dy[1] - dx[1] * dy[0],
     ];
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    if !(len > 0.0) {
+    if len.is_nan() || len <= 0.0 {
         return None;
     }
     // Towards the camera: against the viewing ray through the pixel.

@@ -282,7 +282,7 @@ fn point_to_plane_step(model: &Model, matches: &[(Vec3, usize, f64)]) -> Option<
         .fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
             (lo.min(e), hi.max(e))
         });
-    if !(lo > 1e-9 * hi) {
+    if lo.is_nan() || lo <= 1e-9 * hi {
         return None;
     }
     let x = a.cholesky()?.solve(&(-b));

@@ -94,7 +94,7 @@ impl KdTree {
 
     /// `heap` holds the best `k` so far, sorted by distance.
     fn search_k(&self, lo: usize, hi: usize, q: &[f64; 3], k: usize, heap: &mut Vec<(usize, f64)>) {
-        let mut offer = |i: usize, heap: &mut Vec<(usize, f64)>| {
+        let offer = |i: usize, heap: &mut Vec<(usize, f64)>| {
             let d = dist2(&self.points[i], q);
             if heap.len() < k || d < heap[heap.len() - 1].1 {
                 let at = heap.partition_point(|&(_, e)| e <= d);

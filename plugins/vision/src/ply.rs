@@ -312,6 +312,12 @@ impl<'a> Reader<'a> {
     }
 }
 
+/// Surface points and, where known, their normals.
+pub type Samples = (Vec<Vec3>, Option<Vec<Vec3>>);
+
+/// The most grid points a mesh may be sampled into (about 240 MB of points and normals).
+pub const MAX_MESH_SAMPLES: usize = 5_000_000;
+
 /// Lists longer than this are garbage, not polygons.
 const MAX_LIST: usize = 1 << 16;
 
@@ -423,8 +429,10 @@ impl PlyCloud {
 
     /// Surface samples no closer than `spacing`, with normals where known: a mesh's
     /// triangles are sampled on a barycentric grid (its vertices alone are too sparse: a box
-    /// has eight); a point cloud is thinned to the spacing.
-    pub fn surface_samples(&self, spacing: f64) -> (Vec<Vec3>, Option<Vec<Vec3>>) {
+    /// has eight); a point cloud is thinned to the spacing. `Err` when a mesh would need
+    /// more than [`MAX_MESH_SAMPLES`] grid points at this spacing (a model in millimetres
+    /// read as metres, say).
+    pub fn surface_samples(&self, spacing: f64) -> Result<Samples, String> {
         if self.triangles.is_empty() {
             let keep = cloud::spaced_subset(&self.points, spacing);
             let points = keep.iter().map(|&i| self.points[i]).collect();
@@ -432,19 +440,39 @@ impl PlyCloud {
                 .normals
                 .as_ref()
                 .map(|n| keep.iter().map(|&i| n[i]).collect());
-            return (points, normals);
+            return Ok((points, normals));
         }
-        let (mut points, mut normals) = (Vec::new(), Vec::new());
         // Sample at a finer step than the spacing, then thin: adjacent triangles' samples
         // along a shared edge then merge instead of doubling up.
         let step = 0.5 * spacing;
+        let divisions = |[a, b, c]: [usize; 3]| {
+            let (pa, pb, pc) = (self.points[a], self.points[b], self.points[c]);
+            let longest = (pb - pa).norm().max((pc - pa).norm()).max((pc - pb).norm());
+            // NaN (a non-finite vertex) becomes 0 here; the model check refuses it later.
+            ((longest / step).ceil().min(1e9) as usize).max(1)
+        };
+        let total: usize = self
+            .triangles
+            .iter()
+            .map(|&t| {
+                let n = divisions(t);
+                (n + 1).saturating_mul(n + 2) / 2
+            })
+            .fold(0usize, usize::saturating_add);
+        if total > MAX_MESH_SAMPLES {
+            return Err(format!(
+                "sampling the mesh every {:.1} mm would take {total} points (more than {MAX_MESH_SAMPLES}): \
+                 is its unit right (see `scale`)?",
+                1e3 * spacing
+            ));
+        }
+        let (mut points, mut normals) = (Vec::with_capacity(total), Vec::with_capacity(total));
         for &[a, b, c] in &self.triangles {
             let (pa, pb, pc) = (self.points[a], self.points[b], self.points[c]);
             let Some(normal) = (pb - pa).cross(&(pc - pa)).try_normalize(1e-15) else {
                 continue; // degenerate triangle
             };
-            let longest = (pb - pa).norm().max((pc - pa).norm()).max((pc - pb).norm());
-            let n = ((longest / step).ceil() as usize).clamp(1, 2048);
+            let n = divisions([a, b, c]);
             for i in 0..=n {
                 for j in 0..=n - i {
                     let (u, v) = (i as f64 / n as f64, j as f64 / n as f64);
@@ -454,10 +482,10 @@ impl PlyCloud {
             }
         }
         let keep = cloud::spaced_subset(&points, spacing);
-        (
+        Ok((
             keep.iter().map(|&i| points[i]).collect(),
             Some(keep.iter().map(|&i| normals[i]).collect()),
-        )
+        ))
     }
 }
 
@@ -507,7 +535,11 @@ mod tests {
             let cloud = parse(&bytes).expect(format);
             assert_eq!(cloud.points.len(), 4);
             assert_eq!(cloud.triangles, vec![[0, 1, 2], [0, 2, 3]]);
-            let (samples, normals) = cloud.surface_samples(0.01);
+            let (samples, normals) = cloud.surface_samples(0.01).expect("small enough");
+            assert!(
+                cloud.surface_samples(1e-6).is_err(),
+                "100 mm at 1 µm is too many"
+            );
             // A 10 cm square at 1 cm spacing: about 11 × 11 samples, all on the square.
             assert!((100..=140).contains(&samples.len()), "{}", samples.len());
             assert!(samples.iter().all(|p| p.z == 0.0 && p.x <= 0.1 + 1e-12));
