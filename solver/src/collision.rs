@@ -144,6 +144,16 @@ impl CollisionWorld {
     /// distance grid. Building the grid is the expensive part (milliseconds), so a plan builds
     /// one view per distinct exclusion set.
     pub fn view(&self, exclusions: &[Exclusion]) -> SceneView {
+        self.view_with(exclusions, true)
+    }
+
+    /// Like [`CollisionWorld::view`], without the table: the solver's "keep clear of
+    /// everything the hand has no business touching" scene.
+    pub fn view_without_table(&self, exclusions: &[Exclusion]) -> SceneView {
+        self.view_with(exclusions, false)
+    }
+
+    fn view_with(&self, exclusions: &[Exclusion], table: bool) -> SceneView {
         let shapes: Vec<SceneShape> = self
             .shapes
             .iter()
@@ -177,7 +187,7 @@ impl CollisionWorld {
             })
             .collect();
         SceneView {
-            table_height: self.table_height,
+            table_height: if table { self.table_height } else { None },
             shapes,
             bounds,
             grid: DistanceGrid::build(&kept, cell, CLOUD_TRUNCATION),

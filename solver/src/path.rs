@@ -175,9 +175,10 @@ impl<'p, 'a> Tracer<'p, 'a> {
         poses
     }
 
-    /// IK along `poses`, each sample seeded by the previous one (joint-space continuity);
-    /// the last sample is `end_q` when the end's joints are fixed. Returns the joints and
-    /// how many samples had no solution (they repeat the previous joints).
+    /// IK along `poses`, each sample seeded by the previous one (joint-space continuity), to
+    /// the end as well: the branch the route arrives on may differ from the subgoal's IK
+    /// solution, and is as good a goal configuration if it passes the same checks. Returns the
+    /// joints and how many samples had no solution (they repeat the previous joints).
     fn ik_chain(&self, poses: &[Isometry3<f64>], seed_q: &[f64]) -> (Vec<Vec<f64>>, usize) {
         let p = self.problem;
         let base_from_world = p.base_from_world();
@@ -186,10 +187,6 @@ impl<'p, 'a> Tracer<'p, 'a> {
         for (i, pose) in poses.iter().enumerate() {
             let q = if i == 0 {
                 seed_q.to_vec()
-            } else if i + 1 == poses.len()
-                && let Some(end_q) = &self.end_q
-            {
-                end_q.clone()
             } else {
                 let prev = &joints[i - 1];
                 match p.robot.ik(&(base_from_world * pose), prev) {

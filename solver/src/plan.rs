@@ -52,7 +52,7 @@ pub fn solve_plan(
         last: None,
         ever_grasped: Vec::new(),
     };
-    let mut views: HashMap<Vec<String>, SceneView> = HashMap::new();
+    let mut views: HashMap<(bool, Vec<String>), SceneView> = HashMap::new();
     let mut stages = Vec::with_capacity(plan.stages.len());
     for stage in &plan.stages {
         let out = solve_stage(
@@ -127,7 +127,7 @@ fn solve_stage(
     stage: &Stage,
     engine: &Engine,
     world: &CollisionWorld,
-    views: &mut HashMap<Vec<String>, SceneView>,
+    views: &mut HashMap<(bool, Vec<String>), SceneView>,
     state: &mut RobotState,
     options: &SolverOptions,
 ) -> StageTrajectory {
@@ -149,19 +149,41 @@ fn solve_stage(
     excluded.extend(stage.grasp.iter().cloned());
     excluded.sort();
     excluded.dedup();
-    let scene = views.entry(excluded.clone()).or_insert_with(|| {
-        let exclusions: Vec<Exclusion> = excluded
+    let exclusions_for = |objects: &[String]| -> Vec<Exclusion> {
+        objects
             .iter()
             .map(|o| exclusion_for(o, &state.reps, options.exclusion_radius))
-            .collect();
-        world.view(&exclusions)
-    });
+            .collect()
+    };
+    let mut bystanders_excluded = excluded.clone();
+    bystanders_excluded.extend(
+        stage
+            .constraints
+            .iter()
+            .flat_map(|c| c.objects.iter().cloned()),
+    );
+    bystanders_excluded.sort();
+    bystanders_excluded.dedup();
+    views
+        .entry((true, excluded.clone()))
+        .or_insert_with(|| world.view(&exclusions_for(&excluded)));
+    views
+        .entry((false, bystanders_excluded.clone()))
+        .or_insert_with(|| world.view_without_table(&exclusions_for(&bystanders_excluded)));
+    let (Some(scene), Some(clear_of)) = (
+        views.get(&(true, excluded)),
+        views.get(&(false, bystanders_excluded)),
+    ) else {
+        out.report.reason = Some("internal: scene views missing".into());
+        return out;
+    };
     let problem = StageProblem {
         name: stage.name.clone(),
         robot,
         body,
         world_from_base: *world_from_base,
         scene,
+        clear_of,
         reps: &state.reps,
         subgoal_functions: stage
             .functions(ConstraintKind::Subgoal)

@@ -154,6 +154,10 @@ pub struct StageProblem<'a> {
     pub world_from_base: Isometry3<f64>,
     /// The scene without the stage's grasped object and the held one.
     pub scene: &'a SceneView,
+    /// The scene without those, without the objects the stage's constraints name and without
+    /// the table: what the hand must keep `path_clearance` from at the subgoal (it may touch
+    /// the objects it works with, never anything else).
+    pub clear_of: &'a SceneView,
     /// Representations at the start of the stage (a held object as at its grasp).
     pub reps: &'a Reps,
     pub subgoal_functions: Vec<String>,
@@ -204,6 +208,20 @@ impl StageProblem<'_> {
                 visit(self.scene.sphere_distance(&(ee * c), *r));
             }
         }
+    }
+
+    /// Smallest hand/held distance at `ee` to what it must keep clear of.
+    pub fn hand_clearance_from_bystanders(&self, ee: &Isometry3<f64>) -> f64 {
+        let mut d = f64::INFINITY;
+        for (c, r) in &self.body.hand {
+            d = d.min(self.clear_of.sphere_distance(&(ee * c), *r));
+        }
+        if let Some(held) = &self.held {
+            for (c, r) in &held.spheres {
+                d = d.min(self.clear_of.sphere_distance(&(ee * c), *r));
+            }
+        }
+        d
     }
 
     /// Smallest hand/held distance at `ee`.

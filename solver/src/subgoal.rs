@@ -69,6 +69,8 @@ struct Score {
     min_distance: f64,
     /// The arm alone (without hand and held object).
     arm_distance: f64,
+    /// Hand and held object to what they must keep clear of (`StageProblem::clear_of`).
+    bystander_distance: f64,
 }
 
 /// The objective, with its buffers.
@@ -149,6 +151,8 @@ impl<'p, 'a> Objective<'p, 'a> {
         out.extend(costs.iter().map(|c| W_CONSTRAINT * c.max(0.0)));
         self.costs = costs;
         problem.hand_distances(pose, |d| out.push(W_HARD * (CONTACT_BUFFER - d).max(0.0)));
+        let bystanders = problem.hand_clearance_from_bystanders(pose);
+        out.push(W_HARD * (self.arm_clearance + CONTACT_BUFFER - bystanders).max(0.0));
         let target = problem.base_from_world() * pose;
         match problem.robot.ik(&target, &self.start_q) {
             Ok(solution) => {
@@ -205,6 +209,7 @@ impl<'p, 'a> Objective<'p, 'a> {
         }
         let mut min_distance = f64::INFINITY;
         let mut arm_distance = f64::INFINITY;
+        let mut bystander_distance = f64::INFINITY;
         let mut q_kept = None;
         if !self.relaxed {
             let margin = self.margin;
@@ -215,6 +220,9 @@ impl<'p, 'a> Objective<'p, 'a> {
                     + W_PENETRATION * (CONTACT_BUFFER - d).max(0.0);
             });
             total += collision;
+            bystander_distance = problem.hand_clearance_from_bystanders(pose);
+            total +=
+                W_PENETRATION * (self.arm_clearance + CONTACT_BUFFER - bystander_distance).max(0.0);
             if problem.grasp.is_some() {
                 let approach = pose.rotation * Vector3::z();
                 total += W_TOP_DOWN * (1.0 + approach.z);
@@ -262,6 +270,7 @@ impl<'p, 'a> Objective<'p, 'a> {
             q: q_kept,
             min_distance,
             arm_distance,
+            bystander_distance,
         };
         self.costs = costs;
         Ok(score)
@@ -366,6 +375,7 @@ fn is_success(score: &Score, options: &SolverOptions) -> bool {
         && score.q.is_some()
         && score.min_distance >= 0.0
         && score.arm_distance >= options.path_clearance
+        && score.bystander_distance >= options.path_clearance
 }
 
 /// Minimises the constraints alone from `from`: can any pose at all satisfy them?

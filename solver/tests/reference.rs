@@ -257,7 +257,6 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
     let body = BodyModel::new(&robot);
     let target = Point3::from(Vector3::from(REACH_TARGET));
     let mut tally = Tally::new();
-    let mut detours = 0;
     // Starts far enough from the target that the box fits between, clear of it.
     let candidates = random_starts(&robot, &p.world, 10 * trials(), 4);
     let mut used = 0;
@@ -337,13 +336,9 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
             worst.1,
             t.stages[0].report
         );
-        if t.stages[0].report.min_collision_distance.is_some() {
-            detours += 1;
-        }
     }
     assert_eq!(used, trials(), "not enough suitable starts");
     tally.print(p.name);
-    println!("  ({detours} trials reported a collision distance)");
     assert_eq!(tally.solved, tally.trials);
 }
 
@@ -457,39 +452,4 @@ fn compile_errors_name_the_stage_and_later_plans_still_solve() {
     // And the JSON is what the host writes.
     let text = t.to_json();
     assert_eq!(PlanTrajectory::from_json(&text).unwrap(), t);
-}
-
-#[test]
-fn zz_debug_one() {
-    let robot = Robot::ur5e();
-    let options = SolverOptions::default();
-    let p = reach_past_obstacle();
-    let q = [
-        -0.6780928819050372,
-        -1.9084791710688611,
-        1.3259212413288952,
-        -1.121139685899133,
-        -1.704116413753169,
-        1.011271996314771,
-    ];
-    let start = Point3::from(robot.fk(&q).translation.vector);
-    let world = p.world.clone().with_shape(
-        Some("obstacle"),
-        obstacle_for(&start),
-        Shape::Box {
-            half_extents: OBSTACLE_HALF,
-        },
-    );
-    eprintln!("start {start} target {:?}", REACH_TARGET);
-    let t = solve_plan(
-        &robot,
-        &Isometry3::identity(),
-        &q,
-        &p.plan,
-        &p.reps,
-        &world,
-        &options,
-    )
-    .unwrap();
-    eprintln!("{}", describe(&t));
 }
