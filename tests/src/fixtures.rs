@@ -667,6 +667,31 @@ pub fn compound(
         .collect()
 }
 
+/// `frame` with seeded depth noise of standard deviation about `sigma_m` on every reading (a
+/// sum of four uniforms: bell-shaped, bounded at ±3.5σ), requantised to the frame's depth
+/// unit as a sensor would report it. The same seed gives the same noise.
+pub fn with_depth_noise(mut frame: Frame, sigma_m: f64, seed: u64) -> Frame {
+    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut uniform = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let scale = frame.depth_scale;
+    for d in frame.depth.iter_mut().filter(|d| **d > 0.0) {
+        // Four uniforms on [-0.5, 0.5) have variance 4/12 = 1/3.
+        let n = (uniform() + uniform() + uniform() + uniform()) * 3.0f64.sqrt();
+        let z = f64::from(*d) + sigma_m * n;
+        *d = if z > 0.0 {
+            ((z / scale).round() * scale) as f32
+        } else {
+            0.0
+        };
+    }
+    frame
+}
+
 pub use trex_frame::Frame;
 
 #[cfg(test)]
@@ -885,6 +910,29 @@ mod tests {
                 assert_eq!(bytes.len() - header, samples.len() * 6 * 4);
             }
         }
+    }
+
+    #[test]
+    fn depth_noise_has_about_the_sigma_asked_and_is_seeded() {
+        let frame = Scene::blocks().render();
+        let noisy = with_depth_noise(frame.clone(), 0.002, 1);
+        assert_eq!(noisy, with_depth_noise(frame.clone(), 0.002, 1));
+        let diffs: Vec<f64> = frame
+            .depth
+            .iter()
+            .zip(&noisy.depth)
+            .filter(|(a, _)| **a > 0.0)
+            .map(|(a, b)| f64::from(*b) - f64::from(*a))
+            .collect();
+        let sigma = (diffs.iter().map(|d| d * d).sum::<f64>() / diffs.len() as f64).sqrt();
+        assert!((sigma - 0.002).abs() < 0.0003, "{sigma}");
+        assert!(
+            noisy
+                .depth
+                .iter()
+                .zip(&frame.depth)
+                .all(|(n, d)| (*d == 0.0) == (*n == 0.0))
+        );
     }
 
     #[test]
