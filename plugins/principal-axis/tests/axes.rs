@@ -3,7 +3,7 @@
 
 use serde_json::{Value, json};
 use trex_conformance::fixtures::{
-    BoxObject, Frame, Scene, compound, invert_rigid, transform_direction,
+    BoxObject, Frame, Scene, compound, invert_rigid, transform_direction, with_depth_noise,
 };
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
@@ -115,14 +115,23 @@ fn the_hammer_points_to_its_head_within_5_degrees() {
 }
 
 #[test]
-fn the_workbench_hammer_with_depth_holes() {
+fn the_workbench_hammer_with_depth_holes_and_noise() {
     let scene = Scene::workbench();
-    let frame = scene.render().with_depth_holes(0.2, 11);
-    let result = run(&tool(json!({})), &frame, &["yellow hammer", "cyan bracket"]).expect("found");
-    let handle = scene.object("yellow hammer").expect("hammer");
-    let err = angle_deg(&scene, direction(&result, "yellow hammer"), handle.axis(0));
-    println!("workbench hammer, 20% depth holes: {err:.2}°");
-    assert!(err < TOLERANCE_DEG, "{err}°");
+    let frames = [
+        ("20% depth holes", scene.render().with_depth_holes(0.2, 11)),
+        (
+            "2 mm depth noise",
+            with_depth_noise(scene.render(), 0.002, 12),
+        ),
+    ];
+    for (label, frame) in frames {
+        let result =
+            run(&tool(json!({})), &frame, &["yellow hammer", "cyan bracket"]).expect("found");
+        let handle = scene.object("yellow hammer").expect("hammer");
+        let err = angle_deg(&scene, direction(&result, "yellow hammer"), handle.axis(0));
+        println!("workbench hammer, {label}: {err:.2}°");
+        assert!(err < TOLERANCE_DEG, "{label}: {err}°");
+    }
 }
 
 #[test]

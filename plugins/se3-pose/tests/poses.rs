@@ -4,7 +4,9 @@
 
 use serde_json::{Value, json};
 use std::path::Path;
-use trex_conformance::fixtures::{Frame, PlyEncoding, Scene, compound, transform_point, write_ply};
+use trex_conformance::fixtures::{
+    Frame, PlyEncoding, Scene, compound, transform_point, with_depth_noise, write_ply,
+};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Representation,
@@ -99,25 +101,6 @@ fn check(scene: &Scene, frame: &Frame, tool: &Se3Pose, object: &str, label: &str
     (dt, da)
 }
 
-/// The frame with depth noise of about `sigma_m` (a sum of uniforms, seeded), quantised to
-/// the depth unit as a sensor would report it.
-fn noisy(mut frame: Frame, sigma_m: f64, seed: u64) -> Frame {
-    let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    let mut uniform = || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
-    for d in frame.depth.iter_mut().filter(|d| **d > 0.0) {
-        // Four uniforms of variance 1/12 each: variance 1/3.
-        let n = (uniform() + uniform() + uniform() + uniform()) * (3.0f64).sqrt();
-        let z = f64::from(*d) + sigma_m * n;
-        *d = ((z / frame.depth_scale).round() * frame.depth_scale) as f32;
-    }
-    frame
-}
-
 #[test]
 fn the_workbench_bracket_and_hammer_within_1cm_and_5deg() {
     let dir = tempfile::tempdir().expect("temp dir");
@@ -126,7 +109,7 @@ fn the_workbench_bracket_and_hammer_within_1cm_and_5deg() {
     let frames = [
         ("clean", scene.render()),
         ("20% holes", scene.render().with_depth_holes(0.2, 3)),
-        ("2 mm noise", noisy(scene.render(), 0.002, 4)),
+        ("2 mm noise", with_depth_noise(scene.render(), 0.002, 4)),
     ];
     for (label, frame) in frames {
         for object in ["cyan bracket", "yellow hammer"] {
