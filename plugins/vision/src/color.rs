@@ -242,6 +242,67 @@ impl Compiled {
     }
 }
 
+/// The per-pixel test of [`mask`], table-driven: for each possible `max(r, g, b)`, whether
+/// its value passes and which chromas (`max − min`) give a passing saturation. The tables
+/// are filled with the very expressions [`Compiled::contains_rgb`] evaluates, so the answers
+/// are identical (a test checks it); per pixel only integer compares remain before the hue,
+/// which the few chromatic survivors pay for. Building the tables costs a few microseconds,
+/// once per mask.
+struct PixelTest {
+    range: Compiled,
+    v_ok: [bool; 256],
+    /// Passing chromas for each `max` are `chroma_lo[max]..=chroma_hi[max]` (empty when
+    /// `lo > hi`).
+    chroma_lo: [u16; 256],
+    chroma_hi: [u16; 256],
+}
+
+impl PixelTest {
+    fn new(range: Compiled) -> Self {
+        let mut test = PixelTest {
+            range,
+            v_ok: [false; 256],
+            chroma_lo: [1; 256],
+            chroma_hi: [0; 256],
+        };
+        for max in 0..=255u8 {
+            let v = f32::from(max) / 255.0;
+            test.v_ok[max as usize] = !(v < range.v_min || v > range.v_max);
+            let s_of = |chroma: u16| {
+                if max == 0 {
+                    0.0
+                } else {
+                    f32::from(chroma as u8) / f32::from(max)
+                }
+            };
+            // Saturation rises with chroma at a fixed max, so the passing chromas are one
+            // interval: the first that reaches s_min to the last that stays within s_max.
+            let chromas: Vec<u16> = (0..=u16::from(max)).collect();
+            let lo = chromas.partition_point(|&c| s_of(c) < range.s_min);
+            let hi = chromas.partition_point(|&c| s_of(c) <= range.s_max);
+            if lo < hi {
+                test.chroma_lo[max as usize] = lo as u16;
+                test.chroma_hi[max as usize] = (hi - 1) as u16;
+            }
+        }
+        test
+    }
+
+    #[inline]
+    fn contains(&self, [r, g, b]: [u8; 3]) -> bool {
+        let max = r.max(g).max(b);
+        if !self.v_ok[max as usize] {
+            return false;
+        }
+        let chroma = max - r.min(g).min(b);
+        let c = u16::from(chroma);
+        if c < self.chroma_lo[max as usize] || c > self.chroma_hi[max as usize] {
+            return false;
+        }
+        self.range.any_hue || self.range.hue_ok(hue(r, g, b, max, chroma), chroma > 0)
+    }
+}
+
 /// A colour word and the HSV range it stands for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ColorRange {
@@ -343,7 +404,7 @@ pub fn mask(request: &Request<'_>, range: &HsvRange, roi: Roi) -> Mask {
         height: request.height,
     };
     let region = intersect(roi, image);
-    let compiled = range.compiled();
+    let test = PixelTest::new(range.compiled());
     let rgb = request.rgb.as_slice();
     let stride = 3 * request.width as usize;
     let mut m = Mask::new(region);
@@ -351,7 +412,7 @@ pub fn mask(request: &Request<'_>, range: &HsvRange, roi: Roi) -> Mask {
     for (row, out) in (region.y as usize..).zip(m.rows_mut()) {
         let line = &rgb[row * stride + 3 * x0..row * stride + 3 * (x0 + w)];
         for (px, bit) in line.chunks_exact(3).zip(out.iter_mut()) {
-            *bit = compiled.contains_rgb([px[0], px[1], px[2]]);
+            *bit = test.contains([px[0], px[1], px[2]]);
         }
     }
     m
@@ -474,6 +535,41 @@ mod tests {
         let wrapping =
             HsvRange::from_json(&serde_json::json!({"h_min": 350, "h_max": 10})).expect("wraps");
         assert!(wrapping.contains(rgb_to_hsv([250, 0, 10])));
+    }
+
+    #[test]
+    fn the_mask_test_agrees_with_the_range_test_everywhere() {
+        let mut ranges: Vec<HsvRange> = NAMED_COLOURS.iter().map(|(_, c)| c.hsv).collect();
+        ranges.push(HsvRange::new((0.0, 360.0), (0.0, 1.0), (0.0, 1.0)));
+        ranges.push(HsvRange::new((200.0, 250.0), (0.4, 0.6), (0.3, 0.31)));
+        ranges.push(HsvRange::new((350.0, 10.0), (1.0, 1.0), (0.0, 0.0)));
+        for range in ranges {
+            let compiled = range.compiled();
+            let test = PixelTest::new(compiled);
+            for r in (0..=255u8).step_by(5).chain([1, 254]) {
+                for g in (0..=255u8).step_by(5).chain([1, 254]) {
+                    for b in (0..=255u8).step_by(5).chain([1, 254]) {
+                        let rgb = [r, g, b];
+                        assert_eq!(
+                            test.contains(rgb),
+                            compiled.contains_rgb(rgb),
+                            "{range:?} {rgb:?}"
+                        );
+                    }
+                }
+            }
+            // Every max and chroma at the edges of the tables.
+            for max in 0..=255u8 {
+                for min in [0, max / 2, max.saturating_sub(1), max] {
+                    let rgb = [max, min, min / 2 + max / 2];
+                    assert_eq!(
+                        test.contains(rgb),
+                        compiled.contains_rgb(rgb),
+                        "{range:?} {rgb:?}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
