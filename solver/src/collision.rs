@@ -190,13 +190,13 @@ impl CollisionWorld {
             table_height: if table { self.table_height } else { None },
             shapes,
             bounds,
-            grid: DistanceGrid::build(&kept, cell, CLOUD_TRUNCATION),
+            grid: DistanceGrid::build(&kept, cell, CLOUD_PADDING),
         }
     }
 }
 
 /// The distance grid reaches this far beyond the cloud; no cost term looks further.
-const CLOUD_TRUNCATION: f64 = 0.25;
+const CLOUD_PADDING: f64 = 0.25;
 
 /// The scene for one stage: what signed-distance queries run against.
 #[derive(Clone, Debug)]
@@ -263,72 +263,88 @@ impl SceneView {
     }
 }
 
-/// Unsigned distance to the nearest cloud point on a regular grid (exact Euclidean distance
-/// transform between cell centres), read back by trilinear interpolation: O(1) a query.
+/// Distance to the nearest cloud point through a grid: an exact Euclidean feature transform
+/// (Felzenszwalb & Huttenlocher, carrying the nearest occupied cell) gives each cell its
+/// nearest occupied cell; a query measures the true distance to the points of the occupied
+/// cells nearest the 8 cells around it. O(1) a query. Never shorter than the truth (it is a
+/// real point's distance); longer only when the nearest point lies in none of those cells —
+/// on a depth-camera-dense cloud by under 2 mm within 3 cm of it (see the tests), more far
+/// away, where no cost term looks.
 #[derive(Clone, Debug)]
 pub struct DistanceGrid {
     origin: Point3<f64>,
     cell: f64,
     dims: [usize; 3],
-    distance: Vec<f32>,
+    /// Per grid cell, the occupied cell nearest it (index into `occupied`).
+    nearest: Vec<u32>,
+    /// Per occupied cell, its range in `points`.
+    occupied: Vec<(u32, u32)>,
+    points: Vec<Point3<f64>>,
     padding: f64,
 }
 
-/// Refuse grids larger than this many cells (~200 MB of f32): crop the cloud first.
-const MAX_GRID_CELLS: usize = 50_000_000;
+/// Refuse grids larger than this many cells: the cell grows instead.
+const MAX_GRID_CELLS: usize = 20_000_000;
 
 impl DistanceGrid {
     /// `None` for an empty cloud. The grid spans the cloud's bounding box padded by
-    /// `truncation`; outside it the distance is at least the padding.
-    pub fn build(points: &[Point3<f64>], cell: f64, truncation: f64) -> Option<DistanceGrid> {
+    /// `padding`; outside it the distance is bounded from below by the way to the box.
+    pub fn build(points: &[Point3<f64>], cell: f64, padding: f64) -> Option<DistanceGrid> {
         let first = points.first()?;
         let (mut lo, mut hi) = (first.coords, first.coords);
         for p in points {
             lo = lo.inf(&p.coords);
             hi = hi.sup(&p.coords);
         }
-        let pad = Vector3::repeat(truncation + cell);
+        let pad = Vector3::repeat(padding + cell);
         let origin = Point3::from(lo - pad);
         let extent = hi + pad - origin.coords;
-        let mut dims = [0usize; 3];
-        for (a, dim) in dims.iter_mut().enumerate() {
-            *dim = ((extent[a] / cell).ceil() as usize).max(1) + 1;
-        }
+        let dims_for = |cell: f64| -> [usize; 3] {
+            [0, 1, 2].map(|a| ((extent[a] / cell).ceil() as usize).max(1) + 1)
+        };
         let mut cell = cell;
+        let mut dims = dims_for(cell);
         while dims.iter().product::<usize>() > MAX_GRID_CELLS {
-            // A huge cloud is coarsened rather than refused: collision stays conservative
-            // through the half-cell correction below.
             cell *= 1.5;
-            for (a, dim) in dims.iter_mut().enumerate() {
-                *dim = ((extent[a] / cell).ceil() as usize).max(1) + 1;
-            }
+            dims = dims_for(cell);
         }
-        let [nx, ny, nz] = dims;
-        let far = f32::MAX / 4.0;
-        let mut sq = vec![far; nx * ny * nz];
-        for p in points {
+        let [nx, ny, _] = dims;
+        let index = |p: &Point3<f64>| -> usize {
             let i = ((p.x - origin.x) / cell).round() as usize;
             let j = ((p.y - origin.y) / cell).round() as usize;
             let k = ((p.z - origin.z) / cell).round() as usize;
-            if i < nx && j < ny && k < nz {
-                sq[(k * ny + j) * nx + i] = 0.0;
+            (k * ny + j) * nx + i
+        };
+        let mut sorted: Vec<(usize, Point3<f64>)> = points.iter().map(|p| (index(p), *p)).collect();
+        sorted.sort_by_key(|(c, _)| *c);
+        let total: usize = dims.iter().product();
+        let far = f32::MAX / 4.0;
+        let mut sq = vec![far; total];
+        let mut nearest = vec![u32::MAX; total];
+        let mut occupied: Vec<(u32, u32)> = Vec::new();
+        let mut start = 0usize;
+        while start < sorted.len() {
+            let c = sorted[start].0;
+            let mut end = start;
+            while end < sorted.len() && sorted[end].0 == c {
+                end += 1;
             }
+            sq[c] = 0.0;
+            nearest[c] = occupied.len() as u32;
+            occupied.push((start as u32, (end - start) as u32));
+            start = end;
         }
-        edt_axis(&mut sq, dims, 0);
-        edt_axis(&mut sq, dims, 1);
-        edt_axis(&mut sq, dims, 2);
-        // Cell centres stand in for the points: a point may be half a cell diagonal closer.
-        let slack = (0.5 * 3f64.sqrt() * cell) as f32;
-        let distance = sq
-            .into_iter()
-            .map(|s| ((s.sqrt() * cell as f32) - slack).max(0.0))
-            .collect();
+        for axis in 0..3 {
+            feature_transform_axis(&mut sq, &mut nearest, dims, axis);
+        }
         Some(DistanceGrid {
             origin,
             cell,
             dims,
-            distance,
-            padding: truncation,
+            nearest,
+            occupied,
+            points: sorted.into_iter().map(|(_, p)| p).collect(),
+            padding,
         })
     }
 
@@ -352,32 +368,42 @@ impl DistanceGrid {
             (clamped.y.floor() as usize).min(ny.saturating_sub(2)),
             (clamped.z.floor() as usize).min(nz.saturating_sub(2)),
         );
-        let (fx, fy, fz) = (
-            (clamped.x - i as f64).clamp(0.0, 1.0),
-            (clamped.y - j as f64).clamp(0.0, 1.0),
-            (clamped.z - k as f64).clamp(0.0, 1.0),
-        );
-        let at = |di: usize, dj: usize, dk: usize| -> f64 {
+        let mut seen = [u32::MAX; 8];
+        let mut best = f64::INFINITY;
+        for (n, (di, dj, dk)) in CORNERS.iter().enumerate() {
             let (ii, jj, kk) = (
                 (i + di).min(nx - 1),
                 (j + dj).min(ny - 1),
                 (k + dk).min(nz - 1),
             );
-            self.distance[(kk * ny + jj) * nx + ii] as f64
-        };
-        let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
-        let c00 = lerp(at(0, 0, 0), at(1, 0, 0), fx);
-        let c10 = lerp(at(0, 1, 0), at(1, 1, 0), fx);
-        let c01 = lerp(at(0, 0, 1), at(1, 0, 1), fx);
-        let c11 = lerp(at(0, 1, 1), at(1, 1, 1), fx);
-        let d = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
-        d
+            let site = self.nearest[(kk * ny + jj) * nx + ii];
+            if site == u32::MAX || seen[..n].contains(&site) {
+                continue;
+            }
+            seen[n] = site;
+            let (start, len) = self.occupied[site as usize];
+            for q in &self.points[start as usize..(start + len) as usize] {
+                best = best.min((p - q).norm_squared());
+            }
+        }
+        best.sqrt()
     }
 }
 
-/// One pass of Felzenszwalb & Huttenlocher's 1-D squared distance transform along `axis`
-/// (distances in cells).
-fn edt_axis(sq: &mut [f32], dims: [usize; 3], axis: usize) {
+const CORNERS: [(usize, usize, usize); 8] = [
+    (0, 0, 0),
+    (1, 0, 0),
+    (0, 1, 0),
+    (1, 1, 0),
+    (0, 0, 1),
+    (1, 0, 1),
+    (0, 1, 1),
+    (1, 1, 1),
+];
+
+/// One pass of the 1-D squared distance transform along `axis` (distances in cells),
+/// carrying with each value the occupied cell it comes from.
+fn feature_transform_axis(sq: &mut [f32], nearest: &mut [u32], dims: [usize; 3], axis: usize) {
     let n = dims[axis];
     let stride = match axis {
         0 => 1,
@@ -390,7 +416,9 @@ fn edt_axis(sq: &mut [f32], dims: [usize; 3], axis: usize) {
         _ => (dims[0], dims[1]),
     };
     let mut f = vec![0f32; n];
+    let mut feat = vec![0u32; n];
     let mut out = vec![0f32; n];
+    let mut src = vec![0usize; n];
     let mut v = vec![0usize; n];
     let mut z = vec![0f32; n + 1];
     for b in 0..outer_b {
@@ -400,18 +428,27 @@ fn edt_axis(sq: &mut [f32], dims: [usize; 3], axis: usize) {
                 1 => b * dims[0] * dims[1] + a,
                 _ => b * dims[0] + a,
             };
-            for (q, fq) in f.iter_mut().enumerate() {
-                *fq = sq[base + q * stride];
+            let mut any = false;
+            for q in 0..n {
+                f[q] = sq[base + q * stride];
+                feat[q] = nearest[base + q * stride];
+                any |= feat[q] != u32::MAX;
             }
-            lower_envelope(&f, &mut out, &mut v, &mut z);
-            for (q, o) in out.iter().enumerate() {
-                sq[base + q * stride] = *o;
+            if !any {
+                continue;
+            }
+            lower_envelope(&f, &mut out, &mut src, &mut v, &mut z);
+            for q in 0..n {
+                sq[base + q * stride] = out[q];
+                nearest[base + q * stride] = feat[src[q]];
             }
         }
     }
 }
 
-fn lower_envelope(f: &[f32], out: &mut [f32], v: &mut [usize], z: &mut [f32]) {
+/// The lower envelope of the parabolas (q − p)² + f(p): `out[q]` its value, `src[q]` the p
+/// attaining it.
+fn lower_envelope(f: &[f32], out: &mut [f32], src: &mut [usize], v: &mut [usize], z: &mut [f32]) {
     let n = f.len();
     let mut k = 0usize;
     v[0] = 0;
@@ -448,6 +485,7 @@ fn lower_envelope(f: &[f32], out: &mut [f32], v: &mut [usize], z: &mut [f32]) {
         }
         let d = q as f32 - v[k] as f32;
         *o = d * d + f[v[k]];
+        src[q] = v[k];
     }
 }
 
@@ -549,35 +587,44 @@ mod tests {
     }
 
     #[test]
-    fn distance_grid_matches_brute_force_within_a_cell() {
+    fn distance_grid_matches_brute_force_near_the_cloud() {
+        // A surface sampled like a depth camera's: a 30 cm patch every 3 mm, with a bump.
         let mut points = Vec::new();
-        let mut s = 7u64;
-        for _ in 0..500 {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let x = (s >> 11) as f64 / (1u64 << 53) as f64;
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let y = (s >> 11) as f64 / (1u64 << 53) as f64;
-            points.push(Point3::new(0.3 * x, 0.3 * y, 0.05 * (x + y)));
+        for a in 0..100 {
+            for b in 0..100 {
+                let (x, y) = (0.003 * a as f64, 0.003 * b as f64);
+                let bump = 0.05 * (-((x - 0.15).powi(2) + (y - 0.15).powi(2)) / 0.002).exp();
+                points.push(Point3::new(x, y, bump));
+            }
         }
         let grid = DistanceGrid::build(&points, 0.01, 0.25).unwrap();
-        for q in [
-            Point3::new(0.15, 0.15, 0.2),
-            Point3::new(0.0, 0.0, 0.0),
-            Point3::new(-0.1, 0.1, 0.05),
-        ] {
+        let mut rng = crate::optimise::Rng::new(9);
+        let mut worst_near = 0.0f64;
+        for _ in 0..2000 {
+            let q = Point3::new(
+                rng.range(-0.1, 0.4),
+                rng.range(-0.1, 0.4),
+                rng.range(-0.1, 0.2),
+            );
             let exact = points
                 .iter()
                 .map(|p| (p - q).norm())
                 .fold(f64::INFINITY, f64::min);
             let got = grid.distance(&q);
-            // Conservative (never further than the truth) and within about one cell of it.
-            assert!(got <= exact + 1e-9, "{q}: grid {got} > exact {exact}");
-            assert!(got >= exact - 0.02, "{q}: grid {got} ≪ exact {exact}");
+            // Never short of the truth (it is a real point's distance), rarely over it.
+            assert!(got >= exact - 1e-12, "{q}: grid {got} < exact {exact}");
+            assert!(
+                got <= exact * 1.05 + 0.002,
+                "{q}: grid {got} ≫ exact {exact}"
+            );
+            if exact < 0.03 {
+                worst_near = worst_near.max(got - exact);
+            }
         }
+        assert!(
+            worst_near < 2e-3,
+            "near the cloud the grid is off by {worst_near}"
+        );
         // Outside the grid only the bound from below is promised.
         let far = Point3::new(0.9, 0.9, 0.9);
         let exact = points

@@ -173,7 +173,8 @@ impl NelderMead {
     fn converged(&self, simplex: &[(Vec<f64>, f64)]) -> bool {
         let n = simplex.len() - 1;
         let spread = simplex[n].1 - simplex[0].1;
-        if !(spread.abs() <= self.f_tolerance) && spread.is_finite() {
+        // A NaN spread (infinite values on the simplex) counts as not converged.
+        if spread.is_nan() || (spread.is_finite() && spread.abs() > self.f_tolerance) {
             return false;
         }
         let size = simplex[1..]
@@ -235,7 +236,7 @@ impl LevenbergMarquardt {
         let mut trial = vec![0.0; n];
         let mut r_trial = Vec::with_capacity(m);
         let mut jac = DMatrix::<f64>::zeros(m, n);
-        'outer: while evaluations + n + 1 <= self.max_evaluations && cost.is_finite() {
+        'outer: while evaluations + n < self.max_evaluations && cost.is_finite() {
             for j in 0..n {
                 trial.copy_from_slice(&x);
                 let h = self.difference_step * x[j].abs().max(1.0);

@@ -23,7 +23,7 @@ pub fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, t: f64) -> Isometry3<
     let r = a
         .rotation
         .try_slerp(&b.rotation, t, 1e-9)
-        .unwrap_or_else(|| if t < 0.5 { a.rotation } else { b.rotation });
+        .unwrap_or(if t < 0.5 { a.rotation } else { b.rotation });
     Isometry3::from_parts(Translation3::from(p), r)
 }
 

@@ -123,7 +123,9 @@ fn check_pose_matches(
     let m: Matrix4<f64> = tcp.to_homogeneous();
     for (r, row) in pose.iter().enumerate() {
         for (c, v) in row.iter().enumerate() {
-            if !((v - m[(r, c)]).abs() <= tolerance) {
+            let off = (v - m[(r, c)]).abs();
+            // NaN entries fail too.
+            if off.is_nan() || off > tolerance {
                 return Err(format!(
                     "pose[{r}][{c}] = {v} but FK of the joints gives {}",
                     m[(r, c)]
@@ -198,7 +200,7 @@ fn check_collision(
 
 fn check_speed(robot: &Robot, a: &Waypoint, b: &Waypoint) -> Result<(), String> {
     let dt = b.time - a.time;
-    if !(dt >= 0.0) {
+    if dt.is_nan() || dt < 0.0 {
         return Err(format!(
             "time goes backwards ({} s after {} s)",
             b.time, a.time

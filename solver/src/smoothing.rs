@@ -47,9 +47,6 @@ pub fn smooth_joint_path(
     let mut cols = Vec::new();
     let mut vals = Vec::new();
     let mut q = vec![0.0; n];
-    // DᵀD for the second-difference operator on m points with both neighbours free or fixed:
-    // diagonal 6 (5 at the ends, since a fixed neighbour contributes no variable, but the
-    // squared self-term of each neighbouring difference is still counted), off-diagonals −4, 1.
     let dtd = |a: usize, b: usize| -> f64 {
         // Entry (a, b) of DᵀD, rows of D indexed 1..=m, D[k][k] = −2, D[k][k±1] = 1.
         let d = |k: usize, i: usize| -> f64 {
@@ -102,13 +99,10 @@ pub fn smooth_joint_path(
     let mut a_cols = Vec::with_capacity(2 * n);
     let mut a_vals = Vec::with_capacity(2 * n);
     let mut b = vec![0.0; 2 * n];
-    for j in 0..dof {
-        let (lo, hi) = limits[j];
-        for k in 1..=m {
+    for (j, &limit) in limits.iter().enumerate() {
+        for (k, q) in path.iter().enumerate().skip(1).take(m) {
             let v = var(k, j);
-            let r = path[k][j];
-            let upper = hi.min(r + trust_radius).max(r);
-            let lower = lo.max(r - trust_radius).min(r);
+            let (lower, upper) = bounds(q[j], limit, trust_radius);
             a_rows.extend([v, n + v]);
             a_cols.extend([v, v]);
             a_vals.extend([1.0, -1.0]);
@@ -132,17 +126,23 @@ pub fn smooth_joint_path(
     }
     let x = &solver.solution.x;
     let mut out = path.to_vec();
-    for j in 0..dof {
-        for k in 1..=m {
+    for (j, &limit) in limits.iter().enumerate() {
+        for (k, q) in out.iter_mut().enumerate().skip(1).take(m) {
             // Interior-point answers sit a hair inside or outside their bounds: clamp.
-            let (lo, hi) = limits[j];
-            let r = path[k][j];
-            let upper = hi.min(r + trust_radius).max(r);
-            let lower = lo.max(r - trust_radius).min(r);
-            out[k][j] = x[var(k, j)].clamp(lower, upper);
+            let (lower, upper) = bounds(path[k][j], limit, trust_radius);
+            q[j] = x[var(k, j)].clamp(lower, upper);
         }
     }
     Ok(out)
+}
+
+/// The box a free waypoint value `r` may move in: the trust region within the joint limits
+/// (and never excluding `r` itself, should the input sit outside the limits).
+fn bounds(r: f64, (lo, hi): (f64, f64), trust_radius: f64) -> (f64, f64) {
+    (
+        lo.max(r - trust_radius).min(r),
+        hi.min(r + trust_radius).max(r),
+    )
 }
 
 /// Σ‖q[k+1] − 2q[k] + q[k−1]‖² over the interior waypoints.
