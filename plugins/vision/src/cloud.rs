@@ -6,6 +6,7 @@
 
 use nalgebra::{Matrix3, SymmetricEigen};
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use trex_plugin_api::Point3;
 
 pub type Vec3 = nalgebra::Vector3<f64>;
@@ -80,17 +81,45 @@ impl Pca {
     }
 }
 
+/// A hasher for integer grid cells: a multiply-and-rotate mix per coordinate. The keys are
+/// small integers produced by this crate, not attacker-chosen strings, so SipHash's DoS
+/// resistance buys nothing and costs most of a grid lookup.
+#[derive(Default)]
+struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(23) ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    }
+}
+
+type Cells<V> = HashMap<(i64, i64, i64), V, BuildHasherDefault<CellHasher>>;
+
 /// A hash grid of cells of side `cell`, holding point indices.
 struct Grid {
     cell: f64,
-    cells: HashMap<(i64, i64, i64), Vec<usize>>,
+    cells: Cells<Vec<usize>>,
 }
 
 impl Grid {
     fn new(cell: f64) -> Self {
         Grid {
             cell,
-            cells: HashMap::new(),
+            cells: Cells::default(),
         }
     }
 
@@ -148,7 +177,7 @@ pub fn voxel_downsample(points: &[Vec3], voxel: f64) -> Vec<Vec3> {
         return points.to_vec();
     }
     let grid = Grid::new(voxel);
-    let mut slot: HashMap<(i64, i64, i64), usize> = HashMap::new();
+    let mut slot: Cells<usize> = Cells::default();
     let mut sums: Vec<(Vec3, usize)> = Vec::new();
     for p in points {
         let next = sums.len();
