@@ -252,29 +252,33 @@ fn main() {
             (robot.fk(&q), q)
         })
         .collect();
-    let mut closed = Vec::new();
     let home = robot.home();
+    let mut closed = Vec::new();
+    let mut closed_ok = 0;
     for (target, _) in &targets {
         let t = Instant::now();
-        let _ = std::hint::black_box(robot.ik(target, &home));
+        let found = std::hint::black_box(robot.ik(target, &home));
         closed.push(t.elapsed().as_secs_f64());
+        closed_ok += usize::from(found.is_ok());
     }
-    report(
-        "IK, closed form (nearest of all branches)",
-        "µs",
-        1e6,
-        &mut closed,
+    let label = format!(
+        "IK, closed form, nearest branch ({closed_ok}/{} found)",
+        targets.len()
     );
+    report(&label, "µs", 1e6, &mut closed);
     let numerical_robot = Robot::ur5e().without_closed_form();
     let mut numerical = Vec::new();
+    let mut numerical_ok = 0;
     for (target, _) in targets.iter().take(500) {
         let t = Instant::now();
-        let _ = std::hint::black_box(numerical_robot.ik_numerical(
+        let found = std::hint::black_box(numerical_robot.ik_numerical(
             target,
             &home,
             &IkOptions::default(),
         ));
         numerical.push(t.elapsed().as_secs_f64());
+        numerical_ok += usize::from(found.is_ok());
     }
-    report("IK, numerical (from home)", "µs", 1e6, &mut numerical);
+    let label = format!("IK, numerical from home ({numerical_ok}/500 found)");
+    report(&label, "µs", 1e6, &mut numerical);
 }
