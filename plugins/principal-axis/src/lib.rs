@@ -134,7 +134,9 @@ impl Plugin for PrincipalAxis {
                  cannot tell. Classical, no model; the score is the elongation (low for objects \
                  without a long axis).",
             )
-            // Measured: 1.0 ms median per object on the 640×480 workbench frame, release.
+            // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
+            // shared with other builds, load 2–4): 1.7–2.4 ms median for one
+            // object (the hammer), 5.5–6.0 ms for five.
             .prior_s(0.002)
     }
 

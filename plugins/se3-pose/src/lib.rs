@@ -137,8 +137,9 @@ impl Plugin for Se3Pose {
                  with outlier rejection on the best few, then verification by fitness and free-space \
                  violations; not found when the best score is below min_score. No SAM-6D.",
             )
-            // Measured: 6.3 ms median for one object (the L-shaped bracket) on the 640×480
-            // workbench frame, release.
+            // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
+            // shared with other builds, load 2–4): 7.0–10.5 ms median for one
+            // object (the L-shaped bracket), 4.4 ms for a cube, 28–29 ms for five objects.
             .prior_s(0.008)
     }
 

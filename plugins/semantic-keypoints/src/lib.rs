@@ -87,8 +87,10 @@ impl Plugin for SemanticKeypoints {
                  member nearest its 3D mean, merges close keypoints and bounds the count; ordered by \
                  image row. Classical features, not DINOv2.",
             )
-            // Measured: 4.5 ms median for five objects on the 640×480 workbench frame, release.
-            .prior_s(0.005)
+            // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
+            // shared with other builds, load 2–4): 2.7–2.9 ms median for one
+            // object (the hammer), 11.9–12.3 ms for five.
+            .prior_s(0.003)
     }
 
     fn open(config: &Value) -> Result<Self, PluginError> {

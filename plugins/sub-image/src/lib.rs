@@ -53,8 +53,10 @@ impl Plugin for SubImageTool {
                  (and to a minimum size), clips it to the image and crops; returns the crop, its \
                  offset and its intrinsics (principal point shifted by the offset).",
             )
-            // Measured: 0.3 ms median per object on the 640×480 workbench frame, release.
-            .prior_s(0.0005)
+            // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
+            // shared with other builds, load 2–4): 0.7–1.2 ms median for one
+            // object, 4.1–6.6 ms for five.
+            .prior_s(0.001)
     }
 
     fn open(config: &Value) -> Result<Self, PluginError> {

@@ -54,7 +54,9 @@ impl Plugin for UniformKeypoints {
                  closer than the spacing (greedy Poisson-disk on a hash grid, image order); the \
                  spacing widens per object to stay within a point budget.",
             )
-            // Measured: 2.0 ms median for five objects on the 640×480 workbench frame, release.
+            // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
+            // shared with other builds, load 2–4): 1.9–2.2 ms median for one
+            // object (the hammer), 5.7–5.8 ms for five.
             .prior_s(0.002)
     }
 
