@@ -60,7 +60,13 @@ impl Plugin for SubImageTool {
     }
 
     fn open(config: &Value) -> Result<Self, PluginError> {
-        let keys: Vec<&str> = SEGMENT_KEYS.iter().chain(OWN_KEYS).copied().collect();
+        // `erode_px` shapes the back-projected surface, which a crop never uses.
+        let keys: Vec<&str> = SEGMENT_KEYS
+            .iter()
+            .filter(|k| **k != "erode_px")
+            .chain(OWN_KEYS)
+            .copied()
+            .collect();
         let config = Config::new(config, &keys)?;
         Ok(SubImageTool {
             segmenter: Segmenter::from_config(&config)?,
@@ -162,6 +168,7 @@ mod tests {
     fn config_errors_name_the_key() {
         for (config, key) in [
             (json!({"padding": 3}), "'padding'"),
+            (json!({"erode_px": 1}), "'erode_px'"),
             (json!({"padding_px": -3}), "'padding_px'"),
             (json!({"padding_fraction": "a lot"}), "'padding_fraction'"),
             (json!({"min_size_px": 0}), "'min_size_px'"),
