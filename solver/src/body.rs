@@ -26,12 +26,20 @@ pub struct BodyModel {
     pub spheres: Vec<BodySphere>,
     /// The spheres on the last chain frame, in the TCP frame: (centre, radius).
     pub hand: Vec<(Point3<f64>, f64)>,
-    /// Pairs of sphere indices checked for self-collision: links at least two frames apart
-    /// that do not already touch at the home pose (those touch by construction).
-    pub self_pairs: Vec<(usize, usize)>,
-    /// Indices of spheres that sit on the base frame and so stand on the table.
-    pub base_spheres: Vec<usize>,
+    /// The spheres of each link, for the self-collision broad phase.
+    links: Vec<LinkGroup>,
+    /// Pairs of links (indices into `links`) checked for self-collision: at least two chain
+    /// frames apart and not already touching at the home pose (those touch by construction).
+    self_pairs: Vec<(usize, usize)>,
     dof: usize,
+}
+
+/// One link's spheres and a bound on how far they reach from the first one's centre (rigid,
+/// so the bound holds in any configuration).
+#[derive(Clone, Debug)]
+struct LinkGroup {
+    spheres: Vec<usize>,
+    reach: f64,
 }
 
 /// Target half-size of the cells a primitive is cut into, relative to its smallest
@@ -67,35 +75,53 @@ impl BodyModel {
             .iter()
             .map(|s| frames[s.chain_index] * s.centre)
             .collect();
-        let mut touching_at_home = std::collections::HashSet::new();
-        for i in 0..spheres.len() {
-            for j in i + 1..spheres.len() {
-                let gap = (world[i] - world[j]).norm() - spheres[i].radius - spheres[j].radius;
-                if gap < 0.0 {
-                    touching_at_home.insert((spheres[i].link.clone(), spheres[j].link.clone()));
-                }
+        let mut links: Vec<(String, LinkGroup)> = Vec::new();
+        for (i, sphere) in spheres.iter().enumerate() {
+            match links.iter_mut().find(|(name, _)| *name == sphere.link) {
+                Some((_, group)) => group.spheres.push(i),
+                None => links.push((
+                    sphere.link.clone(),
+                    LinkGroup {
+                        spheres: vec![i],
+                        reach: 0.0,
+                    },
+                )),
             }
         }
+        for (_, group) in &mut links {
+            let first = world[group.spheres[0]];
+            group.reach = group
+                .spheres
+                .iter()
+                .map(|&i| (world[i] - first).norm() + spheres[i].radius)
+                .fold(0.0, f64::max);
+        }
+        let gap = |a: &LinkGroup, b: &LinkGroup| -> f64 {
+            let mut best = f64::INFINITY;
+            for &i in &a.spheres {
+                for &j in &b.spheres {
+                    best = best
+                        .min((world[i] - world[j]).norm() - spheres[i].radius - spheres[j].radius);
+                }
+            }
+            best
+        };
         let mut self_pairs = Vec::new();
-        for i in 0..spheres.len() {
-            for j in i + 1..spheres.len() {
-                let (a, b) = (&spheres[i], &spheres[j]);
-                let apart = a.chain_index.abs_diff(b.chain_index) >= 2;
-                let touching = touching_at_home.contains(&(a.link.clone(), b.link.clone()))
-                    || touching_at_home.contains(&(b.link.clone(), a.link.clone()));
-                if apart && !touching {
-                    self_pairs.push((i, j));
+        for a in 0..links.len() {
+            for b in a + 1..links.len() {
+                let chain = |g: &LinkGroup| spheres[g.spheres[0]].chain_index;
+                let (ga, gb) = (&links[a].1, &links[b].1);
+                if chain(ga).abs_diff(chain(gb)) >= 2 && gap(ga, gb) >= 0.0 {
+                    self_pairs.push((a, b));
                 }
             }
         }
-        let base_spheres = (0..spheres.len())
-            .filter(|&i| spheres[i].chain_index == 0)
-            .collect();
+        let links = links.into_iter().map(|(_, g)| g).collect();
         BodyModel {
             spheres,
             hand,
+            links,
             self_pairs,
-            base_spheres,
             dof,
         }
     }
@@ -121,15 +147,27 @@ impl BodyModel {
         );
     }
 
-    /// Smallest gap between two self-pair spheres (negative: overlapping), given the world
-    /// centres from [`BodyModel::world_spheres`]; with the pair that attains it.
+    /// Smallest gap between spheres of links that may collide (negative: overlapping), given
+    /// the world centres from [`BodyModel::world_spheres`]; with the pair of spheres attaining
+    /// it. Link pairs whose bounds are further apart than the best gap so far are skipped.
     pub fn self_distance(&self, centres: &[Point3<f64>]) -> (f64, Option<(usize, usize)>) {
         let mut best = (f64::INFINITY, None);
-        for &(i, j) in &self.self_pairs {
-            let gap =
-                (centres[i] - centres[j]).norm() - self.spheres[i].radius - self.spheres[j].radius;
-            if gap < best.0 {
-                best = (gap, Some((i, j)));
+        for &(a, b) in &self.self_pairs {
+            let (ga, gb) = (&self.links[a], &self.links[b]);
+            let bound =
+                (centres[ga.spheres[0]] - centres[gb.spheres[0]]).norm() - ga.reach - gb.reach;
+            if bound >= best.0 {
+                continue;
+            }
+            for &i in &ga.spheres {
+                for &j in &gb.spheres {
+                    let gap = (centres[i] - centres[j]).norm()
+                        - self.spheres[i].radius
+                        - self.spheres[j].radius;
+                    if gap < best.0 {
+                        best = (gap, Some((i, j)));
+                    }
+                }
             }
         }
         best
@@ -295,6 +333,48 @@ mod tests {
             .map(|(c, r)| c.coords.xy().norm() + r)
             .fold(0.0, f64::max);
         assert!(reach < 0.05 * 1.15, "{reach}");
+    }
+
+    #[test]
+    fn some_random_configurations_collide_with_themselves() {
+        let robot = Robot::ur5e();
+        let body = BodyModel::new(&robot);
+        let mut rng = trex_robot::XorShift64::new(5);
+        let (mut frames, mut centres) = (Vec::new(), Vec::new());
+        let mut colliding = 0;
+        for _ in 0..2000 {
+            let q = robot.random_joints(&mut rng);
+            body.world_spheres(
+                &robot,
+                &Isometry3::identity(),
+                &q,
+                &mut frames,
+                &mut centres,
+            );
+            let (gap, pair) = body.self_distance(&centres);
+            // The broad phase never hides a collision the full check finds.
+            let brute = body
+                .self_pairs
+                .iter()
+                .flat_map(|&(a, b)| {
+                    let (ga, gb) = (&body.links[a], &body.links[b]);
+                    ga.spheres
+                        .iter()
+                        .flat_map(move |&i| gb.spheres.iter().map(move |&j| (i, j)))
+                })
+                .map(|(i, j)| {
+                    (centres[i] - centres[j]).norm()
+                        - body.spheres[i].radius
+                        - body.spheres[j].radius
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!((gap - brute).abs() < 1e-12);
+            if gap < 0.0 {
+                colliding += 1;
+                assert!(pair.is_some());
+            }
+        }
+        assert!(colliding > 20 && colliding < 1800, "{colliding} of 2000");
     }
 
     #[test]

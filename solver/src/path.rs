@@ -25,6 +25,8 @@ const JOINT_JUMP: f64 = 20.0;
 const END_SLOPE: f64 = 0.5;
 /// Distances are compared with this much slack (numerical noise of the sphere queries).
 const CLEARANCE_SLACK: f64 = 1e-6;
+/// Detour seeds scored at least, when an early one is already feasible.
+const SEEDS_AFTER_SUCCESS: usize = 4;
 /// Largest joint step between samples of a joint-space route (rad).
 const JOINT_SAMPLE: f64 = 0.05;
 
@@ -116,6 +118,11 @@ impl<'p, 'a> Tracer<'p, 'a> {
 
     /// Smallest distance of hand, held object and arm at (pose, q).
     fn clearance(&mut self, pose: &Isometry3<f64>, q: &[f64]) -> f64 {
+        self.clearances(pose, q).0
+    }
+
+    /// (scene clearance as `clearance`, smallest gap between links that may collide).
+    fn clearances(&mut self, pose: &Isometry3<f64>, q: &[f64]) -> (f64, f64) {
         let p = self.problem;
         p.body.world_spheres(
             p.robot,
@@ -124,8 +131,10 @@ impl<'p, 'a> Tracer<'p, 'a> {
             &mut self.frames,
             &mut self.centres,
         );
-        p.hand_clearance(pose)
-            .min(p.body.arm_scene_distance(p.scene, &self.centres))
+        let scene = p
+            .hand_clearance(pose)
+            .min(p.body.arm_scene_distance(p.scene, &self.centres));
+        (scene, p.body.self_distance(&self.centres).0)
     }
 
     /// The clearance a sample at `position` must keep: the full path clearance away from the
@@ -238,6 +247,7 @@ impl<'p, 'a> Tracer<'p, 'a> {
         let mut worst = vec![f64::NEG_INFINITY; n_path];
         let mut jumps = 0usize;
         let (mut constraint, mut collision, mut short) = (0.0, 0.0, 0.0);
+        let mut self_overlap = 0.0;
         let mut min_distance = f64::INFINITY;
         let mut length = 0.0;
         for (i, (pose, q)) in poses.iter().zip(&joints).enumerate() {
@@ -248,7 +258,8 @@ impl<'p, 'a> Tracer<'p, 'a> {
                     jumps += 1;
                 }
             }
-            let d = self.clearance(pose, q);
+            let (d, own) = self.clearances(pose, q);
+            self_overlap += (-own).max(0.0);
             min_distance = min_distance.min(d);
             collision += W_COLLISION * (self.options.collision_margin - d).max(0.0);
             short += (self.required(&pose.translation.vector) - d).max(0.0);
@@ -274,6 +285,11 @@ impl<'p, 'a> Tracer<'p, 'a> {
                 format!("the joints jump between {jumps} neighbouring samples (IK branch change)"),
                 false,
             ))
+        } else if self_overlap > 0.0 {
+            Some((
+                "the arm collides with itself along the path".to_string(),
+                false,
+            ))
         } else if short > 0.0 {
             Some((
                 format!(
@@ -295,7 +311,7 @@ impl<'p, 'a> Tracer<'p, 'a> {
         };
         let cost = constraint
             + collision
-            + W_CLEARANCE * short
+            + W_CLEARANCE * (short + self_overlap)
             + W_LENGTH * length
             + IK_FAILURE * ik_failures as f64
             + JOINT_JUMP * jumps as f64;
@@ -518,7 +534,12 @@ fn search_free_route(
         }
     };
     let mut scored: Vec<(f64, Vec<Point3<f64>>)> = Vec::new();
-    for via in &seeds {
+    for (tried, via) in seeds.iter().enumerate() {
+        // The seeds run from low, short detours to high and wide ones: once one works, a few
+        // more give the length term a choice, and the rest would only be longer.
+        if best_feasible.is_some() && tried >= SEEDS_AFTER_SUCCESS {
+            break;
+        }
         let poses = tracer.route(via);
         let t = tracer.trace(eval, &poses, start_q)?;
         scored.push((t.cost, via.clone()));

@@ -71,6 +71,8 @@ struct Score {
     arm_distance: f64,
     /// Hand and held object to what they must keep clear of (`StageProblem::clear_of`).
     bystander_distance: f64,
+    /// Smallest gap between links that may collide with each other.
+    self_distance: f64,
 }
 
 /// The objective, with its buffers.
@@ -167,11 +169,14 @@ impl<'p, 'a> Objective<'p, 'a> {
                     .body
                     .arm_scene_distance(problem.scene, &self.centres);
                 out.push(W_HARD * (self.arm_clearance + CONTACT_BUFFER - arm).max(0.0));
+                let own = problem.body.self_distance(&self.centres).0;
+                out.push(W_HARD * (CONTACT_BUFFER - own).max(0.0));
                 out.push(0.0);
             }
             Err(_) => {
                 let wrist = pose * Point3::new(0.0, 0.0, -self.wrist_offset);
                 let beyond = ((wrist - self.shoulder).norm() - self.reach).max(0.0);
+                out.push(0.0);
                 out.push(0.0);
                 out.push(IK_FAILURE + W_OUT_OF_REACH * beyond);
             }
@@ -210,6 +215,7 @@ impl<'p, 'a> Objective<'p, 'a> {
         let mut min_distance = f64::INFINITY;
         let mut arm_distance = f64::INFINITY;
         let mut bystander_distance = f64::INFINITY;
+        let mut self_distance = f64::INFINITY;
         let mut q_kept = None;
         if !self.relaxed {
             let margin = self.margin;
@@ -251,6 +257,8 @@ impl<'p, 'a> Objective<'p, 'a> {
                         .arm_scene_distance(problem.scene, &self.centres);
                     min_distance = min_distance.min(arm);
                     arm_distance = arm;
+                    self_distance = problem.body.self_distance(&self.centres).0;
+                    total += W_PENETRATION * (CONTACT_BUFFER - self_distance).max(0.0);
                     total += W_ARM_MARGIN * (self.margin - arm).max(0.0)
                         + W_PENETRATION * (self.arm_clearance + CONTACT_BUFFER - arm).max(0.0);
                     if keep {
@@ -271,6 +279,7 @@ impl<'p, 'a> Objective<'p, 'a> {
             min_distance,
             arm_distance,
             bystander_distance,
+            self_distance,
         };
         self.costs = costs;
         Ok(score)
@@ -376,6 +385,7 @@ fn is_success(score: &Score, options: &SolverOptions) -> bool {
         && score.min_distance >= 0.0
         && score.arm_distance >= options.path_clearance
         && score.bystander_distance >= options.path_clearance
+        && score.self_distance >= 0.0
 }
 
 /// Minimises the constraints alone from `from`: can any pose at all satisfy them?
