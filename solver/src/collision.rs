@@ -140,6 +140,27 @@ impl CollisionWorld {
         self
     }
 
+    /// A copy with one object moved rigidly by the world motion `delta` (the solver putting
+    /// it down elsewhere): its named shapes, unnamed shapes centred within the exclusion, and
+    /// cloud points within it.
+    pub fn moved_object(&self, object: &Exclusion, delta: &Isometry3<f64>) -> CollisionWorld {
+        let mut moved = self.clone();
+        for s in &mut moved.shapes {
+            let named = s.object.as_deref() == Some(object.object.as_str());
+            let unnamed_inside = s.object.is_none()
+                && object.covers(&Point3::from(s.world_from_shape.translation.vector));
+            if named || unnamed_inside {
+                s.world_from_shape = delta * s.world_from_shape;
+            }
+        }
+        for p in &mut moved.cloud {
+            if object.covers(p) {
+                *p = delta * *p;
+            }
+        }
+        moved
+    }
+
     /// The scene as one stage sees it: without the excluded objects, with the cloud behind a
     /// distance grid. Building the grid is the expensive part (milliseconds), so a plan builds
     /// one view per distinct exclusion set.
@@ -632,6 +653,41 @@ mod tests {
             .map(|p| (p - far).norm())
             .fold(f64::INFINITY, f64::min);
         assert!(grid.distance(&far) <= exact && grid.distance(&far) > 0.25);
+    }
+
+    #[test]
+    fn a_moved_object_takes_its_shapes_and_points_along() {
+        let world = CollisionWorld::empty()
+            .with_shape(
+                Some("block"),
+                Translation3::new(0.5, 0.0, 0.1).into(),
+                Shape::Sphere { radius: 0.02 },
+            )
+            .with_shape(
+                None,
+                Translation3::new(-0.5, 0.0, 0.1).into(),
+                Shape::Sphere { radius: 0.02 },
+            )
+            .with_cloud(vec![
+                Point3::new(0.5, 0.0, 0.12),
+                Point3::new(0.0, 0.0, 0.0),
+            ]);
+        let block = Exclusion {
+            object: "block".into(),
+            centres: vec![Point3::new(0.5, 0.0, 0.1)],
+            radius: 0.05,
+        };
+        let delta = Isometry3::translation(0.0, 0.3, 0.0);
+        let moved = world.moved_object(&block, &delta);
+        assert_eq!(moved.shapes[0].world_from_shape.translation.vector.y, 0.3);
+        assert_eq!(
+            moved.shapes[1].world_from_shape,
+            world.shapes[1].world_from_shape
+        );
+        assert_eq!(
+            moved.cloud,
+            vec![Point3::new(0.5, 0.3, 0.12), Point3::new(0.0, 0.0, 0.0)]
+        );
     }
 
     #[test]

@@ -51,21 +51,29 @@ pub fn solve_plan(
         held: None,
         last: None,
         ever_grasped: Vec::new(),
+        released: None,
     };
+    // The scene as the plan has changed it: a released object is where it was put.
+    let mut moved_world: Option<CollisionWorld> = None;
     let mut views: HashMap<(bool, Vec<String>), SceneView> = HashMap::new();
     let mut stages = Vec::with_capacity(plan.stages.len());
     for stage in &plan.stages {
+        let world_now = moved_world.as_ref().unwrap_or(world);
         let out = solve_stage(
             robot,
             &body,
             world_from_base,
             stage,
             &engine,
-            world,
+            world_now,
             &mut views,
             &mut state,
             options,
         );
+        if let Some((object, delta)) = state.released.take() {
+            moved_world = Some(world_now.moved_object(&object, &delta));
+            views.clear();
+        }
         let solved = out.status.is_solved();
         stages.push(out);
         if !solved {
@@ -115,8 +123,10 @@ struct RobotState {
     reps: Reps,
     held: Option<Held>,
     last: Option<Waypoint>,
-    /// Objects picked up so far: their observed points are stale wherever the object went.
+    /// Objects picked up and not yet put down: their observed points are stale.
     ever_grasped: Vec<String>,
+    /// Set by a release: the object as observed (its exclusion) and the motion it made.
+    released: Option<(Exclusion, Isometry3<f64>)>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -460,7 +470,11 @@ fn advance(
     if stage.release
         && let Some(held) = state.held.take()
     {
-        state.reps = state.reps.moved_with(&held.object, &held.delta(&ee));
+        let delta = held.delta(&ee);
+        let observed = exclusion_for(&held.object, &state.reps, options.exclusion_radius);
+        state.reps = state.reps.moved_with(&held.object, &delta);
+        state.ever_grasped.retain(|o| *o != held.object);
+        state.released = Some((observed, delta));
     }
     if let Some(object) = &stage.grasp {
         state.held = Some(Held::new(

@@ -453,3 +453,35 @@ fn compile_errors_name_the_stage_and_later_plans_still_solve() {
     let text = t.to_json();
     assert_eq!(PlanTrajectory::from_json(&text).unwrap(), t);
 }
+
+#[test]
+fn a_placed_object_is_an_obstacle_where_it_was_put() {
+    let robot = Robot::ur5e();
+    let mut p = pick_and_place();
+    // Third stage: put the (empty) hand where the red block now is: impossible without
+    // going through it, so unreachable — it would be "solved" if the scene still had the
+    // block at its old place.
+    let mut touch = p.plan.stages[0].clone();
+    touch.name = "touch placed red block".into();
+    touch.grasp = None;
+    p.plan.stages.push(touch);
+    let options = SolverOptions::default();
+    let t = solve_plan(
+        &robot,
+        &Isometry3::identity(),
+        &robot.home(),
+        &p.plan,
+        &p.reps,
+        &p.world,
+        &options,
+    )
+    .unwrap();
+    assert_eq!(t.stages[0].status, StageStatus::Solved);
+    assert_eq!(t.stages[1].status, StageStatus::Solved);
+    assert_eq!(
+        t.stages[2].status,
+        StageStatus::Unreachable,
+        "{}",
+        describe(&t)
+    );
+}
