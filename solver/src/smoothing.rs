@@ -145,7 +145,7 @@ fn bounds(r: f64, (lo, hi): (f64, f64), trust_radius: f64) -> (f64, f64) {
     )
 }
 
-/// Σ‖q[k+1] − 2q[k] + q[k−1]‖² over the interior waypoints.
+/// Σ‖q(k+1) − 2q(k) + q(k−1)‖² over the interior waypoints.
 pub fn roughness(path: &[Vec<f64>]) -> f64 {
     path.windows(3)
         .map(|w| {
