@@ -1,13 +1,16 @@
 //! The trex host: loads extractor plugins from `registry.d`, runs them on RGB-D frames,
 //! measures them, and converts their answers to the world frame.
 //!
-//! Frames (`rgb.png`, `depth.png`, `camera.json`) are the `trex-frame` crate's.
 //! * [`registry`] — `registry.d/*.toml`, plugin loading, the history of execution times.
 //! * [`world`] — representations in the world frame and their JSON.
 //! * [`services`] — what the host offers a plugin during a call.
+//! * [`solve`] — plan + representations (+ frame) → `trajectory.json` via `trex-solver`.
+//!
+//! Frames (`rgb.png`, `depth.png`, `camera.json`) are the `trex-frame` crate's.
 
 pub mod registry;
 pub mod services;
+pub mod solve;
 pub mod world;
 
 pub use registry::{Registry, RegistryError, ToolResult};

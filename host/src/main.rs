@@ -100,6 +100,25 @@ enum Command {
         #[arg(short = 'o', long, value_name = "plan.json")]
         output: PathBuf,
     },
+    /// Solve a plan's stages into an end-effector trajectory (trajectory.json) for the UR5e,
+    /// avoiding the table and, with --frame, everything the frame's depth sees.
+    Solve {
+        #[arg(long = "plan")]
+        plan_file: PathBuf,
+        /// Representations: `extract --json` output, or an array of such results.
+        #[arg(long)]
+        reps: PathBuf,
+        #[arg(long)]
+        frame: Option<PathBuf>,
+        /// Joint positions to start from (radians, comma-separated) [default: the home pose].
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        start: Option<Vec<f64>>,
+        /// Height of the table top in the world frame; `none` for no table.
+        #[arg(long, default_value = "0")]
+        table_height: String,
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+    },
     /// Internal: the child side of `check`.
     #[command(name = "__check-one", hide = true)]
     CheckOne { library: PathBuf, config: String },
@@ -203,12 +222,92 @@ fn run(cli: Cli) -> Result<ExitCode> {
             junit,
             timeout,
         } => check(&registry, &targets, junit.as_deref(), timeout)?,
+        Command::Solve {
+            plan_file,
+            reps,
+            frame,
+            start,
+            table_height,
+            output,
+        } => solve(
+            &plan_file,
+            &reps,
+            frame.as_deref(),
+            start,
+            &table_height,
+            &output,
+        )?,
         Command::CheckOne { .. } => unreachable!("handled above"),
     };
     registry
         .flush_history()
         .context("cannot save the execution-time history")?;
     Ok(code)
+}
+
+fn solve(
+    plan_file: &Path,
+    reps: &Path,
+    frame: Option<&Path>,
+    start: Option<Vec<f64>>,
+    table_height: &str,
+    output: &Path,
+) -> Result<ExitCode> {
+    use trex_host::solve::{SolveSetup, solve_files};
+    let table_height =
+        match table_height {
+            "none" => None,
+            text => Some(text.parse::<f64>().map_err(|_| {
+                BadInput(format!("--table-height '{text}' is not a number or 'none'"))
+            })?),
+        };
+    let setup = SolveSetup {
+        start,
+        table_height,
+        ..SolveSetup::default()
+    };
+    let trajectory =
+        solve_files(plan_file, reps, frame, &setup).map_err(|e| BadInput(e.to_string()))?;
+    write_atomically(output, trajectory.to_json().as_bytes())?;
+    for stage in &trajectory.stages {
+        let status = serde_json::to_value(stage.status)?
+            .as_str()
+            .unwrap_or("?")
+            .to_string();
+        println!(
+            "{:<28} {:<11} {:>3} waypoints  {:.1} ms",
+            stage.name,
+            status,
+            stage.waypoints.len(),
+            stage.report.solve_time_s * 1e3
+        );
+        if let Some(reason) = &stage.report.reason {
+            println!("    {reason}");
+        }
+    }
+    println!("wrote {}", output.display());
+    Ok(if trajectory.complete {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// Writes `bytes` to `path` via a temporary file and a rename, so a reader never sees half.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        path.file_name().and_then(|n| n.to_str()).unwrap_or("out"),
+        std::process::id()
+    ));
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
 }
 
 fn warn_problems(registry: &Registry) {
@@ -338,8 +437,7 @@ fn check(
         report.write_text(&mut stdout)?;
     }
     if let Some(path) = junit {
-        std::fs::write(path, trex_conformance::junit_xml(&reports))
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        write_atomically(path, trex_conformance::junit_xml(&reports).as_bytes())?;
     }
     let failed = reports.iter().filter(|r| !r.passed()).count();
     println!("{} passed, {} failed", reports.len() - failed, failed);
@@ -544,8 +642,7 @@ fn write_plan(
     transcript: &Transcript,
 ) -> Result<ExitCode> {
     let json = serde_json::to_string_pretty(plan)?;
-    std::fs::write(path, json + "\n")
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    write_atomically(path, (json + "\n").as_bytes())?;
     println!(
         "{}: {} stage(s), {} VLM call(s) ({}); transcript {}",
         path.display(),

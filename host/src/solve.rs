@@ -1,0 +1,161 @@
+//! `trex-host solve`: a plan and its representations in, `trajectory.json` out, through the
+//! shared solver, with the collision world taken from the frame's depth when one is given.
+
+use std::path::Path;
+use trex_constraints::Reps;
+use trex_frame::Frame;
+use trex_plan::Plan;
+use trex_robot::{Isometry3, Robot};
+use trex_solver::{CollisionWorld, PlanTrajectory, SolverOptions, cloud_from_depth, solve_plan};
+
+/// What the solve command needs besides the files it reads.
+pub struct SolveSetup {
+    /// The robot; its base is the world frame (DESIGN.md).
+    pub robot: Robot,
+    /// Joint positions the first stage starts from; the robot's home pose when `None`.
+    pub start: Option<Vec<f64>>,
+    /// Height of the table top in the world frame, if there is a table to avoid.
+    pub table_height: Option<f64>,
+    /// Every n-th depth pixel goes into the collision cloud.
+    pub cloud_stride: usize,
+}
+
+impl Default for SolveSetup {
+    fn default() -> Self {
+        SolveSetup {
+            robot: Robot::ur5e(),
+            start: None,
+            table_height: Some(0.0),
+            cloud_stride: 2,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SolveCommandError {
+    #[error(transparent)]
+    Plan(#[from] trex_plan::PlanError),
+    #[error("{file}: {}", problems.join("; "))]
+    PlanProblems { file: String, problems: Vec<String> },
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}: not representations: {reason}")]
+    Reps { file: String, reason: String },
+    #[error("--start has {got} joint values, the robot has {want}")]
+    StartLength { got: usize, want: usize },
+    #[error(transparent)]
+    Frame(#[from] trex_frame::FrameError),
+    #[error(transparent)]
+    Solve(#[from] trex_solver::SolveError),
+}
+
+/// Reads the plan, the representations and (optionally) the frame, and solves every stage.
+pub fn solve_files(
+    plan_file: &Path,
+    reps_file: &Path,
+    frame_dir: Option<&Path>,
+    setup: &SolveSetup,
+) -> Result<PlanTrajectory, SolveCommandError> {
+    let plan = Plan::from_file(plan_file)?;
+    let problems: Vec<String> = plan.problems().iter().map(ToString::to_string).collect();
+    if !problems.is_empty() {
+        return Err(SolveCommandError::PlanProblems {
+            file: plan_file.display().to_string(),
+            problems,
+        });
+    }
+    let reps = read_reps(reps_file)?;
+    let frame = frame_dir.map(Frame::load).transpose()?;
+    let world = collision_world(frame.as_ref(), setup);
+    let start = match &setup.start {
+        Some(q) if q.len() != setup.robot.dof() => {
+            return Err(SolveCommandError::StartLength {
+                got: q.len(),
+                want: setup.robot.dof(),
+            });
+        }
+        Some(q) => q.clone(),
+        None => setup.robot.home(),
+    };
+    Ok(solve_plan(
+        &setup.robot,
+        &Isometry3::identity(),
+        &start,
+        &plan,
+        &reps,
+        &world,
+        &SolverOptions::default(),
+    )?)
+}
+
+fn read_reps(file: &Path) -> Result<Reps, SolveCommandError> {
+    let name = file.display().to_string();
+    let text = std::fs::read_to_string(file).map_err(|e| SolveCommandError::Read {
+        file: name.clone(),
+        reason: e.to_string(),
+    })?;
+    let value: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| SolveCommandError::Reps {
+            file: name.clone(),
+            reason: e.to_string(),
+        })?;
+    Reps::from_json(&value).map_err(|e| SolveCommandError::Reps {
+        file: name,
+        reason: e.to_string(),
+    })
+}
+
+/// The table plane plus, with a frame, its depth back-projected into the world.
+pub fn collision_world(frame: Option<&Frame>, setup: &SolveSetup) -> CollisionWorld {
+    let mut world = CollisionWorld::empty();
+    if let Some(height) = setup.table_height {
+        world = world.with_table(height);
+    }
+    if let Some(frame) = frame {
+        let world_from_camera = isometry_from_row_major(&frame.world_from_camera);
+        let k = &frame.intrinsics;
+        let cloud = cloud_from_depth(
+            &frame.depth,
+            frame.width as usize,
+            frame.height as usize,
+            k.fx,
+            k.fy,
+            k.cx,
+            k.cy,
+            &world_from_camera,
+            setup.cloud_stride.max(1),
+        );
+        world = world.with_cloud(without_table(cloud, setup.table_height));
+    }
+    world
+}
+
+/// Depth readings of the table top itself, within this of its plane, are the table: the plane
+/// already models it exactly, and as points they would put the base the robot stands on and
+/// every low grasp in collision. (A D435-class sensor is good to a few mm at arm's length.)
+const TABLE_TOLERANCE_M: f64 = 0.006;
+
+fn without_table(
+    cloud: Vec<trex_robot::Point3<f64>>,
+    table_height: Option<f64>,
+) -> Vec<trex_robot::Point3<f64>> {
+    match table_height {
+        Some(h) => cloud
+            .into_iter()
+            .filter(|p| p.z > h + TABLE_TOLERANCE_M)
+            .collect(),
+        None => cloud,
+    }
+}
+
+/// A checked rigid row-major 4×4 (as frames hold) as an isometry; the rotation is projected
+/// onto the nearest exact rotation so rounding in camera.json cannot skew it.
+fn isometry_from_row_major(m: &[f64; 16]) -> Isometry3<f64> {
+    use trex_robot::{UnitQuaternion, Vector3};
+    let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+    let rotation = nalgebra::Rotation3::from_matrix(&r);
+    Isometry3::from_parts(
+        Vector3::new(m[3], m[7], m[11]).into(),
+        UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
