@@ -166,7 +166,7 @@ fn main() {
     let (host_p50, _) = measure(51, 20, || {
         std::hint::black_box(
             registry
-                .extract("CenterPointExtractor", &frame, &["red block"], "")
+                .extract("CenterPointExtractor", frame, &["red block"], "")
                 .expect("host extract"),
         );
     });

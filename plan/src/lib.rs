@@ -169,13 +169,13 @@ impl Plan {
                     );
                 }
             }
-            if let Some(object) = &stage.grasp {
-                if !stage.tools.iter().any(|t| &t.object == object) {
-                    problem(
-                        format!("{at}.grasp"),
-                        format!("'{object}' is grasped but no tool in this stage extracts it"),
-                    );
-                }
+            if let Some(object) = &stage.grasp
+                && !stage.tools.iter().any(|t| &t.object == object)
+            {
+                problem(
+                    format!("{at}.grasp"),
+                    format!("'{object}' is grasped but no tool in this stage extracts it"),
+                );
             }
             if stage.grasp.is_some() && stage.release {
                 problem(
