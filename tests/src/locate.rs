@@ -17,16 +17,17 @@ pub enum LocateError {
 }
 
 /// The cdylib of package `package` (e.g. `trex-test-misbehaving`) in the target profile
-/// directory the running binary was built into (`target/<profile>/`, the parent of `deps/`).
+/// directory the running binary was built into (`target/<profile>/`, the parent of `deps/`),
+/// or in `deps/` itself, where `cargo test` leaves the cdylib of the crate under test.
 pub fn built_library(package: &str) -> Result<PathBuf, LocateError> {
     let exe = std::env::current_exe().map_err(LocateError::CurrentExe)?;
     let dir = profile_dir(&exe).ok_or_else(|| LocateError::NoProfileDir(exe.clone()))?;
-    let path = dir.join(library_file_name(package));
-    if path.exists() {
-        Ok(path)
-    } else {
-        Err(LocateError::NotBuilt { path })
-    }
+    let file = library_file_name(package);
+    let path = dir.join(&file);
+    [path.clone(), dir.join("deps").join(&file)]
+        .into_iter()
+        .find(|p| p.exists())
+        .ok_or(LocateError::NotBuilt { path })
 }
 
 /// `target/<profile>` for a binary in it or in its `deps/` or `examples/`.

@@ -1,11 +1,9 @@
-//! `cargo bench -p trex-sub-image`: median time of one call on the 640×480 workbench frame
-//! (five objects), release build. A plain timing loop: no statistics crate needed for a
-//! median.
+//! `cargo bench -p trex-uniform-keypoints`: median time of one call on the 640×480 workbench frame
+//! (five objects), release build.
 
-use std::time::Instant;
 use trex_conformance::fixtures::Scene;
-use trex_plugin_api::std_types::RStr;
-use trex_plugin_api::{Host, OfflineServices, Plugin};
+use trex_conformance::median_call_s;
+use trex_plugin_api::Plugin;
 use trex_uniform_keypoints::UniformKeypoints;
 
 const OBJECTS: [&str; 5] = [
@@ -21,30 +19,19 @@ fn main() {
     let frame = Scene::workbench().render();
     let tool = match UniformKeypoints::open(&serde_json::json!({})) {
         Ok(t) => t,
-        Err(e) => panic!("the default config must open: {e}"),
+        Err(e) => panic!("the bench config must open: {e}"),
     };
-    let services = OfflineServices;
-    let handle = services.handle();
-    let host = Host::new(&handle);
-    for (label, objects) in [
+    let cases: [(&str, &[&str]); 2] = [
         ("1 object (yellow hammer)", &OBJECTS[4..]),
         ("5 objects", &OBJECTS[..]),
-    ] {
-        let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from(*o)).collect();
-        let request = frame.request(&names, "");
-        let mut times: Vec<f64> = (0..CALLS)
-            .map(|_| {
-                let start = Instant::now();
-                let result = tool.extract(&request, &host);
-                let elapsed = start.elapsed().as_secs_f64();
-                assert!(result.is_ok(), "{result:?}");
-                elapsed
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        println!(
-            "UniformSceneKeypoints, 640x480 workbench, {label}: median {:.3} ms over {CALLS} calls",
-            1e3 * times[CALLS / 2]
-        );
+    ];
+    for (label, objects) in cases {
+        match median_call_s(&tool, &frame, objects, CALLS) {
+            Ok(s) => println!(
+                "UniformSceneKeypoints, 640x480 workbench, {label}: median {:.3} ms over {CALLS} calls",
+                1e3 * s
+            ),
+            Err(e) => panic!("UniformSceneKeypoints, {label}: {e}"),
+        }
     }
 }

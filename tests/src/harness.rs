@@ -1,0 +1,51 @@
+//! What every plugin crate's own tests and benches do the same way: assert the kit passes
+//! (on the type linked in and on the built library), and time calls on a fixture frame.
+
+use crate::fixtures::Frame;
+use crate::{built_library, check_library, check_plugin};
+use serde_json::Value;
+use std::time::Instant;
+use trex_plugin_api::std_types::RStr;
+use trex_plugin_api::{Host, OfflineServices, Plugin, PluginError};
+
+/// Runs the kit on `P` in process and on `package`'s built cdylib, printing both reports, and
+/// panics (failing the test) unless both pass.
+pub fn assert_conformant<P: Plugin>(package: &str, config: &Value) {
+    let in_process = check_plugin::<P>(config);
+    let _ = in_process.write_text(&mut std::io::stdout());
+    assert!(in_process.passed(), "{package}: the kit failed in process");
+    let library = match built_library(package) {
+        Ok(path) => path,
+        Err(e) => panic!("{e}"),
+    };
+    let loaded = check_library(&library, config);
+    let _ = loaded.write_text(&mut std::io::stdout());
+    assert!(
+        loaded.passed(),
+        "{package}: the kit failed on {}",
+        library.display()
+    );
+}
+
+/// The median seconds of `calls` calls of `tool` on `frame` asking for `objects` (no VLM);
+/// the first error ends the timing.
+pub fn median_call_s<P: Plugin>(
+    tool: &P,
+    frame: &Frame,
+    objects: &[&str],
+    calls: usize,
+) -> Result<f64, PluginError> {
+    let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
+    let request = frame.request(&names, "");
+    let services = OfflineServices;
+    let handle = services.handle();
+    let host = Host::new(&handle);
+    let mut times = Vec::with_capacity(calls.max(1));
+    for _ in 0..calls.max(1) {
+        let start = Instant::now();
+        tool.extract(&request, &host)?;
+        times.push(start.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
+}
