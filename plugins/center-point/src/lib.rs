@@ -17,16 +17,18 @@
 //!
 //! An object that is not there is `NotFound`, never a guess.
 
-use serde_json::{Map, Value};
+use serde_json::Value;
 use std::time::Duration;
 use trex_plugin_api::{
     Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Representation,
     RepresentationKind, Request, Roi, export_plugin,
 };
-use trex_vision::color::{self, HsvRange};
+use trex_vision::config::Config;
 use trex_vision::geometry::{self, OutlierRejection, TopSurface};
+use trex_vision::segment::{
+    Appearance, MIN_DEPTH_READINGS, SegmentError, Segmenter, distinct_objects,
+};
 use trex_vision::server::{DetectorClient, DetectorConfig, ServerError, best_detection};
-use trex_vision::{Connectivity, Labeling};
 
 /// The registry name.
 pub const NAME: &str = "CenterPointExtractor";
@@ -43,17 +45,9 @@ const CONFIG_KEYS: &[&str] = &[
 const COLOR_KEYS: &[&str] = &["colors", "min_area_px", "open_radius_px"];
 const SERVER_KEYS: &[&str] = &["url", "box_threshold", "timeout_s"];
 
-/// A 10×10 patch: the smallest object worth reporting at arm's length in 640×480 (a 2 cm
-/// object at 1 m covers ~150 px); anything smaller is a reflection or a stray pixel.
-const DEFAULT_MIN_AREA_PX: u64 = 100;
-/// A 3×3 opening removes single-pixel speckle and one-pixel bridges to neighbouring objects
-/// without eating into a real object.
-const DEFAULT_OPEN_RADIUS_PX: u64 = 1;
 const DEFAULT_BOX_THRESHOLD: f64 = 0.35;
 const DEFAULT_TIMEOUT_S: f64 = 10.0;
 
-/// Fewer depth readings than this on an object's pixels is too little to trust a centroid.
-const MIN_DEPTH_READINGS: usize = 10;
 /// The box-centre depth is the median of at least this many readings.
 const MIN_BOX_DEPTH_READINGS: usize = 9;
 
@@ -71,21 +65,14 @@ enum Backend {
 
 #[derive(Debug)]
 struct ColorBackend {
-    /// Explicit ranges by object name, lower-cased and trimmed.
-    colors: Vec<(String, HsvRange)>,
-    min_area_px: usize,
-    open_radius_px: u32,
+    /// The shared colour segmentation (`colors`, `min_area_px`, `open_radius_px`; this tool
+    /// takes every pixel of the object, so `erode_px` is not among its keys).
+    segmenter: Segmenter,
 }
 
 #[derive(Debug)]
 struct ServerBackend {
     client: DetectorClient,
-}
-
-/// What an object looks like, and how to say so in a message.
-struct Appearance {
-    hsv: HsvRange,
-    described: String,
 }
 
 impl Plugin for CenterPoint {
@@ -108,30 +95,10 @@ impl Plugin for CenterPoint {
     }
 
     fn open(config: &Value) -> Result<Self, PluginError> {
-        let Value::Object(map) = config else {
-            return Err(PluginError::bad_input(format!(
-                "config must be a table of keys, got {config}"
-            )));
-        };
-        if let Some(key) = map.keys().find(|k| !CONFIG_KEYS.contains(&k.as_str())) {
-            return Err(PluginError::bad_input(format!(
-                "unknown config key '{key}' (known: {})",
-                CONFIG_KEYS.join(", ")
-            )));
-        }
-        let backend = match map.get("backend") {
-            None => "color",
-            Some(Value::String(s)) => s.as_str(),
-            Some(other) => return Err(bad_value("backend", other, "\"color\" or \"server\"")),
-        };
-        let backend = match backend {
-            "color" => Backend::Color(ColorBackend::from_config(map)?),
-            "server" => Backend::Server(ServerBackend::from_config(map)?),
-            other => {
-                return Err(PluginError::bad_input(format!(
-                    "config key 'backend' must be \"color\" or \"server\", got \"{other}\""
-                )));
-            }
+        let config = Config::new(config, CONFIG_KEYS)?;
+        let backend = match config.choice("backend", "color", &["color", "server"])? {
+            "color" => Backend::Color(ColorBackend::from_config(&config)?),
+            _ => Backend::Server(ServerBackend::from_config(&config)?),
         };
         Ok(CenterPoint { backend })
     }
@@ -152,25 +119,11 @@ impl Plugin for CenterPoint {
 
 export_plugin!(CenterPoint);
 
-/// The objects asked for, each once, in order: answering a repeated name twice would make
-/// the result invalid.
-fn distinct_objects<'a>(request: &Request<'a>) -> Vec<&'a str> {
-    let mut objects: Vec<&str> = Vec::new();
-    for o in request.objects() {
-        if !objects.contains(&o) {
-            objects.push(o);
-        }
-    }
-    objects
-}
-
 impl ColorBackend {
-    fn from_config(map: &Map<String, Value>) -> Result<Self, PluginError> {
-        reject_keys_of_other_backend(map, SERVER_KEYS, "color")?;
+    fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
+        reject_keys_of_other_backend(config, SERVER_KEYS, "color")?;
         Ok(ColorBackend {
-            colors: parse_colors(map.get("colors"))?,
-            min_area_px: integer(map, "min_area_px", DEFAULT_MIN_AREA_PX, 1, 10_000_000)? as usize,
-            open_radius_px: integer(map, "open_radius_px", DEFAULT_OPEN_RADIUS_PX, 0, 20)? as u32,
+            segmenter: Segmenter::from_config(config)?,
         })
     }
 
@@ -194,23 +147,9 @@ impl ColorBackend {
     }
 
     fn appearance(&self, object: &str) -> Result<Appearance, PluginError> {
-        let key = object.trim().to_lowercase();
-        if let Some((_, hsv)) = self.colors.iter().find(|(name, _)| *name == key) {
-            return Ok(Appearance {
-                hsv: *hsv,
-                described: format!("pixels in the configured colors.\"{object}\" range"),
-            });
-        }
-        match color::colour_in_name(object) {
-            Some(c) => Ok(Appearance {
-                hsv: c.hsv,
-                described: format!("{} pixels", c.word),
-            }),
-            None => Err(PluginError::bad_input(format!(
-                "cannot tell what '{object}' looks like: name a colour or configure colors.\"{object}\""
-            ))
-            .for_object(object)),
-        }
+        self.segmenter
+            .appearance(object)
+            .map_err(|e| e.for_object(object))
     }
 
     fn locate(
@@ -220,35 +159,18 @@ impl ColorBackend {
         object: &str,
         look: &Appearance,
     ) -> Result<Point3, PluginError> {
-        let mask = color::mask(request, &look.hsv, region).open(self.open_radius_px);
-        let labeling = Labeling::of(&mask, Connectivity::Eight);
-        let Some(blob) = labeling.largest(self.min_area_px) else {
-            let largest = labeling
-                .components()
-                .iter()
-                .map(|c| c.area)
-                .max()
-                .unwrap_or(0);
-            let why = if largest == 0 {
-                format!("no {} in the search region", look.described)
-            } else {
-                format!(
-                    "no region of {} of at least min_area_px = {} px (the largest has {largest} px)",
-                    look.described, self.min_area_px
-                )
-            };
-            return Err(PluginError::not_found(object, why));
-        };
-        let mut points = geometry::back_project(request, labeling.pixels(blob));
+        let blob = self
+            .segmenter
+            .find_in(request, region, look)
+            .map_err(|e| e.for_object(object))?;
+        let mut points = geometry::back_project(request, blob.mask.pixels());
         if points.len() < MIN_DEPTH_READINGS {
-            return Err(PluginError::not_found(
-                object,
-                format!(
-                    "only {} of its {} px have a depth reading (need {MIN_DEPTH_READINGS})",
-                    points.len(),
-                    blob.area
-                ),
-            ));
+            return Err(SegmentError::NoDepth {
+                readings: points.len(),
+                area: blob.area,
+                needed: MIN_DEPTH_READINGS,
+            }
+            .for_object(object));
         }
         OutlierRejection::default().retain_inliers(&mut points);
         visual_centre(&points, &request.world_from_camera).ok_or_else(|| {
@@ -281,22 +203,17 @@ fn visual_centre(points: &[Point3], world_from_camera: &[f64; 16]) -> Option<Poi
 type Located<'a> = (&'a str, Point3, Option<f64>);
 
 impl ServerBackend {
-    fn from_config(map: &Map<String, Value>) -> Result<Self, PluginError> {
-        reject_keys_of_other_backend(map, COLOR_KEYS, "server")?;
-        let url = match map.get("url") {
-            Some(Value::String(url)) => url.clone(),
-            Some(other) => return Err(bad_value("url", other, "an http:// URL string")),
-            None => {
-                return Err(PluginError::bad_input(
-                    "config key 'url' is required with backend = \"server\" (the detector's http:// endpoint)",
-                ));
-            }
-        };
+    fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
+        reject_keys_of_other_backend(config, COLOR_KEYS, "server")?;
+        let url = config.string("url")?.ok_or_else(|| {
+            PluginError::bad_input(
+                "config key 'url' is required with backend = \"server\" (the detector's http:// endpoint)",
+            )
+        })?;
         let config = DetectorConfig {
-            url,
-            box_threshold: number(map, "box_threshold", DEFAULT_BOX_THRESHOLD, 0.0, 1.0)?,
-            timeout: Duration::from_secs_f64(number(
-                map,
+            url: url.to_string(),
+            box_threshold: config.number("box_threshold", DEFAULT_BOX_THRESHOLD, 0.0, 1.0)?,
+            timeout: Duration::from_secs_f64(config.number(
                 "timeout_s",
                 DEFAULT_TIMEOUT_S,
                 0.001,
@@ -352,84 +269,16 @@ fn server_error(e: ServerError) -> PluginError {
 }
 
 fn reject_keys_of_other_backend(
-    map: &Map<String, Value>,
+    config: &Config<'_>,
     keys: &[&str],
     backend: &str,
 ) -> Result<(), PluginError> {
-    match keys.iter().find(|k| map.contains_key(**k)) {
+    match keys.iter().find(|k| config.contains(k)) {
         Some(key) => Err(PluginError::bad_input(format!(
             "config key '{key}' does not apply to backend = \"{backend}\""
         ))),
         None => Ok(()),
     }
-}
-
-fn parse_colors(value: Option<&Value>) -> Result<Vec<(String, HsvRange)>, PluginError> {
-    let entries = match value {
-        None => return Ok(Vec::new()),
-        Some(Value::Object(entries)) => entries,
-        Some(other) => {
-            return Err(bad_value(
-                "colors",
-                other,
-                "a table of object name → HSV range",
-            ));
-        }
-    };
-    let mut colors = Vec::with_capacity(entries.len());
-    for (name, range) in entries {
-        let key = name.trim().to_lowercase();
-        let range = HsvRange::from_json(range)
-            .map_err(|e| PluginError::bad_input(format!("config key 'colors.\"{name}\"': {e}")))?;
-        if let Some(other) = entries
-            .keys()
-            .find(|n| *n != name && n.trim().to_lowercase() == key)
-        {
-            return Err(PluginError::bad_input(format!(
-                "config keys 'colors.\"{other}\"' and 'colors.\"{name}\"' name the same object (names are case-insensitive)"
-            )));
-        }
-        colors.push((key, range));
-    }
-    Ok(colors)
-}
-
-fn integer(
-    map: &Map<String, Value>,
-    key: &str,
-    default: u64,
-    min: u64,
-    max: u64,
-) -> Result<u64, PluginError> {
-    match map.get(key) {
-        None => Ok(default),
-        Some(v) => v
-            .as_u64()
-            .filter(|n| (min..=max).contains(n))
-            .ok_or_else(|| bad_value(key, v, &format!("an integer in {min}..={max}"))),
-    }
-}
-
-fn number(
-    map: &Map<String, Value>,
-    key: &str,
-    default: f64,
-    min: f64,
-    max: f64,
-) -> Result<f64, PluginError> {
-    match map.get(key) {
-        None => Ok(default),
-        Some(v) => v
-            .as_f64()
-            .filter(|n| (min..=max).contains(n))
-            .ok_or_else(|| bad_value(key, v, &format!("a number in {min}..={max}"))),
-    }
-}
-
-fn bad_value(key: &str, value: &Value, expected: &str) -> PluginError {
-    PluginError::bad_input(format!(
-        "config key '{key}' must be {expected}, got {value}"
-    ))
 }
 
 #[cfg(test)]
@@ -456,11 +305,8 @@ mod tests {
     fn defaults_open() {
         let tool = CenterPoint::open(&json!({})).expect("opens");
         assert!(matches!(
-            tool.backend,
-            Backend::Color(ColorBackend {
-                min_area_px: 100,
-                ..
-            })
+            &tool.backend,
+            Backend::Color(ColorBackend { segmenter }) if segmenter.min_area_px == 100
         ));
         CenterPoint::open(
             &json!({"backend": "color", "min_area_px": 50, "colors": {"Mug": {"h_min": 20}}}),
@@ -522,7 +368,7 @@ mod tests {
         let configured = b.appearance("red block").expect("configured");
         assert_eq!(configured.hsv.h_min, 100.0);
         assert_eq!(b.appearance("blue block").expect("named").hsv.h_min, 195.0);
-        let e = b.appearance("mug").err().expect("no colour");
+        let e = b.appearance("mug").expect_err("no colour");
         assert_eq!(e.kind, ErrorKind::BadInput);
         assert!(
             e.message.contains("cannot tell what 'mug' looks like"),
