@@ -452,7 +452,7 @@ impl Target {
     /// A registered tool, with its `[conformance]` options handed to the kit under the key it
     /// reads (and strips before the plugin sees the config).
     fn registered(tool: &trex_host::registry::RegisteredTool) -> Target {
-        let mut config = tool.config.clone();
+        let mut config = tool.plugin_config();
         if let (Some(options), Some(map)) = (&tool.conformance, config.as_object_mut()) {
             map.insert(trex_conformance::OPTIONS_KEY.to_string(), options.clone());
         }

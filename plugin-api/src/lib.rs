@@ -127,6 +127,10 @@
 //!   any randomness from the input.
 //! * **Host services.** [`Host::complete`] asks the host's VLM (the host owns the endpoint and
 //!   key: a tool needs no HTTP client for it); [`Host::info`] and friends log through the host.
+//! * **Config.** `open` gets the registry file's `[config]` table as JSON, plus keys the
+//!   host adds, all named `trex_…`: [`REGISTRY_DIR_KEY`] is the registry file's directory,
+//!   against which a tool resolves the relative paths in its config (model files, say). Ignore
+//!   the `trex_…` keys you do not use; a tool that refuses unknown keys must accept these.
 //! * **Time.** The host measures every call; the running mean is what the planner sees as
 //!   `avg_historical_exec_time_s`. `prior_s` is shown until the first measurement.
 //!
@@ -175,6 +179,11 @@ pub use repr::{
 #[doc(hidden)]
 pub use abi_stable as __abi;
 pub use abi_stable::std_types;
+
+/// The config key the host adds to every registered tool's config: the directory of the tool's
+/// registry file, absolute. A relative path in a registry file is meant relative to that file,
+/// as `library` is; the host's working directory is anyone's guess.
+pub const REGISTRY_DIR_KEY: &str = "trex_registry_dir";
 
 /// The identity transform, row-major.
 pub const IDENTITY: [f64; 16] = [

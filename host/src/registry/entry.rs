@@ -82,6 +82,17 @@ impl Entry {
                 reason: format!("[{name}] cannot be passed as JSON: {e}"),
             })
         };
+        if let Some(table) = &parsed.config
+            && table.contains_key(trex_plugin_api::REGISTRY_DIR_KEY)
+        {
+            return Err(EntryError::Invalid {
+                file: file.to_path_buf(),
+                reason: format!(
+                    "[config] sets '{}', which the host sets to this file's directory",
+                    trex_plugin_api::REGISTRY_DIR_KEY
+                ),
+            });
+        }
         let config = match parsed.config {
             Some(table) => as_json(table, "config")?,
             None => serde_json::Value::Object(Default::default()),
@@ -225,6 +236,20 @@ mod tests {
         assert_eq!(
             entry.config,
             serde_json::json!({"backend": "color", "min": 3})
+        );
+    }
+
+    #[test]
+    fn the_hosts_config_key_cannot_be_set_by_hand() {
+        let err = Entry::parse(
+            Path::new("x.toml"),
+            "library = \"a.so\"\n[config]\ntrex_registry_dir = \"/elsewhere\"\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.starts_with("x.toml: ") && err.contains("trex_registry_dir"),
+            "{err}"
         );
     }
 

@@ -13,7 +13,7 @@ use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 use trex_frame::Frame;
 use trex_plugin_api::{
-    ErrorKind, Extraction, Manifest, PluginError, PluginModRef, ToolBox,
+    ErrorKind, Extraction, Manifest, PluginError, PluginModRef, REGISTRY_DIR_KEY, ToolBox,
     std_types::{RStr, RString},
 };
 
@@ -34,11 +34,27 @@ impl RegisteredTool {
         &self.manifest.name
     }
 
+    /// The config the plugin is opened with: the registry file's `[config]` and
+    /// [`REGISTRY_DIR_KEY`], the file's directory (absolute), against which the plugin
+    /// resolves relative paths.
+    pub fn plugin_config(&self) -> Value {
+        let mut config = self.config.clone();
+        let dir = self.file.parent().unwrap_or(Path::new("."));
+        let dir = std::path::absolute(dir).unwrap_or_else(|_| dir.to_path_buf());
+        if let Some(map) = config.as_object_mut() {
+            map.insert(
+                REGISTRY_DIR_KEY.to_string(),
+                Value::String(dir.display().to_string()),
+            );
+        }
+        config
+    }
+
     /// Opens the tool with its config on first use; the result (or error) is kept.
     fn tool(&self) -> Result<&ToolBox, PluginError> {
         self.opened
             .get_or_init(|| {
-                let config = self.config.to_string();
+                let config = self.plugin_config().to_string();
                 (self.module.open())(RStr::from_str(&config)).into_result()
             })
             .as_ref()

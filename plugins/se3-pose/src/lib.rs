@@ -5,7 +5,8 @@
 //! the paper's SAM-6D.
 //!
 //! 1. **Models** are read once, at `open`: each PLY (ASCII or binary; a mesh is sampled over
-//!    its triangles) is scaled (`scale`, e.g. 0.001 for millimetres), thinned to
+//!    its triangles; a relative path is relative to the registry file's directory, which the
+//!    host passes as `trex_registry_dir`, else to the working directory) is scaled (`scale`, e.g. 0.001 for millimetres), thinned to
 //!    `model_spacing_m`, given normals (from the file, else estimated) and a k-d tree.
 //! 2. **Segmentation**: the object is found by colour ([`trex_vision::segment`]: the colour
 //!    word in its id or a configured range) and its pixels back-projected; the points are
@@ -180,7 +181,7 @@ impl Plugin for Se3Pose {
             )? as usize,
         };
         tool.models = match config.table("models")? {
-            Some(table) => load_models(table, spacing)?,
+            Some(table) => load_models(&config, table, spacing)?,
             None => {
                 return Err(ConfigError::Missing {
                     key: "models".into(),
@@ -382,8 +383,13 @@ impl Se3Pose {
     }
 }
 
-/// Reads every model of the `models` table.
-fn load_models(table: &Map<String, Value>, spacing: f64) -> Result<Vec<ObjectModel>, ConfigError> {
+/// Reads every model of the `models` table; relative paths are resolved against the registry
+/// file's directory ([`Config::resolve_path`]).
+fn load_models(
+    config: &Config<'_>,
+    table: &Map<String, Value>,
+    spacing: f64,
+) -> Result<Vec<ObjectModel>, ConfigError> {
     if table.is_empty() {
         return Err(ConfigError::Invalid {
             key: "models".into(),
@@ -440,12 +446,10 @@ fn load_models(table: &Map<String, Value>, spacing: f64) -> Result<Vec<ObjectMod
                 ));
             }
         };
-        let path = PathBuf::from(path);
+        let path = config.resolve_path(&path);
         let model = load_model(&path, scale, spacing).map_err(|reason| ConfigError::Invalid {
             key: key.clone(),
-            reason: format!(
-                "{reason} (relative paths are relative to the host's working directory)"
-            ),
+            reason: format!("{reason} ({})", config.relative_paths_note()),
         })?;
         models.push(ObjectModel {
             id: id.clone(),

@@ -52,3 +52,29 @@ fn the_committed_models_are_the_workbench_surfaces() {
         assert!(worst < 1e-6, "{file}: {worst} m off the surface");
     }
 }
+
+/// `registry.d/se3-pose.toml` names the models relative to itself; the host passes the
+/// registry file's directory as `trex_registry_dir`, whatever its own working directory.
+#[test]
+fn relative_model_paths_are_relative_to_the_registry_file() {
+    use trex_plugin_api::{Plugin, REGISTRY_DIR_KEY};
+    let registry_dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../registry.d");
+    let registry_dir = registry_dir.display().to_string();
+    let config = serde_json::json!({
+        REGISTRY_DIR_KEY: registry_dir,
+        "models": {"red block": "../tests/fixtures/models/cube_5cm.ply"},
+    });
+    // The test runs in plugins/se3-pose/, where that relative path leads nowhere.
+    assert!(!PathBuf::from("../tests/fixtures/models/cube_5cm.ply").exists());
+    trex_se3_pose::Se3Pose::open(&config).expect("found beside the registry file");
+
+    let config = serde_json::json!({
+        REGISTRY_DIR_KEY: registry_dir,
+        "models": {"red block": "../tests/fixtures/models/nothing.ply"},
+    });
+    let e = trex_se3_pose::Se3Pose::open(&config).expect_err("no such model");
+    assert!(
+        e.message.contains("models.\"red block\"") && e.message.contains(&registry_dir),
+        "{e}"
+    );
+}

@@ -2,7 +2,12 @@
 //! that name the key at fault.
 
 use serde_json::{Map, Value};
-use trex_plugin_api::PluginError;
+use std::path::{Path, PathBuf};
+use trex_plugin_api::{PluginError, REGISTRY_DIR_KEY};
+
+/// Keys the host adds to every config ([`REGISTRY_DIR_KEY`]): accepted whatever the tool
+/// knows.
+pub const HOST_KEYS: &[&str] = &[REGISTRY_DIR_KEY];
 
 /// Why a config is unusable. Every message names the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -36,19 +41,61 @@ pub struct Config<'a> {
 }
 
 impl<'a> Config<'a> {
-    /// The table `value`, refusing anything but a table and any key not in `known`: a typo
-    /// in a registry file must not silently fall back to a default.
+    /// The table `value`, refusing anything but a table and any key not in `known` (or
+    /// [`HOST_KEYS`]): a typo in a registry file must not silently fall back to a default.
     pub fn new(value: &'a Value, known: &[&str]) -> Result<Self, ConfigError> {
         let Value::Object(map) = value else {
             return Err(ConfigError::NotATable(value.to_string()));
         };
-        if let Some(key) = map.keys().find(|k| !known.contains(&k.as_str())) {
+        if let Some(key) = map
+            .keys()
+            .find(|k| !known.contains(&k.as_str()) && !HOST_KEYS.contains(&k.as_str()))
+        {
             return Err(ConfigError::UnknownKey {
                 key: key.clone(),
                 known: known.join(", "),
             });
         }
+        if let Some(dir) = map.get(REGISTRY_DIR_KEY)
+            && !dir.is_string()
+        {
+            return Err(bad_value(REGISTRY_DIR_KEY, dir, "a directory path"));
+        }
         Ok(Config { map })
+    }
+
+    /// The directory of the registry file this config came from, when the host said.
+    pub fn registry_dir(&self) -> Option<&'a Path> {
+        self.map
+            .get(REGISTRY_DIR_KEY)
+            .and_then(Value::as_str)
+            .map(Path::new)
+    }
+
+    /// A path written in the config: absolute as written; relative, against the registry
+    /// file's directory when the host named one and the file is there, else as written
+    /// (relative to the working directory).
+    pub fn resolve_path(&self, written: &str) -> PathBuf {
+        let path = Path::new(written);
+        if path.is_absolute() {
+            return path.to_path_buf();
+        }
+        match self.registry_dir() {
+            Some(dir) if dir.join(path).exists() || !path.exists() => dir.join(path),
+            _ => path.to_path_buf(),
+        }
+    }
+
+    /// Where [`Config::resolve_path`] looks for a relative path, for error messages.
+    pub fn relative_paths_note(&self) -> String {
+        match self.registry_dir() {
+            Some(dir) => format!(
+                "relative paths are relative to the registry file's directory, {}, or else to \
+                 the working directory",
+                dir.display()
+            ),
+            None => "relative paths are relative to the host's working directory".to_string(),
+        }
     }
 
     pub fn get(&self, key: &str) -> Option<&'a Value> {
@@ -155,5 +202,31 @@ mod tests {
         assert!(c.integer("n", 1, 0, 10).is_err());
         assert_eq!(c.integer("absent", 7, 0, 10), Ok(7));
         assert!(Config::new(&json!([1]), &[]).is_err());
+    }
+
+    #[test]
+    fn the_hosts_registry_dir_is_accepted_and_resolves_relative_paths() {
+        let dir = std::env::temp_dir().join(format!("trex-config-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("models")).expect("temp dir");
+        std::fs::write(dir.join("models/a.ply"), "ply").expect("file");
+        let v = json!({"spacing_m": 0.02, REGISTRY_DIR_KEY: dir.display().to_string()});
+        let c = Config::new(&v, &["spacing_m"]).expect("the host's key is no typo");
+        assert_eq!(c.registry_dir(), Some(dir.as_path()));
+        assert_eq!(c.resolve_path("models/a.ply"), dir.join("models/a.ply"));
+        // Neither there nor here: the registry dir's reading, so the error names it.
+        assert_eq!(c.resolve_path("nowhere.ply"), dir.join("nowhere.ply"));
+        // Absolute paths stay; a file only the working directory has is found there.
+        assert_eq!(c.resolve_path("/x/y.ply"), PathBuf::from("/x/y.ply"));
+        assert_eq!(c.resolve_path("Cargo.toml"), PathBuf::from("Cargo.toml"));
+        assert!(c.relative_paths_note().contains(&dir.display().to_string()));
+        let _ = std::fs::remove_dir_all(&dir);
+
+        let none = json!({});
+        let c = Config::new(&none, &[]).expect("empty");
+        assert_eq!(c.registry_dir(), None);
+        assert_eq!(c.resolve_path("m.ply"), PathBuf::from("m.ply"));
+        let bad = json!({REGISTRY_DIR_KEY: 3});
+        let e = Config::new(&bad, &[]).unwrap_err();
+        assert!(e.to_string().contains(REGISTRY_DIR_KEY), "{e}");
     }
 }
