@@ -68,7 +68,8 @@ pub struct SubImage {
     pub height: u32,
     /// Row-major RGB8, `width * height * 3` bytes.
     pub rgb: RVec<u8>,
-    /// Intrinsics of the crop (the full image's, shifted by `offset`).
+    /// Intrinsics of the crop's pixels: the full image's, shifted by `offset` (and scaled, for
+    /// a tool that resampled the crop: then `width`×`height` is the resampled size).
     pub intrinsics: Intrinsics,
 }
 

@@ -10,11 +10,19 @@
 //! and clipped to the image. The answer is the crop's pixels, its offset (top-left corner in
 //! the full image) and its intrinsics (the full image's principal point shifted by the
 //! offset; focal lengths unchanged).
+//!
+//! With `upsample = k` (an integer, default 1: no resampling) the crop is enlarged k times
+//! (bilinear), so that a tool run on it sees a small, far object with k² times the pixels —
+//! what makes the host's fine granularity worth it for tools that work in pixels (a colour
+//! mask's opening and minimum area, a detector's input size). The factor is lowered so that
+//! the result's longer side stays within `max_upsampled_px` (default 512): a large object's
+//! crop is already detailed enough. The intrinsics follow the resampling: focal lengths × k,
+//! and the principal point `k·(c − offset + ½) − ½` (pixel centres at integer coordinates).
 
 use serde_json::Value;
 use trex_plugin_api::{
-    Extraction, Host, InputKind, Manifest, Plugin, PluginError, Representation, RepresentationKind,
-    Request, Roi, SubImage, export_plugin,
+    Extraction, Host, InputKind, Intrinsics, Manifest, Plugin, PluginError, Representation,
+    RepresentationKind, Request, Roi, SubImage, export_plugin,
 };
 use trex_vision::config::Config;
 use trex_vision::segment::{self, SEGMENT_KEYS, Segmenter};
@@ -22,13 +30,24 @@ use trex_vision::segment::{self, SEGMENT_KEYS, Segmenter};
 /// The registry name.
 pub const NAME: &str = "LocalSubImageExtractor";
 
-const OWN_KEYS: &[&str] = &["padding_px", "padding_fraction", "min_size_px"];
+const OWN_KEYS: &[&str] = &[
+    "padding_px",
+    "padding_fraction",
+    "min_size_px",
+    "upsample",
+    "max_upsampled_px",
+];
 
 /// Enough context around a box for a detector or a VLM to see what the object touches.
 const DEFAULT_PADDING_PX: u64 = 16;
 const DEFAULT_PADDING_FRACTION: f64 = 0.1;
 /// Crops smaller than this are hard to use for anything downstream (a VLM sees a blur).
 const DEFAULT_MIN_SIZE_PX: u64 = 48;
+/// No resampling unless asked for.
+const DEFAULT_UPSAMPLE: u64 = 1;
+const MAX_UPSAMPLE: u64 = 8;
+/// Beyond this an enlarged crop costs more than it shows.
+const DEFAULT_MAX_UPSAMPLED_PX: u64 = 512;
 
 #[derive(Debug)]
 pub struct SubImageTool {
@@ -36,6 +55,8 @@ pub struct SubImageTool {
     padding_px: u32,
     padding_fraction: f64,
     min_size_px: u32,
+    upsample: u32,
+    max_upsampled_px: u32,
 }
 
 impl Plugin for SubImageTool {
@@ -50,8 +71,9 @@ impl Plugin for SubImageTool {
             .summary(
                 "Segments the object by the colour word in its name (or a configured HSV range: mask, \
                  opening, largest connected component), grows its bounding box by a fixed padding \
-                 (and to a minimum size), clips it to the image and crops; returns the crop, its \
-                 offset and its intrinsics (principal point shifted by the offset).",
+                 (and to a minimum size), clips it to the image and crops, optionally enlarging the \
+                 crop by an integer factor (bilinear); returns the crop, its offset and its \
+                 intrinsics (principal point shifted by the offset, scaled with the crop).",
             )
             // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
             // shared with other builds, load 2–4): 0.7–1.2 ms median for one
@@ -78,6 +100,13 @@ impl Plugin for SubImageTool {
                 10.0,
             )?,
             min_size_px: config.integer("min_size_px", DEFAULT_MIN_SIZE_PX, 1, 4096)? as u32,
+            upsample: config.integer("upsample", DEFAULT_UPSAMPLE, 1, MAX_UPSAMPLE)? as u32,
+            max_upsampled_px: config.integer(
+                "max_upsampled_px",
+                DEFAULT_MAX_UPSAMPLED_PX,
+                1,
+                16384,
+            )? as u32,
         })
     }
 
@@ -94,7 +123,13 @@ impl Plugin for SubImageTool {
                 .find(request, look)
                 .map_err(|e| e.for_object(object))?;
             let crop = self.crop_box(found.bbox, request.width, request.height);
-            result.push(object, Representation::SubImage(cut(request, crop)), None);
+            let factor = self.factor_for(crop);
+            let sub = if factor > 1 {
+                upsampled(request, crop, factor)
+            } else {
+                cut(request, crop)
+            };
+            result.push(object, Representation::SubImage(sub), None);
         }
         Ok(result)
     }
@@ -128,6 +163,64 @@ impl SubImageTool {
             width: x1 - x0,
             height: y1 - y0,
         }
+    }
+}
+
+impl SubImageTool {
+    /// The upsampling factor for a crop: `upsample`, lowered until the longer side fits
+    /// `max_upsampled_px` (never below 1).
+    pub fn factor_for(&self, crop: Roi) -> u32 {
+        let longer = crop.width.max(crop.height).max(1);
+        (self.max_upsampled_px / longer).clamp(1, self.upsample)
+    }
+}
+
+/// The pixels of `roi` (inside the image) enlarged `factor` times by bilinear interpolation,
+/// with the intrinsics of the enlarged pixels. Output pixel `i` looks at the crop's
+/// coordinate `(i + ½)/factor − ½`; samples beyond the image edge take the edge pixel.
+fn upsampled(request: &Request<'_>, roi: Roi, factor: u32) -> SubImage {
+    let rgb = request.rgb.as_slice();
+    let (w, h) = (roi.width * factor, roi.height * factor);
+    let k = f64::from(factor);
+    // Source index and weight of the right/lower neighbour, per output column and row.
+    let taps = |n: u32, start: u32, limit: u32| -> Vec<(usize, usize, f64)> {
+        (0..n)
+            .map(|i| {
+                let x = f64::from(start) + (f64::from(i) + 0.5) / k - 0.5;
+                let x = x.clamp(0.0, f64::from(limit - 1));
+                let x0 = x.floor();
+                let x1 = (x0 + 1.0).min(f64::from(limit - 1));
+                (x0 as usize, x1 as usize, x - x0)
+            })
+            .collect()
+    };
+    let columns = taps(w, roi.x, request.width);
+    let rows = taps(h, roi.y, request.height);
+    let stride = 3 * request.width as usize;
+    let mut out = Vec::with_capacity(3 * w as usize * h as usize);
+    for &(y0, y1, ty) in &rows {
+        let (top, bottom) = (&rgb[y0 * stride..], &rgb[y1 * stride..]);
+        for &(x0, x1, tx) in &columns {
+            for c in 0..3 {
+                let at = |row: &[u8], x: usize| f64::from(row[3 * x + c]);
+                let upper = at(top, x0) * (1.0 - tx) + at(top, x1) * tx;
+                let lower = at(bottom, x0) * (1.0 - tx) + at(bottom, x1) * tx;
+                out.push((upper * (1.0 - ty) + lower * ty).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+    }
+    let full = request.intrinsics;
+    SubImage {
+        offset: [roi.x, roi.y],
+        width: w,
+        height: h,
+        rgb: out.into(),
+        intrinsics: Intrinsics {
+            fx: k * full.fx,
+            fy: k * full.fy,
+            cx: k * (full.cx - f64::from(roi.x) + 0.5) - 0.5,
+            cy: k * (full.cy - f64::from(roi.y) + 0.5) - 0.5,
+        },
     }
 }
 
@@ -172,6 +265,9 @@ mod tests {
             (json!({"padding_px": -3}), "'padding_px'"),
             (json!({"padding_fraction": "a lot"}), "'padding_fraction'"),
             (json!({"min_size_px": 0}), "'min_size_px'"),
+            (json!({"upsample": 0}), "'upsample'"),
+            (json!({"upsample": 2.5}), "'upsample'"),
+            (json!({"max_upsampled_px": 0}), "'max_upsampled_px'"),
             (json!({"colors": {"mug": {"s_min": 2}}}), "colors.\"mug\""),
         ] {
             let e = SubImageTool::open(&config).expect_err("refused");

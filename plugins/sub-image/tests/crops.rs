@@ -137,3 +137,68 @@ fn absent_and_unreadable_objects_are_refused() {
     let blue = run(&tool, &frame, &["blue block"]).expect("blue");
     assert_eq!(sub_image(&mug, "mug"), sub_image(&blue, "blue block"));
 }
+
+#[test]
+fn an_upsampled_crop_is_the_same_view_with_more_pixels() {
+    let scene = Scene::workbench();
+    let frame = scene.render();
+    let plain = SubImageTool::open(&json!({})).expect("opens");
+    // 3×: every third output pixel (1, 4, 7, …) sits exactly on a source pixel centre.
+    let tool =
+        SubImageTool::open(&json!({"upsample": 3, "max_upsampled_px": 4096})).expect("opens");
+    let cam_from_world = trex_conformance::fixtures::invert_rigid(&scene.camera.world_from_camera);
+    for object in OBJECTS {
+        let base = run(&plain, &frame, &[object]).expect("found");
+        let base = sub_image(&base, object);
+        let big = run(&tool, &frame, &[object]).expect("found");
+        let s = sub_image(&big, object);
+        assert_eq!(s.offset, base.offset, "{object}");
+        assert_eq!(
+            (s.width, s.height),
+            (3 * base.width, 3 * base.height),
+            "{object}"
+        );
+        // The object's corners land where the crop's pixels say.
+        for c in corners(&scene, object) {
+            let p = trex_conformance::fixtures::transform_point(&cam_from_world, c);
+            let p = trex_plugin_api::Point3::new(p[0], p[1], p[2]);
+            let (u, v) = s.intrinsics.project(p).expect("in front");
+            let (bu, bv) = base.intrinsics.project(p).expect("in front");
+            assert!(
+                (u - (3.0 * (bu + 0.5) - 0.5)).abs() < 1e-9,
+                "{object}: {u} vs {bu}"
+            );
+            assert!(
+                (v - (3.0 * (bv + 0.5) - 0.5)).abs() < 1e-9,
+                "{object}: {v} vs {bv}"
+            );
+        }
+        for y in 0..base.height {
+            for x in 0..base.width {
+                let i = 3 * ((3 * y + 1) * s.width + 3 * x + 1) as usize;
+                let j = 3 * (y * base.width + x) as usize;
+                assert_eq!(s.rgb[i..i + 3], base.rgb[j..j + 3], "{object} at {x},{y}");
+            }
+        }
+    }
+    // The factor shrinks so a large crop stays within max_upsampled_px.
+    let capped =
+        SubImageTool::open(&json!({"upsample": 4, "max_upsampled_px": 200})).expect("opens");
+    let result = run(&capped, &frame, &["yellow hammer"]).expect("found");
+    let s = sub_image(&result, "yellow hammer");
+    let base = run(&plain, &frame, &["yellow hammer"]).expect("found");
+    let base = sub_image(&base, "yellow hammer");
+    let factor = s.width / base.width;
+    assert!((1..4).contains(&factor), "{factor}");
+    assert!(
+        s.width.max(s.height) <= 200 || factor == 1,
+        "{}x{}",
+        s.width,
+        s.height
+    );
+    let kind = trex_plugin_api::RepresentationKind::SubImage;
+    assert_eq!(
+        result.problems(kind, &["yellow hammer"]),
+        Vec::<String>::new()
+    );
+}
