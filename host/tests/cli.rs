@@ -393,3 +393,42 @@ fn a_plugin_that_panics_or_answers_garbage_is_an_error_naming_it() {
         );
     }
 }
+
+#[test]
+fn registry_paths_are_relative_to_the_registry_file_not_the_working_directory() {
+    // registry.d/se3-pose.toml names its models `../tests/fixtures/models/…`: from a working
+    // directory elsewhere, the plugin still finds them beside the registry file.
+    let tmp = tempfile::tempdir().unwrap();
+    let frame = tmp.path().join("frame");
+    let scene = blocks_frame(&frame);
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_trex-host"))
+            .current_dir(tmp.path())
+            .arg("--plugins")
+            .arg(workspace().join("registry.d"))
+            .arg("--history")
+            .arg(tmp.path().join("h.json"))
+            .args(args)
+            .output()
+            .expect("run trex-host")
+    };
+    let out = run(&[
+        "extract",
+        "--tool",
+        "SE3PoseEstimator",
+        "--frame",
+        frame.to_str().unwrap(),
+        "--objects",
+        "red block",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
+    let pose = &json["objects"]["red block"]["pose"];
+    let at = [0, 1, 2].map(|r| pose[r][3].as_f64().unwrap());
+    let truth = scene.object("red block").unwrap().center;
+    assert!(distance(at, truth) < 0.005, "{at:?} vs {truth:?}");
+
+    let out = run(&["check", "SE3PoseEstimator"]);
+    assert!(out.status.success(), "{}\n{}", stdout(&out), stderr(&out));
+}
