@@ -11,7 +11,7 @@ use trex_cog::{
     Capabilities, Catalogue, CatalogueTool, Cog, Mode, Options, Plan, PngImage, Prompts, Task,
     Transcript, VlmClient, VlmConfig,
 };
-use trex_host::{Frame, Registry, registry::history, services};
+use trex_host::{Frame, Granularity, Registry, registry::history, services};
 
 #[derive(Parser)]
 #[command(
@@ -56,6 +56,14 @@ enum Command {
         objects: Vec<String>,
         #[arg(long, default_value = "")]
         instruction: String,
+        /// coarse: the tool on the whole frame; fine: per object, on the crop the fastest
+        /// sub_image tool cuts around it.
+        #[arg(long, value_enum, default_value = "coarse")]
+        granularity: GranularityArg,
+        /// Write sub-images (and fine granularity's crops) here as frame directories; their
+        /// `path` (rgb.png) is in the --json output.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -125,6 +133,21 @@ enum Command {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
+enum GranularityArg {
+    Coarse,
+    Fine,
+}
+
+impl From<GranularityArg> for Granularity {
+    fn from(g: GranularityArg) -> Self {
+        match g {
+            GranularityArg::Coarse => Granularity::Coarse,
+            GranularityArg::Fine => Granularity::Fine,
+        }
+    }
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
 enum ModeArg {
     /// One call whose answer holds the four phases in order.
     Single,
@@ -180,10 +203,21 @@ fn run(cli: Cli) -> Result<ExitCode> {
             frame,
             objects,
             instruction,
+            granularity,
+            out,
             json,
         } => {
             serve_plugins_vlm(vlm_url, vlm_model);
-            extract(&registry, &tool, &frame, &objects, &instruction, json)?
+            let args = ExtractArgs {
+                tool: &tool,
+                frame_dir: &frame,
+                objects: &objects,
+                instruction: &instruction,
+                granularity: granularity.into(),
+                out: out.as_deref(),
+                json,
+            };
+            extract(&registry, &args)?
         }
         Command::Plan {
             instruction,
@@ -350,23 +384,33 @@ fn tools(registry: &Registry, json: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn extract(
-    registry: &Registry,
-    tool: &str,
-    frame_dir: &Path,
-    objects: &[String],
-    instruction: &str,
+struct ExtractArgs<'a> {
+    tool: &'a str,
+    frame_dir: &'a Path,
+    objects: &'a [String],
+    instruction: &'a str,
+    granularity: Granularity,
+    out: Option<&'a Path>,
     json: bool,
-) -> Result<ExitCode> {
+}
+
+fn extract(registry: &Registry, args: &ExtractArgs<'_>) -> Result<ExitCode> {
     warn_problems(registry);
-    let frame = Frame::load(frame_dir).map_err(|e| BadInput(e.to_string()))?;
-    let objects: Vec<&str> = objects
+    let frame = Frame::load(args.frame_dir).map_err(|e| BadInput(e.to_string()))?;
+    let objects: Vec<&str> = args
+        .objects
         .iter()
         .map(|s| s.trim())
         .filter(|s| !s.is_empty())
         .collect();
     let result = registry
-        .extract(tool, &frame, &objects, instruction)
+        .extract_at(
+            args.tool,
+            &frame,
+            &objects,
+            args.instruction,
+            args.granularity,
+        )
         .map_err(|e| {
             if e.is_bad_input() {
                 anyhow::Error::new(BadInput(e.to_string()))
@@ -374,17 +418,35 @@ fn extract(
                 anyhow::Error::new(e)
             }
         })?;
-    if json {
-        let value = result.world.to_json(&result.tool, result.elapsed_s);
+    let value = match args.out {
+        Some(dir) => result
+            .write_files(&frame, dir)
+            .context("cannot write the sub-images")?,
+        None => result.to_json(),
+    };
+    if args.json {
         println!("{}", serde_json::to_string_pretty(&value)?);
     } else {
+        let fine = if result.granularity == Granularity::Fine {
+            let crop_s: f64 = result.crops.iter().map(|c| c.elapsed_s).sum();
+            format!(", fine: on crops cut in {:.2} ms", crop_s * 1e3)
+        } else {
+            String::new()
+        };
         println!(
-            "{} in {:.2} ms (world frame):",
+            "{} in {:.2} ms{fine} (world frame):",
             result.tool,
             result.elapsed_s * 1e3
         );
-        for (object, value) in &result.world.objects {
-            println!("  {object}: {value}");
+        if let Some(objects) = value["objects"].as_object() {
+            for (object, value) in objects {
+                println!("  {object}: {value}");
+            }
+        }
+        if let Some(crops) = value["crops"].as_array() {
+            for crop in crops.iter().filter_map(|c| c["path"].as_str()) {
+                println!("  crop written: {crop}");
+            }
         }
     }
     Ok(ExitCode::SUCCESS)

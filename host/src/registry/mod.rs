@@ -2,11 +2,13 @@
 //! history of execution times.
 
 pub mod entry;
+pub mod granularity;
 pub mod history;
 
 use crate::services::CallServices;
 use crate::world::WorldExtraction;
 pub use entry::{Entry, EntryError};
+pub use granularity::{Crop, Granularity, GranularityError};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
@@ -87,6 +89,8 @@ pub enum RegistryError {
     Garbage { tool: String, problems: Vec<String> },
     #[error(transparent)]
     History(#[from] history::HistoryError),
+    #[error(transparent)]
+    Granularity(#[from] GranularityError),
 }
 
 impl RegistryError {
@@ -95,6 +99,7 @@ impl RegistryError {
         match self {
             RegistryError::UnknownTool { .. } => true,
             RegistryError::Plugin { error, .. } => error.kind != ErrorKind::Internal,
+            RegistryError::Granularity(e) => e.is_bad_input(),
             _ => false,
         }
     }
@@ -112,12 +117,17 @@ pub struct Registry {
     pub history_warning: Option<String>,
 }
 
-/// One timed call: the result in the camera frame and in the world frame.
+/// One timed call (or, at fine granularity, one call per object on its crop): the result in
+/// the camera frame and in the world frame.
 pub struct ToolResult {
     pub tool: String,
+    /// The tool's own time (at fine granularity, the sum over its calls on the crops).
     pub elapsed_s: f64,
     pub camera: Extraction,
     pub world: WorldExtraction,
+    pub granularity: Granularity,
+    /// Fine granularity's crops, one per object, in order; empty for coarse.
+    pub crops: Vec<Crop>,
 }
 
 impl Registry {
@@ -287,6 +297,8 @@ impl Registry {
             elapsed_s,
             camera,
             world,
+            granularity: Granularity::Coarse,
+            crops: Vec::new(),
         })
     }
 
