@@ -178,36 +178,52 @@ impl SubImageTool {
 /// The pixels of `roi` (inside the image) enlarged `factor` times by bilinear interpolation,
 /// with the intrinsics of the enlarged pixels. Output pixel `i` looks at the crop's
 /// coordinate `(i + ½)/factor − ½`; samples beyond the image edge take the edge pixel.
+/// Separable, in 8-bit fixed point: each source row is interpolated across once, then the
+/// output rows between two of them.
 fn upsampled(request: &Request<'_>, roi: Roi, factor: u32) -> SubImage {
+    const ONE: u32 = 256;
     let rgb = request.rgb.as_slice();
     let (w, h) = (roi.width * factor, roi.height * factor);
     let k = f64::from(factor);
-    // Source index and weight of the right/lower neighbour, per output column and row.
-    let taps = |n: u32, start: u32, limit: u32| -> Vec<(usize, usize, f64)> {
+    // Per output column (row): the source index on each side and the far one's weight.
+    let taps = |n: u32, start: u32, limit: u32| -> Vec<(usize, usize, u32)> {
         (0..n)
             .map(|i| {
                 let x = f64::from(start) + (f64::from(i) + 0.5) / k - 0.5;
                 let x = x.clamp(0.0, f64::from(limit - 1));
                 let x0 = x.floor();
                 let x1 = (x0 + 1.0).min(f64::from(limit - 1));
-                (x0 as usize, x1 as usize, x - x0)
+                let weight = ((x - x0) * f64::from(ONE)).round() as u32;
+                (x0 as usize, x1 as usize, weight)
             })
             .collect()
     };
     let columns = taps(w, roi.x, request.width);
     let rows = taps(h, roi.y, request.height);
     let stride = 3 * request.width as usize;
-    let mut out = Vec::with_capacity(3 * w as usize * h as usize);
-    for &(y0, y1, ty) in &rows {
-        let (top, bottom) = (&rgb[y0 * stride..], &rgb[y1 * stride..]);
-        for &(x0, x1, tx) in &columns {
-            for c in 0..3 {
-                let at = |row: &[u8], x: usize| f64::from(row[3 * x + c]);
-                let upper = at(top, x0) * (1.0 - tx) + at(top, x1) * tx;
-                let lower = at(bottom, x0) * (1.0 - tx) + at(bottom, x1) * tx;
-                out.push((upper * (1.0 - ty) + lower * ty).round().clamp(0.0, 255.0) as u8);
+    // The source rows the output rows read, interpolated across (values × ONE).
+    let first = rows.first().map_or(0, |r| r.0);
+    let last = rows.last().map_or(0, |r| r.1);
+    let across: Vec<Vec<u32>> = (first..=last)
+        .map(|y| {
+            let row = &rgb[y * stride..(y + 1) * stride];
+            let mut out = Vec::with_capacity(3 * w as usize);
+            for &(x0, x1, t) in &columns {
+                for c in 0..3 {
+                    let (a, b) = (u32::from(row[3 * x0 + c]), u32::from(row[3 * x1 + c]));
+                    out.push(a * (ONE - t) + b * t);
+                }
             }
-        }
+            out
+        })
+        .collect();
+    let mut out = Vec::with_capacity(3 * w as usize * h as usize);
+    for &(y0, y1, t) in &rows {
+        let (upper, lower) = (&across[y0 - first], &across[y1 - first]);
+        out.extend(upper.iter().zip(lower).map(|(&a, &b)| {
+            // ≤ 255·ONE², rounded; fits u32 and u8.
+            ((a * (ONE - t) + b * t + ONE * ONE / 2) / (ONE * ONE)) as u8
+        }));
     }
     let full = request.intrinsics;
     SubImage {
