@@ -544,6 +544,30 @@ pub fn transform_direction(m: &[f64; 16], d: [f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// The five objects of [`Scene::workbench`], in order: what the plugins' benches ask for.
+pub const WORKBENCH_OBJECTS: [&str; 5] = [
+    "red block",
+    "green block",
+    "blue block",
+    "cyan bracket",
+    "yellow hammer",
+];
+
+/// The committed model files of the workbench objects (`tests/fixtures/models/`, written
+/// from [`Scene::model_surface`]), as SE3PoseEstimator's config wants them:
+/// `{"models": {object: absolute path}}`.
+pub fn workbench_models() -> serde_json::Value {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
+    let file = |name: &str| dir.join(name).display().to_string();
+    serde_json::json!({"models": {
+        "red block": file("cube_5cm.ply"),
+        "green block": file("cube_5cm.ply"),
+        "blue block": file("cube_5cm.ply"),
+        "cyan bracket": file("bracket.ply"),
+        "yellow hammer": file("hammer.ply"),
+    }})
+}
+
 impl Scene {
     /// `objects` on the grey table of [`Scene::blocks`], seen by its camera.
     pub fn on_table(objects: Vec<BoxObject>) -> Scene {
@@ -859,6 +883,16 @@ mod tests {
                     assert!(d > r(a) + r(b), "{} and {} overlap", a.name, b.name);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_workbench_models_exist_for_every_workbench_object() {
+        let models = workbench_models();
+        for object in WORKBENCH_OBJECTS {
+            let path = models["models"][object].as_str().expect("a path");
+            assert!(std::path::Path::new(path).is_file(), "{object}: {path}");
+            assert!(!Scene::workbench().parts(object).is_empty(), "{object}");
         }
     }
 

@@ -1,7 +1,7 @@
 //! What every plugin crate's own tests and benches do the same way: assert the kit passes
 //! (on the type linked in and on the built library), and time calls on a fixture frame.
 
-use crate::fixtures::Frame;
+use crate::fixtures::{Frame, Scene, WORKBENCH_OBJECTS};
 use crate::{built_library, check_library, check_plugin};
 use serde_json::Value;
 use std::time::Instant;
@@ -48,4 +48,39 @@ pub fn median_call_s<P: Plugin>(
     }
     times.sort_by(f64::total_cmp);
     Ok(times[times.len() / 2])
+}
+
+/// A plugin's `cargo bench`: the median of `calls` calls on the 640×480 workbench frame
+/// ([`Scene::workbench`]), once per object in `singles` and once for all five objects,
+/// printed one line each, the five-object line with the goal, if any. Panics (failing the
+/// bench) on a tool error.
+pub fn bench_workbench<P: Plugin>(
+    tool_name: &str,
+    tool: &P,
+    singles: &[&str],
+    calls: usize,
+    goal_ms: Option<f64>,
+) {
+    let frame = Scene::workbench().render();
+    let mut cases: Vec<(String, Vec<&str>)> = singles
+        .iter()
+        .map(|o| (format!("1 object ({o})"), vec![*o]))
+        .collect();
+    cases.push(("5 objects".to_string(), WORKBENCH_OBJECTS.to_vec()));
+    for (label, objects) in &cases {
+        let median = match median_call_s(tool, &frame, objects, calls) {
+            Ok(s) => 1e3 * s,
+            Err(e) => panic!("{tool_name}, {label}: {e}"),
+        };
+        let goal = match goal_ms {
+            Some(goal) if objects.len() == WORKBENCH_OBJECTS.len() => {
+                let verdict = if median <= goal { "met" } else { "MISSED" };
+                format!(" (goal <= {goal} ms: {verdict})")
+            }
+            _ => String::new(),
+        };
+        println!(
+            "{tool_name}, 640x480 workbench, {label}: median {median:.3} ms over {calls} calls{goal}"
+        );
+    }
 }

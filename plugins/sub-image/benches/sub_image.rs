@@ -1,37 +1,31 @@
-//! `cargo bench -p trex-sub-image`: median time of one call on the 640×480 workbench frame
-//! (five objects), release build.
+//! `cargo bench -p trex-sub-image`: median time of one call on the 640×480 workbench frame,
+//! for single objects and for all five, release build: plain crops (the defaults) and the
+//! enlarged crops `registry.d/sub-image.toml` asks for (fine granularity's).
 
-use trex_conformance::fixtures::Scene;
-use trex_conformance::median_call_s;
+use trex_conformance::bench_workbench;
 use trex_plugin_api::Plugin;
 use trex_sub_image::SubImageTool;
 
-const OBJECTS: [&str; 5] = [
-    "red block",
-    "green block",
-    "blue block",
-    "cyan bracket",
-    "yellow hammer",
-];
 const CALLS: usize = 101;
+/// The goal for five objects.
+const GOAL_MS: Option<f64> = Some(5.0);
 
 fn main() {
-    let frame = Scene::workbench().render();
-    let tool = match SubImageTool::open(&serde_json::json!({})) {
-        Ok(t) => t,
-        Err(e) => panic!("the bench config must open: {e}"),
-    };
-    let cases: [(&str, &[&str]); 2] = [
-        ("1 object (red block)", &OBJECTS[..1]),
-        ("5 objects", &OBJECTS[..]),
+    let configs = [
+        ("LocalSubImageExtractor", serde_json::json!({})),
+        (
+            "LocalSubImageExtractor (registry.d: upsample 4, max 256 px)",
+            serde_json::json!({
+                "padding_px": 16, "padding_fraction": 0.1, "min_size_px": 48,
+                "min_area_px": 20, "upsample": 4, "max_upsampled_px": 256,
+            }),
+        ),
     ];
-    for (label, objects) in cases {
-        match median_call_s(&tool, &frame, objects, CALLS) {
-            Ok(s) => println!(
-                "LocalSubImageExtractor, 640x480 workbench, {label}: median {:.3} ms over {CALLS} calls",
-                1e3 * s
-            ),
-            Err(e) => panic!("LocalSubImageExtractor, {label}: {e}"),
-        }
+    for (name, config) in configs {
+        let tool = match SubImageTool::open(&config) {
+            Ok(t) => t,
+            Err(e) => panic!("the bench config must open: {e}"),
+        };
+        bench_workbench(name, &tool, &["red block", "yellow hammer"], CALLS, GOAL_MS);
     }
 }

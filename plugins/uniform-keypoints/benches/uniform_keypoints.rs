@@ -1,37 +1,24 @@
-//! `cargo bench -p trex-uniform-keypoints`: median time of one call on the 640×480 workbench frame
-//! (five objects), release build.
+//! `cargo bench -p trex-uniform-keypoints`: median time of one call on the 640×480 workbench frame, for
+//! single objects and for all five, release build.
 
-use trex_conformance::fixtures::Scene;
-use trex_conformance::median_call_s;
+use trex_conformance::bench_workbench;
 use trex_plugin_api::Plugin;
 use trex_uniform_keypoints::UniformKeypoints;
 
-const OBJECTS: [&str; 5] = [
-    "red block",
-    "green block",
-    "blue block",
-    "cyan bracket",
-    "yellow hammer",
-];
 const CALLS: usize = 101;
+/// The goal for five objects.
+const GOAL_MS: Option<f64> = Some(20.0);
 
 fn main() {
-    let frame = Scene::workbench().render();
     let tool = match UniformKeypoints::open(&serde_json::json!({})) {
         Ok(t) => t,
         Err(e) => panic!("the bench config must open: {e}"),
     };
-    let cases: [(&str, &[&str]); 2] = [
-        ("1 object (yellow hammer)", &OBJECTS[4..]),
-        ("5 objects", &OBJECTS[..]),
-    ];
-    for (label, objects) in cases {
-        match median_call_s(&tool, &frame, objects, CALLS) {
-            Ok(s) => println!(
-                "UniformSceneKeypoints, 640x480 workbench, {label}: median {:.3} ms over {CALLS} calls",
-                1e3 * s
-            ),
-            Err(e) => panic!("UniformSceneKeypoints, {label}: {e}"),
-        }
-    }
+    bench_workbench(
+        "UniformSceneKeypoints",
+        &tool,
+        &["yellow hammer"],
+        CALLS,
+        GOAL_MS,
+    );
 }
