@@ -6,11 +6,16 @@
 //! * [`crop`] — crops as frames, and results on a crop mapped back to the full frame.
 //! * [`world`] — representations in the world frame and their JSON.
 //! * [`services`] — what the host offers a plugin during a call.
+//! * [`pipeline`] — perceive → solve → execute → check, for `demo`, `run` and `bench`
+//!   (the simulator is `trex-sim`); [`overlay`] draws what was perceived.
 //! * [`solve`] — plan + representations (+ frame) → `trajectory.json` via `trex-solver`.
 //!
 //! Frames (`rgb.png`, `depth.png`, `camera.json`) are the `trex-frame` crate's.
 
 pub mod crop;
+pub mod fsutil;
+pub mod overlay;
+pub mod pipeline;
 pub mod registry;
 pub mod services;
 pub mod solve;

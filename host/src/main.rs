@@ -13,6 +13,8 @@ use trex_cog::{
 };
 use trex_host::{Frame, Granularity, Registry, registry::history, services};
 
+mod sim_commands;
+
 #[derive(Parser)]
 #[command(
     name = "trex-host",
@@ -127,6 +129,63 @@ enum Command {
         #[arg(short = 'o', long = "output")]
         output: PathBuf,
     },
+    /// The whole job in the simulator, offline: render the task's scene → extract with the
+    /// registered plugins → solve → execute → check. Writes OUT/ (frame, plan, representations,
+    /// trajectory, overlay.png, final frame, report.json); exits 0 only if the task succeeded.
+    Demo {
+        /// A bundled task (see `bench`) or a scene file.
+        #[arg(default_value = "stack-blocks")]
+        task: String,
+        #[arg(short = 'o', long = "out", default_value = "trex-out")]
+        out: PathBuf,
+        /// Randomise the scene with this seed (the scene as written when absent).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+    /// The pipeline on a simulated scene or a real frame directory, with a plan file or the
+    /// VLM (--vlm).
+    Run {
+        /// A bundled task or a scene file.
+        #[arg(long)]
+        scene: Option<String>,
+        /// A real frame directory (rgb.png, depth.png, camera.json); needs --backend dry-run.
+        #[arg(long)]
+        frame: Option<PathBuf>,
+        /// A plan file instead of asking the VLM [default with --scene: the task's plan].
+        #[arg(long = "plan", value_name = "FILE")]
+        plan_file: Option<PathBuf>,
+        /// The instruction for the VLM [default: the scene's].
+        #[arg(long)]
+        instruction: Option<String>,
+        #[arg(long, value_enum, default_value = "sim")]
+        backend: BackendArg,
+        #[arg(short = 'o', long = "out", default_value = "trex-out")]
+        out: PathBuf,
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Replace every tool choice of the plan with this tool.
+        #[arg(long)]
+        fixed_tool: Option<String>,
+    },
+    /// Seeded randomised trials of the bundled tasks and a table like the paper's Table 1.
+    Bench {
+        #[arg(long, default_value_t = 10)]
+        trials: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Comma-separated task names [default: all bundled tasks].
+        #[arg(long, value_delimiter = ',')]
+        tasks: Vec<String>,
+        /// The "w/o toolkit" ablation: every tool choice replaced by this tool.
+        #[arg(long)]
+        fixed_tool: Option<String>,
+        /// Also write every trial's report and the table as JSON.
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// Write each trial's products to OUT/<task>-<trial>/.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Internal: the child side of `check`.
     #[command(name = "__check-one", hide = true)]
     CheckOne { library: PathBuf, config: String },
@@ -145,6 +204,14 @@ impl From<GranularityArg> for Granularity {
             GranularityArg::Fine => Granularity::Fine,
         }
     }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum BackendArg {
+    /// Execute in the simulator and check the task.
+    Sim,
+    /// Plan and write the trajectory only.
+    DryRun,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -270,6 +337,49 @@ fn run(cli: Cli) -> Result<ExitCode> {
             start,
             &table_height,
             &output,
+        )?,
+        Command::Demo { task, out, seed } => sim_commands::demo(&registry, &task, &out, seed)?,
+        Command::Run {
+            scene,
+            frame,
+            plan_file,
+            instruction,
+            backend,
+            out,
+            seed,
+            fixed_tool,
+        } => sim_commands::run(
+            &registry,
+            sim_commands::RunArgs {
+                scene,
+                frame,
+                plan: plan_file,
+                instruction,
+                dry_run: backend == BackendArg::DryRun,
+                out,
+                seed,
+                fixed_tool,
+            },
+            vlm_url,
+            vlm_model,
+        )?,
+        Command::Bench {
+            trials,
+            seed,
+            tasks,
+            fixed_tool,
+            json,
+            out,
+        } => sim_commands::bench(
+            &registry,
+            sim_commands::BenchArgs {
+                trials,
+                seed,
+                tasks,
+                fixed_tool,
+                json,
+                out,
+            },
         )?,
         Command::CheckOne { .. } => unreachable!("handled above"),
     };

@@ -373,23 +373,46 @@ pub fn solve_path(
     options: &SolverOptions,
 ) -> Result<PathResult, SolveError> {
     let started = Instant::now();
-    // Grasp stages: the free part ends backed off along the approach axis.
-    let free_end = if problem.grasp.is_some() {
-        goal * Translation3::new(0.0, 0.0, -options.approach_distance)
+    let d = options.approach_distance;
+    // The last bit of the way is a straight line: a grasp comes in along the gripper axis,
+    // a release comes down onto its place (world z). The free part ends where it starts.
+    let approach_from = if problem.grasp.is_some() {
+        Some(goal * Translation3::new(0.0, 0.0, -d))
+    } else if problem.release && problem.held.is_some() {
+        Some(Translation3::new(0.0, 0.0, d) * goal)
     } else {
-        *goal
+        None
     };
-    // The free part ends at fixed joints: the subgoal's, or for a grasp the pre-grasp's
-    // nearest them (so the approach stays on the subgoal's IK branch).
-    let end_q = if problem.grasp.is_some() {
-        problem
+    let free_end = approach_from.unwrap_or(*goal);
+    // The free part ends at fixed joints: the subgoal's, or the approach start's nearest them
+    // (so the approach stays on the subgoal's IK branch).
+    let end_q = match approach_from {
+        Some(from) => problem
             .robot
-            .ik(&(problem.base_from_world() * free_end), goal_q)
+            .ik(&(problem.base_from_world() * from), goal_q)
             .ok()
-            .map(|s| s.q)
-    } else {
-        Some(goal_q.to_vec())
+            .map(|s| s.q),
+        None => Some(goal_q.to_vec()),
     };
+    // A held object first leaves its support straight up (world z), so that it is not
+    // dragged across it; if that is blocked, the free route starts where the robot is.
+    let mut depart = Vec::new();
+    if problem.held.is_some() {
+        let here = problem.world_from_base * problem.robot.fk(start_q);
+        let lifted = Translation3::new(0.0, 0.0, d) * here;
+        let mut lift = Tracer::new(problem, options, start_q, lifted, None);
+        let poses = densify(
+            &here,
+            &lifted,
+            options.sample_step * 0.5,
+            options.sample_turn,
+        );
+        let t = lift.trace(eval, &poses, start_q)?;
+        if t.reason.is_none() && t.joints.len() > 1 {
+            depart = t.joints;
+        }
+    }
+    let start_q = depart.last().map_or(start_q, |q| q.as_slice());
     let mut tracer = Tracer::new(problem, options, start_q, free_end, end_q.as_deref());
     let (free, control_points) = search_free_route(&mut tracer, eval, start_q, options)?;
     let mut evaluations = tracer.evaluations;
@@ -423,9 +446,9 @@ pub fn solve_path(
     }
     let mut final_trace = tracer.trace_joints(eval, joints.clone())?;
 
-    // The approach: straight in along the gripper axis.
+    // The approach: the straight line into the subgoal.
     let mut approach_start = None;
-    if problem.grasp.is_some() {
+    if let Some(from) = approach_from {
         let mut approach = Tracer::new(
             problem,
             options,
@@ -433,17 +456,12 @@ pub fn solve_path(
             *goal,
             Some(goal_q),
         );
-        let poses = densify(
-            &free_end,
-            goal,
-            options.sample_step * 0.5,
-            options.sample_turn,
-        );
+        let poses = densify(&from, goal, options.sample_step * 0.5, options.sample_turn);
         let seed = joints.last().cloned().unwrap_or_else(|| start_q.to_vec());
         let t = approach.trace(eval, &poses, &seed)?;
         evaluations += approach.evaluations;
         if let Some((reason, constraint)) = t.reason.clone() {
-            let reason = format!("the grasp approach fails: {reason}");
+            let reason = format!("the straight approach fails: {reason}");
             return Ok(failed(
                 reason,
                 constraint,
@@ -459,6 +477,11 @@ pub fn solve_path(
             *w = w.max(*a);
         }
         joints.extend(t.joints.into_iter().skip(1));
+    }
+    if !depart.is_empty() {
+        approach_start = approach_start.map(|i| i + depart.len() - 1);
+        depart.extend(joints.into_iter().skip(1));
+        joints = depart;
     }
     Ok(PathResult {
         status: PathStatus::Solved,

@@ -1,0 +1,311 @@
+//! The overlay picture: every extracted representation drawn on the frame's RGB — points as
+//! dots, vectors as arrows, poses as their x/y/z axes (red/green/blue), each labelled with
+//! its object — so a person sees at once whether the tools found the right things.
+
+use image::{Rgb, RgbImage};
+use serde_json::Value;
+use trex_frame::Frame;
+
+const LABEL: Rgb<u8> = Rgb([255, 255, 255]);
+const SHADOW: Rgb<u8> = Rgb([0, 0, 0]);
+const POINT: Rgb<u8> = Rgb([255, 230, 0]);
+const VECTOR: Rgb<u8> = Rgb([255, 0, 255]);
+const AXES: [Rgb<u8>; 3] = [Rgb([255, 40, 40]), Rgb([40, 230, 40]), Rgb([60, 120, 255])];
+/// Length of a pose's drawn axes, metres.
+const AXIS_M: f64 = 0.05;
+
+/// Draws `results` (`extract --json` objects, world frame) on `frame`'s RGB.
+pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
+    let mut img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
+        .unwrap_or_else(|| RgbImage::new(frame.width, frame.height));
+    let project = Projector::new(frame);
+    for result in results {
+        let Some(objects) = result.get("objects").and_then(Value::as_object) else {
+            continue;
+        };
+        for (name, rep) in objects {
+            let mut anchor = None;
+            match rep.get("kind").and_then(Value::as_str) {
+                Some("points") => {
+                    for p in rep["points"].as_array().into_iter().flatten() {
+                        if let Some(px) = point(p).and_then(|p| project.pixel(p)) {
+                            disc(&mut img, px, 4, SHADOW);
+                            disc(&mut img, px, 3, POINT);
+                            anchor.get_or_insert(px);
+                        }
+                    }
+                }
+                Some("vectors") => {
+                    for v in rep["vectors"].as_array().into_iter().flatten() {
+                        let (Some(a), Some(b)) = (
+                            point(&v["start"]).and_then(|p| project.pixel(p)),
+                            point(&v["end"]).and_then(|p| project.pixel(p)),
+                        ) else {
+                            continue;
+                        };
+                        arrow(&mut img, a, b, VECTOR);
+                        anchor.get_or_insert(a);
+                    }
+                }
+                Some("pose") => {
+                    let Some(m) = pose(&rep["pose"]) else {
+                        continue;
+                    };
+                    let origin = [m[0][3], m[1][3], m[2][3]];
+                    let Some(o) = project.pixel(origin) else {
+                        continue;
+                    };
+                    for (axis, color) in AXES.iter().enumerate() {
+                        let tip = [
+                            origin[0] + AXIS_M * m[0][axis],
+                            origin[1] + AXIS_M * m[1][axis],
+                            origin[2] + AXIS_M * m[2][axis],
+                        ];
+                        if let Some(t) = project.pixel(tip) {
+                            thick_line(&mut img, o, t, *color);
+                        }
+                    }
+                    anchor = Some(o);
+                }
+                _ => {}
+            }
+            if let Some((x, y)) = anchor {
+                text(&mut img, x + 7.0, y - 10.0, name);
+            }
+        }
+    }
+    img
+}
+
+struct Projector {
+    /// camera_from_world, row-major 3×4.
+    m: [[f64; 4]; 3],
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+}
+
+impl Projector {
+    fn new(frame: &Frame) -> Projector {
+        let w = &frame.world_from_camera;
+        // The inverse of a rigid transform: Rᵀ, −Rᵀt.
+        let r = |i: usize, j: usize| w[4 * i + j];
+        let t = [w[3], w[7], w[11]];
+        let mut m = [[0.0; 4]; 3];
+        for (i, row) in m.iter_mut().enumerate() {
+            for (j, cell) in row.iter_mut().take(3).enumerate() {
+                *cell = r(j, i);
+            }
+            row[3] = -(r(0, i) * t[0] + r(1, i) * t[1] + r(2, i) * t[2]);
+        }
+        let k = &frame.intrinsics;
+        Projector {
+            m,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        }
+    }
+
+    fn pixel(&self, p: [f64; 3]) -> Option<(f64, f64)> {
+        let c: Vec<f64> = self
+            .m
+            .iter()
+            .map(|row| row[0] * p[0] + row[1] * p[1] + row[2] * p[2] + row[3])
+            .collect();
+        (c[2] > 1e-6).then(|| {
+            (
+                self.fx * c[0] / c[2] + self.cx,
+                self.fy * c[1] / c[2] + self.cy,
+            )
+        })
+    }
+}
+
+fn point(v: &Value) -> Option<[f64; 3]> {
+    let a = v.as_array()?;
+    Some([
+        a.first()?.as_f64()?,
+        a.get(1)?.as_f64()?,
+        a.get(2)?.as_f64()?,
+    ])
+}
+
+fn pose(v: &Value) -> Option<[[f64; 4]; 3]> {
+    let rows = v.as_array()?;
+    let mut m = [[0.0; 4]; 3];
+    for (i, row) in m.iter_mut().enumerate() {
+        let r = rows.get(i)?.as_array()?;
+        for (j, cell) in row.iter_mut().enumerate() {
+            *cell = r.get(j)?.as_f64()?;
+        }
+    }
+    Some(m)
+}
+
+fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>) {
+    if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, c);
+    }
+}
+
+fn disc(img: &mut RgbImage, (x, y): (f64, f64), r: i64, c: Rgb<u8>) {
+    let (x, y) = (x.round() as i64, y.round() as i64);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            if dx * dx + dy * dy <= r * r {
+                put(img, x + dx, y + dy, c);
+            }
+        }
+    }
+}
+
+fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
+    let n = (b.0 - a.0)
+        .abs()
+        .max((b.1 - a.1).abs())
+        .ceil()
+        .max(1.0)
+        .min(4000.0) as usize;
+    for k in 0..=n {
+        let s = k as f64 / n as f64;
+        put(
+            img,
+            (a.0 + (b.0 - a.0) * s).round() as i64,
+            (a.1 + (b.1 - a.1) * s).round() as i64,
+            c,
+        );
+    }
+}
+
+fn thick_line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
+    for (dx, dy) in [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)] {
+        line(img, (a.0 + dx, a.1 + dy), (b.0 + dx, b.1 + dy), c);
+    }
+}
+
+fn arrow(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
+    thick_line(img, a, b, c);
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let len = (dx * dx + dy * dy).sqrt();
+    if len < 1.0 {
+        return;
+    }
+    let (ux, uy) = (dx / len, dy / len);
+    let head = 10.0_f64.min(len / 2.0);
+    for side in [-1.0, 1.0] {
+        let tip = (
+            b.0 - head * (ux - side * 0.5 * uy),
+            b.1 - head * (uy + side * 0.5 * ux),
+        );
+        thick_line(img, b, tip, c);
+    }
+}
+
+/// Text in a 5×7 bitmap font, upper case, with a dark outline for contrast.
+fn text(img: &mut RgbImage, x: f64, y: f64, s: &str) {
+    let (x0, y0) = (x.round() as i64, y.round() as i64);
+    for (pass, color) in [(0, SHADOW), (1, LABEL)] {
+        for (i, ch) in s.chars().enumerate() {
+            let rows = glyph(ch.to_ascii_uppercase());
+            for (r, bits) in rows.iter().enumerate() {
+                for col in 0..5 {
+                    if bits & (0x10 >> col) == 0 {
+                        continue;
+                    }
+                    let px = x0 + 6 * i as i64 + col;
+                    let py = y0 + r as i64;
+                    if pass == 0 {
+                        for (dx, dy) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                            put(img, px + dx, py + dy, color);
+                        }
+                    } else {
+                        put(img, px, py, color);
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn glyph(c: char) -> [u8; 7] {
+    match c {
+        'A' => [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'B' => [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E],
+        'C' => [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E],
+        'D' => [0x1E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1E],
+        'E' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F],
+        'F' => [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10],
+        'G' => [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F],
+        'H' => [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11],
+        'I' => [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'J' => [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C],
+        'K' => [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11],
+        'L' => [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F],
+        'M' => [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11],
+        'N' => [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11],
+        'O' => [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'P' => [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10],
+        'Q' => [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D],
+        'R' => [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11],
+        'S' => [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E],
+        'T' => [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04],
+        'U' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E],
+        'V' => [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04],
+        'W' => [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A],
+        'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
+        'Y' => [0x11, 0x11, 0x0A, 0x04, 0x04, 0x04, 0x04],
+        'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
+        '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
+        '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
+        '3' => [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E],
+        '4' => [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02],
+        '5' => [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E],
+        '6' => [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E],
+        '7' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08],
+        '8' => [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E],
+        '9' => [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C],
+        '-' => [0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00],
+        '.' => [0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C],
+        ':' => [0x00, 0x0C, 0x0C, 0x00, 0x0C, 0x0C, 0x00],
+        '/' => [0x01, 0x01, 0x02, 0x04, 0x08, 0x10, 0x10],
+        '(' => [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02],
+        ')' => [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08],
+        ' ' => [0; 7],
+        _ => [0x1F, 0x11, 0x11, 0x11, 0x11, 0x11, 0x1F],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn a_point_is_drawn_where_it_projects() {
+        let frame = Frame {
+            width: 64,
+            height: 48,
+            rgb: vec![0; 64 * 48 * 3],
+            depth: vec![1.0; 64 * 48],
+            intrinsics: trex_plugin_api::Intrinsics {
+                fx: 50.0,
+                fy: 50.0,
+                cx: 32.0,
+                cy: 24.0,
+            },
+            world_from_camera: trex_plugin_api::IDENTITY,
+            depth_scale: 0.001,
+        };
+        // 0.1 m right of the axis at 1 m: 5 px right of the centre.
+        let results = [
+            json!({"tool": "T", "objects": {"a": {"kind": "points", "points": [[0.1, 0.0, 1.0]]}}}),
+        ];
+        let img = draw(&frame, &results);
+        assert_eq!(img.get_pixel(37, 24), &POINT);
+        assert_eq!(img.get_pixel(10, 40), &Rgb([0, 0, 0]));
+    }
+}

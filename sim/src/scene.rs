@@ -1,0 +1,670 @@
+//! Scene files: TOML describing the table, the camera, the robot, the objects (rigid or on a
+//! joint) and the task's success checks. Everything here is plain data; [`crate::World`]
+//! turns it into physics and [`crate::render`] into pixels.
+//!
+//! ```toml
+//! [task]
+//! instruction = "put the red block on the green block"
+//! plan = "../plans/stack-blocks.json"     # relative to this file
+//!
+//! [camera]                                # defaults: a D435i-like 640×480, fx = fy = 615
+//! eye = [1.05, 0.0, 0.75]
+//! target = [0.45, 0.0, 0.0]
+//!
+//! [[object]]
+//! name = "red block"
+//! color = [200, 30, 30]
+//! position = [0.5, 0.1, 0.025]
+//! rpy_deg = [0, 0, 20]
+//! shape = "box"                           # one part; or [[object.part]] tables
+//! size = [0.05, 0.05, 0.05]
+//! random = { x = [-0.04, 0.04], yaw_deg = [-30, 30] }
+//!
+//! [[check]]
+//! kind = "on_top"
+//! object = "red block"
+//! support = "green block"
+//! ```
+
+use crate::check::Check;
+use crate::rng::Rng;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A scene file that could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}: {reason}")]
+    Syntax { file: String, reason: String },
+    #[error("{file}: {field}: {reason}")]
+    Invalid {
+        file: String,
+        field: String,
+        reason: String,
+    },
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    #[serde(default)]
+    pub task: Option<TaskSpec>,
+    #[serde(default)]
+    pub camera: CameraSpec,
+    #[serde(default)]
+    pub table: TableSpec,
+    #[serde(default)]
+    pub robot: RobotSpec,
+    #[serde(default, rename = "object")]
+    pub objects: Vec<ObjectSpec>,
+    #[serde(default, rename = "check")]
+    pub checks: Vec<Check>,
+    #[serde(default, rename = "goal")]
+    pub goals: Vec<GoalSpec>,
+}
+
+/// A hand-placed goal state: where an object would be if the task were done. The checks'
+/// tests put the objects there and expect the checks to pass.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalSpec {
+    pub object: String,
+    pub position: [f64; 3],
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+}
+
+/// What the scene is for: the instruction and the hand-written plan that solves it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    pub instruction: String,
+    /// A plan file, relative to the scene file.
+    #[serde(default)]
+    pub plan: Option<PathBuf>,
+    /// What the rigid-body version leaves out of the paper's task.
+    #[serde(default)]
+    pub simplifications: Option<String>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    #[serde(default = "default_eye")]
+    pub eye: [f64; 3],
+    #[serde(default = "default_target")]
+    pub target: [f64; 3],
+    #[serde(default = "default_width")]
+    pub width: u32,
+    #[serde(default = "default_height")]
+    pub height: u32,
+    #[serde(default = "default_focal")]
+    pub fx: f64,
+    #[serde(default = "default_focal")]
+    pub fy: f64,
+    /// Standard deviation of the depth noise, metres (0: a perfect sensor).
+    #[serde(default)]
+    pub depth_noise_m: f64,
+}
+
+fn default_eye() -> [f64; 3] {
+    [1.05, 0.0, 0.75]
+}
+fn default_target() -> [f64; 3] {
+    [0.45, 0.0, 0.0]
+}
+fn default_width() -> u32 {
+    640
+}
+fn default_height() -> u32 {
+    480
+}
+fn default_focal() -> f64 {
+    615.0
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        CameraSpec {
+            eye: default_eye(),
+            target: default_target(),
+            width: default_width(),
+            height: default_height(),
+            fx: default_focal(),
+            fy: default_focal(),
+            depth_noise_m: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableSpec {
+    /// Height of the top in the world (robot base) frame.
+    #[serde(default)]
+    pub height: f64,
+    #[serde(default = "default_table_x")]
+    pub x: [f64; 2],
+    #[serde(default = "default_table_y")]
+    pub y: [f64; 2],
+    #[serde(default = "default_table_color")]
+    pub color: [u8; 3],
+}
+
+fn default_table_x() -> [f64; 2] {
+    [-0.3, 1.1]
+}
+fn default_table_y() -> [f64; 2] {
+    [-0.6, 0.6]
+}
+fn default_table_color() -> [u8; 3] {
+    [150, 146, 140]
+}
+
+impl Default for TableSpec {
+    fn default() -> Self {
+        TableSpec {
+            height: 0.0,
+            x: default_table_x(),
+            y: default_table_y(),
+            color: default_table_color(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// A URDF file relative to the scene file; the built-in UR5e when absent.
+    #[serde(default)]
+    pub urdf: Option<PathBuf>,
+    /// Joint positions at the start, radians; the robot's home pose when absent.
+    #[serde(default)]
+    pub start: Option<Vec<f64>>,
+}
+
+/// One object: a rigid body made of parts, free, fixed, or on a joint.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectSpec {
+    pub name: String,
+    #[serde(default = "default_object_color")]
+    pub color: [u8; 3],
+    pub position: [f64; 3],
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+    #[serde(default = "default_mass")]
+    pub mass: f64,
+    /// Does not move (a cabinet, a bin bolted down).
+    #[serde(default)]
+    pub fixed: bool,
+    /// Friction coefficient of its surfaces.
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+    // A one-part object: the part's shape fields on the object itself.
+    /// `box`, `cylinder` (axis = local z), `sphere` or `mesh` (a Wavefront OBJ file).
+    #[serde(default)]
+    pub shape: Option<String>,
+    #[serde(default)]
+    pub size: Option<[f64; 3]>,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    #[serde(default)]
+    pub height: Option<f64>,
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    #[serde(default)]
+    pub scale: Option<f64>,
+    #[serde(default, rename = "part")]
+    pub parts: Vec<PartSpec>,
+    #[serde(default)]
+    pub random: Random,
+    #[serde(default)]
+    pub joint: Option<JointSpec>,
+}
+
+fn default_object_color() -> [u8; 3] {
+    [180, 180, 180]
+}
+fn default_mass() -> f64 {
+    0.1
+}
+fn default_friction() -> f64 {
+    0.8
+}
+
+/// The fields that describe one primitive (of a part or a one-part object).
+struct ShapeFields<'a> {
+    shape: Option<&'a str>,
+    size: Option<[f64; 3]>,
+    radius: Option<f64>,
+    height: Option<f64>,
+    mesh: Option<&'a Path>,
+    scale: Option<f64>,
+}
+
+macro_rules! shape_fields {
+    ($s:expr) => {
+        ShapeFields {
+            shape: $s.shape.as_deref(),
+            size: $s.size,
+            radius: $s.radius,
+            height: $s.height,
+            mesh: $s.mesh.as_deref(),
+            scale: $s.scale,
+        }
+    };
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartSpec {
+    /// `box`, `cylinder` (axis = local z), `sphere` or `mesh` (a Wavefront OBJ file).
+    #[serde(default)]
+    pub shape: Option<String>,
+    #[serde(default)]
+    pub size: Option<[f64; 3]>,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    #[serde(default)]
+    pub height: Option<f64>,
+    #[serde(default)]
+    pub mesh: Option<PathBuf>,
+    #[serde(default)]
+    pub scale: Option<f64>,
+    /// Position of the part in the object's frame.
+    #[serde(default)]
+    pub offset: [f64; 3],
+    #[serde(default)]
+    pub rpy_deg: [f64; 3],
+    /// The object's colour when absent.
+    #[serde(default)]
+    pub color: Option<[u8; 3]>,
+}
+
+/// Per-trial randomisation: uniform offsets added to the object's pose.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Random {
+    #[serde(default)]
+    pub x: Option<[f64; 2]>,
+    #[serde(default)]
+    pub y: Option<[f64; 2]>,
+    #[serde(default)]
+    pub yaw_deg: Option<[f64; 2]>,
+}
+
+/// A joint from the object to its parent (another object, or the world).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    /// `prismatic` or `revolute`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// Another object's name; the world when absent. Parent and child do not collide.
+    #[serde(default)]
+    pub parent: Option<String>,
+    /// In the object's frame.
+    pub axis: [f64; 3],
+    /// A point on the axis, in the object's frame (the hinge of a revolute joint).
+    #[serde(default)]
+    pub anchor: [f64; 3],
+    /// Travel from the scene pose: metres (prismatic) or degrees (revolute).
+    pub limits: [f64; 2],
+    /// A spring back to the scene pose (a push button), N/m or N·m/rad.
+    #[serde(default)]
+    pub stiffness: f64,
+    /// Resistance to motion (hinge or slide friction), as a velocity motor's gain.
+    #[serde(default = "default_joint_damping")]
+    pub damping: f64,
+}
+
+fn default_joint_damping() -> f64 {
+    1.0
+}
+
+/// A primitive, validated.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    Box {
+        half_extents: Vector3<f64>,
+    },
+    Cylinder {
+        radius: f64,
+        half_height: f64,
+    },
+    Sphere {
+        radius: f64,
+    },
+    Mesh {
+        vertices: Vec<[f64; 3]>,
+        triangles: Vec<[u32; 3]>,
+    },
+}
+
+/// A validated part: shape, place in the object, colour.
+#[derive(Debug, Clone)]
+pub struct Part {
+    pub shape: Shape,
+    pub local: Isometry3<f64>,
+    pub color: [u8; 3],
+}
+
+/// A validated joint.
+#[derive(Debug, Clone)]
+pub struct Joint {
+    pub kind: JointKind,
+    pub parent: Option<String>,
+    pub axis: Vector3<f64>,
+    pub anchor: Vector3<f64>,
+    /// Metres or radians.
+    pub limits: [f64; 2],
+    pub stiffness: f64,
+    pub damping: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    Prismatic,
+    Revolute,
+}
+
+/// A validated object.
+#[derive(Debug, Clone)]
+pub struct Object {
+    pub name: String,
+    pub pose: Isometry3<f64>,
+    pub parts: Vec<Part>,
+    pub mass: f64,
+    pub fixed: bool,
+    pub friction: f64,
+    pub random: Random,
+    pub joint: Option<Joint>,
+}
+
+/// A scene, validated and with its files resolved.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// The scene's name: the file stem.
+    pub name: String,
+    pub task: Option<TaskSpec>,
+    pub camera: CameraSpec,
+    pub table: TableSpec,
+    pub robot: RobotSpec,
+    pub objects: Vec<Object>,
+    pub checks: Vec<Check>,
+    /// Goal poses by object (see [`GoalSpec`]).
+    pub goals: Vec<(String, Isometry3<f64>)>,
+}
+
+impl Scene {
+    pub fn load(file: &Path) -> Result<Scene, SceneError> {
+        let text = std::fs::read_to_string(file).map_err(|e| SceneError::Read {
+            file: file.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Scene::parse(file, &text)
+    }
+
+    /// Parses `text` as the scene file `file` (relative paths resolve against its directory).
+    pub fn parse(file: &Path, text: &str) -> Result<Scene, SceneError> {
+        let name = file.display().to_string();
+        let spec: SceneFile = toml::from_str(text).map_err(|e| SceneError::Syntax {
+            file: name.clone(),
+            reason: e.to_string().trim_end().to_string(),
+        })?;
+        let dir = file.parent().unwrap_or(Path::new("."));
+        let invalid = |field: String, reason: String| SceneError::Invalid {
+            file: name.clone(),
+            field,
+            reason,
+        };
+        let mut objects = Vec::with_capacity(spec.objects.len());
+        for (i, o) in spec.objects.iter().enumerate() {
+            let field = format!("object[{i}] ('{}')", o.name);
+            if objects.iter().any(|x: &Object| x.name == o.name) {
+                return Err(invalid(field, "the name is used twice".into()));
+            }
+            objects.push(object(o, dir).map_err(|(f, r)| invalid(format!("{field}.{f}"), r))?);
+        }
+        for (i, o) in objects.iter().enumerate() {
+            if let Some(parent) = o.joint.as_ref().and_then(|j| j.parent.as_ref())
+                && !objects.iter().any(|x| &x.name == parent)
+            {
+                return Err(invalid(
+                    format!("object[{i}] ('{}').joint.parent", o.name),
+                    format!("no object is called '{parent}'"),
+                ));
+            }
+        }
+        for (i, c) in spec.checks.iter().enumerate() {
+            for object in c.objects() {
+                if !objects.iter().any(|o| o.name == object) {
+                    return Err(invalid(
+                        format!("check[{i}]"),
+                        format!("no object is called '{object}'"),
+                    ));
+                }
+            }
+        }
+        let mut goals = Vec::new();
+        for (i, g) in spec.goals.iter().enumerate() {
+            if !objects.iter().any(|o| o.name == g.object) {
+                return Err(invalid(
+                    format!("goal[{i}].object"),
+                    format!("no object is called '{}'", g.object),
+                ));
+            }
+            goals.push((g.object.clone(), pose(g.position, g.rpy_deg)));
+        }
+        let c = &spec.camera;
+        if c.width == 0 || c.height == 0 || c.fx <= 0.0 || c.fy <= 0.0 {
+            return Err(invalid(
+                "camera".into(),
+                "width, height, fx and fy must be positive".into(),
+            ));
+        }
+        let mut task = spec.task;
+        if let Some(plan) = task.as_mut().and_then(|t| t.plan.as_mut()) {
+            *plan = dir.join(&*plan);
+        }
+        let mut robot = spec.robot;
+        if let Some(urdf) = robot.urdf.as_mut() {
+            *urdf = dir.join(&*urdf);
+        }
+        Ok(Scene {
+            file: file.to_path_buf(),
+            name: file
+                .file_stem()
+                .map_or_else(|| name.clone(), |s| s.to_string_lossy().into_owned()),
+            task,
+            camera: spec.camera,
+            table: spec.table,
+            robot,
+            objects,
+            checks: spec.checks,
+            goals,
+        })
+    }
+
+    pub fn object(&self, name: &str) -> Option<&Object> {
+        self.objects.iter().find(|o| o.name == name)
+    }
+
+    /// The scene with every object's `random` offsets drawn from `rng`. Objects on a joint
+    /// move with their parent: a parent's offset carries over to its children.
+    pub fn randomized(&self, rng: &mut Rng) -> Scene {
+        let mut scene = self.clone();
+        let mut moves: Vec<(String, Isometry3<f64>)> = Vec::new();
+        for o in &mut scene.objects {
+            let r = &o.random;
+            let dx = r.x.map_or(0.0, |[a, b]| rng.uniform(a, b));
+            let dy = r.y.map_or(0.0, |[a, b]| rng.uniform(a, b));
+            let yaw = r
+                .yaw_deg
+                .map_or(0.0, |[a, b]| rng.uniform(a, b))
+                .to_radians();
+            let parent_move = o
+                .joint
+                .as_ref()
+                .and_then(|j| j.parent.as_ref())
+                .and_then(|p| moves.iter().find(|(n, _)| n == p))
+                .map(|(_, m)| *m);
+            let m = match parent_move {
+                Some(m) => m,
+                None => {
+                    // Yaw about the object's own vertical axis, then shift.
+                    let centre = o.pose.translation.vector;
+                    Translation3::from(centre + Vector3::new(dx, dy, 0.0))
+                        * UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+                        * Translation3::from(-centre)
+                }
+            };
+            o.pose = m * o.pose;
+            moves.push((o.name.clone(), m));
+        }
+        scene
+    }
+}
+
+/// A pose from a position and roll-pitch-yaw in degrees (fixed axes x, y, z).
+pub fn pose(position: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(position[0], position[1], position[2]),
+        UnitQuaternion::from_euler_angles(
+            rpy_deg[0].to_radians(),
+            rpy_deg[1].to_radians(),
+            rpy_deg[2].to_radians(),
+        ),
+    )
+}
+
+type FieldError = (String, String);
+
+fn object(o: &ObjectSpec, dir: &Path) -> Result<Object, FieldError> {
+    let mut parts = Vec::new();
+    if o.shape.is_some() {
+        parts.push(Part {
+            shape: shape(&shape_fields!(o), dir)?,
+            local: Isometry3::identity(),
+            color: o.color,
+        });
+    }
+    for (i, p) in o.parts.iter().enumerate() {
+        parts.push(Part {
+            shape: shape(&shape_fields!(p), dir).map_err(|(f, r)| (format!("part[{i}].{f}"), r))?,
+            local: pose(p.offset, p.rpy_deg),
+            color: p.color.unwrap_or(o.color),
+        });
+    }
+    if parts.is_empty() {
+        return Err((
+            "shape".into(),
+            "an object needs a `shape` or at least one [[object.part]]".into(),
+        ));
+    }
+    if !(o.mass > 0.0 && o.mass.is_finite()) {
+        return Err(("mass".into(), format!("must be positive, not {}", o.mass)));
+    }
+    let joint = o.joint.as_ref().map(joint).transpose()?;
+    if joint.is_some() && o.fixed {
+        return Err(("joint".into(), "a fixed object cannot be on a joint".into()));
+    }
+    Ok(Object {
+        name: o.name.clone(),
+        pose: pose(o.position, o.rpy_deg),
+        parts,
+        mass: o.mass,
+        fixed: o.fixed,
+        friction: o.friction,
+        random: o.random.clone(),
+        joint,
+    })
+}
+
+fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
+    let kind = match j.kind.as_str() {
+        "prismatic" => JointKind::Prismatic,
+        "revolute" => JointKind::Revolute,
+        other => {
+            return Err((
+                "joint.type".into(),
+                format!("'{other}' is not a joint type (prismatic, revolute)"),
+            ));
+        }
+    };
+    let axis = Vector3::from(j.axis);
+    if axis.norm() < 1e-9 {
+        return Err(("joint.axis".into(), "must not be zero".into()));
+    }
+    if j.limits[0] > j.limits[1] {
+        return Err(("joint.limits".into(), "lower above upper".into()));
+    }
+    let to_si = |x: f64| match kind {
+        JointKind::Prismatic => x,
+        JointKind::Revolute => x.to_radians(),
+    };
+    Ok(Joint {
+        kind,
+        parent: j.parent.clone(),
+        axis: axis.normalize(),
+        anchor: Vector3::from(j.anchor),
+        limits: [to_si(j.limits[0]), to_si(j.limits[1])],
+        stiffness: j.stiffness,
+        damping: j.damping,
+    })
+}
+
+fn positive(value: Option<f64>, field: &str, shape: &str) -> Result<f64, FieldError> {
+    match value {
+        Some(v) if v > 0.0 && v.is_finite() => Ok(v),
+        Some(v) => Err((field.into(), format!("must be positive, not {v}"))),
+        None => Err((field.into(), format!("a {shape} needs `{field}`"))),
+    }
+}
+
+fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
+    let kind = s.shape.unwrap_or("");
+    match kind {
+        "box" => {
+            let size = s
+                .size
+                .ok_or_else(|| ("size".to_string(), "a box needs `size`".to_string()))?;
+            if size.iter().any(|&x| !(x > 0.0 && x.is_finite())) {
+                return Err(("size".into(), format!("must be positive, not {size:?}")));
+            }
+            Ok(Shape::Box {
+                half_extents: Vector3::from(size) / 2.0,
+            })
+        }
+        "cylinder" => Ok(Shape::Cylinder {
+            radius: positive(s.radius, "radius", kind)?,
+            half_height: positive(s.height, "height", kind)? / 2.0,
+        }),
+        "sphere" => Ok(Shape::Sphere {
+            radius: positive(s.radius, "radius", kind)?,
+        }),
+        "mesh" => {
+            let file = s
+                .mesh
+                .ok_or_else(|| ("mesh".to_string(), "a mesh needs `mesh`".to_string()))?;
+            let scale = s.scale.unwrap_or(1.0);
+            let (vertices, triangles) =
+                crate::obj::read(&dir.join(file), scale).map_err(|e| ("mesh".to_string(), e))?;
+            Ok(Shape::Mesh {
+                vertices,
+                triangles,
+            })
+        }
+        "" => Err(("shape".into(), "missing".into())),
+        other => Err((
+            "shape".into(),
+            format!("'{other}' is not a shape (box, cylinder, sphere, mesh)"),
+        )),
+    }
+}

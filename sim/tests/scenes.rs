@@ -1,0 +1,120 @@
+//! Every bundled scene: it loads, renders, its checks fail on the untouched scene and pass on
+//! its hand-placed goal state.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use trex_sim::render::{Camera, render};
+use trex_sim::{Scene, World};
+
+fn scenes_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/assets/scenes")
+}
+
+fn scenes() -> Vec<Scene> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(scenes_dir())
+        .expect("scenes dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|f| Scene::load(f).unwrap_or_else(|e| panic!("{e}")))
+        .collect()
+}
+
+fn far_tcp() -> nalgebra::Isometry3<f64> {
+    nalgebra::Isometry3::translation(0.0, 0.0, 1.5)
+}
+
+#[test]
+fn every_scene_renders_its_objects_into_the_frame() {
+    for scene in scenes() {
+        let world = World::new(&scene, &far_tcp());
+        let camera = Camera::from_spec(&scene.camera);
+        let start = Instant::now();
+        let frame = render(&camera, &scene.table, &world.drawables(false), None);
+        println!("{}: rendered in {:?}", scene.name, start.elapsed());
+        assert_eq!(frame.rgb.len(), 640 * 480 * 3);
+        for o in &scene.objects {
+            let c = o.pose.translation.vector;
+            let (u, v) = camera
+                .project(&nalgebra::Point3::from(c))
+                .unwrap_or_else(|| panic!("{}: {} behind the camera", scene.name, o.name));
+            assert!(
+                (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+                "{}: {} is out of view at ({u:.0}, {v:.0})",
+                scene.name,
+                o.name
+            );
+        }
+        let valid = frame.depth.iter().filter(|&&d| d > 0.0).count();
+        assert!(
+            valid > 640 * 480 * 9 / 10,
+            "{}: {valid} depth pixels",
+            scene.name
+        );
+    }
+}
+
+#[test]
+fn checks_fail_on_the_untouched_scene_and_pass_on_the_goal_state() {
+    for scene in scenes() {
+        assert!(!scene.checks.is_empty(), "{} has no checks", scene.name);
+        assert!(!scene.goals.is_empty(), "{} has no goal state", scene.name);
+        let mut world = World::new(&scene, &far_tcp());
+        let untouched = vec![world.snapshot()];
+        for check in &scene.checks {
+            let verdict = check.judge(&untouched);
+            assert!(
+                !verdict.passed,
+                "{}: '{}' passes untouched: {}",
+                scene.name, verdict.check, verdict.detail
+            );
+        }
+        for (name, pose) in &scene.goals {
+            assert!(world.teleport(name, pose));
+        }
+        let goal = vec![untouched[0].clone(), world.snapshot()];
+        let all_pass = scene.checks.iter().all(|c| c.judge(&goal).passed);
+        // The goal state must be the one the checks describe, whichever moment they read.
+        for check in &scene.checks {
+            let verdict = check.judge(&goal);
+            assert!(
+                verdict.passed,
+                "{}: '{}' fails on the goal state: {}",
+                scene.name, verdict.check, verdict.detail
+            );
+        }
+        assert!(all_pass);
+    }
+}
+
+#[test]
+fn a_bad_scene_file_names_the_file_and_field() {
+    let file = Path::new("/tmp/bad.toml");
+    let err = Scene::parse(
+        file,
+        "[[object]]\nname = \"a\"\nposition = [0, 0, 0]\nshape = \"cube\"\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("bad.toml") && err.contains("object[0] ('a').shape") && err.contains("cube"),
+        "{err}"
+    );
+    let err = Scene::parse(file, "[[object]]\nname = \"a\"\nposition = [0, 0]\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("bad.toml") && err.contains("position"),
+        "{err}"
+    );
+    let err = Scene::parse(
+        file,
+        "[[check]]\nkind = \"on_top\"\nobject = \"x\"\nsupport = \"y\"\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("check[0]") && err.contains("'x'"), "{err}");
+}
