@@ -8,9 +8,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use trex_plugin_api::std_types::{RResult, RStr, RString};
 use trex_plugin_api::{
-    ErrorKind, Extraction, HostServices, HostServices_TO, InputKind, LogLevel, Manifest, Plugin,
-    PluginError, PluginModRef, Representation, RepresentationKind, Request, ToolBox, abi_version,
-    format,
+    CompletionRequest, ErrorKind, Extraction, HostServices, HostServices_TO, InputKind, LogLevel,
+    Manifest, Plugin, PluginError, PluginModRef, Representation, RepresentationKind, Request,
+    ToolBox, abi_version, format,
 };
 
 /// Every check the kit runs, in the order it runs them and reports them.
@@ -31,7 +31,9 @@ pub const CHECK_NAMES: [&str; 12] = [
 
 /// The config key the kit reads its own options from (and removes before the plugin sees the
 /// config): `{"trex_conformance": {"objects": ["…"], "instruction": "…"}}` sets what the
-/// fixture request asks for, e.g. the model ids of a `predefined_object_id` tool.
+/// fixture request asks for, e.g. the model ids of a `predefined_object_id` tool;
+/// `"vlm_answers": ["…", …]` scripts the answers of the kit's VLM, so that the checks also
+/// run for a tool that needs one.
 pub const OPTIONS_KEY: &str = "trex_conformance";
 
 /// An object that is not in the fixture scene.
@@ -252,6 +254,8 @@ fn check_panic_guard(module: PluginModRef) -> Verdict {
 struct Options {
     objects: Option<Vec<String>>,
     instruction: Option<String>,
+    /// The scripted VLM's answers (empty: the kit has no VLM).
+    vlm_answers: Vec<String>,
 }
 
 /// Separates the kit's options from the config the plugin gets.
@@ -281,14 +285,35 @@ fn split_options(config: &Value) -> Result<(Options, Value), String> {
                 .ok_or_else(|| format!("config {OPTIONS_KEY}.instruction must be a string"))?,
         ),
     };
+    let vlm_answers = match raw.get("vlm_answers") {
+        None => Vec::new(),
+        Some(v) => string_list(v)
+            .filter(|answers| !answers.is_empty())
+            .ok_or_else(|| {
+                format!("config {OPTIONS_KEY}.vlm_answers must be a non-empty list of strings")
+            })?,
+    };
+    if let Some(key) = raw
+        .as_object()
+        .and_then(|m| m.keys().find(|k| !OPTION_NAMES.contains(&k.as_str())))
+    {
+        return Err(format!(
+            "config {OPTIONS_KEY}.{key} is not a kit option (known: {})",
+            OPTION_NAMES.join(", ")
+        ));
+    }
     Ok((
         Options {
             objects,
             instruction,
+            vlm_answers,
         },
         plugin_config,
     ))
 }
+
+/// The kit's options, under [`OPTIONS_KEY`].
+const OPTION_NAMES: [&str; 3] = ["objects", "instruction", "vlm_answers"];
 
 fn string_list(value: &Value) -> Option<Vec<String>> {
     value
@@ -298,20 +323,47 @@ fn string_list(value: &Value) -> Option<Vec<String>> {
         .collect()
 }
 
-/// The host services the kit offers: like [`trex_plugin_api::OfflineServices`] (no VLM, logs to
-/// stderr), but it counts completion requests so a failure caused by the missing VLM can be
-/// told from a real one.
+/// The host services the kit offers: logs to stderr, and a VLM that answers from the
+/// `vlm_answers` option — or, without it, no VLM, like [`trex_plugin_api::OfflineServices`].
+/// It counts completion requests so that a failure caused by the missing VLM can be told from
+/// a real one.
 #[derive(Default)]
 struct KitServices {
     completions: AtomicUsize,
+    answers: Vec<String>,
+    /// The next answer of the current request.
+    next: AtomicUsize,
+}
+
+impl KitServices {
+    fn scripted(&self) -> bool {
+        !self.answers.is_empty()
+    }
+
+    /// Starts a request: its first completion gets the first answer again.
+    fn rewind(&self) {
+        self.next.store(0, Ordering::SeqCst);
+    }
 }
 
 impl HostServices for KitServices {
-    fn complete(&self, _request: RStr<'_>) -> RResult<RString, PluginError> {
+    fn complete(&self, request: RStr<'_>) -> RResult<RString, PluginError> {
         self.completions.fetch_add(1, Ordering::SeqCst);
-        RResult::RErr(PluginError::internal(
-            "no VLM is configured in this host (offline services)",
-        ))
+        // What the host does first, too: a request it cannot read is the plugin's mistake.
+        if let Err(e) = serde_json::from_str::<CompletionRequest>(request.as_str()) {
+            return RResult::RErr(PluginError::bad_input(format!(
+                "the completion request is not valid: {e}"
+            )));
+        }
+        if !self.scripted() {
+            return RResult::RErr(PluginError::internal(format!(
+                "no VLM is configured in this host (offline services; script its answers with \
+                 config {OPTIONS_KEY}.vlm_answers)"
+            )));
+        }
+        // Answers in turn, cycling when a request asks more often than there are answers.
+        let i = self.next.fetch_add(1, Ordering::SeqCst);
+        RResult::ROk(RString::from(self.answers[i % self.answers.len()].as_str()))
     }
 
     fn log(&self, level: LogLevel, message: RStr<'_>) {
@@ -324,6 +376,8 @@ struct Outcome {
     result: Result<Extraction, PluginError>,
     /// The plugin asked for a VLM completion during the call.
     used_vlm: bool,
+    /// The kit's VLM answers from the `vlm_answers` option: its failures are real failures.
+    scripted_vlm: bool,
     elapsed: Duration,
 }
 
@@ -331,7 +385,12 @@ impl Outcome {
     /// The call failed because the kit has no VLM to offer.
     fn needs_vlm(&self) -> Option<&PluginError> {
         match &self.result {
-            Err(e) if self.used_vlm || e.message.to_lowercase().contains("vlm") => Some(e),
+            Err(e)
+                if !self.scripted_vlm
+                    && (self.used_vlm || e.message.to_lowercase().contains("vlm")) =>
+            {
+                Some(e)
+            }
             _ => None,
         }
     }
@@ -371,7 +430,10 @@ impl Session {
         Session {
             manifest,
             tool,
-            services: KitServices::default(),
+            services: KitServices {
+                answers: options.vlm_answers,
+                ..KitServices::default()
+            },
             frame: Scene::blocks().render(),
             objects,
             instruction: options
@@ -391,6 +453,7 @@ impl Session {
     fn call(&self, request: &Request<'_>) -> Outcome {
         let handle = HostServices_TO::from_ptr(&self.services, abi_stable::sabi_trait::TD_Opaque);
         let before = self.services.completions.load(Ordering::SeqCst);
+        self.services.rewind();
         let start = Instant::now();
         let result = self.tool.extract(request, &handle).into_result();
         let elapsed = start.elapsed();
@@ -398,6 +461,7 @@ impl Session {
         Outcome {
             result,
             used_vlm,
+            scripted_vlm: self.services.scripted(),
             elapsed,
         }
     }
@@ -421,7 +485,7 @@ impl Session {
         rec.verdict("absent object", self.check_absent_object());
         rec.verdict("empty frame", self.check_empty_frame());
         rec.verdict("mismatched frame", self.check_mismatched_frame());
-        rec.verdict("no depth", self.check_no_depth());
+        rec.verdict("no depth", self.check_no_depth(good.as_ref()));
         let (verdict, timing) = self.check_timing(good.is_some());
         rec.verdict("timing", verdict);
         timing
@@ -583,11 +647,35 @@ impl Session {
         )
     }
 
-    fn check_no_depth(&self) -> Verdict {
-        if !self.manifest.needs(InputKind::DepthImage) {
-            return skip("the tool does not take depth_image");
-        }
+    /// A tool that takes depth must refuse a frame without any; one that does not take it
+    /// must answer such a frame as it answered the full one (it cannot depend on depth it did
+    /// not declare).
+    fn check_no_depth(&self, good: Option<&Extraction>) -> Verdict {
         let frame = self.frame.clone().empty_depth();
+        if !self.manifest.needs(InputKind::DepthImage) {
+            let Some(first) = good else {
+                return skip(
+                    "the tool does not take depth_image, and the fixture request gave no answer \
+                     to compare a depth-less frame's with (see output)",
+                );
+            };
+            return match self.ask(&frame, &self.objects).result {
+                Err(e) => fail(format!(
+                    "the tool does not take depth_image, but the block fixture without depth \
+                     readings failed: {e}"
+                )),
+                Ok(answer) => match difference(first, &answer) {
+                    None => pass(
+                        "the tool does not take depth_image and answered the fixture without \
+                         depth readings as it did with them",
+                    ),
+                    Some(diff) => fail(format!(
+                        "the tool does not take depth_image, but removing the depth readings \
+                         changed its answer: {diff}"
+                    )),
+                },
+            };
+        }
         let outcome = self.ask(&frame, &self.objects);
         let kinds = [ErrorKind::NotFound, ErrorKind::BadInput];
         refused(
@@ -769,6 +857,116 @@ mod tests {
             split_options(&Value::Null).expect("null config").1,
             json!({})
         );
+    }
+
+    #[test]
+    fn vlm_answers_are_a_kit_option() {
+        let config = json!({"k": 1, OPTIONS_KEY: {"vlm_answers": ["a", "b"]}});
+        let (options, plugin) = split_options(&config).expect("valid options");
+        assert_eq!(plugin, json!({"k": 1}));
+        assert_eq!(options.vlm_answers, vec!["a".to_string(), "b".to_string()]);
+        for bad in [
+            json!({OPTIONS_KEY: {"vlm_answers": "a"}}),
+            json!({OPTIONS_KEY: {"vlm_answers": []}}),
+            json!({OPTIONS_KEY: {"vlm_answer": ["a"]}}),
+        ] {
+            let e = split_options(&bad).err().expect("refused");
+            assert!(e.contains(OPTIONS_KEY), "{e}");
+        }
+    }
+
+    /// Orders the objects as the VLM says, asking once more when the answer is not a
+    /// permutation of them; an object still missing is not found.
+    struct OrderTool;
+
+    impl Plugin for OrderTool {
+        fn manifest() -> Manifest {
+            Manifest::new("OrderByVlm", "0.1.0")
+                .inputs(&[
+                    InputKind::RgbImage,
+                    InputKind::Instruction,
+                    InputKind::ObjectList,
+                ])
+                .output(RepresentationKind::Order, "order : what the VLM says")
+                .format(json!({"type": "array", "shape": ["object_id_1", "..."]}))
+                .summary("Asks the VLM for an order.")
+        }
+
+        fn open(_config: &Value) -> Result<Self, PluginError> {
+            Ok(OrderTool)
+        }
+
+        fn extract(
+            &self,
+            request: &Request<'_>,
+            host: &trex_plugin_api::Host<'_>,
+        ) -> Result<Extraction, PluginError> {
+            let asked: Vec<&str> = request.objects().collect();
+            let ask = || {
+                host.complete(&CompletionRequest {
+                    prompt: format!("order {}", asked.join(", ")),
+                    image: trex_plugin_api::ImageInput::Frame,
+                    ..Default::default()
+                })
+            };
+            let parse = |answer: &str| -> Option<Vec<String>> {
+                let order: Vec<String> = serde_json::from_str(answer).ok()?;
+                let mut sorted = order.clone();
+                sorted.sort();
+                let mut want: Vec<String> = asked.iter().map(|s| s.to_string()).collect();
+                want.sort();
+                (sorted == want).then_some(order)
+            };
+            let order = match parse(&ask()?) {
+                Some(order) => order,
+                None => parse(&ask()?)
+                    .ok_or_else(|| PluginError::not_found(asked[0], "not in the VLM's order"))?,
+            };
+            let mut result = Extraction::new();
+            for object in &asked {
+                let names: Vec<RString> = order.iter().map(|s| RString::from(s.as_str())).collect();
+                result.push(object, Representation::Order(names.into()), None);
+            }
+            Ok(result)
+        }
+    }
+
+    #[test]
+    fn with_scripted_answers_a_vlm_tool_is_checked_not_skipped() {
+        let report = check_plugin::<OrderTool>(&json!({}));
+        assert_eq!(
+            report.check("output").map(|c| c.status),
+            Some(Status::Skip),
+            "no VLM, no answers: skipped"
+        );
+        // A bad first answer, repaired by the second, for every request: the answers start
+        // from the first again with each request, so the tool is deterministic.
+        let config = json!({OPTIONS_KEY: {"vlm_answers": [
+            "I think the green one first",
+            r#"["green block", "red block"]"#
+        ]}});
+        let report = check_plugin::<OrderTool>(&config);
+        for check in &report.checks {
+            assert_eq!(
+                check.status,
+                Status::Pass,
+                "{}: {}",
+                check.name,
+                check.reason
+            );
+        }
+        let absent = report.check("absent object").expect("ran");
+        assert!(absent.reason.contains("not found"), "{}", absent.reason);
+        let depthless = report.check("no depth").expect("ran");
+        assert!(
+            depthless.reason.contains("does not take depth_image"),
+            "{}",
+            depthless.reason
+        );
+        // Answers that are never valid are a failure, not a skip.
+        let config = json!({OPTIONS_KEY: {"vlm_answers": ["no"]}});
+        let report = check_plugin::<OrderTool>(&config);
+        assert_eq!(report.check("output").map(|c| c.status), Some(Status::Fail));
     }
 
     #[test]

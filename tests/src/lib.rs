@@ -9,8 +9,10 @@
 //! times the fixture request.
 //!
 //! The checks, in order: [`CHECK_NAMES`]. Each gives `PASS`, `FAIL` (with what was wrong) or
-//! `SKIP` (with why it does not apply: no object input, no depth input, or a VLM the kit's
-//! offline host cannot offer).
+//! `SKIP` (with why it does not apply: no object input, or a VLM the kit's offline host cannot
+//! offer and no scripted answers). "no depth" asks a tool that takes `depth_image` for the
+//! fixture without depth readings, which it must refuse; a tool that does not take it must
+//! answer that frame exactly as it answered the full one.
 //!
 //! ## From a plugin's own tests
 //!
@@ -42,9 +44,21 @@
 //! ## The kit's options
 //!
 //! The config is the tool's registry `[config]` table as JSON. One key is the kit's own and is
-//! removed before the tool sees the config: `trex_conformance = {objects = [...],
-//! instruction = "..."}` replaces the objects and instruction of the fixture request (needed
-//! for a `predefined_object_id` tool, whose ids the kit cannot guess).
+//! removed before the tool sees the config (`trex-host check` fills it from the registry
+//! file's `[conformance]` table): `trex_conformance = {objects = [...], instruction = "...",
+//! vlm_answers = [...]}`.
+//!
+//! * `objects`, `instruction` replace those of the fixture request (needed for a
+//!   `predefined_object_id` tool, whose ids the kit cannot guess).
+//! * `vlm_answers` gives the kit a scripted VLM: the completions a tool asks for during a
+//!   request are answered with these texts in turn — the first completion of every request
+//!   gets the first answer, a repair request the second, and so on, cycling when they run
+//!   out — so that every check runs on a VLM-based tool instead of being skipped, and the
+//!   same request gets the same answers (the "deterministic" check). Write answers as the
+//!   host hands them over: with a JSON schema in the request, the JSON alone. A completion
+//!   request that is not valid JSON for
+//!   [`CompletionRequest`](trex_plugin_api::CompletionRequest) is refused as bad input, as
+//!   the host refuses it.
 
 mod checks;
 pub mod fixtures;
