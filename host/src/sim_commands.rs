@@ -309,7 +309,9 @@ pub fn bench(registry: &Registry, args: BenchArgs) -> Result<ExitCode> {
         all_reports.extend(reports);
     }
     progress(done, total, "done");
-    eprintln!();
+    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        eprintln!();
+    }
     print_table(&rows, args.fixed_tool.as_deref());
     for r in all_reports.iter().filter(|r| !r.success) {
         if let Some(f) = &r.failure {
@@ -337,7 +339,15 @@ pub fn bench(registry: &Registry, args: BenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A progress bar on a terminal; one line per trial otherwise (logs, CI).
 fn progress(done: usize, total: usize, what: &str) {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        if done < total {
+            eprintln!("trial {}/{total}: {what}", done + 1);
+        }
+        return;
+    }
     let width = 30;
     let filled = if total == 0 {
         width

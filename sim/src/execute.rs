@@ -64,6 +64,7 @@ pub fn execute(
         trace: Vec::new(),
         events: Vec::new(),
         q: start.to_vec(),
+        stage: String::new(),
         clock: 0.0,
         steps: 0,
     };
@@ -78,6 +79,7 @@ pub fn execute(
             completed = false;
             break;
         }
+        run.stage = stage.name.clone();
         for waypoint in &stage.waypoints {
             run.move_to(&waypoint.joints, waypoint.time);
             match waypoint.gripper {
@@ -121,6 +123,8 @@ struct Run<'a> {
     trace: Vec<Snapshot>,
     events: Vec<Event>,
     q: Vec<f64>,
+    /// The stage being executed.
+    stage: String,
     /// The trajectory's clock: where the robot is on it.
     clock: f64,
     steps: usize,
@@ -141,7 +145,10 @@ impl Run<'_> {
 
     fn step(&mut self, q: &[f64]) {
         let tcp = self.tcp(q);
-        self.world.step(&tcp);
+        if let Some(object) = self.world.step(&tcp) {
+            let stage = self.stage.clone();
+            self.event(&stage, format!("{object} slipped out of the grip"));
+        }
         self.steps += 1;
         if self.steps.is_multiple_of(self.options.record_every.max(1)) {
             self.record();

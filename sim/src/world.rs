@@ -13,6 +13,11 @@ use rapier3d_f64::prelude::*;
 /// Physics step: 240 Hz keeps a 5 cm block steady in a moving grip and contacts tight.
 pub const DT: f64 = 1.0 / 240.0;
 const GRAVITY: f64 = -9.81;
+/// Natural frequency of the grip (see `close_gripper`): a held 0.1 kg block sags < 1 mm.
+const GRIP_STIFFNESS_HZ: f64 = 20.0;
+/// A held object further than this from where the fingers hold it has slipped out.
+const SLIP_DISTANCE_M: f64 = 0.015;
+const SLIP_ANGLE_RAD: f64 = 0.35;
 
 /// The gripper's geometry in the TCP frame (host/assets/robots/ur5e.urdf): z is the approach
 /// direction, y the closing direction; the 30 mm pads sit between z = −0.035 and 0.015.
@@ -62,7 +67,8 @@ struct Gripper {
     body: RigidBodyHandle,
     fingers: [ColliderHandle; 2],
     opening: f64,
-    held: Option<(usize, ImpulseJointHandle)>,
+    /// The held object, its joint, and where it sits in the TCP frame.
+    held: Option<(usize, ImpulseJointHandle, Isometry3<f64>)>,
 }
 
 /// Why a close did or did not grasp.
@@ -224,8 +230,10 @@ impl World {
         self.time
     }
 
-    /// One physics step, with the gripper moving to `tcp` during it.
-    pub fn step(&mut self, tcp: &Isometry3<f64>) {
+    /// One physics step, with the gripper moving to `tcp` during it. Returns the object that
+    /// slipped out of the grip, if one did: pulled further from the fingers than a grip holds
+    /// (a prop at the end of its rail, an object stuck on another).
+    pub fn step(&mut self, tcp: &Isometry3<f64>) -> Option<String> {
         if let Some(body) = self.bodies.get_mut(self.gripper.body) {
             body.set_next_kinematic_position(*tcp);
         }
@@ -244,6 +252,17 @@ impl World {
             &(),
         );
         self.time += DT;
+        self.check_grip()
+    }
+
+    fn check_grip(&mut self) -> Option<String> {
+        let (index, _, local) = self.gripper.held?;
+        let body = self.bodies.get(self.objects[index].body)?;
+        let expected = self.gripper_pose() * local;
+        let off = expected.inverse() * body.position();
+        let slipped = off.translation.vector.norm() > SLIP_DISTANCE_M
+            || off.rotation.angle() > SLIP_ANGLE_RAD;
+        if slipped { self.open_gripper() } else { None }
     }
 
     /// Puts `name` at `pose` at rest (the checks' tests place goal states this way).
@@ -341,9 +360,12 @@ impl World {
             .local_frame1(tcp.inverse() * object_pose)
             .local_frame2(Isometry3::identity())
             .contacts_enabled(false)
+            // A grip is firm but not rigid: a prop on a rail stays on its rail when the hand
+            // pulls a little askew, as fingers give and slip on a real handle.
+            .softness(SpringCoefficients::new(GRIP_STIFFNESS_HZ, 1.0))
             .build();
         let handle = self.joints.insert(self.gripper.body, body, joint, true);
-        self.gripper.held = Some((index, handle));
+        self.gripper.held = Some((index, handle, tcp.inverse() * object_pose));
         self.set_opening(width);
         GraspOutcome::Grasped {
             object: name,
@@ -353,7 +375,7 @@ impl World {
 
     /// Opens the gripper, handing what it held back to physics.
     pub fn open_gripper(&mut self) -> Option<String> {
-        let released = self.gripper.held.take().map(|(index, handle)| {
+        let released = self.gripper.held.take().map(|(index, handle, _)| {
             self.joints.remove(handle, true);
             if let Some(b) = self.bodies.get_mut(self.objects[index].body) {
                 b.wake_up(true);
@@ -367,7 +389,7 @@ impl World {
     pub fn held(&self) -> Option<&str> {
         self.gripper
             .held
-            .map(|(i, _)| self.objects[i].name.as_str())
+            .map(|(i, _, _)| self.objects[i].name.as_str())
     }
 
     fn set_opening(&mut self, opening: f64) {
