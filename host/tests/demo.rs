@@ -1,0 +1,188 @@
+//! `demo`, `run` and `bench` end to end: the bundled registry's real plugins on rendered
+//! scenes, the solver, the simulator and the task checks.
+
+mod common;
+
+use common::*;
+use nalgebra::Point3;
+use serde_json::Value;
+use std::fs;
+use std::path::Path;
+use trex_sim::Scene;
+use trex_sim::render::Camera;
+
+fn registry() -> std::path::PathBuf {
+    workspace().join("registry.d")
+}
+
+fn read_json(path: &Path) -> Value {
+    let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The yellow of the overlay's point markers within `radius` pixels of `(u, v)`.
+fn marker_near(img: &image::RgbImage, (u, v): (f64, f64), radius: i64) -> bool {
+    (-radius..=radius).any(|dy| {
+        (-radius..=radius).any(|dx| {
+            let (x, y) = (u.round() as i64 + dx, v.round() as i64 + dy);
+            x >= 0
+                && y >= 0
+                && img
+                    .get_pixel_checked(x as u32, y as u32)
+                    .is_some_and(|p| p.0 == [255, 230, 0])
+        })
+    })
+}
+
+#[test]
+fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &["demo", "stack-blocks", "-o", out.to_str().unwrap()],
+    );
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    assert!(stdout(&run).contains("SUCCESS"), "{}", stdout(&run));
+    for file in [
+        "frame/rgb.png",
+        "frame/depth.png",
+        "frame/camera.json",
+        "plan.json",
+        "representations.json",
+        "trajectory.json",
+        "overlay.png",
+        "final/rgb.png",
+        "report.json",
+    ] {
+        assert!(out.join(file).is_file(), "{file} missing");
+    }
+    let report = read_json(&out.join("report.json"));
+    assert_eq!(report["success"], true);
+    assert!(report["checks"].as_array().is_some_and(|c| !c.is_empty()));
+
+    // The overlay's markers sit on the blocks' top faces, as the camera sees them.
+    let scene = Scene::load(&workspace().join("host/assets/scenes/stack-blocks.toml")).unwrap();
+    let camera = Camera::from_spec(&scene.camera);
+    let overlay = image::open(out.join("overlay.png")).unwrap().to_rgb8();
+    for name in ["red block", "green block"] {
+        let o = scene.object(name).unwrap();
+        let top = o.pose.translation.vector + nalgebra::Vector3::new(0.0, 0.0, 0.025);
+        let pixel = camera.project(&Point3::from(top)).unwrap();
+        assert!(
+            marker_near(&overlay, pixel, 6),
+            "no marker near {name} at {pixel:?}"
+        );
+    }
+    // ...and nowhere near the blue block, which the plan does not use.
+    let blue = scene.object("blue block").unwrap().pose.translation.vector;
+    let pixel = camera
+        .project(&Point3::from(
+            blue + nalgebra::Vector3::new(0.0, 0.0, 0.025),
+        ))
+        .unwrap();
+    assert!(!marker_near(&overlay, pixel, 10));
+}
+
+#[test]
+fn bench_runs_seeded_trials_and_prints_a_table_and_json() {
+    let tmp = tempfile::tempdir().unwrap();
+    let json = tmp.path().join("bench.json");
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &[
+            "bench",
+            "--trials",
+            "2",
+            "--seed",
+            "7",
+            "--tasks",
+            "stack-blocks",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert!(run.status.success(), "{}", stderr(&run));
+    let table = stdout(&run);
+    assert!(
+        table.contains("stack-blocks") && table.contains("total"),
+        "{table}"
+    );
+    let value = read_json(&json);
+    let task = &value["tasks"][0];
+    assert_eq!(task["task"], "stack-blocks");
+    assert_eq!(task["trials"], 2);
+    // Randomised poses: the two trials saw different frames, so different extractions.
+    let reports = value["reports"].as_array().unwrap();
+    assert_eq!(reports.len(), 2);
+    assert_ne!(reports[0]["seed"], reports[1]["seed"]);
+    assert_eq!(task["successes"], 2, "{table}");
+}
+
+#[test]
+fn run_dry_run_plans_on_a_real_frame_directory_and_executes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let frame = workspace().join("tests/fixtures/frames/blocks");
+    let plan = workspace().join("host/assets/plans/stack-blocks.json");
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &[
+            "run",
+            "--frame",
+            frame.to_str().unwrap(),
+            "--plan",
+            plan.to_str().unwrap(),
+            "--backend",
+            "dry-run",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    assert!(out.join("trajectory.json").is_file());
+    assert!(!out.join("final").exists(), "a dry run executed something");
+    let report = read_json(&out.join("report.json"));
+    assert!(report["events"].as_array().is_some_and(Vec::is_empty));
+
+    // Without --backend dry-run a frame has nowhere to execute: a clear refusal.
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &[
+            "run",
+            "--frame",
+            frame.to_str().unwrap(),
+            "--plan",
+            plan.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(run.status.code(), Some(2));
+    assert!(stderr(&run).contains("dry-run"), "{}", stderr(&run));
+}
+
+#[test]
+fn unknown_tasks_and_tools_are_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &["demo", "fold-the-coat"],
+    );
+    assert_eq!(run.status.code(), Some(2));
+    let err = stderr(&run);
+    assert!(
+        err.contains("fold-the-coat") && err.contains("stack-blocks"),
+        "{err}"
+    );
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &["bench", "--trials", "1", "--fixed-tool", "NoSuchTool"],
+    );
+    assert_eq!(run.status.code(), Some(2));
+    assert!(stderr(&run).contains("NoSuchTool"), "{}", stderr(&run));
+}
