@@ -211,6 +211,15 @@ fn first_object(text: &str) -> Option<&str> {
 /// The script in an answer: the `script` field of its JSON, or — from a server that ignored
 /// the schema — the body of a ```rhai fenced block.
 pub fn script_answer(answer: &str) -> Result<String, Problem> {
+    let trimmed = answer.trim();
+    if serde_json::from_str::<Value>(trimmed).is_err()
+        && let Some((info, body)) = fenced(trimmed)
+        && matches!(info, "rhai" | "rust" | "")
+        && !body.is_empty()
+        && serde_json::from_str::<Value>(body).is_err()
+    {
+        return Ok(body.to_string());
+    }
     match json_answer(answer) {
         Ok(Value::Object(map)) => match map.get("script") {
             Some(Value::String(s)) if !s.trim().is_empty() => Ok(s.clone()),
@@ -226,12 +235,7 @@ pub fn script_answer(answer: &str) -> Result<String, Problem> {
             "the answer must be a JSON object {{\"reasoning\": \"…\", \"script\": \"…\"}}, found {}",
             clip(&other.to_string(), 200)
         ))),
-        Err(problem) => match fenced(answer.trim()) {
-            Some((info, body)) if matches!(info, "rhai" | "rust" | "") && !body.is_empty() => {
-                Ok(body.to_string())
-            }
-            _ => Err(problem),
-        },
+        Err(problem) => Err(problem),
     }
 }
 
@@ -280,6 +284,11 @@ mod tests {
         assert_eq!(
             script_answer("I would do:\n```rhai\nlet x = 1;\nx\n```").ok(),
             Some("let x = 1;\nx".to_string())
+        );
+        // A script holding `{}` is still read from its fence, not as that JSON.
+        assert_eq!(
+            script_answer("Here:\n```rhai\nlet out = #{};\nout\n```").ok(),
+            Some("let out = #{};\nout".to_string())
         );
         for bad in [
             r#"{"reasoning": "r"}"#,
