@@ -186,3 +186,44 @@ fn unknown_tasks_and_tools_are_refused_by_name() {
     assert_eq!(run.status.code(), Some(2));
     assert!(stderr(&run).contains("NoSuchTool"), "{}", stderr(&run));
 }
+
+/// `run --vlm`: the CoG plans on the rendered frame through an OpenAI-compatible server (a
+/// fake one on loopback, answering with the four phases of the stacking plan), then the plan
+/// is perceived, solved, executed and checked like the bundled one.
+#[test]
+fn run_plans_with_the_vlm_and_executes_in_the_simulator() {
+    use trex_cog::schema::SingleAnswer;
+    use trex_cog::testing::{FakeVlm, Reply};
+    let plan = trex_plan::Plan::from_file(&workspace().join("host/assets/plans/stack-blocks.json"))
+        .unwrap();
+    let answer = serde_json::to_string(&SingleAnswer::from_plan(&plan)).unwrap();
+    let server = FakeVlm::start(vec![Reply::content(&answer)]);
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_trex-host"))
+        .env_remove("TREX_VLM_URL")
+        .env_remove("TREX_VLM_MODEL")
+        .env("TREX_VLM_API_KEY", "sk-test")
+        .arg("--plugins")
+        .arg(registry())
+        .arg("--history")
+        .arg(tmp.path().join("h.json"))
+        .args(["--vlm", &server.url(), "--model", "fake"])
+        .args([
+            "run",
+            "--scene",
+            "stack-blocks",
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    let received = server.received();
+    assert_eq!(received.len(), 1, "one CoG call in single mode");
+    // The VLM saw the rendered frame and the scene's instruction.
+    let body = received[0].json().to_string();
+    assert!(body.contains("image_url") && body.contains("put the red block on the green block"));
+    assert!(out.join("transcript.json").is_file());
+    assert_eq!(read_json(&out.join("report.json"))["success"], true);
+}
