@@ -478,6 +478,23 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
         reason: e.to_string(),
     };
     std::fs::create_dir_all(out).map_err(|e| fail(out, &e))?;
+    // What this run did not produce must not be left over from an earlier run in `out`.
+    let stale = [
+        ("plan.json", p.plan.is_none()),
+        ("trajectory.json", p.trajectory.is_none()),
+        ("final", p.final_frame.is_none()),
+    ];
+    for (name, absent) in stale {
+        let path = out.join(name);
+        if absent && path.exists() {
+            let removed = if path.is_dir() {
+                std::fs::remove_dir_all(&path)
+            } else {
+                std::fs::remove_file(&path)
+            };
+            removed.map_err(|e| fail(&path, &e))?;
+        }
+    }
     let frame_dir = out.join("frame");
     p.frame
         .write_dir(&frame_dir)

@@ -90,10 +90,19 @@ fn pipeline<'a>(registry: &'a Registry, fixed_tool: Option<String>) -> Result<Pi
 fn finish(report: &Report, out: Option<&Path>) -> ExitCode {
     println!("{}", summary(report));
     if let Some(out) = out {
-        println!(
-            "  wrote    {0}/report.json, {0}/overlay.png, {0}/frame/, {0}/final/, plan, representations, trajectory",
-            out.display()
-        );
+        let written: Vec<&str> = [
+            "report.json",
+            "overlay.png",
+            "frame/",
+            "final/",
+            "plan.json",
+            "representations.json",
+            "trajectory.json",
+        ]
+        .into_iter()
+        .filter(|f| out.join(f).exists())
+        .collect();
+        println!("  wrote    {}: {}", out.display(), written.join(", "));
     }
     if report.success {
         ExitCode::SUCCESS
