@@ -167,8 +167,7 @@ fn line(img: &mut RgbImage, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
         .abs()
         .max((b.1 - a.1).abs())
         .ceil()
-        .max(1.0)
-        .min(4000.0) as usize;
+        .clamp(1.0, 4000.0) as usize;
     for k in 0..=n {
         let s = k as f64 / n as f64;
         put(
