@@ -98,7 +98,8 @@ impl Plugin for VlmTaskPoint {
                  pixels with the median depth of a 5x5 window.",
             )
             // The paper's measurement (a hosted VLM's latency dominates); the script and the
-            // back-projection take ~10 ms of it (`cargo bench -p trex-vlm-task-point`).
+            // back-projection take 2–9 ms of it for 1–3 objects on 640×480 (release, 2 shared
+            // cores; the seconds are the VLM's) (`cargo bench -p trex-vlm-task-point`).
             .prior_s(4.1)
     }
 

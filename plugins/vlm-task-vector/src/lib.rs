@@ -109,7 +109,8 @@ impl Plugin for VlmTaskVector {
                  ends with the median depth of a 5x5 window.",
             )
             // The paper's measurement (a hosted VLM's latency dominates); the script and the
-            // back-projection take ~10 ms of it (`cargo bench -p trex-vlm-task-vector`).
+            // back-projection take 2–9 ms of it for 1–3 objects on 640×480 (release, 2 shared
+            // cores; the seconds are the VLM's) (`cargo bench -p trex-vlm-task-vector`).
             .prior_s(4.0)
     }
 
