@@ -122,7 +122,36 @@ struct Products {
     final_frame: Option<Frame>,
 }
 
+impl Products {
+    fn of(frame: Frame) -> Products {
+        Products {
+            frame,
+            plan: None,
+            representations: Vec::new(),
+            trajectory: None,
+            final_frame: None,
+        }
+    }
+}
+
 impl Pipeline<'_> {
+    /// An empty report: nothing done yet, nothing succeeded.
+    fn report(&self, task: &str, instruction: String, seed: Option<u64>) -> Report {
+        Report {
+            task: task.to_string(),
+            instruction,
+            seed,
+            success: false,
+            failure: None,
+            fixed_tool: self.fixed_tool.clone(),
+            times: Times::default(),
+            extractions: Vec::new(),
+            stages: Vec::new(),
+            events: Vec::new(),
+            checks: Vec::new(),
+        }
+    }
+
     /// Renders the scene (randomised by `seed`), then perceives, solves, executes and checks.
     pub fn run_scene(
         &self,
@@ -145,26 +174,8 @@ impl Pipeline<'_> {
             .task
             .as_ref()
             .map_or_else(String::new, |t| t.instruction.clone());
-        let mut report = Report {
-            task: scene.name.clone(),
-            instruction,
-            seed,
-            success: false,
-            failure: None,
-            fixed_tool: self.fixed_tool.clone(),
-            times: Times::default(),
-            extractions: Vec::new(),
-            stages: Vec::new(),
-            events: Vec::new(),
-            checks: Vec::new(),
-        };
-        let mut products = Products {
-            frame,
-            plan: None,
-            representations: Vec::new(),
-            trajectory: None,
-            final_frame: None,
-        };
+        let mut report = self.report(&scene.name, instruction, seed);
+        let mut products = Products::of(frame);
         let planned = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products);
         if planned {
             let trajectory = products.trajectory.as_ref().expect("solved");
@@ -211,26 +222,8 @@ impl Pipeline<'_> {
         let wall = Instant::now();
         let robot = Robot::ur5e();
         let start = robot.home();
-        let mut report = Report {
-            task: "frame".into(),
-            instruction: String::new(),
-            seed: None,
-            success: false,
-            failure: None,
-            fixed_tool: self.fixed_tool.clone(),
-            times: Times::default(),
-            extractions: Vec::new(),
-            stages: Vec::new(),
-            events: Vec::new(),
-            checks: Vec::new(),
-        };
-        let mut products = Products {
-            frame,
-            plan: None,
-            representations: Vec::new(),
-            trajectory: None,
-            final_frame: None,
-        };
+        let mut report = self.report("frame", String::new(), None);
+        let mut products = Products::of(frame);
         // With no execution there is nothing to check: a dry run succeeds when it plans.
         report.success = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products);
         report.times.wall_s = wall.elapsed().as_secs_f64();

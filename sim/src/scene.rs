@@ -204,7 +204,9 @@ pub struct ObjectSpec {
     /// Friction coefficient of its surfaces.
     #[serde(default = "default_friction")]
     pub friction: f64,
-    // A one-part object: the part's shape fields on the object itself.
+    // A one-part object: the part's shape fields on the object itself. (Written out here and
+    // in `PartSpec` rather than flattened: serde cannot deny unknown fields through a flatten,
+    // and a misspelt field must be an error that names it.)
     /// `box`, `cylinder` (axis = local z), `sphere` or `mesh` (a Wavefront OBJ file).
     #[serde(default)]
     pub shape: Option<String>,
