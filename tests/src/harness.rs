@@ -27,6 +27,44 @@ pub fn assert_conformant<P: Plugin>(package: &str, config: &Value) {
     );
 }
 
+/// [`assert_conformant`] with what `trex-host check` gives the tool from its registry file
+/// (`toml_text`): the `[config]`, and the `[conformance]` table as the kit's options. Also
+/// fails if any check was skipped: a registry file that scripts the VLM's answers lets
+/// every check run.
+pub fn assert_conformant_as_registered<P: Plugin>(package: &str, toml_text: &str) {
+    let config = registry_file_config(toml_text).unwrap_or_else(|e| panic!("{package}: {e}"));
+    let report = check_plugin::<P>(&config);
+    for check in &report.checks {
+        assert_eq!(
+            check.status,
+            crate::Status::Pass,
+            "{package}: {}: {}",
+            check.name,
+            check.reason
+        );
+    }
+    assert_conformant::<P>(package, &config);
+}
+
+/// A registry file's `[config]` as JSON, with its `[conformance]` table under
+/// [`crate::OPTIONS_KEY`].
+pub fn registry_file_config(toml_text: &str) -> Result<Value, String> {
+    let table: toml::Table =
+        toml::from_str(toml_text).map_err(|e| format!("the registry file is not TOML: {e}"))?;
+    let json = |key: &str| {
+        table
+            .get(key)
+            .map(serde_json::to_value)
+            .transpose()
+            .map_err(|e| format!("[{key}] as JSON: {e}"))
+    };
+    let mut config = json("config")?.unwrap_or_else(|| Value::Object(Default::default()));
+    if let Some(options) = json("conformance")? {
+        config[crate::OPTIONS_KEY] = options;
+    }
+    Ok(config)
+}
+
 /// The median seconds of `calls` calls of `tool` on `frame` asking for `objects` (no VLM);
 /// the first error ends the timing.
 pub fn median_call_s<P: Plugin>(

@@ -71,7 +71,10 @@ mod report;
 pub use checks::{
     ABSENT_OBJECT, CHECK_NAMES, OPTIONS_KEY, check_library, check_module, check_plugin,
 };
-pub use harness::{assert_conformant, bench_workbench, median_call_s};
+pub use harness::{
+    assert_conformant, assert_conformant_as_registered, bench_workbench, median_call_s,
+    registry_file_config,
+};
 pub use isolate::{CHECK_PREFIX, REPORT_PREFIX, child_command, child_main, run_isolated};
 pub use junit::junit_xml;
 pub use locate::{LocateError, built_library, library_file_name};
