@@ -20,7 +20,10 @@ fn main() {
         .collect();
     files.sort();
     let far = nalgebra::Isometry3::translation(0.0, 0.0, 1.5);
-    println!("{:<24} {:>8} {:>14} {:>16}", "scene", "parts", "render (ms)", "physics step (µs)");
+    println!(
+        "{:<24} {:>8} {:>14} {:>16}",
+        "scene", "parts", "render (ms)", "physics step (µs)"
+    );
     for file in files {
         let scene = Scene::load(&file).unwrap_or_else(|e| panic!("{e}"));
         let mut world = World::new(&scene, &far);
@@ -46,6 +49,12 @@ fn main() {
                 })
                 .collect(),
         );
-        println!("{:<24} {:>8} {:>14.1} {:>16.1}", scene.name, parts.len(), render_ms, step_us);
+        println!(
+            "{:<24} {:>8} {:>14.1} {:>16.1}",
+            scene.name,
+            parts.len(),
+            render_ms,
+            step_us
+        );
     }
 }
