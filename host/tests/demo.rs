@@ -75,6 +75,22 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
             "no marker near {name} at {pixel:?}"
         );
     }
+    // The centre points themselves, against the simulator's truth (never seen by the tools):
+    // the top-face centres, within the toolkit's 2 cm.
+    let reps = read_json(&out.join("representations.json"));
+    for name in ["red block", "green block"] {
+        let truth = scene.object(name).unwrap().pose.translation.vector
+            + nalgebra::Vector3::new(0.0, 0.0, 0.025);
+        let p = &reps[0]["objects"][name]["points"][0];
+        let got = nalgebra::Vector3::new(
+            p[0].as_f64().unwrap(),
+            p[1].as_f64().unwrap(),
+            p[2].as_f64().unwrap(),
+        );
+        let error = (got - truth).norm();
+        println!("{name}: centre point {:.1} mm from the truth", error * 1e3);
+        assert!(error < 0.02, "{name}: {error} m");
+    }
     // ...and nowhere near the blue block, which the plan does not use.
     let blue = scene.object("blue block").unwrap().pose.translation.vector;
     let pixel = camera
