@@ -116,6 +116,10 @@ fn check_inputs(
 }
 
 /// What carries from one stage to the next.
+/// Half the hand's width across its fingers (the palm, 12.5 cm): how far round a pushed
+/// object's representation the hand may touch it.
+const HAND_HALF_WIDTH: f64 = 0.0625;
+
 struct RobotState {
     q: Vec<f64>,
     time: f64,
@@ -157,12 +161,33 @@ fn solve_stage(
     };
     let mut excluded: Vec<String> = state.ever_grasped.clone();
     excluded.extend(stage.grasp.iter().cloned());
+    // A stage that neither grasps nor holds anything but names objects moves the bare hand
+    // onto them — a push, a press, a lid swung shut: touching them is the point, so they leave
+    // its collision scene as a grasped object does, as far round their representation as the
+    // hand is wide (a point stands for an object the hand spans).
+    let pushed: Vec<String> = if stage.grasp.is_none() && state.held.is_none() {
+        stage
+            .constraints
+            .iter()
+            .flat_map(|c| c.objects.iter().cloned())
+            .collect()
+    } else {
+        Vec::new()
+    };
+    excluded.extend(pushed.iter().cloned());
     excluded.sort();
     excluded.dedup();
     let exclusions_for = |objects: &[String]| -> Vec<Exclusion> {
         objects
             .iter()
-            .map(|o| exclusion_for(o, &state.reps, options.exclusion_radius))
+            .map(|o| {
+                let reach = if pushed.contains(o) {
+                    HAND_HALF_WIDTH
+                } else {
+                    0.0
+                };
+                exclusion_for(o, &state.reps, options.exclusion_radius + reach)
+            })
             .collect()
     };
     let mut bystanders_excluded = excluded.clone();
@@ -174,14 +199,25 @@ fn solve_stage(
     );
     bystanders_excluded.sort();
     bystanders_excluded.dedup();
+    // Views are cached by what they leave out; pushed objects are left out wider.
+    let scene_key: Vec<String> = excluded
+        .iter()
+        .map(|o| {
+            if pushed.contains(o) {
+                format!("pushed:{o}")
+            } else {
+                o.clone()
+            }
+        })
+        .collect();
     views
-        .entry((true, excluded.clone()))
+        .entry((true, scene_key.clone()))
         .or_insert_with(|| world.view(&exclusions_for(&excluded)));
     views
         .entry((false, bystanders_excluded.clone()))
         .or_insert_with(|| world.view_without_table(&exclusions_for(&bystanders_excluded)));
     let (Some(scene), Some(clear_of)) = (
-        views.get(&(true, excluded)),
+        views.get(&(true, scene_key)),
         views.get(&(false, bystanders_excluded)),
     ) else {
         out.report.reason = Some("internal: scene views missing".into());

@@ -152,7 +152,8 @@ pub struct StageProblem<'a> {
     pub robot: &'a Robot,
     pub body: &'a BodyModel,
     pub world_from_base: Isometry3<f64>,
-    /// The scene without the stage's grasped object and the held one.
+    /// The scene without the stage's grasped object and the held one (and, in a stage that
+    /// neither grasps nor holds, without the objects its constraints name: it pushes them).
     pub scene: &'a SceneView,
     /// The scene without those, without the objects the stage's constraints name and without
     /// the table: what the hand must keep `path_clearance` from at the subgoal (it may touch

@@ -464,6 +464,11 @@ fn a_placed_object_is_an_obstacle_where_it_was_put() {
     let mut touch = p.plan.stages[0].clone();
     touch.name = "touch placed red block".into();
     touch.grasp = None;
+    // Naming the block would make this a push (the hand may move what it pushes); the
+    // functions still read it, so only the placed block's obstacle is in the way.
+    for c in &mut touch.constraints {
+        c.objects.clear();
+    }
     p.plan.stages.push(touch);
     let options = SolverOptions::default();
     let t = solve_plan(
