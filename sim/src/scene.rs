@@ -316,10 +316,13 @@ pub struct JointSpec {
     pub anchor: [f64; 3],
     /// Travel from the scene pose: metres (prismatic) or degrees (revolute).
     pub limits: [f64; 2],
-    /// A spring back to the scene pose (a push button), N/m or N·m/rad.
+    /// A spring back to the scene pose (a push button). rapier's acceleration-based motor:
+    /// per unit of the body's mass, 1/s² (a cap sags g/stiffness under its own weight).
     #[serde(default)]
     pub stiffness: f64,
-    /// Resistance to motion (hinge or slide friction), as a velocity motor's gain.
+    /// Resistance to motion: the spring's damping, or without a spring a velocity motor
+    /// towards rest whose gain and force bound are this value (acceleration-based, 1/s). It
+    /// is weak friction: it slows a hinge but does not hold a lid against gravity.
     #[serde(default = "default_joint_damping")]
     pub damping: f64,
 }
