@@ -25,7 +25,8 @@ struct Cli {
     /// Directory of registry files (one <tool>.toml per plugin).
     #[arg(long, global = true, default_value = "registry.d")]
     plugins: PathBuf,
-    /// History of measured execution times [default: $XDG_STATE_HOME/trex/history.json].
+    /// History of measured execution times [default: $XDG_STATE_HOME/trex/history.json, or
+    /// history-debug.json for a debug build of the host].
     #[arg(long, global = true)]
     history: Option<PathBuf>,
     /// An OpenAI-compatible VLM server, e.g. http://localhost:11434/v1, for `plan` and for

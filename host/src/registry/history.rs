@@ -50,13 +50,20 @@ pub struct Loaded {
 }
 
 /// The default location: `$XDG_STATE_HOME/trex/history.json`, else `~/.local/state/trex/…`.
+/// A debug build of the host keeps `history-debug.json` instead: it loads the debug builds of
+/// the plugins, several times slower, and their times must not become the tools' costs.
 pub fn default_path() -> PathBuf {
     let state = std::env::var_os("XDG_STATE_HOME")
         .filter(|v| !v.is_empty())
         .map(PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/state")))
         .unwrap_or_else(std::env::temp_dir);
-    state.join("trex").join("history.json")
+    let file = if cfg!(debug_assertions) {
+        "history-debug.json"
+    } else {
+        "history.json"
+    };
+    state.join("trex").join(file)
 }
 
 /// Reads the history at `path`. A missing file is an empty history; a corrupt one is renamed
