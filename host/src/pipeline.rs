@@ -177,8 +177,7 @@ impl Pipeline<'_> {
         let mut report = self.report(&scene.name, instruction, seed);
         let mut products = Products::of(frame);
         let planned = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products);
-        if planned {
-            let trajectory = products.trajectory.as_ref().expect("solved");
+        if let (true, Some(trajectory)) = (planned, products.trajectory.as_ref()) {
             let execution = execute(&mut world, &robot, &base, &start, trajectory, &self.exec);
             report.times.execution_sim_s = execution.sim_time_s;
             report.events = execution.events;

@@ -468,6 +468,21 @@ impl Scene {
             goals.push((g.object.clone(), pose(g.position, g.rpy_deg)));
         }
         let c = &spec.camera;
+        let camera_numbers = [
+            c.eye.as_slice(),
+            c.target.as_slice(),
+            &[c.fx, c.fy, c.depth_noise_m],
+        ]
+        .concat();
+        if camera_numbers.iter().any(|v| !v.is_finite())
+            || (Vector3::from(c.eye) - Vector3::from(c.target)).norm() < 1e-6
+        {
+            return Err(invalid(
+                "camera".into(),
+                "eye, target, fx, fy and depth_noise_m must be finite, and eye away from target"
+                    .into(),
+            ));
+        }
         if c.width == 0 || c.height == 0 || c.fx <= 0.0 || c.fy <= 0.0 {
             return Err(invalid(
                 "camera".into(),
@@ -551,7 +566,20 @@ pub fn pose(position: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
 
 type FieldError = (String, String);
 
+fn finite(values: &[f64], field: &str) -> Result<(), FieldError> {
+    match values.iter().find(|v| !v.is_finite()) {
+        Some(v) => Err((field.into(), format!("must be a finite number, not {v}"))),
+        None => Ok(()),
+    }
+}
+
 fn object(o: &ObjectSpec, dir: &Path) -> Result<Object, FieldError> {
+    finite(&o.position, "position")?;
+    finite(&o.rpy_deg, "rpy_deg")?;
+    for (i, p) in o.parts.iter().enumerate() {
+        finite(&p.offset, &format!("part[{i}].offset"))?;
+        finite(&p.rpy_deg, &format!("part[{i}].rpy_deg"))?;
+    }
     let mut parts = Vec::new();
     if o.shape.is_some() {
         parts.push(Part {
@@ -603,6 +631,10 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
             ));
         }
     };
+    finite(&j.axis, "joint.axis")?;
+    finite(&j.anchor, "joint.anchor")?;
+    finite(&j.limits, "joint.limits")?;
+    finite(&[j.stiffness, j.damping], "joint.stiffness/damping")?;
     let axis = Vector3::from(j.axis);
     if axis.norm() < 1e-9 {
         return Err(("joint.axis".into(), "must not be zero".into()));
@@ -661,6 +693,23 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
             let scale = s.scale.unwrap_or(1.0);
             let (vertices, triangles) =
                 crate::obj::read(&dir.join(file), scale).map_err(|e| ("mesh".to_string(), e))?;
+            // The physics needs a volume (the convex hull) and the camera the triangles: a
+            // mesh without either is refused here, not replaced by something else later.
+            let points: Vec<nalgebra::Point3<f64>> = vertices
+                .iter()
+                .map(|v| nalgebra::Point3::from(*v))
+                .collect();
+            let volume = rapier3d_f64::prelude::ColliderBuilder::convex_hull(&points)
+                .map_or(0.0, |hull| hull.shape.mass_properties(1.0).mass());
+            if volume < 1e-9
+                || rapier3d_f64::parry::shape::SharedShape::trimesh(points, triangles.clone())
+                    .is_err()
+            {
+                return Err((
+                    "mesh".into(),
+                    format!("{}: the mesh is flat or degenerate", file.display()),
+                ));
+            }
             Ok(Shape::Mesh {
                 vertices,
                 triangles,

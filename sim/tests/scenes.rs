@@ -117,4 +117,62 @@ fn a_bad_scene_file_names_the_file_and_field() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("check[0]") && err.contains("'x'"), "{err}");
+    let err = Scene::parse(
+        file,
+        "[[object]]\nname = \"a\"\nposition = [nan, 0, 0]\nshape = \"sphere\"\nradius = 0.1\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("object[0] ('a').position") && err.contains("finite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_mesh_object_is_rendered_and_simulated_and_a_flat_mesh_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // A 6 cm tetrahedron standing on the table.
+    std::fs::write(
+        dir.path().join("tetra.obj"),
+        "v 0 0 0\nv 0.06 0 0\nv 0 0.06 0\nv 0 0 0.06\nf 1 3 2\nf 1 2 4\nf 2 3 4\nf 3 1 4\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("flat.obj"),
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    )
+    .unwrap();
+    let scene_text = |mesh: &str| {
+        format!(
+            "[[object]]\nname = \"orange tetra\"\ncolor = [240, 140, 20]\nposition = [0.5, 0, 0.001]\nshape = \"mesh\"\nmesh = \"{mesh}\"\n"
+        )
+    };
+    let file = dir.path().join("scene.toml");
+    let scene = Scene::parse(&file, &scene_text("tetra.obj")).unwrap();
+    let mut world = World::new(&scene, &far_tcp());
+    for _ in 0..240 {
+        world.step(&far_tcp());
+    }
+    let z = world.snapshot().get("orange tetra").unwrap().aabb_min.z;
+    assert!(
+        z.abs() < 0.004,
+        "the tetrahedron rests on the table: bottom at {z}"
+    );
+    let camera = Camera::from_spec(&scene.camera);
+    let frame = render(&camera, &scene.table, &world.drawables(false), None);
+    let (u, v) = camera
+        .project(&nalgebra::Point3::new(0.515, 0.015, 0.015))
+        .unwrap();
+    let i = 3 * (v as usize * 640 + u as usize);
+    let px = &frame.rgb[i..i + 3];
+    assert!(
+        px[0] > px[2] + 60,
+        "orange at the tetrahedron's pixel, got {px:?}"
+    );
+
+    let err = Scene::parse(&file, &scene_text("flat.obj"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("mesh") && err.contains("flat"), "{err}");
 }
