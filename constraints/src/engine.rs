@@ -1,11 +1,12 @@
 //! The sandboxed engine: compile a stage's script once, evaluate its cost functions many times.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use nalgebra::Isometry3;
-use rhai::{ASTNode, CallFnOptions, Dynamic, EvalAltResult, Expr, FnCallExpr, Scope, Stmt};
+use rhai::{ASTNode, CallFnOptions, Dynamic, EvalAltResult, Expr, Scope};
 
+use crate::calls;
 use crate::prelude;
 use crate::reps::Reps;
 use crate::values::{PoseVal, RepsVal};
@@ -142,7 +143,7 @@ pub struct Engine {
     rhai: rhai::Engine,
     limits: Limits,
     /// Every native function a script can call: name → the argument counts it accepts.
-    natives: BTreeMap<String, BTreeSet<usize>>,
+    natives: calls::Arities,
 }
 
 impl Default for Engine {
@@ -196,7 +197,7 @@ impl Engine {
         rhai.on_print(|_| {});
         rhai.on_debug(|_, _, _| {});
         prelude::register(&mut rhai);
-        let natives = native_functions(&rhai);
+        let natives = calls::native_arities(&rhai);
         Engine {
             rhai,
             limits,
@@ -281,114 +282,20 @@ impl Engine {
         })
     }
 
-    /// The first call to a function that exists neither in the script nor natively with that
-    /// many arguments, as (line, message). Rhai would only find it when the call runs; finding
-    /// it here lets plan validation send it back to the VLM before any solve starts.
+    /// The first call to a function that exists neither in the script nor in the prelude
+    /// with that many arguments: plan validation sends it back to the VLM before any solve.
     fn unknown_call(&self, ast: &rhai::AST) -> Option<(Option<usize>, String)> {
-        let mut script: BTreeMap<String, BTreeSet<usize>> = BTreeMap::new();
-        for f in ast.iter_functions() {
-            script
-                .entry(f.name.to_owned())
-                .or_default()
-                .insert(f.params.len());
-        }
-        // (Rhai cannot call a closure held in a variable as `g(x)`, only as `g.call(x)`, so a
-        // variable's name is no excuse for an unknown call.)
-        let known = |name: &str, arity: usize| {
-            ENGINE_KEYWORDS.contains(&name)
-                || [&script, &self.natives]
-                    .iter()
-                    .any(|fns| fns.get(name).is_some_and(|a| a.contains(&arity)))
-        };
-        let mut found = None;
-        ast.walk(&mut |path: &[ASTNode]| {
-            let (call, arity, pos): (&FnCallExpr, usize, rhai::Position) = match path.last() {
-                // Operators (`a + b`) are calls too; their overloads are Rhai's and the prelude's.
-                Some(ASTNode::Expr(Expr::FnCall(call, pos)))
-                | Some(ASTNode::Stmt(Stmt::FnCall(call, pos)))
-                    if call.op_token.is_none() =>
-                {
-                    (call, call.args.len(), *pos)
-                }
-                // `v.norm()` is `norm(v)`.
-                Some(ASTNode::Expr(Expr::MethodCall(call, pos))) => {
-                    (call, call.args.len() + 1, *pos)
-                }
-                _ => return true,
-            };
-            if known(&call.name, arity) {
-                return true;
-            }
-            let arities = [&script, &self.natives]
-                .iter()
-                .filter_map(|fns| fns.get(call.name.as_str()))
-                .flatten()
-                .map(|a| a.to_string())
-                .collect::<BTreeSet<_>>();
-            let message = if arities.is_empty() {
-                format!(
-                    "unknown function `{}`: it is neither in the prelude nor defined in the script",
-                    call.name
-                )
-            } else {
-                let arities: Vec<String> = arities.into_iter().collect();
-                format!(
-                    "`{}` takes {} argument(s), not {arity}",
-                    call.name,
-                    arities.join(" or ")
-                )
-            };
-            found = Some((pos.line(), message));
-            false
-        });
-        found
+        calls::unknown_call(ast, &self.natives, &|name| {
+            format!(
+                "unknown function `{name}`: it is neither in the prelude nor defined in the script"
+            )
+        })
     }
 
     /// Markdown documentation of everything a script can use, for the VLM's prompt.
     pub fn prelude_doc() -> &'static str {
         prelude::DOC
     }
-}
-
-/// Names Rhai resolves itself rather than as registered functions.
-const ENGINE_KEYWORDS: &[&str] = &[
-    "print",
-    "debug",
-    "type_of",
-    "Fn",
-    "call",
-    "curry",
-    "is_shared",
-    "is_def_var",
-    "is_def_fn",
-];
-
-/// Name → argument counts of every native function registered in `rhai`, read from the
-/// signatures Rhai generates (`name(a: T, b: U) -> R`).
-fn native_functions(rhai: &rhai::Engine) -> BTreeMap<String, BTreeSet<usize>> {
-    let mut natives: BTreeMap<String, BTreeSet<usize>> = BTreeMap::new();
-    for signature in rhai.gen_fn_signatures(true) {
-        let Some(open) = signature.find('(') else {
-            continue;
-        };
-        let name = &signature[..open];
-        let mut depth = 0usize;
-        let mut commas = 0;
-        let mut empty = true;
-        for c in signature[open + 1..].chars() {
-            match c {
-                '(' | '<' | '[' => depth += 1,
-                ')' | '>' | ']' if depth == 0 => break,
-                ')' | '>' | ']' => depth -= 1,
-                ',' if depth == 0 => commas += 1,
-                c if !c.is_whitespace() => empty = false,
-                _ => {}
-            }
-        }
-        let arity = if empty && commas == 0 { 0 } else { commas + 1 };
-        natives.entry(name.to_owned()).or_default().insert(arity);
-    }
-    natives
 }
 
 /// Every `reps["literal"]` (and `reps["literal"].field`) in the script, as (name, field).

@@ -20,6 +20,7 @@
 //! assert!(cost < 1e-9);
 //! ```
 
+pub mod calls;
 mod engine;
 mod prelude;
 mod reps;

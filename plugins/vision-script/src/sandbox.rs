@@ -3,10 +3,10 @@
 
 use crate::frame::ScriptFrame;
 use crate::ops::{self, Budget, Context};
-use rhai::{ASTNode, Dynamic, EvalAltResult, Expr, FnCallExpr, Stmt};
+use rhai::{Dynamic, EvalAltResult};
 use serde_json::Value;
-use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex, OnceLock};
+use trex_constraints::calls::Arities;
 
 /// Resource limits of one script run. Each is enforced; hitting one is a
 /// [`ScriptError::Limit`].
@@ -388,23 +388,10 @@ fn standard_module() -> rhai::Shared<rhai::Module> {
         .clone()
 }
 
-/// Names Rhai resolves itself rather than as registered functions.
-const ENGINE_KEYWORDS: &[&str] = &[
-    "print",
-    "debug",
-    "type_of",
-    "Fn",
-    "call",
-    "curry",
-    "is_shared",
-    "is_def_var",
-    "is_def_fn",
-];
-
 /// Name → argument counts of every function a script can call natively (the standard
 /// packages and the operators), read once from an engine's signatures.
-fn natives() -> &'static BTreeMap<String, BTreeSet<usize>> {
-    static NATIVES: OnceLock<BTreeMap<String, BTreeSet<usize>>> = OnceLock::new();
+fn natives() -> &'static Arities {
+    static NATIVES: OnceLock<Arities> = OnceLock::new();
     NATIVES.get_or_init(|| {
         let frame = ScriptFrame::from_request(&placeholder_request(&[0; 3], &[0.0]))
             .expect("a 1x1 frame is valid");
@@ -414,13 +401,7 @@ fn natives() -> &'static BTreeMap<String, BTreeSet<usize>> {
             max_array_size: 0,
         });
         let engine = Sandbox::default().engine(&ctx, None);
-        let mut natives: BTreeMap<String, BTreeSet<usize>> = BTreeMap::new();
-        for signature in engine.gen_fn_signatures(true) {
-            if let Some((name, arity)) = parse_signature(&signature) {
-                natives.entry(name.to_owned()).or_default().insert(arity);
-            }
-        }
-        natives
+        trex_constraints::calls::native_arities(&engine)
     })
 }
 
@@ -443,87 +424,15 @@ fn placeholder_request<'a>(rgb: &'a [u8], depth: &'a [f32]) -> trex_plugin_api::
     }
 }
 
-/// `name(a: T, b: U) -> R` → (name, 2).
-fn parse_signature(signature: &str) -> Option<(&str, usize)> {
-    let open = signature.find('(')?;
-    let name = &signature[..open];
-    let mut depth = 0usize;
-    let mut commas = 0;
-    let mut empty = true;
-    for c in signature[open + 1..].chars() {
-        match c {
-            '(' | '<' | '[' => depth += 1,
-            ')' | '>' | ']' if depth == 0 => break,
-            ')' | '>' | ']' => depth -= 1,
-            ',' if depth == 0 => commas += 1,
-            c if !c.is_whitespace() => empty = false,
-            _ => {}
-        }
-    }
-    let arity = if empty && commas == 0 { 0 } else { commas + 1 };
-    Some((name, arity))
-}
-
 /// The first call to a function that exists neither in the script nor natively with that
-/// many arguments, as (line, message). Rhai would only find it when the call runs (if it
-/// runs); finding it at compile time turns `open("/etc/passwd")` into a clear error before
-/// anything happens.
+/// many arguments, as (line, message): `open("/etc/passwd")` is an error before anything runs.
 fn unknown_call(ast: &rhai::AST) -> Option<(Option<usize>, String)> {
-    let natives = natives();
-    let mut script: BTreeMap<String, BTreeSet<usize>> = BTreeMap::new();
-    for f in ast.iter_functions() {
-        script
-            .entry(f.name.to_owned())
-            .or_default()
-            .insert(f.params.len());
-    }
-    let known = |name: &str, arity: usize| {
-        ENGINE_KEYWORDS.contains(&name)
-            || [&script, natives]
-                .iter()
-                .any(|fns| fns.get(name).is_some_and(|a| a.contains(&arity)))
-    };
-    let mut found = None;
-    ast.walk(&mut |path: &[ASTNode]| {
-        let (call, arity, pos): (&FnCallExpr, usize, rhai::Position) = match path.last() {
-            // Operators (`a & b`) are calls too; their overloads are Rhai's and ours.
-            Some(ASTNode::Expr(Expr::FnCall(call, pos)))
-            | Some(ASTNode::Stmt(Stmt::FnCall(call, pos)))
-                if call.op_token.is_none() =>
-            {
-                (call, call.args.len(), *pos)
-            }
-            // `b.area()` is `area(b)`.
-            Some(ASTNode::Expr(Expr::MethodCall(call, pos))) => (call, call.args.len() + 1, *pos),
-            _ => return true,
-        };
-        if known(&call.name, arity) {
-            return true;
-        }
-        let arities: BTreeSet<String> = [&script, natives]
-            .iter()
-            .filter_map(|fns| fns.get(call.name.as_str()))
-            .flatten()
-            .map(|a| a.to_string())
-            .collect();
-        let message = if arities.is_empty() {
-            format!(
-                "unknown function `{}`: it is neither a vision-script operator nor defined in \
-                 the script (scripts cannot read files, the environment or the network)",
-                call.name
-            )
-        } else {
-            let arities: Vec<String> = arities.into_iter().collect();
-            format!(
-                "`{}` takes {} argument(s), not {arity}",
-                call.name,
-                arities.join(" or ")
-            )
-        };
-        found = Some((pos.line(), message));
-        false
-    });
-    found
+    trex_constraints::calls::unknown_call(ast, natives(), &|name| {
+        format!(
+            "unknown function `{name}`: it is neither a vision-script operator nor defined in \
+             the script (scripts cannot read files, the environment or the network)"
+        )
+    })
 }
 
 /// A message for a call whose argument types match no overload, e.g. `color_mask(3)`.
