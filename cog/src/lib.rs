@@ -16,7 +16,7 @@
 //!                VlmClient, VlmConfig};
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let client = VlmClient::new(VlmConfig::new("http://localhost:11434/v1", "qwen2.5vl"))?;
-//! let prompts = Prompts::from_dir("host/assets/prompts/cog-v1".as_ref())?;
+//! let prompts = Prompts::builtin();
 //! let catalogue = Catalogue::new(vec![], serde_json::json!({"tool_registry": []}));
 //! let engine = trex_constraints::Engine::default();
 //! let cog = Cog { vlm: &client, prompts: &prompts, catalogue: &catalogue, engine: &engine };

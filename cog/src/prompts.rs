@@ -1,4 +1,5 @@
-//! Prompt templates: versioned text files (`host/assets/prompts/cog-v1/*.md`) with
+//! Prompt templates: versioned text files (`cog/prompts/cog-v1/*.md`, compiled into the crate
+//! as [`Prompts::builtin`]) with
 //! `{{placeholder}}`s for the registry JSON, the prelude documentation, worked examples and
 //! the task. A template that names a placeholder nobody fills is an error, not a prompt with
 //! a hole in it.
@@ -34,6 +35,31 @@ pub enum PromptError {
     },
 }
 
+/// The built-in prompt set's version (its directory under `cog/prompts/`).
+pub const BUILTIN_VERSION: &str = "cog-v1";
+
+/// The built-in set's templates, in [`REQUIRED`]'s order, compiled in so that a host plans
+/// from any directory.
+const BUILTIN: [(&str, &str); 10] = {
+    macro_rules! files {
+        ($($name:literal),*) => {
+            [$(($name, include_str!(concat!("../prompts/cog-v1/", $name)))),*]
+        };
+    }
+    files!(
+        "system.md",
+        "single.md",
+        "phase1.md",
+        "phase2.md",
+        "phase3.md",
+        "phase4.md",
+        "no-cog.md",
+        "repair.md",
+        "reanswer.md",
+        "examples.md"
+    )
+};
+
 /// A prompt set: its version (the directory name) and its templates.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Prompts {
@@ -53,6 +79,17 @@ impl Prompts {
         };
         prompts.check_complete()?;
         Ok(prompts)
+    }
+
+    /// The prompt set compiled into this crate ([`BUILTIN_VERSION`]).
+    pub fn builtin() -> Prompts {
+        Prompts {
+            version: BUILTIN_VERSION.to_string(),
+            files: BUILTIN
+                .iter()
+                .map(|(name, text)| (name.to_string(), text.to_string()))
+                .collect(),
+        }
     }
 
     /// Every `*.md` of `dir`; the version is the directory's name.
@@ -92,6 +129,11 @@ impl Prompts {
 
     pub fn version(&self) -> &str {
         &self.version
+    }
+
+    /// The template `file` as written, placeholders and all.
+    pub fn template(&self, file: &str) -> Option<&str> {
+        self.files.get(file).map(String::as_str)
     }
 
     /// `file` with every `{{name}}` replaced by its value in `vars`. Values are inserted as
@@ -179,6 +221,16 @@ mod tests {
             err.to_string(),
             "prompt set v: system.md: no value for placeholder {{what}}"
         );
+    }
+
+    #[test]
+    fn the_builtin_set_is_complete_and_matches_its_directory() {
+        let builtin = Prompts::builtin();
+        builtin.check_complete().unwrap();
+        let names: Vec<&str> = BUILTIN.iter().map(|(name, _)| *name).collect();
+        assert_eq!(names, REQUIRED);
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("prompts/cog-v1");
+        assert_eq!(Prompts::from_dir(&dir).unwrap(), builtin);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{KEY, catalogue, client, example_plan, phases, prompts, task, to_json, user_text};
+use common::{KEY, catalogue, client, phases, prompts, stacking_plan, task, to_json, user_text};
 use serde_json::Value;
 use trex_cog::testing::{FakeVlm, Reply};
 use trex_cog::{Cog, CogError, Mode, Options, Plan, Transcript, Vlm};
@@ -42,7 +42,7 @@ fn run(replies: Vec<Reply>, options: Options) -> Run {
 }
 
 fn stack() -> Plan {
-    example_plan("stack-blocks.json")
+    stacking_plan()
 }
 
 fn single(mode: Mode) -> Options {

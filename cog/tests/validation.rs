@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{catalogue, example_plan, host_assets};
+use common::{catalogue, example_plan, stacking_plan};
 use trex_cog::{Capabilities, Plan, validate};
 use trex_constraints::Engine;
 
@@ -20,29 +20,20 @@ fn problems_with(plan: &Plan, capabilities: &Capabilities) -> Vec<String> {
 
 #[test]
 fn the_example_plans_validate() {
-    for name in [
-        "stack-blocks.json",
-        "place-toy-upright.json",
-        "insert-tool-handle-up.json",
-    ] {
+    assert_eq!(
+        problems(&stacking_plan()),
+        Vec::<String>::new(),
+        "the worked example"
+    );
+    for name in ["place-toy-upright.json", "insert-tool-handle-up.json"] {
         let plan = example_plan(name);
         assert_eq!(problems(&plan), Vec::<String>::new(), "{name}");
     }
 }
 
 #[test]
-fn the_prompts_worked_example_is_the_bundled_stacking_plan() {
-    let examples =
-        std::fs::read_to_string(host_assets().join("prompts/cog-v1/examples.md")).unwrap();
-    let start = examples.find("```json\n").unwrap() + "```json\n".len();
-    let end = start + examples[start..].find("\n```").unwrap();
-    let plan = Plan::from_json_str("examples.md", &examples[start..end]).unwrap();
-    assert_eq!(plan, example_plan("stack-blocks.json"));
-}
-
-#[test]
 fn each_mistake_is_reported_by_stage_and_field() {
-    let mut plan = example_plan("stack-blocks.json");
+    let mut plan = stacking_plan();
     // An unknown tool.
     plan.stages[0].tools[0].tool = "CentrePointExtractor".into();
     // A constraint naming a function the code lacks.
@@ -69,7 +60,7 @@ fn each_mistake_is_reported_by_stage_and_field() {
 
 #[test]
 fn code_that_does_not_compile_names_the_line() {
-    let mut plan = example_plan("stack-blocks.json");
+    let mut plan = stacking_plan();
     plan.stages[1].code =
         "fn red_on_green(ee, reps) {\n    let x = ;\n}\nfn stay_down(ee, reps) { 0 }".into();
     let found = problems(&plan);
@@ -99,7 +90,7 @@ fn inputs_the_scene_cannot_supply_are_reported() {
 
 #[test]
 fn regions_objects_and_unreadable_kinds_are_checked() {
-    let mut plan = example_plan("stack-blocks.json");
+    let mut plan = stacking_plan();
     plan.stages[0].tools[0].region = Some([600, 0, 100, 50]);
     plan.stages[1].constraints[0].objects.push("table".into());
     plan.stages[1].tools[1].tool = "LocalSubImageExtractor".into();
@@ -117,7 +108,7 @@ fn regions_objects_and_unreadable_kinds_are_checked() {
 
 #[test]
 fn structural_problems_come_first_from_the_plan_itself() {
-    let mut plan = example_plan("stack-blocks.json");
+    let mut plan = stacking_plan();
     plan.stages[0].grasp = Some("green block".into());
     let found = problems(&plan);
     assert_eq!(

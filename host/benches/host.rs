@@ -161,7 +161,8 @@ fn main() {
         ),
     )
     .expect("write registry");
-    let registry = Registry::load(dir.path(), &dir.path().join("history.json")).expect("registry");
+    let registry =
+        Registry::load(&[dir.path()], &dir.path().join("history.json")).expect("registry");
     let frame: &Frame = &fixture;
     let (host_p50, _) = measure(51, 20, || {
         std::hint::black_box(

@@ -7,12 +7,13 @@
 //! (extraction, solver, execution) and why. Errors are for bad input (an unreadable plan,
 //! a scene that names a missing file).
 
+use crate::planner::Planner;
 use crate::registry::{Granularity, Registry};
 use crate::solve::{SolveSetup, collision_world};
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trex_constraints::Reps;
 use trex_frame::Frame;
@@ -24,12 +25,42 @@ use trex_sim::rng::Rng;
 use trex_sim::{Scene, Verdict, World};
 use trex_solver::{PlanTrajectory, SolverOptions, solve_plan};
 
+/// Why a run could not be made at all (a failed task is a [`Report`], not an error).
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    #[error("{0}")]
-    BadInput(String),
-    #[error("cannot write {path}: {reason}")]
-    Write { path: String, reason: String },
+    /// The scene's `robot.start` does not fit its robot.
+    #[error("{file}: robot.start has {got} joint values, the robot has {want}")]
+    RobotStart {
+        /// The scene file.
+        file: PathBuf,
+        /// Values given.
+        got: usize,
+        /// The robot's joints.
+        want: usize,
+    },
+    /// The scene's `robot.urdf` cannot be used.
+    #[error("{file}: robot.urdf: {source}")]
+    Urdf {
+        /// The scene file.
+        file: PathBuf,
+        /// Why the URDF is unusable.
+        source: trex_robot::RobotError,
+    },
+    /// A product could not be written (a runtime failure, not the input's fault).
+    #[error("cannot write {path}: {source}")]
+    Write {
+        /// The file or directory.
+        path: PathBuf,
+        /// The underlying failure.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+impl PipelineError {
+    /// True when the scene was at fault; false for a failure to write the products.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, PipelineError::Write { .. })
+    }
 }
 
 /// Where a task failed.
@@ -101,9 +132,6 @@ pub struct Report {
     pub checks: Vec<Verdict>,
 }
 
-/// How the plan for a frame is obtained: a file, or a planner (the CoG with a VLM).
-pub type Planner<'a> = dyn Fn(&Frame) -> Result<Plan, String> + 'a;
-
 /// Everything a run needs besides its scene or frame.
 pub struct Pipeline<'a> {
     pub registry: &'a Registry,
@@ -116,6 +144,8 @@ pub struct Pipeline<'a> {
 /// The intermediate products of a run, kept to write them out.
 struct Products {
     frame: Frame,
+    /// The planner's transcript, when it keeps one.
+    transcript: Option<crate::planner::TranscriptText>,
     plan: Option<Plan>,
     representations: Vec<Value>,
     trajectory: Option<PlanTrajectory>,
@@ -126,11 +156,31 @@ impl Products {
     fn of(frame: Frame) -> Products {
         Products {
             frame,
+            transcript: None,
             plan: None,
             representations: Vec::new(),
             trajectory: None,
             final_frame: None,
         }
+    }
+}
+
+impl<'a> Pipeline<'a> {
+    /// A pipeline over `registry` with the default solver and executor; `fixed_tool`, if
+    /// given, must be registered.
+    pub fn new(
+        registry: &'a Registry,
+        fixed_tool: Option<String>,
+    ) -> Result<Pipeline<'a>, crate::RegistryError> {
+        if let Some(tool) = &fixed_tool {
+            registry.get(tool)?;
+        }
+        Ok(Pipeline {
+            registry,
+            fixed_tool,
+            exec: ExecOptions::default(),
+            solver: SolverOptions::default(),
+        })
     }
 }
 
@@ -157,7 +207,7 @@ impl Pipeline<'_> {
         &self,
         scene: &Scene,
         seed: Option<u64>,
-        planner: &Planner<'_>,
+        planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
         let wall = Instant::now();
@@ -215,7 +265,7 @@ impl Pipeline<'_> {
     pub fn run_frame(
         &self,
         frame: Frame,
-        planner: &Planner<'_>,
+        planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
         let wall = Instant::now();
@@ -237,17 +287,19 @@ impl Pipeline<'_> {
         &self,
         robot: &Robot,
         start: &[f64],
-        planner: &Planner<'_>,
+        planner: &dyn Planner,
         report: &mut Report,
         products: &mut Products,
     ) -> bool {
         let planning = Instant::now();
-        let mut plan = match planner(&products.frame) {
+        let planned = planner.plan(&products.frame);
+        products.transcript = planned.transcript;
+        let mut plan = match planned.plan {
             Ok(plan) => plan,
-            Err(reason) => {
+            Err(e) => {
                 report.failure = Some(Failure {
                     phase: Phase::Planning,
-                    reason,
+                    reason: e.to_string(),
                 });
                 return false;
             }
@@ -419,12 +471,11 @@ impl SimSetup {
         let start = match &scene.robot.start {
             Some(q) if q.len() == robot.dof() => q.clone(),
             Some(q) => {
-                return Err(PipelineError::BadInput(format!(
-                    "{}: robot.start has {} joint values, the robot has {}",
-                    scene.file.display(),
-                    q.len(),
-                    robot.dof()
-                )));
+                return Err(PipelineError::RobotStart {
+                    file: scene.file.clone(),
+                    got: q.len(),
+                    want: robot.dof(),
+                });
             }
             None => robot.home(),
         };
@@ -458,20 +509,28 @@ pub fn render_scene(scene: &Scene, seed: Option<u64>) -> Result<Frame, PipelineE
 fn scene_robot(scene: &Scene) -> Result<Robot, PipelineError> {
     match &scene.robot.urdf {
         None => Ok(Robot::ur5e()),
-        Some(urdf) => Robot::from_urdf_file(urdf, "base_link", "tcp").map_err(|e| {
-            PipelineError::BadInput(format!("{}: robot.urdf: {e}", scene.file.display()))
-        }),
+        Some(urdf) => {
+            Robot::from_urdf_file(urdf, "base_link", "tcp").map_err(|source| PipelineError::Urdf {
+                file: scene.file.clone(),
+                source,
+            })
+        }
     }
 }
 
 fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), PipelineError> {
-    let fail = |path: &Path, e: &dyn std::fmt::Display| PipelineError::Write {
-        path: path.display().to_string(),
-        reason: e.to_string(),
-    };
-    std::fs::create_dir_all(out).map_err(|e| fail(out, &e))?;
+    fn fail<E: std::error::Error + Send + Sync + 'static>(
+        path: &Path,
+    ) -> impl FnOnce(E) -> PipelineError + '_ {
+        move |e| PipelineError::Write {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        }
+    }
+    std::fs::create_dir_all(out).map_err(fail(out))?;
     // What this run did not produce must not be left over from an earlier run in `out`.
     let stale = [
+        ("transcript.json", p.transcript.is_none()),
         ("plan.json", p.plan.is_none()),
         ("trajectory.json", p.trajectory.is_none()),
         ("final", p.final_frame.is_none()),
@@ -484,35 +543,36 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
             } else {
                 std::fs::remove_file(&path)
             };
-            removed.map_err(|e| fail(&path, &e))?;
+            removed.map_err(fail(&path))?;
         }
     }
     let frame_dir = out.join("frame");
-    p.frame
-        .write_dir(&frame_dir)
-        .map_err(|e| fail(&frame_dir, &e))?;
-    let write_json = |name: &str, value: &dyn erased::Json| -> Result<(), PipelineError> {
+    p.frame.write_dir(&frame_dir).map_err(fail(&frame_dir))?;
+    let write_text = |name: &str, text: String| -> Result<(), PipelineError> {
         let path = out.join(name);
-        let text = value.pretty().map_err(|e| fail(&path, &e))?;
-        crate::fsutil::write_atomically(&path, (text + "\n").as_bytes())
-            .map_err(|e| fail(&path, &e))
+        crate::fsutil::write_atomically(&path, (text + "\n").as_bytes()).map_err(fail(&path))
     };
+    let write_json = |name: &str, value: &dyn erased::Json| -> Result<(), PipelineError> {
+        let text = value.pretty().map_err(fail(&out.join(name)))?;
+        write_text(name, text)
+    };
+    if let Some(transcript) = &p.transcript {
+        write_text("transcript.json", transcript.json.clone())?;
+    }
     if let Some(plan) = &p.plan {
         write_json("plan.json", plan)?;
     }
     write_json("representations.json", &p.representations)?;
     if let Some(t) = &p.trajectory {
-        let path = out.join("trajectory.json");
-        crate::fsutil::write_atomically(&path, (t.to_json() + "\n").as_bytes())
-            .map_err(|e| fail(&path, &e))?;
+        write_text("trajectory.json", t.to_json())?;
     }
     let overlay = out.join("overlay.png");
     crate::overlay::draw(&p.frame, &p.representations)
         .save(&overlay)
-        .map_err(|e| fail(&overlay, &e))?;
+        .map_err(fail(&overlay))?;
     if let Some(f) = &p.final_frame {
         let dir = out.join("final");
-        f.write_dir(&dir).map_err(|e| fail(&dir, &e))?;
+        f.write_dir(&dir).map_err(fail(&dir))?;
     }
     write_json("report.json", report)
 }

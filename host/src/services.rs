@@ -1,23 +1,12 @@
 //! The services the host offers plugins during a call (plugin ABI `HostServices`).
 
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use trex_cog::{AnswerSchema, ChatRequest, Message, PngImage, Vlm};
 use trex_frame::Frame;
 use trex_plugin_api::{
     CompletionRequest, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel, PluginError,
     std_types::{RResult, RStr, RString},
 };
-
-/// The host's VLM, once the command line configured one. A process-wide setting because the
-/// registry makes the services of each call deep inside `Registry::extract`; it is set once,
-/// at the CLI edge, before any tool runs.
-static VLM: OnceLock<Arc<dyn Vlm>> = OnceLock::new();
-
-/// Serves plugins' completion requests from `vlm` from now on. The first configuration
-/// stands; false if one was already set.
-pub fn set_vlm(vlm: Arc<dyn Vlm>) -> bool {
-    VLM.set(vlm).is_ok()
-}
 
 /// Services for one call of one tool. The frame is at hand so that a completion request can
 /// show the model the image being served.
@@ -28,15 +17,12 @@ pub struct CallServices<'a> {
 }
 
 impl<'a> CallServices<'a> {
-    /// Services with the host's VLM, if one is configured ([`set_vlm`]).
-    pub fn new(tool: &'a str, frame: &'a Frame) -> Self {
-        Self::with_vlm(tool, frame, VLM.get().cloned())
-    }
-
-    pub fn with_vlm(tool: &'a str, frame: &'a Frame, vlm: Option<Arc<dyn Vlm>>) -> Self {
+    /// Services for a call of `tool` on `frame`; completions go to `vlm`, if there is one.
+    pub fn new(tool: &'a str, frame: &'a Frame, vlm: Option<Arc<dyn Vlm>>) -> Self {
         CallServices { tool, frame, vlm }
     }
 
+    /// The ABI handle a plugin's `extract` receives.
     pub fn handle(&self) -> HostRef<'_> {
         HostServices_TO::from_ptr(self, trex_plugin_api::__abi::sabi_trait::TD_Opaque)
     }
@@ -52,7 +38,9 @@ impl<'a> CallServices<'a> {
         match &request.image {
             ImageInput::None => {}
             ImageInput::Frame => {
-                let png = frame_png(self.frame).map_err(PluginError::internal)?;
+                let png = frame_png(self.frame).map_err(|e| {
+                    PluginError::internal(format!("cannot encode the frame as PNG: {e}"))
+                })?;
                 user = user.with_image(PngImage::from_png_bytes(&png));
             }
             ImageInput::Png { base64 } => user = user.with_image(PngImage::from_base64(base64)),
@@ -113,17 +101,15 @@ impl HostServices for CallServices<'_> {
 }
 
 /// The frame's RGB image as an 8-bit RGB PNG, as the VLM is shown it.
-pub fn frame_png(frame: &Frame) -> Result<Vec<u8>, String> {
+pub fn frame_png(frame: &Frame) -> Result<Vec<u8>, image::ImageError> {
     use image::ImageEncoder;
     let mut png = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut png)
-        .write_image(
-            &frame.rgb,
-            frame.width,
-            frame.height,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| format!("cannot encode the frame as PNG: {e}"))?;
+    image::codecs::png::PngEncoder::new(&mut png).write_image(
+        &frame.rgb,
+        frame.width,
+        frame.height,
+        image::ExtendedColorType::Rgb8,
+    )?;
     Ok(png)
 }
 
@@ -165,8 +151,7 @@ mod tests {
             "Here: ```json\n{\"points\": [[1, 2]]}\n```",
         )]);
         let frame = frame();
-        let services =
-            CallServices::with_vlm("VLMTaskPointExtractor", &frame, Some(vlm(&server.url())));
+        let services = CallServices::new("VLMTaskPointExtractor", &frame, Some(vlm(&server.url())));
         let handle = services.handle();
         let host = Host::new(&handle);
         let answer = host
@@ -205,7 +190,7 @@ mod tests {
     fn a_failed_completion_is_an_error_for_the_plugin_without_the_key() {
         let server = FakeVlm::start(vec![Reply::error(401, &format!("bad key {KEY}"))]);
         let frame = frame();
-        let services = CallServices::with_vlm("T", &frame, Some(vlm(&server.url())));
+        let services = CallServices::new("T", &frame, Some(vlm(&server.url())));
         let handle = services.handle();
         let err = Host::new(&handle)
             .complete(&CompletionRequest {
@@ -221,7 +206,7 @@ mod tests {
     #[test]
     fn without_a_vlm_a_completion_says_how_to_configure_one() {
         let frame = frame();
-        let services = CallServices::with_vlm("T", &frame, None);
+        let services = CallServices::new("T", &frame, None);
         let handle = services.handle();
         let err = Host::new(&handle)
             .complete(&CompletionRequest::default())

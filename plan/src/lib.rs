@@ -1,6 +1,6 @@
 //! The Chain-of-Grounding plan (`plan.json`, DESIGN.md "CoG plan"): what every part after
 //! planning reads. A VLM writes it (hints → constraints → a tool per object → constraint
-//! code) or a person does; bundled plans live in `host/assets/plans/`.
+//! code) or a person does; bundled tasks' plans live in `host/tasks/plans/`.
 //!
 //! This crate holds the types and the structural checks that need nothing but the plan
 //! itself. Checks against the live registry and the constraint engine are the host's.

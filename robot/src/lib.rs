@@ -29,8 +29,8 @@ pub use model::{CollisionShape, LinkCollision, Robot};
 pub use rng::XorShift64;
 pub use ur::{UrParams, dh_fk, dh_fk_ur5e};
 
-/// The bundled UR5e + parallel gripper URDF (`host/assets/robots/ur5e.urdf`).
-pub const UR5E_URDF: &str = include_str!("../../host/assets/robots/ur5e.urdf");
+/// The bundled UR5e + parallel gripper URDF (`robot/assets/ur5e.urdf`), compiled in.
+pub const UR5E_URDF: &str = include_str!("../assets/ur5e.urdf");
 
 impl Robot {
     /// The bundled UR5e with its gripper, chain `base_link` → `tcp`, closed-form IK enabled,

@@ -194,7 +194,7 @@ fn file_errors_name_the_file() {
 
 #[test]
 fn the_bundled_file_on_disk_is_the_compiled_in_one() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/assets/robots/ur5e.urdf");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/ur5e.urdf");
     let on_disk = std::fs::read_to_string(&path).unwrap();
     assert_eq!(on_disk, UR5E_URDF);
     let r = Robot::from_urdf_file(&path, "base_link", "tcp").unwrap();

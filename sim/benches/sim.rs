@@ -12,7 +12,7 @@ fn median(mut xs: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/assets/scenes");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/tasks/scenes");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .expect("scenes")
         .filter_map(|e| e.ok().map(|e| e.path()))

@@ -19,7 +19,7 @@ const GRIP_STIFFNESS_HZ: f64 = 20.0;
 const SLIP_DISTANCE_M: f64 = 0.015;
 const SLIP_ANGLE_RAD: f64 = 0.35;
 
-/// The gripper's geometry in the TCP frame (host/assets/robots/ur5e.urdf): z is the approach
+/// The gripper's geometry in the TCP frame (robot/assets/ur5e.urdf): z is the approach
 /// direction, y the closing direction; the 30 mm pads sit between z = −0.035 and 0.015.
 pub mod gripper {
     pub const MAX_OPENING: f64 = 0.085;

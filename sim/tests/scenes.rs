@@ -7,7 +7,7 @@ use trex_sim::render::{Camera, render};
 use trex_sim::{Scene, World};
 
 fn scenes_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/assets/scenes")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/tasks/scenes")
 }
 
 fn scenes() -> Vec<Scene> {

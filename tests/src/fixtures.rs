@@ -553,11 +553,11 @@ pub const WORKBENCH_OBJECTS: [&str; 5] = [
     "yellow hammer",
 ];
 
-/// The committed model files of the workbench objects (`tests/fixtures/models/`, written
+/// The committed model files of the workbench objects (`registry.d/models/`, beside the registry file that names them; written
 /// from [`Scene::model_surface`]), as SE3PoseEstimator's config wants them:
 /// `{"models": {object: absolute path}}`.
 pub fn workbench_models() -> serde_json::Value {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../registry.d/models");
     let file = |name: &str| dir.join(name).display().to_string();
     serde_json::json!({"models": {
         "red block": file("cube_5cm.ply"),

@@ -13,16 +13,30 @@ use trex_cog::{
 
 pub const KEY: &str = "sk-test-0123456789abcdef-SECRET";
 
-pub fn host_assets() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/assets")
+pub fn crate_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).to_path_buf()
 }
 
 pub fn prompts() -> Prompts {
-    Prompts::from_dir(&host_assets().join("prompts/cog-v1")).expect("the repository's prompts")
+    Prompts::builtin()
 }
 
+/// A plan of `tests/plans/`.
 pub fn example_plan(name: &str) -> Plan {
-    Plan::from_file(&host_assets().join("plans").join(name)).expect("an example plan")
+    Plan::from_file(&crate_dir().join("tests/plans").join(name)).expect("an example plan")
+}
+
+/// The built-in prompts' worked example (`prompts/cog-v1/examples.md`): the stacking plan,
+/// which is also the host's bundled stack-blocks plan (the host's tests check that).
+pub fn stacking_plan() -> Plan {
+    let examples = std::fs::read_to_string(crate_dir().join("prompts/cog-v1/examples.md"))
+        .expect("the built-in examples");
+    let start = examples.find("```json\n").expect("a JSON block") + "```json\n".len();
+    let end = start
+        + examples[start..]
+            .find("\n```")
+            .expect("the end of the JSON block");
+    Plan::from_json_str("examples.md", &examples[start..end]).expect("the worked example")
 }
 
 /// The live registry's CenterPointExtractor with a measured time, and stand-ins for the tools

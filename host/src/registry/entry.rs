@@ -30,8 +30,14 @@ struct EntryToml {
 /// Why a registry file is unusable. Every message starts with the file (and line) at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum EntryError {
-    #[error("{file}: cannot read: {reason}")]
-    Read { file: PathBuf, reason: String },
+    /// The file cannot be read.
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        /// The registry file.
+        file: PathBuf,
+        /// The I/O failure.
+        source: std::io::Error,
+    },
     #[error("{file}:{line}: {reason}")]
     Syntax {
         file: PathBuf,
@@ -50,13 +56,52 @@ pub enum EntryError {
         looked: String,
         package: String,
     },
+    /// The library is there but is not a loadable trex plugin.
+    #[error("{file}: {source}")]
+    Load {
+        /// The registry file.
+        file: PathBuf,
+        /// Why the loader refused it.
+        source: trex_plugin_api::LoadError,
+    },
+    /// The plugin's `manifest()` failed.
+    #[error("{file}: the plugin's manifest() failed: {reason}")]
+    Manifest {
+        /// The registry file.
+        file: PathBuf,
+        /// The plugin's error.
+        reason: trex_plugin_api::PluginError,
+    },
+    /// The manifest breaks the ABI's rules.
+    #[error("{file}: {} has an invalid manifest: {}", library.display(), problems.join("; "))]
+    InvalidManifest {
+        /// The registry file.
+        file: PathBuf,
+        /// The library.
+        library: PathBuf,
+        /// What is wrong with it.
+        problems: Vec<String>,
+    },
+    /// Another registry file already registered this tool name.
+    #[error(
+        "{file}: tool name '{name}' is already registered by {}; tool names must be unique",
+        first.display()
+    )]
+    Duplicate {
+        /// The registry file.
+        file: PathBuf,
+        /// The tool name.
+        name: String,
+        /// The file that registered it first.
+        first: PathBuf,
+    },
 }
 
 impl Entry {
     pub fn read(file: &Path) -> Result<Entry, EntryError> {
-        let text = std::fs::read_to_string(file).map_err(|e| EntryError::Read {
+        let text = std::fs::read_to_string(file).map_err(|source| EntryError::Read {
             file: file.to_path_buf(),
-            reason: e.to_string(),
+            source,
         })?;
         Self::parse(file, &text)
     }
@@ -109,8 +154,9 @@ impl Entry {
         })
     }
 
-    /// Finds the library: relative to the TOML file first, then in the cargo output folders
-    /// (the ones of the running host first, so a debug host loads debug plugins).
+    /// Finds the library: relative to the TOML file first, then in an installation's
+    /// `PREFIX/lib/trex` (beside the running host's `PREFIX/bin`), then in the cargo output
+    /// folders (the ones of the running host first, so a debug host loads debug plugins).
     pub fn resolve_library(&self) -> Result<PathBuf, EntryError> {
         let written = Path::new(&self.library);
         let toml_dir = self.file.parent().unwrap_or(Path::new("."));
@@ -155,6 +201,10 @@ fn library_candidates(toml_dir: &Path, library: &Path) -> Vec<PathBuf> {
             candidates.push(path);
         }
     };
+    // An installation keeps its plugins in PREFIX/lib/trex beside PREFIX/bin/trex-host.
+    if let Some(dir) = super::discover::installed_dir("lib/trex") {
+        push(dir);
+    }
     if let Some(dir) = own_target_dir() {
         push(dir);
     }

@@ -155,14 +155,28 @@ fn read_or_set_aside(path: &Path) -> Result<Loaded, HistoryError> {
     }
 }
 
-fn parse(bytes: &[u8]) -> Result<History, String> {
-    let history: History = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+/// Why a history file's content cannot be used.
+#[derive(Debug, thiserror::Error)]
+enum Corrupt {
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    #[error("version {0} is not {VERSION}")]
+    Version(u32),
+    #[error("'{tool}' has total_s {total_s}")]
+    Total { tool: String, total_s: f64 },
+}
+
+fn parse(bytes: &[u8]) -> Result<History, Corrupt> {
+    let history: History = serde_json::from_slice(bytes)?;
     if history.version != VERSION {
-        return Err(format!("version {} is not {VERSION}", history.version));
+        return Err(Corrupt::Version(history.version));
     }
     for (tool, stats) in &history.tools {
         if !(stats.total_s.is_finite() && stats.total_s >= 0.0) {
-            return Err(format!("'{tool}' has total_s {}", stats.total_s));
+            return Err(Corrupt::Total {
+                tool: tool.clone(),
+                total_s: stats.total_s,
+            });
         }
     }
     Ok(history)

@@ -1,6 +1,11 @@
 //! The tool registry: `registry.d/*.toml` → loaded plugins, their manifests, and the measured
 //! history of execution times.
+//!
+//! State is explicit: the VLM that serves plugins' completion requests is handed over with
+//! [`Registry::with_vlm`], and measured times reach the history file only when
+//! [`Registry::save_history`] is called.
 
+pub mod discover;
 pub mod entry;
 pub mod granularity;
 pub mod history;
@@ -11,8 +16,9 @@ pub use entry::{Entry, EntryError};
 pub use granularity::{Crop, Granularity, GranularityError};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
+use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
     ErrorKind, Extraction, Manifest, PluginError, PluginModRef, REGISTRY_DIR_KEY, ToolBox,
@@ -65,22 +71,27 @@ impl RegisteredTool {
 }
 
 /// A registry file that could not be used, with the reason. The rest of the registry works.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Problem {
+    /// The registry file.
     pub file: PathBuf,
-    pub message: String,
+    /// Why it was skipped (its message starts with the file).
+    pub error: EntryError,
 }
 
 impl std::fmt::Display for Problem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.message)
+        self.error.fmt(f)
     }
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum RegistryError {
-    #[error("{0}: cannot read the registry directory: {1}")]
-    Dir(PathBuf, String),
+    #[error("{dir}: cannot read the registry directory: {source}")]
+    Dir {
+        dir: PathBuf,
+        source: std::io::Error,
+    },
     #[error("no tool named '{name}' in the registry (registered: {known})")]
     UnknownTool { name: String, known: String },
     #[error("{tool}: {error}")]
@@ -97,7 +108,7 @@ impl RegistryError {
     /// True when the caller (its frame, objects or config) is at fault, not the tool.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            RegistryError::UnknownTool { .. } => true,
+            RegistryError::UnknownTool { .. } | RegistryError::Dir { .. } => true,
             RegistryError::Plugin { error, .. } => error.kind != ErrorKind::Internal,
             RegistryError::Granularity(e) => e.is_bad_input(),
             _ => false,
@@ -105,9 +116,13 @@ impl RegistryError {
     }
 }
 
+/// The loaded tools, their measured times, and the services they are given.
 pub struct Registry {
-    pub dir: PathBuf,
+    /// The registry directories, in the order they were read.
+    pub dirs: Vec<PathBuf>,
+    /// The tools that loaded, in file-name order (directory by directory).
     pub tools: Vec<RegisteredTool>,
+    /// The registry files that could not be used.
     pub problems: Vec<Problem>,
     history_path: PathBuf,
     history: Mutex<history::History>,
@@ -115,6 +130,8 @@ pub struct Registry {
     pending: Mutex<Vec<(String, f64)>>,
     /// Warnings from reading the history (e.g. a corrupt file set aside).
     pub history_warning: Option<String>,
+    /// Serves plugins' completion requests; without it they are told no VLM is configured.
+    vlm: Option<Arc<dyn Vlm>>,
 }
 
 /// One timed call (or, at fine granularity, one call per object on its crop): the result in
@@ -131,53 +148,66 @@ pub struct ToolResult {
 }
 
 impl Registry {
-    /// Loads every `*.toml` in `dir`, in file-name order. Bad entries are kept as
-    /// [`Problem`]s; only an unreadable directory or history file is an error.
-    pub fn load(dir: &Path, history_path: &Path) -> Result<Registry, RegistryError> {
-        let files = toml_files(dir)?;
+    /// Loads every `*.toml` of each of `dirs`, in file-name order; where two files register
+    /// the same tool name, the first stands. Bad entries are kept as [`Problem`]s; only an
+    /// unreadable directory or history file is an error. [`discover::registry_dirs`] finds the
+    /// directories the way the command line does.
+    pub fn load<P: AsRef<Path>>(
+        dirs: &[P],
+        history_path: &Path,
+    ) -> Result<Registry, RegistryError> {
+        let mut files = Vec::new();
+        for dir in dirs {
+            files.extend(toml_files(dir.as_ref())?);
+        }
         let loaded = history::load(history_path)?;
         let mut registry = Registry {
-            dir: dir.to_path_buf(),
+            dirs: dirs.iter().map(|d| d.as_ref().to_path_buf()).collect(),
             tools: Vec::new(),
             problems: Vec::new(),
             history_path: history_path.to_path_buf(),
             history: Mutex::new(loaded.history),
             pending: Mutex::new(Vec::new()),
             history_warning: loaded.warning,
+            vlm: None,
         };
         for file in files {
             match registry.load_entry(&file) {
                 Ok(tool) => registry.tools.push(tool),
-                Err(message) => registry.problems.push(Problem { file, message }),
+                Err(error) => registry.problems.push(Problem { file, error }),
             }
         }
         Ok(registry)
     }
 
-    fn load_entry(&self, file: &Path) -> Result<RegisteredTool, String> {
-        let entry = Entry::read(file).map_err(|e| e.to_string())?;
-        let library = entry.resolve_library().map_err(|e| e.to_string())?;
-        let module =
-            trex_plugin_api::load(&library).map_err(|e| format!("{}: {e}", file.display()))?;
-        let manifest = (module.manifest())()
-            .into_result()
-            .map_err(|e| format!("{}: the plugin's manifest() failed: {e}", file.display()))?;
+    fn load_entry(&self, file: &Path) -> Result<RegisteredTool, EntryError> {
+        let entry = Entry::read(file)?;
+        let library = entry.resolve_library()?;
+        let module = trex_plugin_api::load(&library).map_err(|source| EntryError::Load {
+            file: file.to_path_buf(),
+            source,
+        })?;
+        let manifest =
+            (module.manifest())()
+                .into_result()
+                .map_err(|reason| EntryError::Manifest {
+                    file: file.to_path_buf(),
+                    reason,
+                })?;
         let problems = manifest.problems();
         if !problems.is_empty() {
-            return Err(format!(
-                "{}: {} has an invalid manifest: {}",
-                file.display(),
-                library.display(),
-                problems.join("; ")
-            ));
+            return Err(EntryError::InvalidManifest {
+                file: file.to_path_buf(),
+                library,
+                problems,
+            });
         }
         if let Some(other) = self.tools.iter().find(|t| t.manifest.name == manifest.name) {
-            return Err(format!(
-                "{}: tool name '{}' is already registered by {}; tool names must be unique",
-                file.display(),
-                manifest.name,
-                other.file.display()
-            ));
+            return Err(EntryError::Duplicate {
+                file: file.to_path_buf(),
+                name: manifest.name.to_string(),
+                first: other.file.clone(),
+            });
         }
         Ok(RegisteredTool {
             manifest,
@@ -190,6 +220,18 @@ impl Registry {
         })
     }
 
+    /// Plugins' completion requests are served by `vlm` from now on.
+    pub fn with_vlm(mut self, vlm: Arc<dyn Vlm>) -> Registry {
+        self.vlm = Some(vlm);
+        self
+    }
+
+    /// The VLM plugins are served by, if any.
+    pub fn vlm(&self) -> Option<&Arc<dyn Vlm>> {
+        self.vlm.as_ref()
+    }
+
+    /// The registered tool called `name`.
     pub fn get(&self, name: &str) -> Result<&RegisteredTool, RegistryError> {
         self.tools
             .iter()
@@ -258,7 +300,7 @@ impl Registry {
         let tool = registered.tool().map_err(plugin_error)?;
         let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
         let request = frame.request(&names, instruction);
-        let services = CallServices::new(name, frame);
+        let services = CallServices::new(name, frame, self.vlm.clone());
         let handle = services.handle();
         let start = Instant::now();
         let result = tool.extract(&request, &handle).into_result();
@@ -313,9 +355,10 @@ impl Registry {
             .push((tool.to_string(), seconds));
     }
 
-    /// Writes the samples taken since the last flush to the history file (merged with what
-    /// other processes wrote meanwhile). Call before exiting; [`Drop`] does it too, silently.
-    pub fn flush_history(&self) -> Result<(), RegistryError> {
+    /// Writes the samples taken since the last save to the history file (merged with what
+    /// other processes wrote meanwhile). Nothing else writes it: call this when the calls
+    /// you made should count (the command line does after every command).
+    pub fn save_history(&self) -> Result<(), RegistryError> {
         let samples = std::mem::take(&mut *self.pending.lock().unwrap_or_else(|e| e.into_inner()));
         if samples.is_empty() {
             return Ok(());
@@ -325,22 +368,22 @@ impl Registry {
         Ok(())
     }
 
+    /// The history file this registry reads and writes.
     pub fn history_path(&self) -> &Path {
         &self.history_path
     }
-}
 
-impl Drop for Registry {
-    fn drop(&mut self) {
-        if let Err(e) = self.flush_history() {
-            eprintln!("warning: {e}");
-        }
+    /// Calls measured since the last [`Registry::save_history`].
+    pub fn unsaved_samples(&self) -> usize {
+        self.pending.lock().unwrap_or_else(|e| e.into_inner()).len()
     }
 }
 
 fn toml_files(dir: &Path) -> Result<Vec<PathBuf>, RegistryError> {
-    let read =
-        std::fs::read_dir(dir).map_err(|e| RegistryError::Dir(dir.to_path_buf(), e.to_string()))?;
+    let read = std::fs::read_dir(dir).map_err(|source| RegistryError::Dir {
+        dir: dir.to_path_buf(),
+        source,
+    })?;
     let mut files: Vec<PathBuf> = read
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())

@@ -11,7 +11,7 @@ const CALLS: usize = 51;
 const GOAL_MS: Option<f64> = Some(50.0);
 
 fn main() {
-    // The committed fixture models of the workbench objects (tests/fixtures/models/).
+    // The committed fixture models of the workbench objects (registry.d/models/).
     let tool = match Se3Pose::open(&workbench_models()) {
         Ok(t) => t,
         Err(e) => panic!("the bench config must open: {e}"),

@@ -1,5 +1,5 @@
 //! The conformance kit, on the tool linked in and on the built library, with the committed
-//! fixture models (`tests/fixtures/models/`) for the kit's blocks.
+//! fixture models (`registry.d/models/`) for the kit's blocks.
 
 use serde_json::{Value, json};
 use std::path::PathBuf;
@@ -7,7 +7,7 @@ use trex_se3_pose::Se3Pose;
 
 fn config() -> Value {
     let cube =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/models/cube_5cm.ply");
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../registry.d/models/cube_5cm.ply");
     let cube = cube.display().to_string();
     json!({"models": {"red block": cube, "green block": cube}})
 }

@@ -1,4 +1,4 @@
-//! The committed fixture models (`tests/fixtures/models/`): binary PLYs of the workbench
+//! The committed fixture models (`registry.d/models/`): binary PLYs of the workbench
 //! objects' surfaces in their object frames, written by the fixtures. The registry's
 //! `se3-pose.toml` names them.
 
@@ -14,7 +14,7 @@ const MODELS: [(&str, &str); 3] = [
 const SPACING_M: f64 = 0.003;
 
 fn dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/fixtures/models")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../registry.d/models")
 }
 
 /// Rewrites the committed models: `cargo test -p trex-se3-pose --test models -- --ignored`.
@@ -62,15 +62,15 @@ fn relative_model_paths_are_relative_to_the_registry_file() {
     let registry_dir = registry_dir.display().to_string();
     let config = serde_json::json!({
         REGISTRY_DIR_KEY: registry_dir,
-        "models": {"red block": "../tests/fixtures/models/cube_5cm.ply"},
+        "models": {"red block": "models/cube_5cm.ply"},
     });
     // The test runs in plugins/se3-pose/, where that relative path leads nowhere.
-    assert!(!PathBuf::from("../tests/fixtures/models/cube_5cm.ply").exists());
+    assert!(!PathBuf::from("models/cube_5cm.ply").exists());
     trex_se3_pose::Se3Pose::open(&config).expect("found beside the registry file");
 
     let config = serde_json::json!({
         REGISTRY_DIR_KEY: registry_dir,
-        "models": {"red block": "../tests/fixtures/models/nothing.ply"},
+        "models": {"red block": "models/nothing.ply"},
     });
     let e = trex_se3_pose::Se3Pose::open(&config).expect_err("no such model");
     assert!(

@@ -42,7 +42,7 @@ fn the_stacking_plan_solves_on_extracted_points_and_waypoints_match_fk() {
     let reps = tmp.path().join("reps.json");
     fs::write(&reps, stdout(&out)).unwrap();
 
-    let plan = workspace().join("host/assets/plans/stack-blocks.json");
+    let plan = workspace().join("host/tasks/plans/stack-blocks.json");
     let trajectory = tmp.path().join("out/trajectory.json");
     let out = trex_host(
         &registry,
@@ -106,7 +106,7 @@ fn solve_refuses_bad_inputs_with_the_file_named() {
     let registry = tmp.path().join("registry.d");
     fs::create_dir_all(&registry).unwrap();
     let history = tmp.path().join("h.json");
-    let plan = workspace().join("host/assets/plans/stack-blocks.json");
+    let plan = workspace().join("host/tasks/plans/stack-blocks.json");
     let reps = tmp.path().join("reps.json");
     fs::write(
         &reps,

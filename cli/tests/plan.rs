@@ -76,7 +76,7 @@ impl Setup {
 }
 
 fn stack() -> Plan {
-    Plan::from_file(&workspace().join("host/assets/plans/stack-blocks.json")).unwrap()
+    Plan::from_file(&workspace().join("host/tasks/plans/stack-blocks.json")).unwrap()
 }
 
 fn single_answer(plan: &Plan) -> String {
@@ -273,7 +273,7 @@ fn a_401_fails_with_a_clear_message_a_transcript_and_no_key() {
 fn a_hand_written_plan_is_validated_and_written_back_unchanged_in_meaning() {
     let setup = Setup::new();
     let output = setup.out("checked.json");
-    let plan_file = workspace().join("host/assets/plans/stack-blocks.json");
+    let plan_file = workspace().join("host/tasks/plans/stack-blocks.json");
     let out = setup.plan(&[
         "--plan",
         plan_file.to_str().unwrap(),

@@ -396,7 +396,7 @@ fn a_plugin_that_panics_or_answers_garbage_is_an_error_naming_it() {
 
 #[test]
 fn registry_paths_are_relative_to_the_registry_file_not_the_working_directory() {
-    // registry.d/se3-pose.toml names its models `../tests/fixtures/models/…`: from a working
+    // registry.d/se3-pose.toml names its models `models/…`: from a working
     // directory elsewhere, the plugin still finds them beside the registry file.
     let tmp = tempfile::tempdir().unwrap();
     let frame = tmp.path().join("frame");

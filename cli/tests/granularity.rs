@@ -19,8 +19,11 @@ use trex_plugin_api::Representation;
 
 /// The workspace's registry (a throwaway history), with the tools these tests need loaded.
 fn registry(tmp: &tempfile::TempDir) -> Registry {
-    let registry = Registry::load(&workspace().join("registry.d"), &tmp.path().join("h.json"))
-        .expect("registry.d loads");
+    let registry = Registry::load(
+        &[workspace().join("registry.d")],
+        &tmp.path().join("h.json"),
+    )
+    .expect("registry.d loads");
     for tool in [
         "CenterPointExtractor",
         "LocalSubImageExtractor",
@@ -397,7 +400,7 @@ fn fine_without_objects_or_a_crop_tool_says_why() {
         &plugin("trex_center_point"),
         "backend = \"color\"",
     );
-    let registry = Registry::load(&only, &tmp.path().join("h2.json")).expect("loads");
+    let registry = Registry::load(&[&only], &tmp.path().join("h2.json")).expect("loads");
     let e = registry
         .extract_at(
             "CenterPointExtractor",

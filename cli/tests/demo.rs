@@ -63,7 +63,7 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
     assert!(report["checks"].as_array().is_some_and(|c| !c.is_empty()));
 
     // The overlay's markers sit on the blocks' top faces, as the camera sees them.
-    let scene = Scene::load(&workspace().join("host/assets/scenes/stack-blocks.toml")).unwrap();
+    let scene = Scene::load(&workspace().join("host/tasks/scenes/stack-blocks.toml")).unwrap();
     let camera = Camera::from_spec(&scene.camera);
     let overlay = image::open(out.join("overlay.png")).unwrap().to_rgb8();
     for name in ["red block", "green block"] {
@@ -142,7 +142,7 @@ fn run_dry_run_plans_on_a_real_frame_directory_and_executes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let frame = workspace().join("tests/fixtures/frames/blocks");
-    let plan = workspace().join("host/assets/plans/stack-blocks.json");
+    let plan = workspace().join("host/tasks/plans/stack-blocks.json");
     let run = trex_host(
         &registry(),
         &tmp.path().join("h.json"),
@@ -210,7 +210,7 @@ fn unknown_tasks_and_tools_are_refused_by_name() {
 fn run_plans_with_the_vlm_and_executes_in_the_simulator() {
     use trex_cog::schema::SingleAnswer;
     use trex_cog::testing::{FakeVlm, Reply};
-    let plan = trex_plan::Plan::from_file(&workspace().join("host/assets/plans/stack-blocks.json"))
+    let plan = trex_plan::Plan::from_file(&workspace().join("host/tasks/plans/stack-blocks.json"))
         .unwrap();
     let answer = serde_json::to_string(&SingleAnswer::from_plan(&plan)).unwrap();
     let server = FakeVlm::start(vec![Reply::content(&answer)]);

@@ -1,0 +1,29 @@
+//! `trex-host demo [TASK]`: a bundled task (or a scene file) with its own plan, end to end in
+//! the simulator.
+
+use crate::Context;
+use anyhow::Result;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use trex_host::pipeline::Pipeline;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// A bundled task (see `bench`) or a scene file.
+    #[arg(default_value = "stack-blocks")]
+    task: String,
+    #[arg(short = 'o', long = "out", default_value = "trex-out")]
+    out: PathBuf,
+    /// Randomise the scene with this seed (the scene as written when absent).
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
+    let registry = context.registry()?;
+    let task = trex_host::tasks::load(&args.task)?;
+    let plan = task.plan()?;
+    let report =
+        Pipeline::new(registry, None)?.run_scene(&task.scene, args.seed, &plan, Some(&args.out))?;
+    Ok(super::run::finish(&report, &args.out))
+}

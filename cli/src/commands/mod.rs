@@ -1,0 +1,28 @@
+//! One module per subcommand: its `Args` and a `run` over library calls.
+
+pub mod bench;
+pub mod check;
+pub mod demo;
+pub mod extract;
+pub mod plan;
+pub mod run;
+pub mod solve;
+pub mod tools;
+
+use anyhow::{Context as _, Result};
+use std::path::Path;
+
+/// Writes `bytes` to `path` so that a reader never sees half of it.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    trex_host::fsutil::write_atomically(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Exit status 0 when `ok`, else 1 (a failed task or check).
+pub fn status(ok: bool) -> std::process::ExitCode {
+    if ok {
+        std::process::ExitCode::SUCCESS
+    } else {
+        std::process::ExitCode::from(1)
+    }
+}

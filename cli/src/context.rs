@@ -1,0 +1,125 @@
+//! What every command may need: the global options, the registry (loaded on first use, with
+//! the VLM if one is configured) and the VLM client.
+
+use anyhow::{Context as _, Result};
+use std::cell::OnceCell;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use trex_cog::{VlmClient, VlmConfig};
+use trex_host::Registry;
+use trex_host::registry::{discover, history};
+
+/// Options every command takes.
+#[derive(clap::Args)]
+pub struct GlobalArgs {
+    /// Directory of registry files (one <tool>.toml per plugin) [default: $TREX_PLUGIN_PATH,
+    /// else ./registry.d, else $XDG_CONFIG_HOME/trex/registry.d, else the installed
+    /// PREFIX/share/trex/registry.d].
+    #[arg(long, global = true, value_name = "DIR")]
+    plugins: Option<PathBuf>,
+    /// History of measured execution times [default: $XDG_STATE_HOME/trex/history.json, or
+    /// history-debug.json for a debug build of the host].
+    #[arg(long, global = true)]
+    history: Option<PathBuf>,
+    /// An OpenAI-compatible VLM server, e.g. http://localhost:11434/v1, for `plan` and for
+    /// plugins that ask the host for completions [default: $TREX_VLM_URL]. The key comes from
+    /// $TREX_VLM_API_KEY or $OPENAI_API_KEY.
+    #[arg(long, global = true, value_name = "URL")]
+    vlm: Option<String>,
+    /// The VLM's model name [default: $TREX_VLM_MODEL].
+    #[arg(long, global = true)]
+    model: Option<String>,
+}
+
+/// Bad usage: flags that do not go together, a missing one (exit status 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+/// Shorthand for a usage error.
+pub fn usage<T>(message: impl Into<String>) -> Result<T> {
+    Err(UsageError(message.into()).into())
+}
+
+/// The global options and what is made of them on first use.
+pub struct Context {
+    args: GlobalArgs,
+    registry: OnceCell<Registry>,
+}
+
+impl Context {
+    pub fn new(args: GlobalArgs) -> Context {
+        Context {
+            args,
+            registry: OnceCell::new(),
+        }
+    }
+
+    /// The registry, loaded on first use from `--plugins` or the search path, and given the
+    /// configured VLM (a bad VLM configuration is only a warning here: most tools never ask).
+    /// Skipped registry files are warned about on stderr.
+    pub fn registry(&self) -> Result<&Registry> {
+        let registry = self.registry_unwarned()?;
+        for problem in &registry.problems {
+            eprintln!("warning: skipped {problem}");
+        }
+        Ok(registry)
+    }
+
+    /// The registry, for a command that reports skipped files itself (`check`).
+    pub fn registry_unwarned(&self) -> Result<&Registry> {
+        if let Some(registry) = self.registry.get() {
+            return Ok(registry);
+        }
+        let dirs = discover::registry_dirs(self.args.plugins.as_deref())?;
+        let history = self
+            .args
+            .history
+            .clone()
+            .unwrap_or_else(history::default_path);
+        let mut registry = Registry::load(&dirs, &history)?;
+        if let Some(warning) = &registry.history_warning {
+            eprintln!("warning: {warning}");
+        }
+        match self.vlm(None) {
+            Ok(Some(client)) => registry = registry.with_vlm(client),
+            Ok(None) => {}
+            Err(e) => eprintln!("warning: plugins get no VLM: {e:#}"),
+        }
+        Ok(self.registry.get_or_init(|| registry))
+    }
+
+    /// Whether a VLM is configured, by flag or environment.
+    pub fn vlm_configured(&self) -> bool {
+        self.args.vlm.is_some() || std::env::var_os(trex_cog::client::URL_VAR).is_some()
+    }
+
+    /// Whether `--vlm` was given on the command line.
+    pub fn vlm_flag(&self) -> bool {
+        self.args.vlm.is_some()
+    }
+
+    /// The VLM configured by --vlm/--model or the environment, if any; `timeout` overrides
+    /// the per-request default.
+    pub fn vlm(&self, timeout: Option<Duration>) -> Result<Option<Arc<VlmClient>>> {
+        let config = VlmConfig::resolve(self.args.vlm.clone(), self.args.model.clone())?;
+        let Some(mut config) = config else {
+            return Ok(None);
+        };
+        if let Some(timeout) = timeout {
+            config.timeout = timeout;
+        }
+        Ok(Some(Arc::new(VlmClient::new(config)?)))
+    }
+
+    /// Writes the calls measured by this command to the history file.
+    pub fn save_history(&self) -> Result<()> {
+        match self.registry.get() {
+            Some(registry) => registry
+                .save_history()
+                .context("cannot save the execution-time history"),
+            None => Ok(()),
+        }
+    }
+}

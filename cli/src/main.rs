@@ -1,0 +1,100 @@
+//! `trex-host`: the command line over the `trex-host` library. One file per command in
+//! `commands/`; this file holds the global options and turns errors into one sentence on
+//! stderr and an exit status: 0 success, 1 a failed task or check or a runtime failure,
+//! 2 bad usage or bad input.
+
+mod commands;
+mod context;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+pub use context::{Context, GlobalArgs, UsageError};
+
+#[derive(Parser)]
+#[command(
+    name = "trex-host",
+    version,
+    about = "Task-adaptive spatial representations for VLM-driven manipulation"
+)]
+struct Cli {
+    #[command(flatten)]
+    global: GlobalArgs,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the registered tools (the paper's registry format with --json).
+    Tools(commands::tools::Args),
+    /// Run one tool on a frame directory and print its representations in the world frame.
+    Extract(commands::extract::Args),
+    /// Run the conformance kit on registered tools (by name) or libraries (by path), each in
+    /// a child process. With no arguments, on every registry entry.
+    Check(commands::check::Args),
+    /// Plan a task with the Chain of Grounding (or validate a hand-written plan with --plan)
+    /// and write plan.json, with its transcript beside it.
+    Plan(commands::plan::Args),
+    /// Solve a plan's stages into an end-effector trajectory (trajectory.json) for the UR5e,
+    /// avoiding the table and, with --frame, everything the frame's depth sees.
+    Solve(commands::solve::Args),
+    /// The whole job in the simulator, offline: render the task's scene → extract with the
+    /// registered plugins → solve → execute → check. Writes OUT/ (frame, plan, representations,
+    /// trajectory, overlay.png, final frame, report.json); exits 0 only if the task succeeded.
+    Demo(commands::demo::Args),
+    /// The pipeline on a simulated scene or a real frame directory, with a plan file or the
+    /// VLM (--vlm).
+    Run(commands::run::Args),
+    /// Seeded randomised trials of the bundled tasks and a table like the paper's Table 1.
+    Bench(commands::bench::Args),
+    /// The child side of `check` (one plugin, isolated); not for people.
+    #[command(name = "__check-one", hide = true)]
+    CheckOne(commands::check::ChildArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let context = Context::new(cli.global);
+    let result = match cli.command {
+        Command::Tools(args) => commands::tools::run(&context, args),
+        Command::Extract(args) => commands::extract::run(&context, args),
+        Command::Check(args) => commands::check::run(&context, args),
+        Command::Plan(args) => commands::plan::run(&context, args),
+        Command::Solve(args) => commands::solve::run(args),
+        Command::Demo(args) => commands::demo::run(&context, args),
+        Command::Run(args) => commands::run::run(&context, args),
+        Command::Bench(args) => commands::bench::run(&context, args),
+        Command::CheckOne(args) => commands::check::run_child(args),
+    };
+    // Measured calls count whether or not the command went on to succeed.
+    let saved = context.save_history();
+    match result.and_then(|code| saved.map(|()| code)) {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {}", sentence(&error));
+            ExitCode::from(exit_code(&error))
+        }
+    }
+}
+
+/// The error and its causes, outermost first, as one line.
+fn sentence(error: &anyhow::Error) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        // A transparent wrapper repeats its source's text: say it once.
+        if parts.last().is_none_or(|last| !last.ends_with(&text)) {
+            parts.push(text);
+        }
+    }
+    parts.join(": ")
+}
+
+/// 2 for bad usage or input, 1 for a runtime failure (README, "Exit status").
+fn exit_code(error: &anyhow::Error) -> u8 {
+    if error.chain().any(|e| e.is::<UsageError>()) {
+        return trex_host::ErrorKind::BadInput.exit_code();
+    }
+    trex_host::error::kind_of(error.as_ref()).exit_code()
+}
