@@ -7,7 +7,7 @@
 //!   the plan; JSON extraction from free text.
 //! * [`prompts`] — versioned prompt templates with placeholders.
 //! * [`phases`] — the planner: `single`, `staged` and `--no-cog`.
-//! * [`catalogue`], [`validate`] — the live registry and the checks every plan passes.
+//! * [`catalogue`], [`validate`](mod@validate) — the live registry and the checks every plan passes.
 //! * [`repair`] — the bounded repair loop's pieces.
 //! * [`transcript`] — the record of a run, written beside the plan.
 //!

@@ -7,7 +7,7 @@
 //! * [`planner`] — a plan in hand, or the Chain of Grounding with a VLM; plans validated
 //!   against the live registry.
 //! * [`pipeline`] — observe → perceive → plan → solve → execute → judge, on a simulated scene
-//!   or a real frame; [`tasks`] are the bundled scenes and plans, [`bench`] their trials.
+//!   or a real frame; [`tasks`] are the bundled scenes and plans, [`bench`](mod@bench) their trials.
 //! * [`solve`] — plan + representations (+ frame) → `trajectory.json` via `trex-solver`.
 //! * [`crop`], [`world`], [`overlay`], [`services`] — crops as frames, world-frame results,
 //!   the picture of what was perceived, what the host offers a plugin during a call.

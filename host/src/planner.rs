@@ -3,7 +3,7 @@
 //!
 //! Plans are validated against the live registry the same way whatever wrote them: the tools
 //! exist, their inputs can be supplied, the code compiles and reads only what the tools give
-//! ([`trex_cog::validate`]).
+//! ([`trex_cog::validate()`]).
 
 use crate::registry::Registry;
 use crate::services::frame_png;

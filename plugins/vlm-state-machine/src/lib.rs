@@ -13,7 +13,7 @@
 //! states, and transitions between its states with a trigger. Names match ignoring case. A
 //! problem gets **one** repair request (`max_repairs`) with the answer and every problem
 //! found. Each object's machine becomes a
-//! [`StateMachine`](trex_plugin_api::StateMachine) (camera-independent).
+//! [`trex_plugin_api::StateMachine`] (camera-independent).
 //!
 //! An object the VLM lists as not visible is `not found`, as is one it still leaves out after
 //! the repair; any other answer that is never valid is an `internal` error naming the tool
