@@ -161,6 +161,22 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
     )
     .unwrap();
     fs::write(registry.join("garbage.so"), "this is not a shared library").unwrap();
+    // Cut short, as when the host starts while cargo rewrites a plugin: this used to kill
+    // every command with SIGBUS inside dlopen.
+    let bytes = fs::read(&center).unwrap();
+    let truncated = registry.join("libtruncated.so");
+    fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    register(&registry, "i-truncated.toml", &truncated, "");
+    // A FIFO used to block every command in dlopen's open.
+    let fifo = registry.join("libfifo.so");
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    register(&registry, "j-fifo.toml", &fifo, "");
     fs::write(registry.join("notes.txt"), "ignored: not a .toml").unwrap();
 
     let out = trex_host(&registry, &tmp.path().join("h.json"), &["tools", "--json"]);
@@ -186,6 +202,8 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
         ("f-syntax.toml:3", ""),
         ("g-unknown-key.toml", "libary"),
         ("h-not-elf.toml", "cannot be opened as a shared library"),
+        ("i-truncated.toml", "the library is truncated"),
+        ("j-fifo.toml", "is not a regular file (a FIFO)"),
     ];
     for (file, phrase) in expect {
         let line = err

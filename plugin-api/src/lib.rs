@@ -150,6 +150,7 @@
 
 #![allow(non_local_definitions)] // emitted by abi_stable's sabi_trait macro
 
+mod elf;
 mod error;
 pub mod export;
 pub mod format;

@@ -9,6 +9,12 @@ use std::path::{Path, PathBuf};
 pub enum LoadError {
     #[error("{path}: no such file")]
     Missing { path: PathBuf },
+    /// A FIFO, device or directory: `dlopen` would block on a FIFO or fail obscurely.
+    #[error("{path} is not a regular file ({kind}); a plugin library must be one")]
+    NotRegular { path: PathBuf, kind: &'static str },
+    /// The file's headers say it cannot be mapped (truncated, not ELF, not a library).
+    #[error("{path}: cannot be opened as a shared library: {reason}")]
+    Malformed { path: PathBuf, reason: String },
     #[error("{path}: cannot be opened as a shared library: {reason}")]
     Open { path: PathBuf, reason: String },
     #[error(
@@ -26,16 +32,47 @@ pub enum LoadError {
 
 /// Loads the plugin library at `path`. Each path gets its own library handle (abi_stable's
 /// per-path header loading); libraries are never unloaded, so the module is `'static`.
+///
+/// Before the dynamic loader sees the file it must be a regular file whose ELF headers, tables
+/// and segments lie within it: a truncated library would otherwise kill the process with
+/// SIGBUS inside `dlopen`, and a FIFO would block it forever.
 pub fn load(path: &Path) -> Result<PluginModRef, LoadError> {
-    if !path.exists() {
-        return Err(LoadError::Missing {
-            path: path.to_path_buf(),
-        });
-    }
+    check_file(path)?;
     let header = lib_header_from_path(path).map_err(|e| classify(path, e))?;
     header
         .init_root_module::<PluginModRef>()
         .map_err(|e| classify(path, e))
+}
+
+/// The checks `load` makes before mapping anything.
+fn check_file(path: &Path) -> Result<(), LoadError> {
+    let path_buf = || path.to_path_buf();
+    let metadata = std::fs::metadata(path).map_err(|_| LoadError::Missing { path: path_buf() })?;
+    let kind = metadata.file_type();
+    if !kind.is_file() {
+        use std::os::unix::fs::FileTypeExt;
+        let kind = if kind.is_dir() {
+            "a directory"
+        } else if kind.is_fifo() {
+            "a FIFO"
+        } else if kind.is_socket() {
+            "a socket"
+        } else if kind.is_block_device() || kind.is_char_device() {
+            "a device"
+        } else {
+            "not a file"
+        };
+        return Err(LoadError::NotRegular {
+            path: path_buf(),
+            kind,
+        });
+    }
+    let malformed = |reason: String| LoadError::Malformed {
+        path: path_buf(),
+        reason,
+    };
+    let file = std::fs::File::open(path).map_err(|e| malformed(format!("cannot open it: {e}")))?;
+    crate::elf::check(&file, metadata.len()).map_err(malformed)
 }
 
 fn classify(path: &Path, error: LibraryError) -> LoadError {

@@ -97,3 +97,68 @@ fn the_child_exit_code_says_whether_the_tool_passed() {
     assert_eq!(status(json!({})), Some(0));
     assert_eq!(status(json!({"fault": "nan"})), Some(1));
 }
+
+/// A library cut short (a copy interrupted, cargo rewriting it while a host starts) used to
+/// kill the loading process with SIGBUS inside `dlopen`; now it is an error naming the file.
+#[test]
+fn a_truncated_library_is_refused_without_crashing() {
+    let library = misbehaving();
+    let bytes = std::fs::read(&library).expect("the built plugin");
+    let dir = tempfile::tempdir().unwrap();
+    for percent in [1, 5, 10, 25, 50, 75, 90, 99] {
+        let cut = dir.path().join(format!("libcut_{percent}.so"));
+        std::fs::write(&cut, &bytes[..bytes.len() * percent / 100]).unwrap();
+        let error = trex_plugin_api::load(&cut)
+            .err()
+            .expect("a truncated library is refused");
+        let text = error.to_string();
+        assert!(
+            text.contains(&cut.display().to_string()) && text.contains("truncated"),
+            "{percent} %: {text}"
+        );
+    }
+    let whole = dir.path().join("libwhole.so");
+    std::fs::write(&whole, &bytes).unwrap();
+    trex_plugin_api::load(&whole).expect("the same bytes, whole, load");
+}
+
+/// `dlopen` on a FIFO blocks in `open` forever; anything but a regular file is refused by name.
+#[test]
+fn a_fifo_or_directory_is_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("libfifo.so");
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(made.success());
+    let error = trex_plugin_api::load(&fifo)
+        .err()
+        .expect("a FIFO is refused")
+        .to_string();
+    assert!(
+        error.contains("libfifo.so") && error.contains("a FIFO"),
+        "{error}"
+    );
+    let error = trex_plugin_api::load(dir.path())
+        .err()
+        .expect("a directory is refused")
+        .to_string();
+    assert!(error.contains("a directory"), "{error}");
+}
+
+#[test]
+fn an_rlib_or_text_file_gets_a_hint() {
+    let dir = tempfile::tempdir().unwrap();
+    let rlib = dir.path().join("libtool.rlib");
+    std::fs::write(
+        &rlib,
+        b"!<arch>\n/               0           0     0     0       8",
+    )
+    .unwrap();
+    let error = trex_plugin_api::load(&rlib)
+        .err()
+        .expect("an archive is refused")
+        .to_string();
+    assert!(
+        error.contains("not an ELF file") && error.contains("cdylib"),
+        "{error}"
+    );
+}

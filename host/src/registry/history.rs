@@ -21,6 +21,13 @@ pub struct ToolStats {
 }
 
 impl ToolStats {
+    /// One more call of `seconds`. The count saturates: a file claiming 2⁶⁴−1 calls must not
+    /// wrap to 0 (and silently bring back the prior).
+    pub fn add(&mut self, seconds: f64) {
+        self.calls = self.calls.saturating_add(1);
+        self.total_s += seconds;
+    }
+
     pub fn mean_s(&self) -> Option<f64> {
         (self.calls > 0).then(|| self.total_s / self.calls as f64)
     }
@@ -78,9 +85,12 @@ pub fn record(path: &Path, samples: &[(String, f64)]) -> Result<Loaded, HistoryE
     let _lock = lock(path)?;
     let mut loaded = read_or_set_aside(path)?;
     for (tool, seconds) in samples {
-        let stats = loaded.history.tools.entry(tool.clone()).or_default();
-        stats.calls += 1;
-        stats.total_s += seconds;
+        loaded
+            .history
+            .tools
+            .entry(tool.clone())
+            .or_default()
+            .add(*seconds);
     }
     loaded.history.version = VERSION;
     write_atomically(path, &loaded.history)?;
@@ -99,6 +109,8 @@ fn io<'p>(
 }
 
 /// Holds an exclusive lock on `<path>.lock` until dropped (the OS releases it with the file).
+/// Temporary files are written only under the lock, so any found on taking it were left by a
+/// process that died mid-write: they are removed.
 fn lock(path: &Path) -> Result<File, HistoryError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         fs::create_dir_all(dir).map_err(io(path, "cannot create its directory"))?;
@@ -111,7 +123,29 @@ fn lock(path: &Path) -> Result<File, HistoryError> {
         .open(&lock_path)
         .map_err(io(path, "cannot open the lock file"))?;
     file.lock().map_err(io(path, "cannot lock"))?;
+    remove_stale_temporaries(path);
     Ok(file)
+}
+
+/// Removes `<path>.tmp-*` (best effort: a file that cannot be removed is left).
+fn remove_stale_temporaries(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!("{}.tmp-", name.to_string_lossy());
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        if entry.file_name().to_string_lossy().starts_with(&prefix) {
+            let _ = fs::remove_file(entry.path());
+        }
+    }
 }
 
 fn read_or_set_aside(path: &Path) -> Result<Loaded, HistoryError> {
@@ -134,11 +168,7 @@ fn read_or_set_aside(path: &Path) -> Result<Loaded, HistoryError> {
             warning: None,
         }),
         Err(reason) => {
-            let stamp = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0);
-            let aside = sidecar(path, &format!(".corrupt-{stamp}"));
+            let aside = free_name(path, ".corrupt");
             fs::rename(path, &aside).map_err(io(path, "cannot move the corrupt file aside"))?;
             Ok(Loaded {
                 history: History {
@@ -182,15 +212,45 @@ fn parse(bytes: &[u8]) -> Result<History, Corrupt> {
     Ok(history)
 }
 
+/// `<path><suffix>-<unix seconds>`, or with `-2`, `-3`, … added when that exists: a file set
+/// aside is never overwritten, even when two are set aside in the same second. (Callers hold
+/// the lock, so no other host picks the same name meanwhile.)
+fn free_name(path: &Path, suffix: &str) -> PathBuf {
+    let stamp = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let base = format!("{suffix}-{stamp}");
+    let mut candidate = sidecar(path, &base);
+    let mut n = 2u64;
+    while candidate.exists() {
+        candidate = sidecar(path, &format!("{base}-{n}"));
+        n += 1;
+    }
+    candidate
+}
+
 fn write_atomically(path: &Path, history: &History) -> Result<(), HistoryError> {
     let tmp = sidecar(path, &format!(".tmp-{}", std::process::id()));
+    let written = write_file(&tmp, history)
+        .and_then(|()| fs::rename(&tmp, path).map_err(|e| (e, "cannot replace")));
+    written.map_err(|(source, action)| {
+        // A full disk must not leave an empty temporary file behind.
+        let _ = fs::remove_file(&tmp);
+        HistoryError::Io {
+            path: path.to_path_buf(),
+            action,
+            source,
+        }
+    })
+}
+
+fn write_file(tmp: &Path, history: &History) -> Result<(), (std::io::Error, &'static str)> {
     let json = serde_json::to_vec_pretty(history).expect("history serialises");
-    let mut file = File::create(&tmp).map_err(io(path, "cannot create a temporary file"))?;
+    let mut file = File::create(tmp).map_err(|e| (e, "cannot create a temporary file"))?;
     file.write_all(&json)
         .and_then(|_| file.sync_all())
-        .map_err(io(path, "cannot write a temporary file"))?;
-    fs::rename(&tmp, path).map_err(io(path, "cannot replace"))?;
-    Ok(())
+        .map_err(|e| (e, "cannot write a temporary file"))
 }
 
 fn sidecar(path: &Path, suffix: &str) -> PathBuf {
@@ -232,6 +292,60 @@ mod tests {
         assert_eq!(aside.len(), 1);
         assert_eq!(fs::read(aside[0].path()).unwrap(), b"{not json");
         assert_eq!(load(&path).unwrap().history.tools["A"].calls, 1);
+    }
+
+    #[test]
+    fn corrupt_files_set_aside_in_the_same_second_are_all_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("history.json");
+        for i in 0..3 {
+            fs::write(&path, format!("{{corrupt {i}")).unwrap();
+            load(&path).unwrap().warning.expect("a warning");
+        }
+        let mut kept: Vec<String> = fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().contains(".corrupt-"))
+            .map(|e| fs::read_to_string(e.path()).unwrap())
+            .collect();
+        kept.sort();
+        assert_eq!(kept, ["{corrupt 0", "{corrupt 1", "{corrupt 2"]);
+    }
+
+    #[test]
+    fn a_huge_call_count_saturates_instead_of_wrapping() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("history.json");
+        let max = u64::MAX;
+        fs::write(
+            &path,
+            format!(r#"{{"version": 1, "tools": {{"A": {{"calls": {max}, "total_s": 1.0}}}}}}"#),
+        )
+        .unwrap();
+        let merged = record(&path, &[("A".into(), 0.5)]).unwrap();
+        assert!(merged.warning.is_none());
+        assert_eq!(merged.history.tools["A"].calls, max);
+        assert!(merged.history.tools["A"].mean_s().is_some_and(|m| m > 0.0));
+    }
+
+    #[test]
+    fn temporaries_left_by_a_killed_writer_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("history.json");
+        for pid in [11, 12] {
+            fs::write(dir.path().join(format!("history.json.tmp-{pid}")), b"").unwrap();
+        }
+        fs::write(dir.path().join("other.json.tmp-13"), b"not ours").unwrap();
+        record(&path, &[("A".into(), 1.0)]).unwrap();
+        let mut left: Vec<String> = fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            ["history.json", "history.json.lock", "other.json.tmp-13"]
+        );
     }
 
     #[test]

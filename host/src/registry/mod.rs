@@ -346,9 +346,11 @@ impl Registry {
 
     fn note_sample(&self, tool: &str, seconds: f64) {
         let mut history = self.history.lock().unwrap_or_else(|e| e.into_inner());
-        let stats = history.tools.entry(tool.to_string()).or_default();
-        stats.calls += 1;
-        stats.total_s += seconds;
+        history
+            .tools
+            .entry(tool.to_string())
+            .or_default()
+            .add(seconds);
         self.pending
             .lock()
             .unwrap_or_else(|e| e.into_inner())
