@@ -364,4 +364,38 @@ fn bad_usage_exits_2() {
         "{}",
         stderr(&out)
     );
+
+    // NaN passed every comparison and meant "no weight at all".
+    let out = setup.plan(&[
+        "--vlm",
+        "http://127.0.0.1:9/v1",
+        "--model",
+        "m",
+        "--latency-weight",
+        "nan",
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        stderr(&out).contains("'nan' is not a finite number"),
+        "{}",
+        stderr(&out)
+    );
+}
+
+#[test]
+fn the_output_directory_is_made_as_solve_and_run_make_theirs() {
+    let setup = Setup::new();
+    let output = setup.out("new/dir/plan.json");
+    let plan_file = workspace().join("host/tasks/plans/stack-blocks.json");
+    let out = setup.plan(&[
+        "--plan",
+        plan_file.to_str().unwrap(),
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(output.is_file());
+    assert!(setup.out("new/dir/plan.transcript.json").is_file());
 }

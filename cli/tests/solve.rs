@@ -137,3 +137,47 @@ fn solve_refuses_bad_inputs_with_the_file_named() {
         "nothing is written on bad input"
     );
 }
+
+/// `--table-height nan` used to remove the table from the collision scene silently (exit 0,
+/// every stage "solved"); numeric flags take finite numbers only.
+#[test]
+fn non_finite_numbers_are_refused_in_numeric_flags() {
+    let tmp = tempfile::tempdir().unwrap();
+    let plan = workspace().join("host/tasks/plans/stack-blocks.json");
+    let run = |flag: &str, value: &str| {
+        trex_host(
+            &tmp.path().join("registry.d"),
+            &tmp.path().join("h.json"),
+            &[
+                "solve",
+                "--plan",
+                plan.to_str().unwrap(),
+                "--reps",
+                "reps.json",
+                flag,
+                value,
+                "-o",
+                tmp.path().join("t.json").to_str().unwrap(),
+            ],
+        )
+    };
+    for (flag, value) in [
+        ("--table-height", "nan"),
+        ("--table-height", "inf"),
+        ("--start", "0,0,nan,0,0,0"),
+        ("--start", "-inf,0,0,0,0,0"),
+    ] {
+        let out = run(flag, value);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{flag} {value}: {}",
+            stderr(&out)
+        );
+        assert!(
+            stderr(&out).contains("is not a finite number") && stderr(&out).contains(flag),
+            "{flag} {value}: {}",
+            stderr(&out)
+        );
+    }
+}

@@ -18,6 +18,16 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// A number flag's parser: finite numbers only (`nan` or `inf` would silently disable what the
+/// number bounds — a table at height NaN is no table at all).
+pub fn finite(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        Ok(_) => Err(format!("'{text}' is not a finite number")),
+        Err(_) => Err(format!("'{text}' is not a number")),
+    }
+}
+
 /// Exit status 0 when `ok`, else 1 (a failed task or check).
 pub fn status(ok: bool) -> std::process::ExitCode {
     if ok {

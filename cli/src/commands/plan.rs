@@ -29,7 +29,7 @@ pub struct Args {
     #[arg(long, default_value_t = 2)]
     repairs: u32,
     /// λ: how much one second of measured extraction time weighs against success.
-    #[arg(long, default_value_t = 0.1, value_name = "λ")]
+    #[arg(long, default_value_t = 0.1, value_name = "λ", value_parser = super::finite)]
     latency_weight: f64,
     /// Seconds one VLM request may take.
     #[arg(long, default_value_t = 180)]
@@ -52,7 +52,7 @@ enum ModeArg {
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
     let lambda = args.latency_weight;
-    if !(lambda.is_finite() && lambda >= 0.0) {
+    if lambda < 0.0 {
         return usage(format!(
             "--latency-weight must be a number ≥ 0, not {lambda}"
         ));

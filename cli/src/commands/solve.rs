@@ -16,7 +16,7 @@ pub struct Args {
     #[arg(long)]
     frame: Option<PathBuf>,
     /// Joint positions to start from (radians, comma-separated) [default: the home pose].
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, value_parser = super::finite)]
     start: Option<Vec<f64>>,
     /// Height of the table top in the world frame; `none` for no table.
     #[arg(long, default_value = "0", value_parser = table_height)]
@@ -32,10 +32,9 @@ struct TableHeight(Option<f64>);
 fn table_height(text: &str) -> Result<TableHeight, String> {
     match text {
         "none" => Ok(TableHeight(None)),
-        _ => text
-            .parse::<f64>()
+        _ => super::finite(text)
             .map(|h| TableHeight(Some(h)))
-            .map_err(|_| format!("'{text}' is not a number or 'none'")),
+            .map_err(|e| format!("{e} (nor 'none')")),
     }
 }
 
