@@ -243,3 +243,40 @@ fn run_plans_with_the_vlm_and_executes_in_the_simulator() {
     assert!(out.join("transcript.json").is_file());
     assert_eq!(read_json(&out.join("report.json"))["success"], true);
 }
+
+/// A plan that names a tool the registry lacks used to be found out after the first stage's
+/// extraction, in the report on stdout; now it is refused before any tool runs, on stderr,
+/// naming the stage and the field.
+#[test]
+fn run_validates_the_plan_against_the_registry_before_extracting() {
+    let mut plan =
+        trex_plan::Plan::from_file(&workspace().join("host/tasks/plans/stack-blocks.json"))
+            .unwrap();
+    plan.stages[1].tools[0].tool = "CentrePointExtractor".into();
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("plan.json");
+    std::fs::write(&file, serde_json::to_string(&plan).unwrap()).unwrap();
+    let out = tmp.path().join("out");
+    let history = tmp.path().join("h.json");
+    let run = trex_host(
+        &registry(),
+        &history,
+        &[
+            "run",
+            "--scene",
+            "stack-blocks",
+            "--plan",
+            file.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(run.status.code(), Some(2), "{}", stdout(&run));
+    let err = stderr(&run);
+    assert!(
+        err.contains("stages[1].tools[0]") && err.contains("CentrePointExtractor"),
+        "{err}"
+    );
+    assert!(!stdout(&run).contains("extract"), "{}", stdout(&run));
+    assert!(!history.exists(), "no tool ran, so no time was measured");
+}

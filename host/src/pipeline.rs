@@ -38,6 +38,9 @@ pub enum PipelineError {
         /// The robot's joints.
         want: usize,
     },
+    /// The plan does not fit the registry or the frame.
+    #[error(transparent)]
+    Plan(#[from] crate::planner::PlanningError),
     /// The scene's `robot.urdf` cannot be used.
     #[error("{file}: robot.urdf: {source}")]
     Urdf {
@@ -59,7 +62,11 @@ pub enum PipelineError {
 impl PipelineError {
     /// True when the scene was at fault; false for a failure to write the products.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, PipelineError::Write { .. })
+        match self {
+            PipelineError::Write { .. } => false,
+            PipelineError::Plan(e) => e.is_bad_input(),
+            _ => true,
+        }
     }
 }
 
@@ -226,7 +233,7 @@ impl Pipeline<'_> {
             .map_or_else(String::new, |t| t.instruction.clone());
         let mut report = self.report(&scene.name, instruction, seed);
         let mut products = Products::of(frame);
-        let planned = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products);
+        let planned = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
         if let (true, Some(trajectory)) = (planned, products.trajectory.as_ref()) {
             let execution = execute(&mut world, &robot, &base, &start, trajectory, &self.exec);
             report.times.execution_sim_s = execution.sim_time_s;
@@ -274,7 +281,8 @@ impl Pipeline<'_> {
         let mut report = self.report("frame", String::new(), None);
         let mut products = Products::of(frame);
         // With no execution there is nothing to check: a dry run succeeds when it plans.
-        report.success = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products);
+        report.success =
+            self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
         report.times.wall_s = wall.elapsed().as_secs_f64();
         if let Some(out) = out {
             write_products(out, &report, &products)?;
@@ -283,6 +291,8 @@ impl Pipeline<'_> {
     }
 
     /// Plans, perceives and solves; false (with `report.failure` set) when a phase failed.
+    /// A plan that does not fit the registry (an unknown tool, code that does not compile) is
+    /// bad input, refused before any tool runs.
     fn plan_and_solve(
         &self,
         robot: &Robot,
@@ -290,7 +300,7 @@ impl Pipeline<'_> {
         planner: &dyn Planner,
         report: &mut Report,
         products: &mut Products,
-    ) -> bool {
+    ) -> Result<bool, PipelineError> {
         let planning = Instant::now();
         let planned = planner.plan(&products.frame);
         products.transcript = planned.transcript;
@@ -301,9 +311,22 @@ impl Pipeline<'_> {
                     phase: Phase::Planning,
                     reason: e.to_string(),
                 });
-                return false;
+                return Ok(false);
             }
         };
+        let instruction = if report.instruction.is_empty() {
+            plan.instruction.clone()
+        } else {
+            report.instruction.clone()
+        };
+        let (checked, _) = crate::planner::check_plan(
+            self.registry,
+            &plan,
+            "the plan",
+            &products.frame,
+            &instruction,
+        );
+        checked?;
         if let Some(tool) = &self.fixed_tool {
             for stage in &mut plan.stages {
                 for choice in &mut stage.tools {
@@ -325,7 +348,7 @@ impl Pipeline<'_> {
                 phase: Phase::Extraction,
                 reason,
             });
-            return false;
+            return Ok(false);
         }
         let reps = match Reps::from_json(&Value::Array(products.representations.clone())) {
             Ok(reps) => reps,
@@ -334,7 +357,7 @@ impl Pipeline<'_> {
                     phase: Phase::Extraction,
                     reason: format!("the representations cannot be read: {e}"),
                 });
-                return false;
+                return Ok(false);
             }
         };
         let setup = SolveSetup {
@@ -362,7 +385,7 @@ impl Pipeline<'_> {
                     phase: Phase::Solver,
                     reason: e.to_string(),
                 });
-                return false;
+                return Ok(false);
             }
         };
         report.stages = trajectory
@@ -392,9 +415,9 @@ impl Pipeline<'_> {
                 phase: Phase::Solver,
                 reason,
             });
-            return false;
+            return Ok(false);
         }
-        true
+        Ok(true)
     }
 
     /// Runs every (tool, granularity) the plan chose on the objects it chose it for, once.
