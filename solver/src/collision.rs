@@ -135,8 +135,13 @@ impl CollisionWorld {
         self
     }
 
+    /// The depth cloud as obstacles: the points within [`CLOUD_RANGE_M`] of the world origin
+    /// (the robot's base); the rest cannot touch a tabletop arm.
     pub fn with_cloud(mut self, points: Vec<Point3<f64>>) -> CollisionWorld {
-        self.cloud = points;
+        self.cloud = points
+            .into_iter()
+            .filter(|p| p.coords.iter().all(|c| c.is_finite()) && p.coords.norm() <= CLOUD_RANGE_M)
+            .collect();
         self
     }
 
@@ -218,6 +223,11 @@ impl CollisionWorld {
 
 /// The distance grid reaches this far beyond the cloud; no cost term looks further.
 const CLOUD_PADDING: f64 = 0.25;
+
+/// Cloud points farther than this from the world origin are dropped: no arm on a table reaches
+/// them, and a frame with impossible intrinsics puts points at 1e297 m, which would make the
+/// distance grid unbounded.
+pub const CLOUD_RANGE_M: f64 = 10.0;
 
 /// The scene for one stage: what signed-distance queries run against.
 #[derive(Clone, Debug)]
@@ -308,8 +318,10 @@ pub struct DistanceGrid {
 const MAX_GRID_CELLS: usize = 20_000_000;
 
 impl DistanceGrid {
-    /// `None` for an empty cloud. The grid spans the cloud's bounding box padded by
-    /// `padding`; outside it the distance is bounded from below by the way to the box.
+    /// `None` for an empty cloud (or one with a non-finite point, which no grid can hold). The
+    /// grid spans the cloud's bounding box padded by `padding`, its cells grown as needed to
+    /// stay within a fixed number; outside it the distance is bounded from below by the way to
+    /// the box.
     pub fn build(points: &[Point3<f64>], cell: f64, padding: f64) -> Option<DistanceGrid> {
         let first = points.first()?;
         let (mut lo, mut hi) = (first.coords, first.coords);
@@ -320,15 +332,16 @@ impl DistanceGrid {
         let pad = Vector3::repeat(padding + cell);
         let origin = Point3::from(lo - pad);
         let extent = hi + pad - origin.coords;
-        let dims_for = |cell: f64| -> [usize; 3] {
-            [0, 1, 2].map(|a| ((extent[a] / cell).ceil() as usize).max(1) + 1)
-        };
-        let mut cell = cell;
-        let mut dims = dims_for(cell);
-        while dims.iter().product::<usize>() > MAX_GRID_CELLS {
-            cell *= 1.5;
-            dims = dims_for(cell);
+        if !(extent.iter().all(|e| e.is_finite()) && cell > 0.0) {
+            return None;
         }
+        // Counted in f64, so that a huge extent grows the cells instead of overflowing.
+        let cells_for = |cell: f64| [0, 1, 2].map(|a| (extent[a] / cell).ceil().max(1.0) + 1.0);
+        let mut cell = cell;
+        while cells_for(cell).iter().product::<f64>() > MAX_GRID_CELLS as f64 {
+            cell *= 1.5;
+        }
+        let dims = cells_for(cell).map(|n| n as usize);
         let [nx, ny, _] = dims;
         let index = |p: &Point3<f64>| -> usize {
             let i = ((p.x - origin.x) / cell).round() as usize;
@@ -546,6 +559,23 @@ pub fn cloud_from_depth(
 mod tests {
     use super::*;
     use nalgebra::{Translation3, UnitQuaternion};
+
+    /// A camera.json with `cx: 1e300` put points at ~1e297 m; the grid builder then indexed
+    /// out of bounds (a saturating cast and a wrapping `+ 1`) and the solver panicked.
+    #[test]
+    fn far_and_non_finite_points_neither_panic_nor_blow_up_the_grid() {
+        let near = Point3::new(0.5, 0.0, 0.1);
+        let far = [Point3::new(1e297, 0.0, 0.0), Point3::new(0.0, -1e297, 0.0)];
+        let grid = DistanceGrid::build(&[near, far[0], far[1]], 0.01, 0.25).expect("a grid");
+        assert!(grid.dims.iter().product::<usize>() <= MAX_GRID_CELLS);
+        assert!(
+            DistanceGrid::build(&[near, Point3::new(f64::NAN, 0.0, 0.0)], 0.01, 0.25).is_none()
+        );
+        let world = CollisionWorld::empty().with_cloud(vec![near, far[0], far[1]]);
+        assert_eq!(world.cloud, vec![near]);
+        let view = world.view(&[]);
+        assert!((view.signed_distance(&Point3::new(0.5, 0.0, 0.2)) - 0.1).abs() < 0.02);
+    }
 
     #[test]
     fn box_distance_is_signed_and_exact_on_faces_and_corners() {
