@@ -177,6 +177,13 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
             .success()
     );
     register(&registry, "j-fifo.toml", &fifo, "");
+    // Skipped without a word before: a symlink loop and a dangling link.
+    std::os::unix::fs::symlink(registry.join("k-loop.toml"), registry.join("k-loop.toml")).unwrap();
+    std::os::unix::fs::symlink(
+        tmp.path().join("gone.toml"),
+        registry.join("l-dangling.toml"),
+    )
+    .unwrap();
     fs::write(registry.join("notes.txt"), "ignored: not a .toml").unwrap();
 
     let out = trex_host(&registry, &tmp.path().join("h.json"), &["tools", "--json"]);
@@ -204,6 +211,8 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
         ("h-not-elf.toml", "cannot be opened as a shared library"),
         ("i-truncated.toml", "the library is truncated"),
         ("j-fifo.toml", "is not a regular file (a FIFO)"),
+        ("k-loop.toml", "cannot read"),
+        ("l-dangling.toml", "cannot read"),
     ];
     for (file, phrase) in expect {
         let line = err

@@ -34,7 +34,7 @@ fn print_text(registry: &Registry) {
     for tool in &registry.tools {
         let calls = registry.measured_calls(tool);
         let time = match registry.avg_exec_time_s(tool) {
-            Some(t) if calls > 0 => format!("{t:.4} s mean over {calls} calls"),
+            Some(t) if calls > 0 => format!("{t:.4} s ({calls} calls measured)"),
             Some(t) => format!("{t:.4} s (prior, not yet measured)"),
             None => "not yet measured".to_string(),
         };

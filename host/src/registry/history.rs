@@ -13,11 +13,23 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 const VERSION: u32 = 1;
 
-/// Calls and total seconds of one tool.
-#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq)]
+/// How many of a tool's most recent calls the estimate looks at.
+pub const RECENT_CALLS: usize = 100;
+/// The share of those calls left out at each end: a 10 % trimmed mean.
+const TRIM: f64 = 0.1;
+/// Below this many recent calls there is too little to trim: the plain mean.
+const MIN_TO_TRIM: usize = 10;
+
+/// Calls and seconds of one tool.
+#[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct ToolStats {
+    /// Calls measured, ever.
     pub calls: u64,
+    /// Their seconds, summed.
     pub total_s: f64,
+    /// The seconds of the most recent calls, oldest first, at most [`RECENT_CALLS`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub recent_s: Vec<f64>,
 }
 
 impl ToolStats {
@@ -26,9 +38,23 @@ impl ToolStats {
     pub fn add(&mut self, seconds: f64) {
         self.calls = self.calls.saturating_add(1);
         self.total_s += seconds;
+        self.recent_s.push(seconds);
+        let excess = self.recent_s.len().saturating_sub(RECENT_CALLS);
+        self.recent_s.drain(..excess);
     }
 
+    /// The paper's "average historical execution time", made robust: the mean of the most
+    /// recent [`RECENT_CALLS`] calls with the slowest and the fastest 10 % left out, so that one
+    /// pathological call (a cold cache, a swapped-out page) cannot make a millisecond tool look
+    /// like a slow one. With fewer than 10 recent calls, the plain mean of every call.
     pub fn mean_s(&self) -> Option<f64> {
+        if self.recent_s.len() >= MIN_TO_TRIM {
+            let mut sorted = self.recent_s.clone();
+            sorted.sort_by(f64::total_cmp);
+            let cut = (sorted.len() as f64 * TRIM).floor() as usize;
+            let kept = &sorted[cut..sorted.len() - cut];
+            return Some(kept.iter().sum::<f64>() / kept.len() as f64);
+        }
         (self.calls > 0).then(|| self.total_s / self.calls as f64)
     }
 }
@@ -192,8 +218,10 @@ enum Corrupt {
     Json(#[from] serde_json::Error),
     #[error("version {0} is not {VERSION}")]
     Version(u32),
-    #[error("'{tool}' has total_s {total_s}")]
-    Total { tool: String, total_s: f64 },
+    #[error("'{tool}' has a time of {seconds} s")]
+    Seconds { tool: String, seconds: f64 },
+    #[error("'{tool}' keeps {len} recent calls, more than {RECENT_CALLS}")]
+    Recent { tool: String, len: usize },
 }
 
 fn parse(bytes: &[u8]) -> Result<History, Corrupt> {
@@ -202,10 +230,19 @@ fn parse(bytes: &[u8]) -> Result<History, Corrupt> {
         return Err(Corrupt::Version(history.version));
     }
     for (tool, stats) in &history.tools {
-        if !(stats.total_s.is_finite() && stats.total_s >= 0.0) {
-            return Err(Corrupt::Total {
+        let bad = std::iter::once(stats.total_s)
+            .chain(stats.recent_s.iter().copied())
+            .find(|s| !(s.is_finite() && *s >= 0.0));
+        if let Some(seconds) = bad {
+            return Err(Corrupt::Seconds {
                 tool: tool.clone(),
-                total_s: stats.total_s,
+                seconds,
+            });
+        }
+        if stats.recent_s.len() > RECENT_CALLS {
+            return Err(Corrupt::Recent {
+                tool: tool.clone(),
+                len: stats.recent_s.len(),
             });
         }
     }
@@ -310,6 +347,33 @@ mod tests {
             .collect();
         kept.sort();
         assert_eq!(kept, ["{corrupt 0", "{corrupt 1", "{corrupt 2"]);
+    }
+
+    /// One pathological call (58 ms among calls of 1.3 ms) moved the plain mean to several
+    /// times the tool's usual time; the trimmed mean of the recent calls does not move.
+    #[test]
+    fn one_outlier_does_not_move_the_estimate() {
+        let mut stats = ToolStats::default();
+        for i in 0..30 {
+            stats.add(0.0013 + 1e-5 * f64::from(i % 3));
+        }
+        let before = stats.mean_s().unwrap();
+        stats.add(0.058);
+        let after = stats.mean_s().unwrap();
+        assert!((after - before).abs() < 1e-4, "{before} → {after}");
+        assert!(
+            stats.total_s / stats.calls as f64 > 0.003,
+            "the plain mean would have moved"
+        );
+        for _ in 0..200 {
+            stats.add(0.002);
+        }
+        assert_eq!(stats.recent_s.len(), RECENT_CALLS);
+        assert!(
+            (stats.mean_s().unwrap() - 0.002).abs() < 1e-12,
+            "it follows a real change"
+        );
+        assert_eq!(stats.calls, 231);
     }
 
     #[test]

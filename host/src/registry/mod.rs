@@ -157,8 +157,11 @@ impl Registry {
         history_path: &Path,
     ) -> Result<Registry, RegistryError> {
         let mut files = Vec::new();
+        let mut unreadable = Vec::new();
         for dir in dirs {
-            files.extend(toml_files(dir.as_ref())?);
+            let (found, bad) = toml_files(dir.as_ref())?;
+            files.extend(found);
+            unreadable.extend(bad);
         }
         let loaded = history::load(history_path)?;
         let mut registry = Registry {
@@ -171,6 +174,7 @@ impl Registry {
             history_warning: loaded.warning,
             vlm: None,
         };
+        registry.problems.extend(unreadable);
         for file in files {
             match registry.load_entry(&file) {
                 Ok(tool) => registry.tools.push(tool),
@@ -381,15 +385,38 @@ impl Registry {
     }
 }
 
-fn toml_files(dir: &Path) -> Result<Vec<PathBuf>, RegistryError> {
+/// The `*.toml` regular files of `dir`, sorted, and a problem for each `*.toml` that is not
+/// one (a dangling link, a symlink loop, a FIFO — reading a FIFO would block).
+fn toml_files(dir: &Path) -> Result<(Vec<PathBuf>, Vec<Problem>), RegistryError> {
     let read = std::fs::read_dir(dir).map_err(|source| RegistryError::Dir {
         dir: dir.to_path_buf(),
         source,
     })?;
-    let mut files: Vec<PathBuf> = read
+    let mut paths: Vec<PathBuf> = read
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
-    files.sort();
-    Ok(files)
+    paths.sort();
+    let (mut files, mut problems) = (Vec::new(), Vec::new());
+    for file in paths {
+        match std::fs::metadata(&file) {
+            Ok(m) if m.is_file() => files.push(file),
+            Ok(m) if m.is_dir() => {}
+            Ok(_) => problems.push(Problem {
+                error: EntryError::Invalid {
+                    file: file.clone(),
+                    reason: "not a regular file".into(),
+                },
+                file,
+            }),
+            Err(source) => problems.push(Problem {
+                error: EntryError::Read {
+                    file: file.clone(),
+                    source,
+                },
+                file,
+            }),
+        }
+    }
+    Ok((files, problems))
 }
