@@ -1,12 +1,12 @@
 //! The sandboxed engine: compile a stage's script once, evaluate its cost functions many times.
 
 use std::collections::BTreeSet;
-use std::sync::Arc;
 
 use nalgebra::Isometry3;
 use rhai::{ASTNode, CallFnOptions, Dynamic, EvalAltResult, Expr, Scope};
+use trex_sandbox::calls::{self, CallError};
+use trex_sandbox::{Failure, Output};
 
-use crate::calls;
 use crate::prelude;
 use crate::reps::Reps;
 use crate::values::{PoseVal, RepsVal};
@@ -44,6 +44,23 @@ impl Default for Limits {
 /// Nesting depth of expressions, at top level and inside functions. Fixed (not in [`Limits`])
 /// because it guards the parser's own recursion, not the cost of a call.
 pub const MAX_EXPR_DEPTH: usize = 64;
+
+impl Limits {
+    /// The sandbox's limits: these, the fixed expression depth, no limit on variables (Rhai's
+    /// default) and no time budget (a cost call is bounded by its operations).
+    fn sandbox(&self) -> trex_sandbox::Limits {
+        trex_sandbox::Limits {
+            max_operations: self.max_operations,
+            max_call_levels: self.max_call_levels,
+            max_expr_depth: MAX_EXPR_DEPTH,
+            max_string_size: self.max_string_size,
+            max_array_size: self.max_array_size,
+            max_map_size: self.max_map_size,
+            max_variables: usize::MAX,
+            time_budget: None,
+        }
+    }
+}
 
 /// An error from compiling or evaluating a constraint script. Every one names the stage, and
 /// (for evaluation) the function called.
@@ -135,8 +152,6 @@ fn list(names: &[String]) -> String {
     }
 }
 
-type Logger = Arc<dyn Fn(&str) + Send + Sync>;
-
 /// The constraint-script engine: the sandbox, the limits and the prelude. `Send + Sync`: share
 /// one between solver threads.
 pub struct Engine {
@@ -144,6 +159,8 @@ pub struct Engine {
     limits: Limits,
     /// Every native function a script can call: name → the argument counts it accepts.
     natives: calls::Arities,
+    /// `limits` as the sandbox enforces them, for naming the one a call hit.
+    sandbox_limits: trex_sandbox::Limits,
 }
 
 impl Default for Engine {
@@ -157,65 +174,38 @@ impl Engine {
     /// in it), the few standard packages scripts need, the prelude, and `limits`. `print` and
     /// `debug` go nowhere until [`Engine::with_logger`].
     pub fn new(limits: Limits) -> Engine {
-        use rhai::packages::{
-            ArithmeticPackage, BasicArrayPackage, BasicIteratorPackage, BasicMapPackage,
-            BasicMathPackage, BasicStringPackage, LogicPackage, MoreStringPackage, Package,
-        };
-        let mut rhai = rhai::Engine::new_raw();
-        // Deliberately not LanguageCorePackage: it brings `sleep` (wall time outside the
-        // operation limit), `exit` and `parse_json`, none of which a cost function needs.
-        // The packages are flattened into one module: every call that misses the prelude
-        // (operators on numbers, with fast operators off) then costs one lookup, not eight.
-        let mut standard = rhai::Module::new();
-        for package in [
-            ArithmeticPackage::new().as_shared_module(),
-            LogicPackage::new().as_shared_module(),
-            BasicMathPackage::new().as_shared_module(),
-            BasicArrayPackage::new().as_shared_module(),
-            BasicMapPackage::new().as_shared_module(),
-            BasicIteratorPackage::new().as_shared_module(),
-            BasicStringPackage::new().as_shared_module(),
-            MoreStringPackage::new().as_shared_module(),
-        ] {
-            standard.combine_flatten((*package).clone());
-        }
-        rhai.register_global_module(standard.into());
+        // The sandbox: the standard packages flattened into one module (every call that misses
+        // the prelude — operators on numbers, with fast operators off — then costs one lookup,
+        // not eight), no `eval`, undefined variables a compile error (found before any solve
+        // starts), the limits, output dropped.
+        let sandbox_limits = limits.sandbox();
+        let mut rhai = trex_sandbox::engine(&sandbox_limits);
         // With fast operators on, int/int `/` would bypass the prelude's float division.
         rhai.set_fast_operators(false);
-        rhai.disable_symbol("eval");
         // Full optimisation evaluates prelude calls on constants once, at compile time:
         // `vec3(0, 0, 0.05)`, `rad(60)`, `up()` become constants. Every prelude function is pure.
         rhai.set_optimization_level(rhai::OptimizationLevel::Full);
-        // An undefined variable is then a compile error, found before any solve starts.
-        rhai.set_strict_variables(true);
-        rhai.set_max_operations(limits.max_operations);
-        rhai.set_max_call_levels(limits.max_call_levels);
-        rhai.set_max_expr_depths(MAX_EXPR_DEPTH, MAX_EXPR_DEPTH);
-        rhai.set_max_string_size(limits.max_string_size);
-        rhai.set_max_array_size(limits.max_array_size);
-        rhai.set_max_map_size(limits.max_map_size);
-        rhai.on_print(|_| {});
-        rhai.on_debug(|_, _, _| {});
         prelude::register(&mut rhai);
         let natives = calls::native_arities(&rhai);
         Engine {
             rhai,
             limits,
             natives,
+            sandbox_limits,
         }
     }
 
     /// Routes the scripts' `print(x)` and `debug(x)` to `logger` (never to stdout).
     /// `debug` lines carry the stage and line: `[stage line 3] text`.
     pub fn with_logger(mut self, logger: impl Fn(&str) + Send + Sync + 'static) -> Engine {
-        let logger: Logger = Arc::new(logger);
-        let print = Arc::clone(&logger);
-        self.rhai.on_print(move |text| print(text));
-        self.rhai.on_debug(move |text, source, pos| {
-            let stage = source.unwrap_or("?");
-            match pos.line() {
-                Some(line) => logger(&format!("[{stage} line {line}] {text}")),
-                None => logger(&format!("[{stage}] {text}")),
+        trex_sandbox::set_logger(&mut self.rhai, move |output| match output {
+            Output::Print(text) => logger(text),
+            Output::Debug { text, source, line } => {
+                let stage = source.unwrap_or("?");
+                match line {
+                    Some(line) => logger(&format!("[{stage} line {line}] {text}")),
+                    None => logger(&format!("[{stage}] {text}")),
+                }
             }
         });
         self
@@ -254,8 +244,8 @@ impl Engine {
                     .to_owned(),
             ));
         }
-        if let Some((line, message)) = self.unknown_call(&ast) {
-            return Err(compile_error(line, message));
+        if let Err(err) = calls::check_calls(&ast, &self.natives) {
+            return Err(compile_error(err.line(), unknown_call_message(&err)));
         }
         ast.set_source(stage);
 
@@ -282,19 +272,20 @@ impl Engine {
         })
     }
 
-    /// The first call to a function that exists neither in the script nor in the prelude
-    /// with that many arguments: plan validation sends it back to the VLM before any solve.
-    fn unknown_call(&self, ast: &rhai::AST) -> Option<(Option<usize>, String)> {
-        calls::unknown_call(ast, &self.natives, &|name| {
-            format!(
-                "unknown function `{name}`: it is neither in the prelude nor defined in the script"
-            )
-        })
-    }
-
     /// Markdown documentation of everything a script can use, for the VLM's prompt.
     pub fn prelude_doc() -> &'static str {
         prelude::DOC
+    }
+}
+
+/// A call to a function that exists neither in the script nor in the prelude with that many
+/// arguments: plan validation sends it back to the VLM before any solve.
+fn unknown_call_message(err: &CallError) -> String {
+    match err {
+        CallError::Unknown { .. } => {
+            format!("{err}: it is neither in the prelude nor defined in the script")
+        }
+        CallError::WrongArity { .. } => err.to_string(),
     }
 }
 
@@ -492,57 +483,29 @@ impl Evaluator<'_> {
     fn error(&self, function: &str, err: EvalAltResult) -> ConstraintError {
         let stage = self.script.stage.clone();
         let function = function.to_owned();
-        let outer_line = err.position().line();
-        let mut helpers = Vec::new();
-        let mut err = err;
-        while let EvalAltResult::ErrorInFunctionCall(name, _, inner, _) = err {
-            helpers.push(name);
-            err = *inner;
+        let mut failure = Failure::of(err);
+        let line = failure.line;
+        if let Some(kind) = failure.limit() {
+            return ConstraintError::Limit {
+                stage,
+                function,
+                what: kind.what().to_owned(),
+                limit: self.engine.sandbox_limits.value(kind),
+                line,
+            };
         }
-        let line = err.position().line().or(outer_line);
-        let limits = &self.engine.limits;
-        let limit = |what: &str, limit: u64| ConstraintError::Limit {
-            stage: stage.clone(),
-            function: function.clone(),
-            what: what.to_owned(),
-            limit,
-            line,
-        };
-        match &err {
-            EvalAltResult::ErrorTooManyOperations(..) => {
-                return limit("operations", limits.max_operations);
-            }
-            EvalAltResult::ErrorStackOverflow(..) => {
-                return limit("call depth", limits.max_call_levels as u64);
-            }
-            EvalAltResult::ErrorTooManyVariables(..) => {
-                return limit("variables", self.engine.rhai.max_variables() as u64);
-            }
-            EvalAltResult::ErrorDataTooLarge(what, ..) => {
-                return if what.contains("string") {
-                    limit("string size", limits.max_string_size as u64)
-                } else if what.contains("map") {
-                    limit("map size", limits.max_map_size as u64)
-                } else {
-                    limit("array size", limits.max_array_size as u64)
-                };
-            }
-            _ => {}
-        }
-        err.clear_position();
-        let mut message = match &err {
+        failure.error.clear_position();
+        let mut message = match &failure.error {
             // A script's own `throw "…"`, and the prelude's errors: the text alone reads best.
             EvalAltResult::ErrorRuntime(value, ..) if value.is_string() => value.to_string(),
             other => other.to_string(),
         };
-        if let Some(hint) = hint(&err, &message) {
+        if let Some(hint) = hint(&failure.error, &message) {
             message.push_str("; ");
             message.push_str(hint);
         }
-        // Rhai already unwrapped the called function itself: these are its helpers, outermost first.
-        if !helpers.is_empty() {
-            message.push_str(&format!(" (in {})", helpers.join(" → ")));
-        }
+        // Rhai already unwrapped the called function itself: these are its helpers.
+        message.push_str(&failure.in_helpers());
         ConstraintError::Runtime {
             stage,
             function,

@@ -20,7 +20,6 @@
 //! assert!(cost < 1e-9);
 //! ```
 
-pub mod calls;
 mod engine;
 mod prelude;
 mod reps;

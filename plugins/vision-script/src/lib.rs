@@ -3,9 +3,9 @@
 //! The paper's VLM tools (`VLMTaskPointExtractor`, `VLMTaskVectorExtractor`) prompt a VLM to
 //! "generate extraction code that invokes multiple basic vision tools" — hue segmentation,
 //! saturation and brightness thresholds, area filtering, edges — and run it locally. Here that
-//! code is a **vision script**: Rhai, in a raw engine with no file, network, module, time or
-//! `eval` access, over a documented set of operators on the RGB-D frame in pixel space
-//! ([`PRELUDE`], which the tools put in the VLM's prompt):
+//! code is a **vision script**: Rhai, in the raw engine trex-sandbox builds (no file, network,
+//! module, time or `eval` access), over a documented set of operators on the RGB-D frame in
+//! pixel space ([`PRELUDE`], which the tools put in the VLM's prompt):
 //!
 //! * image masks: `color_mask("red")` (trex-vision's colour words), `hsv_mask`,
 //!   `rgb_distance_mask`, `depth_mask`, `height_mask`, `top_face`;

@@ -6,7 +6,8 @@ use crate::ops::{self, Budget, Context};
 use rhai::{Dynamic, EvalAltResult};
 use serde_json::Value;
 use std::sync::{Arc, Mutex, OnceLock};
-use trex_constraints::calls::Arities;
+use trex_sandbox::calls::{self, Arities, CallError};
+use trex_sandbox::{Failure, LimitKind, Output};
 
 /// Resource limits of one script run. Each is enforced; hitting one is a
 /// [`ScriptError::Limit`].
@@ -52,6 +53,23 @@ impl Default for Limits {
             max_map_size: 1_000,
             max_variables: 1_000,
             max_script_chars: 20_000,
+        }
+    }
+}
+
+impl Limits {
+    /// The sandbox's share of the limits (the pixel work and the script's length are this
+    /// crate's own). No time budget yet: the operation count and the pixel work bound a run.
+    fn sandbox(&self) -> trex_sandbox::Limits {
+        trex_sandbox::Limits {
+            max_operations: self.max_operations,
+            max_call_levels: self.max_call_levels,
+            max_expr_depth: self.max_expr_depth,
+            max_string_size: self.max_string_size,
+            max_array_size: self.max_array_size,
+            max_map_size: self.max_map_size,
+            max_variables: self.max_variables,
+            time_budget: None,
         }
     }
 }
@@ -210,9 +228,7 @@ impl Sandbox {
                 message,
             }
         })?;
-        if let Some((line, message)) = unknown_call(&ast) {
-            return Err(ScriptError::Compile { line, message });
-        }
+        check_calls(&ast)?;
         let result_line = ast.statements().last().and_then(|s| s.position().line());
         let outcome = engine.eval_ast::<Dynamic>(&ast);
         if ctx.budget.exceeded() {
@@ -240,38 +256,20 @@ impl Sandbox {
         })
     }
 
+    /// The sandboxed engine (output dropped without a `log`), with the operators on `ctx`.
     fn engine(&self, ctx: &Arc<Context>, log: Option<&Log>) -> rhai::Engine {
-        let mut rhai = rhai::Engine::new_raw();
-        rhai.register_global_module(standard_module());
-        rhai.disable_symbol("eval");
+        let mut rhai = trex_sandbox::engine(&self.limits.sandbox());
         // No optimisation: the unknown-function check must see every call, dead code included.
         rhai.set_optimization_level(rhai::OptimizationLevel::None);
-        // An undefined variable is a compile error, found before anything runs.
-        rhai.set_strict_variables(true);
-        let l = &self.limits;
-        rhai.set_max_operations(l.max_operations);
-        rhai.set_max_call_levels(l.max_call_levels);
-        rhai.set_max_expr_depths(l.max_expr_depth, l.max_expr_depth);
-        rhai.set_max_string_size(l.max_string_size);
-        rhai.set_max_array_size(l.max_array_size);
-        rhai.set_max_map_size(l.max_map_size);
-        rhai.set_max_variables(l.max_variables);
-        match log {
-            Some(log) => {
-                let (print, debug) = (Arc::clone(log), Arc::clone(log));
-                rhai.on_print(move |text| push_log(&print, text.to_string()));
-                rhai.on_debug(move |text, _, pos| {
-                    let line = pos
-                        .line()
-                        .map(|l| format!("line {l}: "))
-                        .unwrap_or_default();
-                    push_log(&debug, format!("{line}{text}"));
-                });
-            }
-            None => {
-                rhai.on_print(|_| {});
-                rhai.on_debug(|_, _, _| {});
-            }
+        if let Some(log) = log {
+            let log = Arc::clone(log);
+            trex_sandbox::set_logger(&mut rhai, move |output| match output {
+                Output::Print(text) => push_log(&log, text.to_string()),
+                Output::Debug { text, line, .. } => {
+                    let line = line.map(|l| format!("line {l}: ")).unwrap_or_default();
+                    push_log(&log, format!("{line}{text}"));
+                }
+            });
         }
         ops::register(&mut rhai, ctx);
         rhai
@@ -279,71 +277,40 @@ impl Sandbox {
 
     /// Turns a Rhai error into a [`ScriptError`] with the line of the innermost failure.
     fn error(&self, err: EvalAltResult) -> ScriptError {
-        let outer_line = err.position().line();
-        let mut helpers = Vec::new();
-        let mut err = err;
-        while let EvalAltResult::ErrorInFunctionCall(name, _, inner, _) = err {
-            helpers.push(name);
-            err = *inner;
+        let mut failure = Failure::of(err);
+        let line = failure.line;
+        if let Some(kind) = failure.limit() {
+            return ScriptError::Limit {
+                what: kind.what().into(),
+                limit: self.limits.sandbox().value(kind),
+                line,
+                hint: limit_hint(kind).into(),
+            };
         }
-        let line = err.position().line().or(outer_line);
-        let l = &self.limits;
-        let limit = |what: &str, limit: u64, hint: &str| ScriptError::Limit {
-            what: what.into(),
-            limit,
-            line,
-            hint: hint.into(),
-        };
-        match &err {
-            EvalAltResult::ErrorTooManyOperations(..) => {
-                return limit(
-                    "operations",
-                    l.max_operations,
-                    "the script runs too long (an endless or very long loop?); operators work \
-                     on whole masks, so loops over pixels are never needed",
-                );
-            }
-            EvalAltResult::ErrorStackOverflow(..) => {
-                return limit(
-                    "call depth",
-                    l.max_call_levels as u64,
-                    "functions call each other too deeply (unbounded recursion?)",
-                );
-            }
-            EvalAltResult::ErrorTooManyVariables(..) => {
-                return limit("variables", l.max_variables as u64, "use fewer variables");
-            }
-            EvalAltResult::ErrorDataTooLarge(what, ..) => {
-                let what = what.to_lowercase();
-                return if what.contains("string") {
-                    limit(
-                        "string size",
-                        l.max_string_size as u64,
-                        "a string grew too long",
-                    )
-                } else if what.contains("map") {
-                    limit("map size", l.max_map_size as u64, "a map grew too large")
-                } else {
-                    limit(
-                        "array size",
-                        l.max_array_size as u64,
-                        "an array grew too large",
-                    )
-                };
-            }
-            _ => {}
-        }
-        err.clear_position();
-        let mut message = match &err {
+        failure.error.clear_position();
+        let mut message = match &failure.error {
             // The operators' own errors and a script's `throw "…"`: the text reads best alone.
             EvalAltResult::ErrorRuntime(value, ..) if value.is_string() => value.to_string(),
             EvalAltResult::ErrorFunctionNotFound(signature, ..) => not_found_hint(signature),
             other => other.to_string(),
         };
-        if !helpers.is_empty() {
-            message.push_str(&format!(" (in {})", helpers.join(" → ")));
-        }
+        message.push_str(&failure.in_helpers());
         ScriptError::Runtime { line, message }
+    }
+}
+
+/// What to do about hitting `kind`, for the VLM.
+fn limit_hint(kind: LimitKind) -> &'static str {
+    match kind {
+        LimitKind::Operations | LimitKind::Time => {
+            "the script runs too long (an endless or very long loop?); operators work on whole \
+             masks, so loops over pixels are never needed"
+        }
+        LimitKind::CallDepth => "functions call each other too deeply (unbounded recursion?)",
+        LimitKind::Variables => "use fewer variables",
+        LimitKind::StringSize => "a string grew too long",
+        LimitKind::MapSize => "a map grew too large",
+        LimitKind::ArraySize => "an array grew too large",
     }
 }
 
@@ -359,35 +326,6 @@ fn push_log(log: &Log, mut text: String) {
     }
 }
 
-/// The Rhai packages a script may use, flattened into one module, built once per process.
-/// Deliberately not `LanguageCorePackage`: it brings `sleep` (wall time outside the operation
-/// limit), `exit` and `parse_json`, none of which a vision script needs.
-fn standard_module() -> rhai::Shared<rhai::Module> {
-    static STANDARD: OnceLock<rhai::Shared<rhai::Module>> = OnceLock::new();
-    STANDARD
-        .get_or_init(|| {
-            use rhai::packages::{
-                ArithmeticPackage, BasicArrayPackage, BasicIteratorPackage, BasicMapPackage,
-                BasicMathPackage, BasicStringPackage, LogicPackage, MoreStringPackage, Package,
-            };
-            let mut standard = rhai::Module::new();
-            for package in [
-                ArithmeticPackage::new().as_shared_module(),
-                LogicPackage::new().as_shared_module(),
-                BasicMathPackage::new().as_shared_module(),
-                BasicArrayPackage::new().as_shared_module(),
-                BasicMapPackage::new().as_shared_module(),
-                BasicIteratorPackage::new().as_shared_module(),
-                BasicStringPackage::new().as_shared_module(),
-                MoreStringPackage::new().as_shared_module(),
-            ] {
-                standard.combine_flatten((*package).clone());
-            }
-            standard.into()
-        })
-        .clone()
-}
-
 /// Name → argument counts of every function a script can call natively (the standard
 /// packages and the operators), read once from an engine's signatures.
 fn natives() -> &'static Arities {
@@ -401,7 +339,7 @@ fn natives() -> &'static Arities {
             max_array_size: 0,
         });
         let engine = Sandbox::default().engine(&ctx, None);
-        trex_constraints::calls::native_arities(&engine)
+        calls::native_arities(&engine)
     })
 }
 
@@ -424,14 +362,21 @@ fn placeholder_request<'a>(rgb: &'a [u8], depth: &'a [f32]) -> trex_plugin_api::
     }
 }
 
-/// The first call to a function that exists neither in the script nor natively with that
-/// many arguments, as (line, message): `open("/etc/passwd")` is an error before anything runs.
-fn unknown_call(ast: &rhai::AST) -> Option<(Option<usize>, String)> {
-    trex_constraints::calls::unknown_call(ast, natives(), &|name| {
-        format!(
-            "unknown function `{name}`: it is neither a vision-script operator nor defined in \
-             the script (scripts cannot read files, the environment or the network)"
-        )
+/// Refuses a call to a function that exists neither in the script nor natively with that
+/// many arguments: `open("/etc/passwd")` is an error before anything runs.
+fn check_calls(ast: &rhai::AST) -> Result<(), ScriptError> {
+    calls::check_calls(ast, natives()).map_err(|err| {
+        let message = match &err {
+            CallError::Unknown { .. } => format!(
+                "{err}: it is neither a vision-script operator nor defined in the script \
+                 (scripts cannot read files, the environment or the network)"
+            ),
+            CallError::WrongArity { .. } => err.to_string(),
+        };
+        ScriptError::Compile {
+            line: err.line(),
+            message,
+        }
     })
 }
 
