@@ -306,67 +306,7 @@ fn boolean() -> Value {
 /// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
 /// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
 pub fn extract_json(text: &str) -> Result<Value, String> {
-    let trimmed = text.trim();
-    if trimmed.is_empty() {
-        return Err("the answer is empty".into());
-    }
-    let whole = serde_json::from_str::<Value>(trimmed);
-    if let Ok(value) = whole {
-        return Ok(value);
-    }
-    if let Some(fenced) = fenced_block(trimmed)
-        && let Ok(value) = serde_json::from_str::<Value>(fenced)
-    {
-        return Ok(value);
-    }
-    if let Some(object) = first_object(trimmed)
-        && let Ok(value) = serde_json::from_str::<Value>(object)
-    {
-        return Ok(value);
-    }
-    let reason = whole.err().map(|e| e.to_string()).unwrap_or_default();
-    Err(format!("the answer is not JSON ({reason})"))
-}
-
-fn fenced_block(text: &str) -> Option<&str> {
-    let start = text.find("```")?;
-    let after = &text[start + 3..];
-    // Skip the info string (`json`) up to the end of the fence line.
-    let body_start = after.find('\n')? + 1;
-    let body = &after[body_start..];
-    let end = body.find("```")?;
-    Some(body[..end].trim())
-}
-
-/// The first `{ … }` whose braces balance, outside JSON strings.
-fn first_object(text: &str) -> Option<&str> {
-    let start = text.find('{')?;
-    let mut depth = 0usize;
-    let mut in_string = false;
-    let mut escaped = false;
-    for (i, c) in text[start..].char_indices() {
-        if in_string {
-            match c {
-                _ if escaped => escaped = false,
-                '\\' => escaped = true,
-                '"' => in_string = false,
-                _ => {}
-            }
-            continue;
-        }
-        match c {
-            '"' => in_string = true,
-            '{' => depth += 1,
-            '}' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some(&text[start..start + i + 1]);
-                }
-            }
-            _ => {}
-        }
-    }
-    None
+    trex_sandbox::json::extract(text).map_err(|e| e.to_string())
 }
 
 /// Parses an answer into `T` (and the JSON it came as), with an error fit to show the model:

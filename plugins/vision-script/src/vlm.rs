@@ -4,6 +4,7 @@
 
 use serde_json::Value;
 use trex_plugin_api::{CompletionRequest, ErrorKind, Host, ImageInput, PluginError};
+use trex_sandbox::json::{self, JsonError};
 
 /// What was wrong with one answer.
 #[derive(Clone, Debug, PartialEq)]
@@ -149,63 +150,12 @@ fn clip(text: &str, max: usize) -> &str {
 /// host already hands over JSON alone when a schema was given; this also reads answers that
 /// wrapped it in prose.)
 pub fn json_answer(answer: &str) -> Result<Value, Problem> {
-    let trimmed = answer.trim();
-    if trimmed.is_empty() {
-        return Err(Problem::internal("the answer is empty"));
-    }
-    let whole = serde_json::from_str::<Value>(trimmed);
-    if let Ok(value) = whole {
-        return Ok(value);
-    }
-    let candidates = [fenced(trimmed).map(|(_, body)| body), first_object(trimmed)];
-    for candidate in candidates.into_iter().flatten() {
-        if let Ok(value) = serde_json::from_str::<Value>(candidate) {
-            return Ok(value);
-        }
-    }
-    let why = whole.err().map(|e| e.to_string()).unwrap_or_default();
-    Err(Problem::internal(format!(
-        "the answer is not JSON ({why}); answer with the JSON object the schema describes"
-    )))
-}
-
-/// The first fenced block: (info string, body).
-fn fenced(text: &str) -> Option<(&str, &str)> {
-    let start = text.find("```")?;
-    let after = &text[start + 3..];
-    let line_end = after.find('\n')?;
-    let body = &after[line_end + 1..];
-    let end = body.find("```")?;
-    Some((after[..line_end].trim(), body[..end].trim()))
-}
-
-/// From the first `{` to its matching `}`, outside strings.
-fn first_object(text: &str) -> Option<&str> {
-    let start = text.find('{')?;
-    let (mut depth, mut in_string, mut escaped) = (0usize, false, false);
-    for (i, c) in text[start..].char_indices() {
-        if in_string {
-            match c {
-                _ if escaped => escaped = false,
-                '\\' => escaped = true,
-                '"' => in_string = false,
-                _ => {}
-            }
-            continue;
-        }
-        match c {
-            '"' => in_string = true,
-            '{' => depth += 1,
-            '}' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some(&text[start..start + i + 1]);
-                }
-            }
-            _ => {}
-        }
-    }
-    None
+    json::extract(answer).map_err(|err| match err {
+        JsonError::Empty => Problem::internal(err.to_string()),
+        JsonError::NotJson { .. } => Problem::internal(format!(
+            "{err}; answer with the JSON object the schema describes"
+        )),
+    })
 }
 
 /// The script in an answer: the `script` field of its JSON, or — from a server that ignored
@@ -213,12 +163,12 @@ fn first_object(text: &str) -> Option<&str> {
 pub fn script_answer(answer: &str) -> Result<String, Problem> {
     let trimmed = answer.trim();
     if serde_json::from_str::<Value>(trimmed).is_err()
-        && let Some((info, body)) = fenced(trimmed)
-        && matches!(info, "rhai" | "rust" | "")
-        && !body.is_empty()
-        && serde_json::from_str::<Value>(body).is_err()
+        && let Some(fence) = json::first_fence(trimmed)
+        && matches!(fence.info, "rhai" | "rust" | "")
+        && !fence.body.is_empty()
+        && serde_json::from_str::<Value>(fence.body).is_err()
     {
-        return Ok(body.to_string());
+        return Ok(fence.body.to_string());
     }
     match json_answer(answer) {
         Ok(Value::Object(map)) => match map.get("script") {
