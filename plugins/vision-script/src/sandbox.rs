@@ -176,7 +176,8 @@ impl Sandbox {
         crate::PRELUDE
     }
 
-    /// Compiles and runs `script` on `frame`, on a thread of its own (see [`STACK_BYTES`]).
+    /// Compiles and runs `script` on `frame`, on a thread of its own with a 32 MiB stack, so
+    /// that the engine's bounded recursion fits whatever thread the host calls the tool on.
     pub fn run(&self, frame: &Arc<ScriptFrame>, script: &str) -> Result<Run, ScriptError> {
         std::thread::scope(|scope| {
             let spawned = std::thread::Builder::new()

@@ -2,7 +2,7 @@
 //!
 //! Built once over a point set (a model cloud at `open`), queried many times. The tree is
 //! implicit: the points are reordered so that each range's median splits it, and only the
-//! split axis of each median is stored. Ranges of [`LEAF`] points or fewer are scanned.
+//! split axis of each median is stored. Ranges of eight points or fewer are scanned.
 
 use crate::cloud::Vec3;
 
