@@ -38,22 +38,37 @@ pub enum EntryError {
         /// The I/O failure.
         source: std::io::Error,
     },
+    /// The TOML does not parse (or names an unknown key).
     #[error("{file}:{line}: {reason}")]
     Syntax {
+        /// The registry file.
         file: PathBuf,
+        /// The line at fault.
         line: usize,
+        /// The parser's message.
         reason: String,
     },
+    /// The TOML parses but a value is unusable.
     #[error("{file}: {reason}")]
-    Invalid { file: PathBuf, reason: String },
+    Invalid {
+        /// The registry file.
+        file: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The library is nowhere it was looked for.
     #[error(
         "{file}: library '{library}' not found (looked in {looked}); build it with \
          `cargo build --release -p {package}` (or the package that builds it), or fix `library`"
     )]
     LibraryMissing {
+        /// The registry file.
         file: PathBuf,
+        /// The library as written.
         library: String,
+        /// The paths tried, comma-separated.
         looked: String,
+        /// The cargo package that usually builds it.
         package: String,
     },
     /// The library is there but is not a loadable trex plugin.
@@ -98,6 +113,7 @@ pub enum EntryError {
 }
 
 impl Entry {
+    /// Reads and parses the registry file `file`.
     pub fn read(file: &Path) -> Result<Entry, EntryError> {
         let text = std::fs::read_to_string(file).map_err(|source| EntryError::Read {
             file: file.to_path_buf(),
@@ -106,6 +122,8 @@ impl Entry {
         Self::parse(file, &text)
     }
 
+    /// Parses `text` as the registry file `file` (named in errors; the library resolves
+    /// against its directory).
     pub fn parse(file: &Path, text: &str) -> Result<Entry, EntryError> {
         let parsed: EntryToml = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(1);

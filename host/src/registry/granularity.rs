@@ -21,6 +21,7 @@ use trex_plugin_api::{Extraction, Representation, RepresentationKind, SubImage};
 /// One object's crop, as fine granularity used it.
 #[derive(Debug, Clone)]
 pub struct Crop {
+    /// The object it was cut around.
     pub object: String,
     /// The sub-image tool that cut it.
     pub tool: String,
@@ -35,34 +36,58 @@ pub struct Crop {
 /// Why fine granularity could not be served (the chosen tool's own errors pass through).
 #[derive(Debug, thiserror::Error)]
 pub enum GranularityError {
+    /// The tool takes no object names, so there is nothing to crop around.
     #[error(
         "fine granularity crops around each object, but {tool} is not asked for objects \
          (its inputs name none); use coarse"
     )]
-    NoObjectInput { tool: String },
+    NoObjectInput {
+        /// The tool asked for at fine granularity.
+        tool: String,
+    },
+    /// No objects were asked for.
     #[error("fine granularity for {tool} needs at least one object to crop around")]
-    NoObjects { tool: String },
+    NoObjects {
+        /// The tool asked for.
+        tool: String,
+    },
+    /// No `sub_image` tool is registered to crop with.
     #[error(
         "fine granularity for '{object}' needs a sub_image tool (such as LocalSubImageExtractor) \
          in the registry to crop with; none is registered"
     )]
-    NoCropTool { object: String },
+    NoCropTool {
+        /// The object to crop around.
+        object: String,
+    },
+    /// The sub-image tool failed on the object.
     #[error("fine granularity for '{object}': cropping with {crop_tool} failed: {error}")]
     CropFailed {
+        /// The object to crop around.
         object: String,
+        /// The sub-image tool.
         crop_tool: String,
+        /// Its failure.
         error: Box<RegistryError>,
     },
+    /// The sub-image tool's answer cannot be cut from the frame.
     #[error("fine granularity for '{object}': {crop_tool}'s sub-image is unusable: {error}")]
     BadCrop {
+        /// The object to crop around.
         object: String,
+        /// The sub-image tool.
         crop_tool: String,
+        /// What is wrong with its sub-image.
         error: CropError,
     },
+    /// The chosen tool failed on the crop.
     #[error("fine granularity for '{object}', on {crop_tool}'s crop: {error}")]
     OnCrop {
+        /// The object cropped around.
         object: String,
+        /// The sub-image tool that cut the crop.
         crop_tool: String,
+        /// The chosen tool's failure.
         error: Box<RegistryError>,
     },
 }

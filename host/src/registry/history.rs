@@ -59,24 +59,33 @@ impl ToolStats {
     }
 }
 
+/// The history file's content.
 #[derive(Serialize, Deserialize, Clone, Debug, Default, PartialEq)]
 pub struct History {
+    /// The format's version (1).
     pub version: u32,
+    /// Per tool, by name.
     pub tools: BTreeMap<String, ToolStats>,
 }
 
+/// Why the history file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum HistoryError {
+    /// An I/O step failed.
     #[error("history {path}: {action}: {source}")]
     Io {
+        /// The history file.
         path: PathBuf,
+        /// What was being done.
         action: &'static str,
+        /// The I/O failure.
         source: std::io::Error,
     },
 }
 
 /// The outcome of reading the history file.
 pub struct Loaded {
+    /// What the file held (empty when it was missing or set aside).
     pub history: History,
     /// Set when the file was unreadable and has been moved aside: say so to the user.
     pub warning: Option<String>,

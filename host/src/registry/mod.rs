@@ -27,9 +27,13 @@ use trex_plugin_api::{
 
 /// A registered tool: its manifest, where it came from, and (once used) the opened instance.
 pub struct RegisteredTool {
+    /// What the plugin says it is.
     pub manifest: Manifest,
+    /// The registry file that registered it.
     pub file: PathBuf,
+    /// The library loaded.
     pub library: PathBuf,
+    /// The registry file's `[config]` table, as JSON.
     pub config: Value,
     /// The registry file's `[conformance]` options for `check`.
     pub conformance: Option<Value>,
@@ -38,6 +42,7 @@ pub struct RegisteredTool {
 }
 
 impl RegisteredTool {
+    /// The tool's name, as plans and the CoG use it.
     pub fn name(&self) -> &str {
         &self.manifest.name
     }
@@ -85,21 +90,45 @@ impl std::fmt::Display for Problem {
     }
 }
 
+/// Why the registry could not be loaded or a tool call failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RegistryError {
+    /// A registry directory cannot be listed.
     #[error("{dir}: cannot read the registry directory: {source}")]
     Dir {
+        /// The directory.
         dir: PathBuf,
+        /// The I/O failure.
         source: std::io::Error,
     },
+    /// No tool of that name is registered.
     #[error("no tool named '{name}' in the registry (registered: {known})")]
-    UnknownTool { name: String, known: String },
+    UnknownTool {
+        /// The name asked for.
+        name: String,
+        /// The registered names, comma-separated.
+        known: String,
+    },
+    /// The tool refused the call or failed (its kind says whose fault).
     #[error("{tool}: {error}")]
-    Plugin { tool: String, error: PluginError },
+    Plugin {
+        /// The tool.
+        tool: String,
+        /// Its error.
+        error: PluginError,
+    },
+    /// The tool answered with something the ABI's contract forbids.
     #[error("{tool} returned an unusable result: {}", problems.join("; "))]
-    Garbage { tool: String, problems: Vec<String> },
+    Garbage {
+        /// The tool.
+        tool: String,
+        /// What is wrong with its answer.
+        problems: Vec<String>,
+    },
+    /// The history file could not be read or written.
     #[error(transparent)]
     History(#[from] history::HistoryError),
+    /// Fine granularity could not be served.
     #[error(transparent)]
     Granularity(#[from] GranularityError),
 }
@@ -137,11 +166,15 @@ pub struct Registry {
 /// One timed call (or, at fine granularity, one call per object on its crop): the result in
 /// the camera frame and in the world frame.
 pub struct ToolResult {
+    /// The tool called.
     pub tool: String,
     /// The tool's own time (at fine granularity, the sum over its calls on the crops).
     pub elapsed_s: f64,
+    /// Its answer as the plugin gave it, in the camera frame.
     pub camera: Extraction,
+    /// The answer in the world frame.
     pub world: WorldExtraction,
+    /// How it was called.
     pub granularity: Granularity,
     /// Fine granularity's crops, one per object, in order; empty for coarse.
     pub crops: Vec<Crop>,
