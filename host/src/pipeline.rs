@@ -22,7 +22,8 @@ use trex_sim::execute::{Event, ExecOptions, execute};
 use trex_sim::render::{Camera, render};
 use trex_sim::rng::Rng;
 use trex_sim::{Scene, Verdict, World};
-use trex_solver::{PlanTrajectory, SolverOptions, solve_plan};
+use trex_solver::{SolverOptions, solve_plan};
+use trex_trajectory::PlanTrajectory;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {

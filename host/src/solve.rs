@@ -6,7 +6,8 @@ use trex_constraints::Reps;
 use trex_frame::Frame;
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
-use trex_solver::{CollisionWorld, PlanTrajectory, SolverOptions, cloud_from_depth, solve_plan};
+use trex_solver::{CollisionWorld, SolverOptions, cloud_from_depth, solve_plan};
+use trex_trajectory::PlanTrajectory;
 
 /// What the solve command needs besides the files it reads.
 pub struct SolveSetup {

@@ -7,7 +7,7 @@ use crate::world::{DT, GraspOutcome, World};
 use nalgebra::Isometry3;
 use serde::Serialize;
 use trex_robot::Robot;
-use trex_solver::{GripperCommand, PlanTrajectory};
+use trex_trajectory::{GripperCommand, PlanTrajectory};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {

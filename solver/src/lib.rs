@@ -29,7 +29,7 @@
 //!   deeper than an end near it), self-collision and path constraints. Grasps end in a
 //!   straight approach along the gripper axis. Then a clarabel QP smooths the joint path
 //!   inside a trust region, kept only if it passes the same checks.
-//! - **Output** ([`trajectory`], [`safety`]): waypoints are FK of their joints, timed at a
+//! - **Output** ([`trajectory`] — the `trex-trajectory` crate — and [`safety`]): waypoints are FK of their joints, timed at a
 //!   fraction of the joint speed limits; [`check_trajectory`] gates every stage.
 
 pub mod body;
@@ -42,7 +42,8 @@ pub mod problem;
 pub mod safety;
 pub mod smoothing;
 pub mod subgoal;
-pub mod trajectory;
+/// The `trajectory.json` types, from [`trex_trajectory`] (kept at this path for callers).
+pub use trex_trajectory as trajectory;
 
 pub use body::BodyModel;
 pub use collision::{CollisionWorld, Exclusion, SceneShape, SceneView, Shape, cloud_from_depth};

@@ -1,6 +1,9 @@
 //! `trajectory.json` (DESIGN.md "Action sequence"): per stage the waypoints — world pose
 //! (4×4 row-major), gripper command, joint positions, time from the start of the plan — and
 //! the solver's report. Poses are FK of the joint positions (× the base pose), always.
+//!
+//! Plain data in its own crate: the solver writes it, the simulator follows it and the host
+//! stores it, and none of them needs the others to read it.
 
 use serde::{Deserialize, Serialize};
 
@@ -8,16 +11,20 @@ use serde::{Deserialize, Serialize};
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum GripperCommand {
+    /// Open the gripper (release).
     Open,
+    /// Close the gripper (grasp).
     Close,
     /// Keep whatever the gripper is doing.
     Hold,
 }
 
+/// One timed point of a stage's trajectory.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Waypoint {
     /// World pose of the TCP, 4×4 row-major.
     pub pose: [[f64; 4]; 4],
+    /// What the gripper does on reaching this waypoint.
     pub gripper: GripperCommand,
     /// Joint positions, radians.
     pub joints: Vec<f64>,
@@ -43,15 +50,19 @@ pub enum StageStatus {
 }
 
 impl StageStatus {
+    /// Whether the stage is [`StageStatus::Solved`].
     pub fn is_solved(self) -> bool {
         self == StageStatus::Solved
     }
 }
 
+/// When a constraint function must hold.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ConstraintRole {
+    /// At the stage's end pose.
     Subgoal,
+    /// At every waypoint of the stage's path.
     Path,
 }
 
@@ -59,14 +70,19 @@ pub enum ConstraintRole {
 /// worst along the path for path constraints.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct ConstraintCost {
+    /// The constraint function's name in the stage's code (`fn` in the JSON).
     #[serde(rename = "fn")]
     pub function: String,
+    /// Subgoal or path constraint (`type` in the JSON).
     #[serde(rename = "type")]
     pub role: ConstraintRole,
+    /// The cost, `f64::MAX` where it was not finite.
     pub cost: f64,
+    /// Whether the cost is within the solver's constraint tolerance.
     pub satisfied: bool,
 }
 
+/// Whether the stage's poses have inverse-kinematics solutions.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum IkStatus {
@@ -78,15 +94,21 @@ pub enum IkStatus {
     NotRun,
 }
 
+/// What the solver measured on one stage.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct StageReport {
+    /// The final cost of every constraint function of the stage, subgoal ones first.
     pub costs: Vec<ConstraintCost>,
     /// Smallest signed distance between the moving geometry (gripper, held object, arm) and
     /// the scene over the trajectory, metres; `null` when the scene is empty.
     pub min_collision_distance: Option<f64>,
+    /// Whether inverse kinematics succeeded.
     pub ik: IkStatus,
+    /// Wall-clock seconds spent on the subgoal search.
     pub subgoal_time_s: f64,
+    /// Wall-clock seconds spent on the path.
     pub path_time_s: f64,
+    /// Wall-clock seconds spent on the whole stage.
     pub solve_time_s: f64,
     /// Cost-function evaluations, subgoal and path together.
     pub evaluations: usize,
@@ -96,6 +118,7 @@ pub struct StageReport {
 }
 
 impl StageReport {
+    /// A report of nothing: no costs, IK not run, zero times, no reason.
     pub fn empty() -> StageReport {
         StageReport {
             costs: Vec::new(),
@@ -110,21 +133,29 @@ impl StageReport {
     }
 }
 
+/// One stage of the plan: its outcome, its waypoints (empty unless solved) and its report.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct StageTrajectory {
+    /// The stage's name in the plan.
     pub name: String,
+    /// How the stage ended.
     pub status: StageStatus,
+    /// The timed trajectory, in order.
     pub waypoints: Vec<Waypoint>,
+    /// What the solver measured.
     pub report: StageReport,
 }
 
+/// The whole `trajectory.json`: the plan's stages in order.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct PlanTrajectory {
+    /// The task instruction of the plan.
     pub instruction: String,
     /// The robot base in the world, 4×4 row-major (identity when world = base).
     pub world_from_base: [[f64; 4]; 4],
     /// True when every stage is solved. Stages after the first failed one are not attempted.
     pub complete: bool,
+    /// The stages attempted, in plan order.
     pub stages: Vec<StageTrajectory>,
 }
 
@@ -136,6 +167,7 @@ impl PlanTrajectory {
         serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
     }
 
+    /// Reads a `trajectory.json` text.
     pub fn from_json(text: &str) -> Result<PlanTrajectory, serde_json::Error> {
         serde_json::from_str(text)
     }
