@@ -13,6 +13,7 @@
 //! assert!(solution.position_error < 1e-9);
 //! ```
 
+mod closed_form;
 mod error;
 mod ik;
 mod model;

@@ -7,16 +7,16 @@
 //!
 //! The URDF's chain differs from the DH model only by constant transforms: `base` (URDF base
 //! link → DH frame 0; a 180° turn about z in the ROS-Industrial convention) and `tool` (DH
-//! frame 6 → the URDF tip, e.g. the gripper's TCP). [`Robot::with_ur_closed_form`] measures
-//! both from the URDF and verifies the match before it enables the closed form.
+//! frame 6 → the URDF tip, e.g. the gripper's TCP). [`Robot::with_ur_closed_form`](crate::Robot::with_ur_closed_form)
+//! (in `closed_form`) measures both from the URDF and verifies the match before it enables
+//! the closed form.
+//!
+//! This module is the DH model alone: it knows nothing of [`Robot`](crate::Robot), so the
+//! model can hold a [`UrClosedForm`] without the two modules depending on each other.
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
-
-use crate::error::RobotError;
-use crate::model::{JointKind, Robot};
-use crate::rng::XorShift64;
 
 /// The six non-zero DH lengths of a UR arm, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -164,53 +164,6 @@ pub(crate) fn solve_dh(p: &UrParams, t06: &Isometry3<f64>, q6_hint: f64) -> Vec<
     out
 }
 
-impl Robot {
-    /// Enables the UR closed form for this chain. The chain must have six revolute joints and
-    /// match the DH model `params` up to constant base and tool transforms, which are measured
-    /// from the URDF (joint 1's frame at q = 0 sits d1 above DH frame 0) and then verified at
-    /// random joint vectors to 1e-9.
-    pub fn with_ur_closed_form(mut self, params: UrParams) -> Result<Robot, RobotError> {
-        if self.dof() != 6 || (0..6).any(|i| self.joint_kind(i) != JointKind::Revolute) {
-            return Err(RobotError::ClosedForm {
-                problem: format!(
-                    "needs 6 revolute joints, the chain `{}` → `{}` has {} moving joints",
-                    self.base_link(),
-                    self.tip_link(),
-                    self.dof()
-                ),
-            });
-        }
-        let base = self.joints[0].origin * Translation3::new(0.0, 0.0, -params.d1);
-        let zero = [0.0; 6];
-        let tool = (base * dh_fk(&params, &zero)).inverse() * self.fk(&zero);
-        let mut rng = XorShift64::new(0x0DE5);
-        for _ in 0..32 {
-            let q: [f64; 6] = std::array::from_fn(|_| rng.uniform(-PI, PI));
-            let (dp, dr) = pose_error(&self.fk(&q), &(base * dh_fk(&params, &q) * tool));
-            if dp > 1e-9 || dr > 1e-9 {
-                return Err(RobotError::ClosedForm {
-                    problem: format!(
-                        "the URDF chain does not match the DH parameters {params:?}: at q = {q:?} \
-                         they differ by {dp:.3e} m, {dr:.3e} rad"
-                    ),
-                });
-            }
-        }
-        self.closed_form = Some(UrClosedForm { params, base, tool });
-        Ok(self)
-    }
-
-    /// The same robot with the closed form switched off: [`Robot::ik`] then goes numerical.
-    pub fn without_closed_form(mut self) -> Robot {
-        self.closed_form = None;
-        self
-    }
-
-    pub fn has_closed_form(&self) -> bool {
-        self.closed_form.is_some()
-    }
-}
-
 /// (position error m, rotation error rad) between two poses.
 pub(crate) fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     (
@@ -222,6 +175,7 @@ pub(crate) fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rng::XorShift64;
 
     #[test]
     fn wrap_range() {

@@ -3,9 +3,19 @@
 //! recorded moment of the execution. Tolerances are a few millimetres or degrees: rapier's
 //! contacts interpenetrate by 1–2 mm and a settled object rocks a little.
 
-use crate::scene::JointKind;
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
+
+/// How an object's joint moves. The scene declares it, the world simulates it and a check
+/// reads the travel along it. It lives here, with the states checks judge, so that `scene`
+/// (which holds the checks) depends on this module and not the other way round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Slides along its axis; travel in metres.
+    Prismatic,
+    /// Turns about its axis; travel in radians.
+    Revolute,
+}
 
 /// One object at one moment.
 #[derive(Debug, Clone)]

@@ -26,7 +26,7 @@
 //! support = "green block"
 //! ```
 
-use crate::check::Check;
+use crate::check::{Check, JointKind};
 use crate::rng::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -369,12 +369,6 @@ pub struct Joint {
     pub limits: [f64; 2],
     pub stiffness: f64,
     pub damping: f64,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum JointKind {
-    Prismatic,
-    Revolute,
 }
 
 /// A validated object.

@@ -3,8 +3,8 @@
 //! links are not in the physics: the solver keeps them clear of the scene, and a kinematic
 //! arm would only add contacts the real robot's controller would stop on.
 
-use crate::check::{ObjectState, Snapshot};
-use crate::scene::{JointKind, Object, Scene, Shape};
+use crate::check::{JointKind, ObjectState, Snapshot};
+use crate::scene::{Object, Scene, Shape};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rapier3d_f64::parry::query;
 use rapier3d_f64::parry::shape::{Cuboid, SharedShape};
