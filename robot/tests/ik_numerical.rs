@@ -212,9 +212,19 @@ fn numerical_ik_is_deterministic_and_checks_its_inputs() {
         robot.ik_numerical(&nan, &seed, &options),
         Err(IkError::Unreachable { .. })
     ));
-    // A seed far outside the limits is brought in first, and the answer is within them.
+    // A seed far outside the limits is brought in first, and the answer is within them. The
+    // target is FK of joints within the limits, so with 40 restarts it must be reached.
     let wild = [100.0, -50.0, 9.0, 0.0, 0.0, 1e6];
-    if let Ok(sol) = robot.ik_numerical(&target, &wild, &options) {
-        assert!(robot.within_limits(&sol.q));
-    }
+    let sol = robot
+        .ik_numerical(&target, &wild, &options)
+        .unwrap_or_else(|e| panic!("a reachable target from a wild seed: {e}"));
+    assert!(robot.within_limits(&sol.q), "{:?} outside the limits", sol.q);
+    let reached = robot.fk(&sol.q);
+    let position_error = (reached.translation.vector - target.translation.vector).norm();
+    let rotation_error = reached.rotation.angle_to(&target.rotation);
+    assert!(
+        position_error <= options.position_tolerance
+            && rotation_error <= options.rotation_tolerance,
+        "FK of the answer is {position_error:.2e} m, {rotation_error:.2e} rad from the target"
+    );
 }
