@@ -76,7 +76,9 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
         );
     }
     // The centre points themselves, against the simulator's truth (never seen by the tools):
-    // the top-face centres, within the toolkit's 2 cm.
+    // the top-face centres. Measured 3.0 mm (red) and 2.8 mm (green) on this seeded scene:
+    // 4 mm leaves rounding room and still fails a centre that drifted (the toolkit's own
+    // tolerance is 2 cm, far looser than what the demo achieves).
     let reps = read_json(&out.join("representations.json"));
     for name in ["red block", "green block"] {
         let truth = scene.object(name).unwrap().pose.translation.vector
@@ -89,7 +91,7 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
         );
         let error = (got - truth).norm();
         println!("{name}: centre point {:.1} mm from the truth", error * 1e3);
-        assert!(error < 0.02, "{name}: {error} m");
+        assert!(error <= 0.004, "{name}: {:.1} mm from the truth", error * 1e3);
     }
     // ...and nowhere near the blue block, which the plan does not use.
     let blue = scene.object("blue block").unwrap().pose.translation.vector;
