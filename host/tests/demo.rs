@@ -91,7 +91,11 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
         );
         let error = (got - truth).norm();
         println!("{name}: centre point {:.1} mm from the truth", error * 1e3);
-        assert!(error <= 0.004, "{name}: {:.1} mm from the truth", error * 1e3);
+        assert!(
+            error <= 0.004,
+            "{name}: {:.1} mm from the truth",
+            error * 1e3
+        );
     }
     // ...and nowhere near the blue block, which the plan does not use.
     let blue = scene.object("blue block").unwrap().pose.translation.vector;

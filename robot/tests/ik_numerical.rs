@@ -218,7 +218,11 @@ fn numerical_ik_is_deterministic_and_checks_its_inputs() {
     let sol = robot
         .ik_numerical(&target, &wild, &options)
         .unwrap_or_else(|e| panic!("a reachable target from a wild seed: {e}"));
-    assert!(robot.within_limits(&sol.q), "{:?} outside the limits", sol.q);
+    assert!(
+        robot.within_limits(&sol.q),
+        "{:?} outside the limits",
+        sol.q
+    );
     let reached = robot.fk(&sol.q);
     let position_error = (reached.translation.vector - target.translation.vector).norm();
     let rotation_error = reached.rotation.angle_to(&target.rotation);

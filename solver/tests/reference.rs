@@ -74,9 +74,12 @@ fn safe_again(
     }
 }
 
+/// Every trial of one reference problem: which were solved, which were not (and why), and the
+/// stage timings. A trial that is not solved is recorded and the run goes on, so a failure
+/// reports the rate over all trials and every failing start, not just the first one.
 struct Tally {
-    solved: usize,
     trials: usize,
+    failures: Vec<String>,
     total: Vec<f64>,
     subgoal: Vec<f64>,
     path: Vec<f64>,
@@ -85,32 +88,54 @@ struct Tally {
 impl Tally {
     fn new() -> Tally {
         Tally {
-            solved: 0,
             trials: 0,
+            failures: vec![],
             total: vec![],
             subgoal: vec![],
             path: vec![],
         }
     }
-    fn add(&mut self, t: &PlanTrajectory) {
+
+    /// Records trial `label` (started from `q`); true if every stage was solved, so the
+    /// caller goes on to check the trajectory.
+    fn add(&mut self, label: usize, q: &[f64], t: &PlanTrajectory) -> bool {
         self.trials += 1;
-        if t.complete {
-            self.solved += 1;
-        }
         for s in &t.stages {
             self.total.push(s.report.solve_time_s);
             self.subgoal.push(s.report.subgoal_time_s);
             self.path.push(s.report.path_time_s);
         }
+        if !t.complete {
+            self.failures
+                .push(format!("trial {label} from {q:?}: {}", describe(t)));
+        }
+        t.complete
     }
+
+    fn solved(&self) -> usize {
+        self.trials - self.failures.len()
+    }
+
     fn print(&mut self, name: &str) {
         println!(
             "{name}: {}/{} solved; per stage median: solve {:.2} ms, subgoal {:.2} ms, path {:.2} ms",
-            self.solved,
+            self.solved(),
             self.trials,
             1e3 * median(&mut self.total),
             1e3 * median(&mut self.subgoal),
             1e3 * median(&mut self.path)
+        );
+    }
+
+    /// The reference problems claim every start solves: `expected` trials, none failed.
+    fn assert_all_solved(&self, name: &str, expected: usize) {
+        assert_eq!(self.trials, expected, "{name}: trials run");
+        assert!(
+            self.failures.is_empty(),
+            "{name}: {}/{} solved; unsolved:\n{}",
+            self.solved(),
+            self.trials,
+            self.failures.join("\n")
         );
     }
 }
@@ -148,8 +173,9 @@ fn pick_and_place_with_points() {
             &options,
         )
         .unwrap();
-        tally.add(&t);
-        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        if !tally.add(i, q, &t) {
+            continue;
+        }
         fk_consistent(&robot, &t);
         let red = Point3::new(0.45, -0.15, 0.025);
         safe_again(&robot, &p.world, &t, &[("red block", red)]);
@@ -178,7 +204,7 @@ fn pick_and_place_with_points() {
         );
     }
     tally.print(p.name);
-    assert_eq!(tally.solved, tally.trials);
+    tally.assert_all_solved(p.name, trials());
 }
 
 #[test]
@@ -201,8 +227,9 @@ fn offset_with_the_same_orientation_with_poses() {
             &options,
         )
         .unwrap();
-        tally.add(&t);
-        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        if !tally.add(i, q, &t) {
+            continue;
+        }
         fk_consistent(&robot, &t);
         safe_again(
             &robot,
@@ -212,7 +239,7 @@ fn offset_with_the_same_orientation_with_poses() {
         );
     }
     tally.print(p.name);
-    assert_eq!(tally.solved, tally.trials);
+    tally.assert_all_solved(p.name, trials());
 }
 
 #[test]
@@ -235,8 +262,9 @@ fn tilt_a_cup_over_another_with_vectors() {
             &options,
         )
         .unwrap();
-        tally.add(&t);
-        assert!(t.complete, "trial {i} from {q:?}: {}", describe(&t));
+        if !tally.add(i, q, &t) {
+            continue;
+        }
         fk_consistent(&robot, &t);
         safe_again(
             &robot,
@@ -246,7 +274,7 @@ fn tilt_a_cup_over_another_with_vectors() {
         );
     }
     tally.print(p.name);
-    assert_eq!(tally.solved, tally.trials);
+    tally.assert_all_solved(p.name, trials());
 }
 
 #[test]
@@ -305,8 +333,9 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
             &options,
         )
         .unwrap();
-        tally.add(&t);
-        assert!(t.complete, "trial {used} from {q:?}: {}", describe(&t));
+        if !tally.add(used, q, &t) {
+            continue;
+        }
         fk_consistent(&robot, &t);
         safe_again(&robot, &world, &t, &[]);
         // The box is cleared by at least 1 cm at every waypoint, by every sphere of the robot.
@@ -339,7 +368,7 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
     }
     assert_eq!(used, trials(), "not enough suitable starts");
     tally.print(p.name);
-    assert_eq!(tally.solved, tally.trials);
+    tally.assert_all_solved(p.name, trials());
 }
 
 #[test]
