@@ -17,8 +17,11 @@ pub enum RobotError {
         source: Box<RobotError>,
     },
     /// Malformed XML or a URDF element urdf-rs rejects (its message says which).
-    #[error("invalid URDF: {message}")]
-    Parse { message: String },
+    #[error("invalid URDF: {source}")]
+    Parse {
+        #[source]
+        source: urdf_rs::UrdfError,
+    },
     #[error("link `{link}` is not in the URDF (it has: {available})")]
     UnknownLink { link: String, available: String },
     #[error("the URDF has two links named `{link}`")]
@@ -58,6 +61,18 @@ pub enum RobotError {
     BadHome { problem: String },
     #[error("UR closed form: {problem}")]
     ClosedForm { problem: String },
+}
+
+impl RobotError {
+    /// True when the URDF (or the chain, home pose or parameters asked of it) is at fault;
+    /// false when the file could not be read, a runtime failure.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            RobotError::Io { .. } => false,
+            RobotError::InFile { source, .. } => source.is_bad_input(),
+            _ => true,
+        }
+    }
 }
 
 /// Why inverse kinematics returned no joint vector.

@@ -99,9 +99,7 @@ impl Robot {
     /// 0 within their limits. Mesh collision geometry is skipped (see
     /// [`Robot::mesh_collisions_ignored`]).
     pub fn from_urdf_str(xml: &str, base_link: &str, tip_link: &str) -> Result<Robot, RobotError> {
-        let urdf = urdf_rs::read_from_string(xml).map_err(|e| RobotError::Parse {
-            message: e.to_string(),
-        })?;
+        let urdf = urdf_rs::read_from_string(xml).map_err(|source| RobotError::Parse { source })?;
         Robot::from_urdf(&urdf, base_link, tip_link)
     }
 

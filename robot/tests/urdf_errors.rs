@@ -176,6 +176,10 @@ fn file_errors_name_the_file() {
     let err = Robot::from_urdf_file(missing, "a", "b").unwrap_err();
     assert!(matches!(err, RobotError::Io { .. }));
     assert!(err.to_string().contains("/nonexistent/robot.urdf"), "{err}");
+    // An unreadable file is a runtime failure, and the io error is kept for the caller.
+    assert!(!err.is_bad_input());
+    let io = std::error::Error::source(&err).and_then(|e| e.downcast_ref::<std::io::Error>());
+    assert_eq!(io.map(|e| e.kind()), Some(std::io::ErrorKind::NotFound));
 
     let dir = std::env::temp_dir().join(format!("trex-robot-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -188,6 +192,10 @@ fn file_errors_name_the_file() {
         m.starts_with(&format!("URDF file {}: link `nope`", path.display())),
         "{m}"
     );
+    assert!(
+        err.is_bad_input(),
+        "a chain the file does not have is the input's fault"
+    );
     assert_eq!(Robot::from_urdf_file(&path, "a", "c").unwrap().dof(), 2);
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -199,4 +207,17 @@ fn the_bundled_file_on_disk_is_the_compiled_in_one() {
     assert_eq!(on_disk, UR5E_URDF);
     let r = Robot::from_urdf_file(&path, "base_link", "tcp").unwrap();
     assert_eq!(r.dof(), 6);
+}
+
+#[test]
+fn malformed_xml_keeps_the_parser_error_as_its_source() {
+    let err = Robot::from_urdf_str("<robot name=\"t\"><link", "a", "b").unwrap_err();
+    assert!(matches!(err, RobotError::Parse { .. }), "{err:?}");
+    assert!(err.is_bad_input());
+    let source = std::error::Error::source(&err).expect("the urdf-rs error");
+    assert!(
+        err.to_string().starts_with("invalid URDF: ")
+            && err.to_string().ends_with(&source.to_string()),
+        "{err}"
+    );
 }
