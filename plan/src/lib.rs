@@ -95,35 +95,52 @@ pub struct PlanProblem {
     pub message: String,
 }
 
+/// Why a plan could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
-    #[error("{path}: cannot read: {reason}")]
-    Read { path: String, reason: String },
-    #[error("{source_name}:{line}:{column}: not a plan: {message}")]
-    Parse {
-        source_name: String,
-        line: usize,
-        column: usize,
-        message: String,
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
     },
+    /// The text is not JSON, or not a plan (missing or unknown fields, wrong types).
+    #[error(
+        "{source_name}:{}:{}: not a plan: {source}",
+        .source.line(),
+        .source.column()
+    )]
+    Parse {
+        /// What the text was named in the call: a file, "VLM answer", …
+        source_name: String,
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+impl PlanError {
+    /// True when the plan's text is at fault; false when its file could not be read, a
+    /// runtime failure.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, PlanError::Parse { .. })
+    }
 }
 
 impl Plan {
     pub fn from_file(path: &Path) -> Result<Plan, PlanError> {
-        let text = std::fs::read_to_string(path).map_err(|e| PlanError::Read {
+        let text = std::fs::read_to_string(path).map_err(|source| PlanError::Read {
             path: path.display().to_string(),
-            reason: e.to_string(),
+            source,
         })?;
         Self::from_json_str(&path.display().to_string(), &text)
     }
 
     /// Parses a plan; `source_name` names it in errors (a file, "VLM answer", …).
     pub fn from_json_str(source_name: &str, text: &str) -> Result<Plan, PlanError> {
-        serde_json::from_str(text).map_err(|e| PlanError::Parse {
+        serde_json::from_str(text).map_err(|source| PlanError::Parse {
             source_name: source_name.to_string(),
-            line: e.line(),
-            column: e.column(),
-            message: e.to_string(),
+            source,
         })
     }
 
@@ -256,6 +273,27 @@ mod tests {
         let text = err.to_string();
         assert!(text.starts_with("vlm:1:"), "{text}");
         assert!(text.contains("grip"), "{text}");
+        assert!(err.is_bad_input());
+        let json = std::error::Error::source(&err)
+            .and_then(|e| e.downcast_ref::<serde_json::Error>())
+            .expect("the serde_json error is kept");
+        assert!(text.starts_with(&format!(
+            "vlm:{}:{}: not a plan: ",
+            json.line(),
+            json.column()
+        )));
+    }
+
+    #[test]
+    fn an_unreadable_file_is_a_runtime_failure_naming_the_file() {
+        let err = Plan::from_file(Path::new("/nonexistent/plan.json")).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("/nonexistent/plan.json: cannot read: "),
+            "{err}"
+        );
+        assert!(!err.is_bad_input());
+        assert!(std::error::Error::source(&err).is_some_and(|e| e.is::<std::io::Error>()));
     }
 
     #[test]
