@@ -27,6 +27,7 @@
 //! ```
 
 use crate::check::{Check, JointKind};
+use crate::obj::ObjError;
 use crate::rng::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -35,16 +36,47 @@ use std::path::{Path, PathBuf};
 /// A scene file that could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
-    #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
-    #[error("{file}: {reason}")]
-    Syntax { file: String, reason: String },
+    /// The file could not be read.
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// Not TOML, or not a scene (unknown keys, wrong types).
+    #[error("{file}: {}", .source.to_string().trim_end())]
+    Syntax {
+        file: String,
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A value the scene cannot be built with, named by its field.
     #[error("{file}: {field}: {reason}")]
     Invalid {
         file: String,
         field: String,
         reason: String,
     },
+    /// An object's `mesh` file could not be read or is not a mesh.
+    #[error("{file}: {field}: {source}")]
+    Mesh {
+        file: String,
+        field: String,
+        #[source]
+        source: ObjError,
+    },
+}
+
+impl SceneError {
+    /// True when the scene (or a mesh it names) is at fault; false when a file could not be
+    /// read, a runtime failure.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            SceneError::Read { .. } => false,
+            SceneError::Syntax { .. } | SceneError::Invalid { .. } => true,
+            SceneError::Mesh { source, .. } => source.is_bad_input(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -403,9 +435,9 @@ pub struct Scene {
 
 impl Scene {
     pub fn load(file: &Path) -> Result<Scene, SceneError> {
-        let text = std::fs::read_to_string(file).map_err(|e| SceneError::Read {
+        let text = std::fs::read_to_string(file).map_err(|source| SceneError::Read {
             file: file.display().to_string(),
-            reason: e.to_string(),
+            source,
         })?;
         Scene::parse(file, &text)
     }
@@ -413,15 +445,22 @@ impl Scene {
     /// Parses `text` as the scene file `file` (relative paths resolve against its directory).
     pub fn parse(file: &Path, text: &str) -> Result<Scene, SceneError> {
         let name = file.display().to_string();
-        let spec: SceneFile = toml::from_str(text).map_err(|e| SceneError::Syntax {
+        let spec: SceneFile = toml::from_str(text).map_err(|source| SceneError::Syntax {
             file: name.clone(),
-            reason: e.to_string().trim_end().to_string(),
+            source,
         })?;
         let dir = file.parent().unwrap_or(Path::new("."));
-        let invalid = |field: String, reason: String| SceneError::Invalid {
-            file: name.clone(),
-            field,
-            reason,
+        let invalid = |field: String, problem: Problem| match problem {
+            Problem::Invalid(reason) => SceneError::Invalid {
+                file: name.clone(),
+                field,
+                reason,
+            },
+            Problem::Mesh(source) => SceneError::Mesh {
+                file: name.clone(),
+                field,
+                source,
+            },
         };
         let mut objects = Vec::with_capacity(spec.objects.len());
         for (i, o) in spec.objects.iter().enumerate() {
@@ -437,7 +476,7 @@ impl Scene {
             {
                 return Err(invalid(
                     format!("object[{i}] ('{}').joint.parent", o.name),
-                    format!("no object is called '{parent}'"),
+                    format!("no object is called '{parent}'").into(),
                 ));
             }
         }
@@ -446,7 +485,7 @@ impl Scene {
                 if !objects.iter().any(|o| o.name == object) {
                     return Err(invalid(
                         format!("check[{i}]"),
-                        format!("no object is called '{object}'"),
+                        format!("no object is called '{object}'").into(),
                     ));
                 }
             }
@@ -456,7 +495,7 @@ impl Scene {
             if !objects.iter().any(|o| o.name == g.object) {
                 return Err(invalid(
                     format!("goal[{i}].object"),
-                    format!("no object is called '{}'", g.object),
+                    format!("no object is called '{}'", g.object).into(),
                 ));
             }
             goals.push((g.object.clone(), pose(g.position, g.rpy_deg)));
@@ -558,11 +597,33 @@ pub fn pose(position: [f64; 3], rpy_deg: [f64; 3]) -> Isometry3<f64> {
     )
 }
 
-type FieldError = (String, String);
+/// A field (relative to the object or part being read) and what is wrong with it.
+type FieldError = (String, Problem);
+
+/// What is wrong with a field: most are a sentence; a mesh file's error is kept whole.
+enum Problem {
+    Invalid(String),
+    Mesh(ObjError),
+}
+
+impl From<String> for Problem {
+    fn from(reason: String) -> Problem {
+        Problem::Invalid(reason)
+    }
+}
+
+impl From<&str> for Problem {
+    fn from(reason: &str) -> Problem {
+        Problem::Invalid(reason.to_string())
+    }
+}
 
 fn finite(values: &[f64], field: &str) -> Result<(), FieldError> {
     match values.iter().find(|v| !v.is_finite()) {
-        Some(v) => Err((field.into(), format!("must be a finite number, not {v}"))),
+        Some(v) => Err((
+            field.into(),
+            format!("must be a finite number, not {v}").into(),
+        )),
         None => Ok(()),
     }
 }
@@ -596,7 +657,10 @@ fn object(o: &ObjectSpec, dir: &Path) -> Result<Object, FieldError> {
         ));
     }
     if !(o.mass > 0.0 && o.mass.is_finite()) {
-        return Err(("mass".into(), format!("must be positive, not {}", o.mass)));
+        return Err((
+            "mass".into(),
+            format!("must be positive, not {}", o.mass).into(),
+        ));
     }
     let joint = o.joint.as_ref().map(joint).transpose()?;
     if joint.is_some() && o.fixed {
@@ -621,7 +685,7 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
         other => {
             return Err((
                 "joint.type".into(),
-                format!("'{other}' is not a joint type (prismatic, revolute)"),
+                format!("'{other}' is not a joint type (prismatic, revolute)").into(),
             ));
         }
     };
@@ -654,8 +718,8 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
 fn positive(value: Option<f64>, field: &str, shape: &str) -> Result<f64, FieldError> {
     match value {
         Some(v) if v > 0.0 && v.is_finite() => Ok(v),
-        Some(v) => Err((field.into(), format!("must be positive, not {v}"))),
-        None => Err((field.into(), format!("a {shape} needs `{field}`"))),
+        Some(v) => Err((field.into(), format!("must be positive, not {v}").into())),
+        None => Err((field.into(), format!("a {shape} needs `{field}`").into())),
     }
 }
 
@@ -665,9 +729,12 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
         "box" => {
             let size = s
                 .size
-                .ok_or_else(|| ("size".to_string(), "a box needs `size`".to_string()))?;
+                .ok_or_else(|| ("size".to_string(), "a box needs `size`".into()))?;
             if size.iter().any(|&x| !(x > 0.0 && x.is_finite())) {
-                return Err(("size".into(), format!("must be positive, not {size:?}")));
+                return Err((
+                    "size".into(),
+                    format!("must be positive, not {size:?}").into(),
+                ));
             }
             Ok(Shape::Box {
                 half_extents: Vector3::from(size) / 2.0,
@@ -683,10 +750,10 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
         "mesh" => {
             let file = s
                 .mesh
-                .ok_or_else(|| ("mesh".to_string(), "a mesh needs `mesh`".to_string()))?;
+                .ok_or_else(|| ("mesh".to_string(), "a mesh needs `mesh`".into()))?;
             let scale = s.scale.unwrap_or(1.0);
-            let (vertices, triangles) =
-                crate::obj::read(&dir.join(file), scale).map_err(|e| ("mesh".to_string(), e))?;
+            let (vertices, triangles) = crate::obj::read(&dir.join(file), scale)
+                .map_err(|e| ("mesh".to_string(), Problem::Mesh(e)))?;
             // The physics needs a volume (the convex hull) and the camera the triangles: a
             // mesh without either is refused here, not replaced by something else later.
             let points: Vec<nalgebra::Point3<f64>> = vertices
@@ -701,7 +768,7 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
             {
                 return Err((
                     "mesh".into(),
-                    format!("{}: the mesh is flat or degenerate", file.display()),
+                    format!("{}: the mesh is flat or degenerate", file.display()).into(),
                 ));
             }
             Ok(Shape::Mesh {
@@ -712,7 +779,7 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
         "" => Err(("shape".into(), "missing".into())),
         other => Err((
             "shape".into(),
-            format!("'{other}' is not a shape (box, cylinder, sphere, mesh)"),
+            format!("'{other}' is not a shape (box, cylinder, sphere, mesh)").into(),
         )),
     }
 }

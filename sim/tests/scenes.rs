@@ -176,3 +176,61 @@ fn a_mesh_object_is_rendered_and_simulated_and_a_flat_mesh_is_refused() {
         .to_string();
     assert!(err.contains("mesh") && err.contains("flat"), "{err}");
 }
+
+#[test]
+fn scene_errors_keep_their_cause_and_say_whose_fault_they_are() {
+    use std::error::Error;
+    use trex_sim::SceneError;
+    use trex_sim::obj::ObjError;
+
+    let err = Scene::load(Path::new("/nonexistent/scene.toml")).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("/nonexistent/scene.toml: cannot read: "),
+        "{err}"
+    );
+    assert!(
+        !err.is_bad_input(),
+        "an unreadable file is a runtime failure"
+    );
+    assert!(err.source().is_some_and(|e| e.is::<std::io::Error>()));
+
+    let file = Path::new("/tmp/bad.toml");
+    let err = Scene::parse(file, "[camera\n").unwrap_err();
+    assert!(matches!(err, SceneError::Syntax { .. }), "{err:?}");
+    assert!(err.is_bad_input());
+    assert!(
+        err.to_string().starts_with("/tmp/bad.toml: ") && !err.to_string().ends_with('\n'),
+        "{err:?}"
+    );
+    assert!(err.source().is_some_and(|e| e.is::<toml::de::Error>()));
+
+    let mesh = |name: &str| {
+        format!(
+            "[[object]]\nname = \"m\"\nposition = [0.5, 0, 0]\nshape = \"mesh\"\nmesh = \"{name}\"\n"
+        )
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("scene.toml");
+    let err = Scene::parse(&file, &mesh("absent.obj")).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("object[0] ('m').mesh: cannot read ") && text.contains("absent.obj"),
+        "{text}"
+    );
+    assert!(
+        !err.is_bad_input(),
+        "a mesh file that cannot be read is a runtime failure"
+    );
+    let obj = err.source().and_then(|e| e.downcast_ref::<ObjError>());
+    assert!(matches!(obj, Some(ObjError::Read { .. })), "{err:?}");
+
+    std::fs::write(dir.path().join("broken.obj"), "v 0 0 0\nf 1 2 3\n").unwrap();
+    let err = Scene::parse(&file, &mesh("broken.obj")).unwrap_err();
+    assert!(
+        err.to_string()
+            .ends_with("broken.obj: line 2: face index 2 out of range"),
+        "{err}"
+    );
+    assert!(err.is_bad_input());
+}
