@@ -23,7 +23,8 @@ use trex_sim::execute::{Event, ExecOptions, execute};
 use trex_sim::render::{Camera, render};
 use trex_sim::rng::Rng;
 use trex_sim::{Scene, Verdict, World};
-use trex_solver::{PlanTrajectory, SolverOptions, solve_plan};
+use trex_solver::{SolverOptions, solve_plan};
+use trex_trajectory::PlanTrajectory;
 
 /// Why a run could not be made at all (a failed task is a [`Report`], not an error).
 #[derive(Debug, thiserror::Error)]
