@@ -5,8 +5,11 @@
 //! - [`world`]: rapier rigid bodies, joints, and a kinematic gripper that grasps only what is
 //!   really between its pads.
 //! - [`execute`]: follows a solved trajectory and records what happened.
+//! - [`cell`]: the simulator as a robot cell (`trex-cell`): an arm that follows joint
+//!   targets step by step and a camera that renders the world as it is now.
 //! - [`check`]: the success checks on the recorded states.
 
+pub mod cell;
 pub mod check;
 pub mod execute;
 pub mod obj;

@@ -1,0 +1,218 @@
+//! The simulator as a robot cell ([`trex_cell`]): a [`SimRobot`] that follows joint targets
+//! one physics step at a time, and a [`SimCamera`] that renders the world as it is now. Both
+//! share one [`World`], so what the camera sees is what the robot did.
+//!
+//! The cell keeps what the success checks need — the recorded snapshots and the events — and
+//! gives them back with [`SimCell::finish`].
+
+use crate::check::Snapshot;
+use crate::render::{Camera, render};
+use crate::scene::{Scene, TableSpec};
+use crate::world::{DT, GraspOutcome, World};
+use nalgebra::Isometry3;
+use std::cell::RefCell;
+use std::rc::Rc;
+use trex_cell::{CameraError, Grip, Notice, RobotError, RobotState};
+use trex_frame::Frame;
+
+/// A snapshot every this many physics steps (the `ever` checks look at them).
+pub const RECORD_EVERY: usize = 12;
+
+struct Inner {
+    world: World,
+    robot: trex_robot::Robot,
+    world_from_base: Isometry3<f64>,
+    q: Vec<f64>,
+    steps: usize,
+    trace: Vec<Snapshot>,
+    camera: Camera,
+    table: TableSpec,
+    /// Depth noise (metres, 1σ) and its generator's state.
+    noise: Option<(f64, crate::rng::Rng)>,
+}
+
+/// The world, the robot and the camera of one simulated run.
+#[derive(Clone)]
+pub struct SimCell {
+    inner: Rc<RefCell<Inner>>,
+}
+
+/// The cell's arm: [`trex_cell::Robot`] over the shared world.
+pub struct SimRobot {
+    inner: Rc<RefCell<Inner>>,
+}
+
+/// The cell's camera: [`trex_cell::Camera`] over the shared world.
+pub struct SimCamera {
+    inner: Rc<RefCell<Inner>>,
+}
+
+impl SimCell {
+    /// A cell for `scene` (already randomised) with its world, the robot at `q`, and the
+    /// scene's camera (depth noise seeded by `noise_seed`).
+    pub fn new(
+        scene: &Scene,
+        world: World,
+        robot: trex_robot::Robot,
+        world_from_base: Isometry3<f64>,
+        q: Vec<f64>,
+        noise_seed: u64,
+    ) -> SimCell {
+        let noise = (scene.camera.depth_noise_m > 0.0)
+            .then(|| (scene.camera.depth_noise_m, crate::rng::Rng::new(noise_seed)));
+        let mut inner = Inner {
+            world,
+            robot,
+            world_from_base,
+            q,
+            steps: 0,
+            trace: Vec::new(),
+            camera: Camera::from_spec(&scene.camera),
+            table: scene.table.clone(),
+            noise,
+        };
+        inner.record();
+        SimCell {
+            inner: Rc::new(RefCell::new(inner)),
+        }
+    }
+
+    /// The arm.
+    pub fn robot(&self) -> SimRobot {
+        SimRobot {
+            inner: self.inner.clone(),
+        }
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> SimCamera {
+        SimCamera {
+            inner: self.inner.clone(),
+        }
+    }
+
+    /// Holds the robot still until the objects rest (at least a quarter second, at most
+    /// `settle_s`), recording as it goes.
+    pub fn settle(&self, settle_s: f64) -> Vec<Notice> {
+        let mut inner = self.inner.borrow_mut();
+        let q = inner.q.clone();
+        let steps = (settle_s / DT).ceil() as usize;
+        let min_steps = (0.25 / DT) as usize;
+        let mut notices = Vec::new();
+        for k in 0..steps {
+            notices.extend(inner.step(&q));
+            if k >= min_steps && inner.world.settled() {
+                break;
+            }
+        }
+        inner.record();
+        notices
+    }
+
+    /// The simulated seconds so far.
+    pub fn time_s(&self) -> f64 {
+        self.inner.borrow().world.time()
+    }
+
+    /// The recorded snapshots, for the success checks.
+    pub fn trace(&self) -> Vec<Snapshot> {
+        self.inner.borrow().trace.clone()
+    }
+
+    /// The scene as it is now, without the gripper (the final frame of a run).
+    pub fn render_objects(&self) -> Frame {
+        let inner = self.inner.borrow();
+        render(
+            &inner.camera,
+            &inner.table,
+            &inner.world.drawables(false),
+            None,
+        )
+    }
+
+    /// Applies `f` to the world (a scripted disturbance, a test's teleport).
+    pub fn with_world<T>(&self, f: impl FnOnce(&mut World) -> T) -> T {
+        f(&mut self.inner.borrow_mut().world)
+    }
+}
+
+impl Inner {
+    fn tcp(&self, q: &[f64]) -> Isometry3<f64> {
+        self.world_from_base * self.robot.fk(q)
+    }
+
+    fn record(&mut self) {
+        self.trace.push(self.world.snapshot());
+    }
+
+    fn step(&mut self, q: &[f64]) -> Option<Notice> {
+        let tcp = self.tcp(q);
+        let slipped = self.world.step(&tcp);
+        self.q = q.to_vec();
+        self.steps += 1;
+        if self.steps.is_multiple_of(RECORD_EVERY) {
+            self.record();
+        }
+        slipped.map(|object| Notice {
+            time_s: self.world.time(),
+            what: format!("{object} slipped out of the grip"),
+        })
+    }
+}
+
+impl trex_cell::Robot for SimRobot {
+    fn period_s(&self) -> f64 {
+        DT
+    }
+
+    fn state(&self) -> RobotState {
+        let inner = self.inner.borrow();
+        RobotState {
+            q: inner.q.clone(),
+            time_s: inner.world.time(),
+            held: inner.world.held().map(str::to_string),
+        }
+    }
+
+    fn servo(&mut self, q: &[f64]) -> Result<Vec<Notice>, RobotError> {
+        let mut inner = self.inner.borrow_mut();
+        if q.len() != inner.q.len() || q.iter().any(|v| !v.is_finite()) {
+            return Err(RobotError::Refused(format!(
+                "{} finite joint values are needed, got {q:?}",
+                inner.q.len()
+            )));
+        }
+        Ok(inner.step(q).into_iter().collect())
+    }
+
+    fn close_gripper(&mut self) -> Result<Grip, RobotError> {
+        Ok(match self.inner.borrow_mut().world.close_gripper() {
+            GraspOutcome::Grasped { object, width } => Grip::Holding {
+                object: Some(object),
+                width_m: width,
+            },
+            GraspOutcome::Nothing => Grip::Empty,
+            GraspOutcome::TooWide { object, width } => Grip::Refused {
+                object: Some(object),
+                width_m: width,
+            },
+        })
+    }
+
+    fn open_gripper(&mut self) -> Result<Option<String>, RobotError> {
+        Ok(self.inner.borrow_mut().world.open_gripper())
+    }
+
+    fn stop(&mut self) {}
+}
+
+impl trex_cell::Camera for SimCamera {
+    fn observe(&mut self) -> Result<(Frame, f64), CameraError> {
+        let mut inner = self.inner.borrow_mut();
+        let inner = &mut *inner;
+        let drawables = inner.world.drawables(false);
+        let noise = inner.noise.as_mut().map(|(sigma, rng)| (*sigma, rng));
+        let frame = render(&inner.camera, &inner.table, &drawables, noise);
+        Ok((frame, inner.world.time()))
+    }
+}
