@@ -48,7 +48,7 @@ pub use trex_trajectory as trajectory;
 pub use body::BodyModel;
 pub use collision::{CollisionWorld, Exclusion, SceneShape, SceneView, Shape, cloud_from_depth};
 pub use path::{PathResult, PathStatus, solve_path};
-pub use plan::{SAFETY_CONTACT_TOLERANCE, solve_plan};
+pub use plan::{RobotState, SAFETY_CONTACT_TOLERANCE, StageSolver, ViewCache, solve_plan};
 pub use problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
 pub use safety::{SafetyLimits, check_trajectory};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};

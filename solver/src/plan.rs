@@ -44,15 +44,7 @@ pub fn solve_plan(
     check_inputs(robot, world_from_base, start_q)?;
     let engine = Engine::new(Limits::default());
     let body = BodyModel::new(robot);
-    let mut state = RobotState {
-        q: start_q.to_vec(),
-        time: 0.0,
-        reps: reps.clone(),
-        held: None,
-        last: None,
-        ever_grasped: Vec::new(),
-        released: None,
-    };
+    let mut state = RobotState::new(start_q, reps);
     // The scene as the plan has changed it: a released object is where it was put.
     let mut moved_world: Option<CollisionWorld> = None;
     let mut views: HashMap<(bool, Vec<String>), SceneView> = HashMap::new();
@@ -115,22 +107,111 @@ fn check_inputs(
     Ok(())
 }
 
-/// What carries from one stage to the next.
 /// Half the hand's width across its fingers (the palm, 12.5 cm): how far round a pushed
 /// object's representation the hand may touch it.
 const HAND_HALF_WIDTH: f64 = 0.0625;
 
-struct RobotState {
-    q: Vec<f64>,
-    time: f64,
+/// What carries from one stage to the next: where the robot is, what it holds, what it knows.
+/// [`solve_plan`] keeps one across the plan; a closed-loop executor keeps one across stages
+/// and updates it from what it measures (the joints, the representations re-perceived).
+#[derive(Clone, Debug)]
+pub struct RobotState {
+    /// Joint positions the next stage starts from.
+    pub q: Vec<f64>,
+    /// Seconds from the start of the plan the next stage starts at.
+    pub time: f64,
     /// Representations as last known: a held object's as at its grasp.
-    reps: Reps,
-    held: Option<Held>,
-    last: Option<Waypoint>,
+    pub reps: Reps,
+    /// The object in the hand.
+    pub held: Option<Held>,
+    /// The last waypoint executed (the safety check's continuity reference).
+    pub last: Option<Waypoint>,
     /// Objects picked up and not yet put down: their observed points are stale.
-    ever_grasped: Vec<String>,
+    pub ever_grasped: Vec<String>,
     /// Set by a release: the object as observed (its exclusion) and the motion it made.
-    released: Option<(Exclusion, Isometry3<f64>)>,
+    pub released: Option<(Exclusion, Isometry3<f64>)>,
+    /// A subgoal pose to start the next solve's search from (a re-solve of the same stage
+    /// starts where the last solution was); [`StageSolver::solve`] uses it once.
+    pub warm: Option<Isometry3<f64>>,
+}
+
+impl RobotState {
+    /// At joints `q`, time 0, holding nothing, knowing `reps`.
+    pub fn new(q: &[f64], reps: &Reps) -> RobotState {
+        RobotState {
+            q: q.to_vec(),
+            time: 0.0,
+            reps: reps.clone(),
+            held: None,
+            last: None,
+            ever_grasped: Vec::new(),
+            released: None,
+            warm: None,
+        }
+    }
+}
+
+/// The scene views a plan's stages use, cached by what they leave out (building one is the
+/// expensive part, milliseconds): keep one per collision world.
+pub type ViewCache = HashMap<(bool, Vec<String>), SceneView>;
+
+/// Solves stages one at a time, for an executor that re-perceives between them (or within
+/// them): the pieces [`solve_plan`] sets up once, held together.
+pub struct StageSolver<'a> {
+    robot: &'a Robot,
+    body: BodyModel,
+    world_from_base: Isometry3<f64>,
+    engine: Engine,
+    options: SolverOptions,
+}
+
+impl<'a> StageSolver<'a> {
+    /// A solver for `robot` standing at `world_from_base`.
+    pub fn new(
+        robot: &'a Robot,
+        world_from_base: &Isometry3<f64>,
+        options: &SolverOptions,
+    ) -> Result<StageSolver<'a>, SolveError> {
+        check_inputs(robot, world_from_base, &robot.home())?;
+        Ok(StageSolver {
+            robot,
+            body: BodyModel::new(robot),
+            world_from_base: *world_from_base,
+            engine: Engine::new(Limits::default()),
+            options: options.clone(),
+        })
+    }
+
+    /// Solves `stage` from `state` in `world` (whose views `views` caches), and on success
+    /// advances `state` past it: at the stage's last waypoint, holding what it grasped, a
+    /// released object where the hand put it ([`RobotState::released`] says how it moved).
+    pub fn solve(
+        &self,
+        stage: &Stage,
+        world: &CollisionWorld,
+        views: &mut ViewCache,
+        state: &mut RobotState,
+    ) -> StageTrajectory {
+        let out = solve_stage(
+            self.robot,
+            &self.body,
+            &self.world_from_base,
+            stage,
+            &self.engine,
+            world,
+            views,
+            state,
+            &self.options,
+        );
+        // A warm start is for one solve: the next stage searches afresh.
+        state.warm = None;
+        out
+    }
+
+    /// The options it solves with.
+    pub fn options(&self) -> &SolverOptions {
+        &self.options
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -329,7 +410,7 @@ fn plan_stage(
         report: StageReport::empty(),
     };
     let roles = problem.all_functions();
-    let sub = solve_subgoal(problem, eval, &state.q, None, options)?;
+    let sub = solve_subgoal(problem, eval, &state.q, state.warm.as_ref(), options)?;
     out.report.subgoal_time_s = sub.time_s;
     out.report.evaluations = sub.evaluations;
     out.report.costs = costs_report(&roles, &sub.costs, &[], options);
