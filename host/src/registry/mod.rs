@@ -9,6 +9,7 @@ pub mod discover;
 pub mod entry;
 pub mod granularity;
 pub mod history;
+pub mod track;
 
 use crate::services::CallServices;
 use crate::world::WorldExtraction;
