@@ -79,11 +79,19 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
     // the top-face centres. Measured 3.0 mm (red) and 2.8 mm (green) on this seeded scene:
     // 4 mm leaves rounding room and still fails a centre that drifted (the toolkit's own
     // tolerance is 2 cm, far looser than what the demo achieves).
+    // The closed loop perceives at every stage: an object's first sighting is before
+    // anything moved it.
     let reps = read_json(&out.join("representations.json"));
     for name in ["red block", "green block"] {
         let truth = scene.object(name).unwrap().pose.translation.vector
             + nalgebra::Vector3::new(0.0, 0.0, 0.025);
-        let p = &reps[0]["objects"][name]["points"][0];
+        let first = reps
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r["objects"].get(name).is_some())
+            .unwrap_or_else(|| panic!("{name} was never perceived"));
+        let p = &first["objects"][name]["points"][0];
         let got = nalgebra::Vector3::new(
             p[0].as_f64().unwrap(),
             p[1].as_f64().unwrap(),

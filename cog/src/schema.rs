@@ -432,6 +432,7 @@ mod tests {
                     granularity: Granularity::Fine,
                     region: Some([1, 2, 3, 4]),
                     why: "w".into(),
+                    track: true,
                 }],
                 code: "fn f(ee, reps) { 0 }".into(),
                 grasp: Some("o".into()),

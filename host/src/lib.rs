@@ -32,6 +32,7 @@
 //! The architecture and every file contract are in the repository's ARCHITECTURE.md.
 
 pub mod bench;
+pub mod closed_loop;
 pub mod crop;
 pub mod error;
 pub mod fsutil;

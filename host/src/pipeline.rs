@@ -7,6 +7,7 @@
 //! (extraction, solver, execution) and why. Errors are for bad input (an unreadable plan,
 //! a scene that names a missing file).
 
+use crate::closed_loop::{ClosedLoop, LoopOptions, LoopStats};
 use crate::planner::Planner;
 use crate::registry::{Granularity, Registry};
 use crate::solve::{SolveSetup, collision_world};
@@ -19,6 +20,7 @@ use trex_constraints::Reps;
 use trex_frame::Frame;
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
+use trex_sim::cell::SimCell;
 use trex_sim::execute::{Event, ExecOptions, execute};
 use trex_sim::render::{Camera, render};
 use trex_sim::rng::Rng;
@@ -50,6 +52,9 @@ pub enum PipelineError {
         /// Why the URDF is unusable.
         source: trex_robot::RobotError,
     },
+    /// The solver refused its set-up (a robot description it cannot use).
+    #[error("the solver: {0}")]
+    Solver(trex_solver::SolveError),
     /// A product could not be written (a runtime failure, not the input's fault).
     #[error("cannot write {path}: {source}")]
     Write {
@@ -138,11 +143,26 @@ pub struct Report {
     pub stages: Vec<StageRecord>,
     pub events: Vec<Event>,
     pub checks: Vec<Verdict>,
+    /// The closed loop's tick figures (absent for an open-loop run).
+    #[serde(rename = "loop", skip_serializing_if = "Option::is_none")]
+    pub closed_loop: Option<LoopStats>,
+}
+
+/// How a simulated run executes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Execution {
+    /// Look again at every stage and while moving, re-solve, recover ([`crate::closed_loop`]).
+    ClosedLoop(LoopOptions),
+    /// Perceive once, solve every stage, then play the trajectory blind (the paper's system,
+    /// and the comparison for the closed loop).
+    OpenLoop,
 }
 
 /// Everything a run needs besides its scene or frame.
 pub struct Pipeline<'a> {
     pub registry: &'a Registry,
+    /// Closed or open loop.
+    pub execution: Execution,
     /// Replaces every tool choice of the plan (the "w/o toolkit" ablation).
     pub fixed_tool: Option<String>,
     pub exec: ExecOptions,
@@ -185,6 +205,7 @@ impl<'a> Pipeline<'a> {
         }
         Ok(Pipeline {
             registry,
+            execution: Execution::ClosedLoop(LoopOptions::default()),
             fixed_tool,
             exec: ExecOptions::default(),
             solver: SolverOptions::default(),
@@ -207,6 +228,7 @@ impl Pipeline<'_> {
             stages: Vec::new(),
             events: Vec::new(),
             checks: Vec::new(),
+            closed_loop: None,
         }
     }
 
@@ -218,6 +240,9 @@ impl Pipeline<'_> {
         planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
+        if let Execution::ClosedLoop(options) = &self.execution {
+            return self.run_scene_closed(scene, seed, planner, out, options);
+        }
         let wall = Instant::now();
         let SimSetup {
             scene,
@@ -246,21 +271,83 @@ impl Pipeline<'_> {
                 .collect();
             report.success = report.checks.iter().all(|v| v.passed);
             if !report.success {
-                let failed: Vec<String> = report
-                    .checks
-                    .iter()
-                    .filter(|v| !v.passed)
-                    .map(|v| format!("{}: {}", v.check, v.detail))
-                    .collect();
-                let events: Vec<String> = report.events.iter().map(|e| e.what.clone()).collect();
-                report.failure = Some(Failure {
-                    phase: Phase::Execution,
-                    reason: format!("{} (events: {})", failed.join("; "), events.join(", ")),
-                });
+                report.failure = Some(check_failure(&report));
             }
             // The hand would hide what it did: the final frame shows the objects alone.
             products.final_frame =
                 Some(render(&camera, &scene.table, &world.drawables(false), None));
+        }
+        report.times.wall_s = wall.elapsed().as_secs_f64();
+        if let Some(out) = out {
+            write_products(out, &report, &products)?;
+        }
+        Ok(report)
+    }
+
+    /// The scene in the closed loop: the plan from the first frame, then the loop executor on
+    /// the simulator as a cell; the checks judge what it did.
+    fn run_scene_closed(
+        &self,
+        scene: &Scene,
+        seed: Option<u64>,
+        planner: &dyn Planner,
+        out: Option<&Path>,
+        options: &LoopOptions,
+    ) -> Result<Report, PipelineError> {
+        let wall = Instant::now();
+        let SimSetup {
+            scene,
+            robot,
+            start,
+            world,
+            camera: _,
+            frame,
+        } = SimSetup::new(scene, seed)?;
+        let instruction = scene
+            .task
+            .as_ref()
+            .map_or_else(String::new, |t| t.instruction.clone());
+        let mut report = self.report(&scene.name, instruction, seed);
+        let mut products = Products::of(frame);
+        let planning = Instant::now();
+        let plan = self.plan(planner, &mut report, &mut products)?;
+        let plan_s = planning.elapsed().as_secs_f64();
+        if let Some(plan) = plan {
+            let cell = SimCell::new(
+                &scene,
+                world,
+                robot.clone(),
+                Isometry3::identity(),
+                start,
+                seed.unwrap_or(0) ^ 0x5eed_c10c,
+            );
+            let executor = ClosedLoop::new(self.registry, &robot, &self.solver, options.clone())
+                .map_err(PipelineError::Solver)?;
+            let outcome = executor.run(&plan, &mut cell.robot(), &mut cell.camera());
+            let settling = cell.settle(self.exec.settle_s);
+            report.extractions = outcome.extractions;
+            report.stages = outcome.stages;
+            report.events = outcome.events;
+            report.events.extend(settling.into_iter().map(|n| Event {
+                time: n.time_s,
+                stage: "settle".into(),
+                what: n.what,
+            }));
+            report.times.extraction_s = outcome.extraction_s;
+            report.times.solve_s = outcome.solve_s;
+            report.times.planning_s = plan_s + outcome.extraction_s + outcome.solve_s;
+            report.times.execution_sim_s = cell.time_s();
+            report.closed_loop = Some(outcome.stats);
+            products.representations = outcome.representations;
+            products.trajectory = outcome.trajectory;
+            let trace = cell.trace();
+            report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();
+            report.failure = outcome.failure;
+            report.success = outcome.completed && report.checks.iter().all(|v| v.passed);
+            if report.failure.is_none() && !report.success {
+                report.failure = Some(check_failure(&report));
+            }
+            products.final_frame = Some(cell.render_objects());
         }
         report.times.wall_s = wall.elapsed().as_secs_f64();
         if let Some(out) = out {
@@ -291,18 +378,15 @@ impl Pipeline<'_> {
         Ok(report)
     }
 
-    /// Plans, perceives and solves; false (with `report.failure` set) when a phase failed.
-    /// A plan that does not fit the registry (an unknown tool, code that does not compile) is
-    /// bad input, refused before any tool runs.
-    fn plan_and_solve(
+    /// The plan for the run's first frame, checked against the registry (an unfit plan is bad
+    /// input), with the ablation's tool swapped in; `None` (with `report.failure` set) when
+    /// the planner found none.
+    fn plan(
         &self,
-        robot: &Robot,
-        start: &[f64],
         planner: &dyn Planner,
         report: &mut Report,
         products: &mut Products,
-    ) -> Result<bool, PipelineError> {
-        let planning = Instant::now();
+    ) -> Result<Option<Plan>, PipelineError> {
         let planned = planner.plan(&products.frame);
         products.transcript = planned.transcript;
         let mut plan = match planned.plan {
@@ -312,7 +396,7 @@ impl Pipeline<'_> {
                     phase: Phase::Planning,
                     reason: e.to_string(),
                 });
-                return Ok(false);
+                return Ok(None);
             }
         };
         let instruction = if report.instruction.is_empty() {
@@ -339,8 +423,31 @@ impl Pipeline<'_> {
             report.instruction = plan.instruction.clone();
         }
         products.plan = Some(plan.clone());
-        let (representations, extraction_error) =
-            self.perceive(&plan, &products.frame, &mut report.extractions);
+        Ok(Some(plan))
+    }
+
+    /// Plans, perceives and solves; false (with `report.failure` set) when a phase failed.
+    /// A plan that does not fit the registry (an unknown tool, code that does not compile) is
+    /// bad input, refused before any tool runs.
+    fn plan_and_solve(
+        &self,
+        robot: &Robot,
+        start: &[f64],
+        planner: &dyn Planner,
+        report: &mut Report,
+        products: &mut Products,
+    ) -> Result<bool, PipelineError> {
+        let planning = Instant::now();
+        let Some(plan) = self.plan(planner, report, products)? else {
+            return Ok(false);
+        };
+        let (representations, extraction_error) = perceive(
+            self.registry,
+            plan.tool_uses().into_iter().map(|(_, choice)| choice),
+            &plan.instruction,
+            &products.frame,
+            &mut report.extractions,
+        );
         products.representations = representations;
         report.times.extraction_s = report.extractions.iter().map(|e| e.elapsed_s).sum();
         if let Some(reason) = extraction_error {
@@ -420,57 +527,71 @@ impl Pipeline<'_> {
         }
         Ok(true)
     }
+}
 
-    /// Runs every (tool, granularity) the plan chose on the objects it chose it for, once.
-    /// Returns the `extract --json`-shaped results and the first failure.
-    fn perceive(
-        &self,
-        plan: &Plan,
-        frame: &Frame,
-        records: &mut Vec<ExtractionRecord>,
-    ) -> (Vec<Value>, Option<String>) {
-        let mut calls: BTreeMap<(String, bool), Vec<String>> = BTreeMap::new();
-        for (_, choice) in plan.tool_uses() {
-            let fine = choice.granularity == trex_plan::Granularity::Fine;
-            let objects = calls.entry((choice.tool.clone(), fine)).or_default();
-            if !objects.contains(&choice.object) {
-                objects.push(choice.object.clone());
+/// Runs every (tool, granularity) of `choices` on the objects it was chosen for, once each.
+/// Returns the `extract --json`-shaped results and the first failure.
+pub fn perceive<'c>(
+    registry: &Registry,
+    choices: impl IntoIterator<Item = &'c trex_plan::ToolChoice>,
+    instruction: &str,
+    frame: &Frame,
+    records: &mut Vec<ExtractionRecord>,
+) -> (Vec<Value>, Option<String>) {
+    let mut calls: BTreeMap<(String, bool), Vec<String>> = BTreeMap::new();
+    for choice in choices {
+        let fine = choice.granularity == trex_plan::Granularity::Fine;
+        let objects = calls.entry((choice.tool.clone(), fine)).or_default();
+        if !objects.contains(&choice.object) {
+            objects.push(choice.object.clone());
+        }
+    }
+    let mut results = Vec::new();
+    let mut first_error = None;
+    for ((tool, fine), objects) in calls {
+        let names: Vec<&str> = objects.iter().map(String::as_str).collect();
+        let granularity = if fine {
+            Granularity::Fine
+        } else {
+            Granularity::Coarse
+        };
+        let started = Instant::now();
+        let result = registry.extract_at(&tool, frame, &names, instruction, granularity);
+        let mut record = ExtractionRecord {
+            tool: tool.clone(),
+            objects: objects.clone(),
+            granularity: if fine { "fine" } else { "coarse" },
+            elapsed_s: started.elapsed().as_secs_f64(),
+            error: None,
+        };
+        match result {
+            Ok(r) => {
+                record.elapsed_s = r.elapsed_s;
+                results.push(r.world.to_json(&r.tool, r.elapsed_s));
+            }
+            Err(e) => {
+                let message = format!("{tool} on {}: {e}", objects.join(", "));
+                record.error = Some(e.to_string());
+                first_error.get_or_insert(message);
             }
         }
-        let mut results = Vec::new();
-        let mut first_error = None;
-        for ((tool, fine), objects) in calls {
-            let names: Vec<&str> = objects.iter().map(String::as_str).collect();
-            let granularity = if fine {
-                Granularity::Fine
-            } else {
-                Granularity::Coarse
-            };
-            let started = Instant::now();
-            let result =
-                self.registry
-                    .extract_at(&tool, frame, &names, &plan.instruction, granularity);
-            let mut record = ExtractionRecord {
-                tool: tool.clone(),
-                objects: objects.clone(),
-                granularity: if fine { "fine" } else { "coarse" },
-                elapsed_s: started.elapsed().as_secs_f64(),
-                error: None,
-            };
-            match result {
-                Ok(r) => {
-                    record.elapsed_s = r.elapsed_s;
-                    results.push(r.world.to_json(&r.tool, r.elapsed_s));
-                }
-                Err(e) => {
-                    let message = format!("{tool} on {}: {e}", objects.join(", "));
-                    record.error = Some(e.to_string());
-                    first_error.get_or_insert(message);
-                }
-            }
-            records.push(record);
-        }
-        (results, first_error)
+        records.push(record);
+    }
+    (results, first_error)
+}
+
+/// The failed checks and what happened, as a failure of the execution phase.
+fn check_failure(report: &Report) -> Failure {
+    let failed: Vec<String> = report
+        .checks
+        .iter()
+        .filter(|v| !v.passed)
+        .map(|v| format!("{}: {}", v.check, v.detail))
+        .collect();
+    let events: Vec<String> = report.events.iter().map(|e| e.what.clone()).collect();
+    Failure {
+        phase: Phase::Execution,
+        reason: format!("{} (events: {})", failed.join("; "), events.join(", ")),
     }
 }
 
@@ -591,7 +712,7 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
         write_text("trajectory.json", t.to_json())?;
     }
     let overlay = out.join("overlay.png");
-    crate::overlay::draw(&p.frame, &p.representations)
+    crate::overlay::draw(&p.frame, &first_sightings(&p.representations))
         .save(&overlay)
         .map_err(fail(&overlay))?;
     if let Some(f) = &p.final_frame {
@@ -599,6 +720,23 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
         f.write_dir(&dir).map_err(fail(&dir))?;
     }
     write_json("report.json", report)
+}
+
+/// The results with each object only where it was first perceived: what the first frame
+/// (the one the overlay is drawn on) shows. The closed loop perceives again at every stage,
+/// after the hand has moved things.
+fn first_sightings(results: &[Value]) -> Vec<Value> {
+    let mut seen = std::collections::BTreeSet::new();
+    results
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            if let Some(objects) = r.get_mut("objects").and_then(Value::as_object_mut) {
+                objects.retain(|name, _| seen.insert(name.clone()));
+            }
+            r
+        })
+        .collect()
 }
 
 /// JSON-writable things of different types behind one reference.

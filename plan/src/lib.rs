@@ -85,6 +85,19 @@ pub struct ToolChoice {
     pub region: Option<[u32; 4]>,
     #[serde(default)]
     pub why: String,
+    /// Whether the closed loop re-extracts the object while the arm moves (`false` for
+    /// objects that cannot move: a fixed bin, a table marker). Stage boundaries perceive it
+    /// either way.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub track: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// A structural problem, located by stage and field (e.g. `stages[1].constraints[0].fn`).

@@ -28,6 +28,8 @@ pub struct Args {
     /// Write each trial's products to OUT/<task>-<trial>/.
     #[arg(long)]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    execution: super::LoopArgs,
 }
 
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
@@ -43,8 +45,10 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
         let plan: Box<dyn Planner> = Box::new(task.plan()?);
         chosen.push((task, plan));
     }
+    let mut pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
+    pipeline.execution = args.execution.execution();
     let bench = Bench {
-        pipeline: Pipeline::new(registry, args.fixed_tool.clone())?,
+        pipeline,
         tasks: chosen,
         trials: args.trials,
         seed: args.seed,

@@ -17,13 +17,16 @@ pub struct Args {
     /// Randomise the scene with this seed (the scene as written when absent).
     #[arg(long)]
     seed: Option<u64>,
+    #[command(flatten)]
+    execution: super::LoopArgs,
 }
 
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
     let task = trex_host::tasks::load(&args.task)?;
     let plan = task.plan()?;
-    let report =
-        Pipeline::new(registry, None)?.run_scene(&task.scene, args.seed, &plan, Some(&args.out))?;
+    let mut pipeline = Pipeline::new(registry, None)?;
+    pipeline.execution = args.execution.execution();
+    let report = pipeline.run_scene(&task.scene, args.seed, &plan, Some(&args.out))?;
     Ok(super::run::finish(&report, &args.out))
 }

@@ -18,6 +18,35 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// How a simulated run executes: the flags `demo`, `run` and `bench` share.
+#[derive(clap::Args)]
+pub struct LoopArgs {
+    /// Perceive once and play the whole trajectory blind (the paper's system; for comparing
+    /// with the default closed loop, which looks again at every stage and while moving).
+    #[arg(long)]
+    open_loop: bool,
+    /// Recoveries allowed in the closed loop: a slip or a missed grasp goes back to the stage
+    /// that grasps the object.
+    #[arg(long, default_value_t = 2)]
+    retries: u32,
+}
+
+impl LoopArgs {
+    /// The pipeline's execution mode.
+    pub fn execution(&self) -> trex_host::pipeline::Execution {
+        use trex_host::closed_loop::LoopOptions;
+        use trex_host::pipeline::Execution;
+        if self.open_loop {
+            Execution::OpenLoop
+        } else {
+            Execution::ClosedLoop(LoopOptions {
+                retries: self.retries,
+                ..LoopOptions::default()
+            })
+        }
+    }
+}
+
 /// A number flag's parser: finite numbers only (`nan` or `inf` would silently disable what the
 /// number bounds — a table at height NaN is no table at all).
 pub fn finite(text: &str) -> Result<f64, String> {

@@ -35,6 +35,8 @@ pub struct Args {
     /// Replace every tool choice of the plan with this tool.
     #[arg(long)]
     fixed_tool: Option<String>,
+    #[command(flatten)]
+    execution: super::LoopArgs,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -49,7 +51,8 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
     let task = args.scene.as_deref().map(tasks::load).transpose()?;
     let planner = planner(context, &args, task.as_ref())?;
-    let pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
+    let mut pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
+    pipeline.execution = args.execution.execution();
     let dry_run = args.backend == Backend::DryRun;
     let report = match (task, &args.frame) {
         (Some(_), Some(_)) => return usage("give --scene or --frame, not both"),

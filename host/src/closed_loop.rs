@@ -1,0 +1,803 @@
+//! The closed loop: a plan executed stage by stage while the robot keeps looking.
+//!
+//! At every stage boundary the executor takes a fresh frame and re-extracts every object the
+//! stage reads, so pushed and moved objects are where they really are, and a held object's
+//! representation comes from perception as well as from the gripper. It solves the stage from
+//! the robot's measured joints and streams the trajectory one target per controller period.
+//! Every camera period while it moves ([`LoopOptions::camera_period_s`]) it observes again and
+//! tracks the stage's objects on crops around where they were last seen
+//! ([`Registry::extract_near`]): a target that moved further than
+//! [`LoopOptions::track_tolerance_m`] makes it re-solve the stage from where the arm is,
+//! warm-started from the last subgoal; a held object whose representation leaves the gripper
+//! by more than [`LoopOptions::slip_tolerance_m`] is a slip; an object not seen for
+//! [`LoopOptions::lost_ticks`] ticks in a row stops the arm. A grasp is verified when the
+//! gripper closes (something between the pads, the object asked for when the back-end knows)
+//! and by the object moving with the hand afterwards. A slipped or missed grasp goes back to
+//! the stage that grasps that object, at most [`LoopOptions::retries`] times, as ReKep
+//! backtracks. Every detection and recovery is an event.
+//!
+//! The loop runs on the robot's clock ([`trex_cell::Robot`]): the simulator's physics waits
+//! while the executor perceives and solves; the figures in [`LoopStats`] are wall-clock.
+
+use crate::pipeline::{ExtractionRecord, Failure, Phase, StageRecord, perceive};
+use crate::registry::Registry;
+use crate::registry::track::Searched;
+use crate::solve::{SolveSetup, collision_world};
+use nalgebra::{Isometry3, Point3};
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::time::Instant;
+use trex_cell::{Camera, Grip, Notice, Robot};
+use trex_constraints::{Rep, Reps};
+use trex_frame::Frame;
+use trex_plan::{Plan, Stage};
+use trex_robot::Robot as RobotModel;
+use trex_sim::execute::Event;
+use trex_solver::problem::anchor_points;
+use trex_solver::{
+    GripperCommand, PlanTrajectory, RobotState, SolverOptions, StageSolver, StageTrajectory,
+    ViewCache, Waypoint,
+};
+
+/// How closely the loop watches.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopOptions {
+    /// A new frame this often while the arm moves (a D435 streams at 30 Hz).
+    pub camera_period_s: f64,
+    /// A stage target further than this from where the stage was solved for is re-solved for.
+    pub track_tolerance_m: f64,
+    /// A held object further than this from where the gripper holds it has slipped.
+    pub slip_tolerance_m: f64,
+    /// Tracking crops reach this far around an object's last position.
+    pub track_radius_m: f64,
+    /// Within this of the stage's subgoal the hand is in its final approach: targets are not
+    /// re-solved for (the hand hides them; the approach is a straight line).
+    pub approach_zone_m: f64,
+    /// This many ticks in a row without seeing an object stop the arm.
+    pub lost_ticks: usize,
+    /// Recoveries allowed (`--retries`): a slip or a missed grasp goes back to the grasp.
+    pub retries: u32,
+    /// A stage entered more often than this ends the run (a recovery or policy loop).
+    pub max_stage_visits: usize,
+}
+
+impl Default for LoopOptions {
+    fn default() -> Self {
+        LoopOptions {
+            camera_period_s: 1.0 / 30.0,
+            track_tolerance_m: 0.01,
+            slip_tolerance_m: 0.03,
+            track_radius_m: 0.12,
+            approach_zone_m: 0.1,
+            lost_ticks: 15,
+            retries: 2,
+            max_stage_visits: 8,
+        }
+    }
+}
+
+/// Wall-clock figures of the loop's ticks (`report.json`'s `"loop"`).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LoopStats {
+    /// Ticks run (each one frame observed and the stage's objects tracked).
+    pub ticks: usize,
+    /// Whole tick, median and 95th percentile (seconds): observe, extract, maybe re-solve.
+    pub tick_p50_s: f64,
+    /// See `tick_p50_s`.
+    pub tick_p95_s: f64,
+    /// Observing (the simulator's render) per tick, 95th percentile.
+    pub observe_p95_s: f64,
+    /// Tracking extraction per tick, 95th percentile.
+    pub extract_p95_s: f64,
+    /// Stage solves (at boundaries and re-solves), 95th percentile.
+    pub solve_p95_s: f64,
+    /// Stage solves, median.
+    pub solve_p50_s: f64,
+    /// Re-solves mid-stage, warm-started, median (0 when there were none).
+    pub resolve_p50_s: f64,
+    /// Re-solves mid-stage.
+    pub resolves: usize,
+    /// Recoveries (back to a grasp stage).
+    pub recoveries: usize,
+}
+
+/// What a closed-loop run did.
+#[derive(Debug, Default)]
+pub struct LoopOutcome {
+    /// The stages as solved, in the order run (a re-solve replaces its stage's waypoints
+    /// from where the arm was; a revisited stage appears again).
+    pub trajectory: Option<PlanTrajectory>,
+    /// Every extraction result, in `extract --json` form, in the order made.
+    pub representations: Vec<Value>,
+    /// Every tool call made.
+    pub extractions: Vec<ExtractionRecord>,
+    /// Every stage solved.
+    pub stages: Vec<StageRecord>,
+    /// Detections, recoveries, gripper events.
+    pub events: Vec<Event>,
+    /// Why the run stopped short, if it did.
+    pub failure: Option<Failure>,
+    /// Every stage ran to its end.
+    pub completed: bool,
+    /// Tick figures.
+    pub stats: LoopStats,
+    /// Seconds spent extracting at stage boundaries and on ticks.
+    pub extraction_s: f64,
+    /// Seconds spent solving.
+    pub solve_s: f64,
+}
+
+/// Why a stage did not finish.
+enum StageEnd {
+    /// A held object left the grip (from perception).
+    Slipped { object: String, offset_m: f64 },
+    /// The gripper closed on nothing, or on the wrong thing.
+    GraspMissed { object: String, grip: Grip },
+    /// Not seen for too long: the arm was stopped.
+    Lost { object: String, since_s: f64 },
+    /// The robot stopped, refused or was lost.
+    Robot(String),
+    /// Perception failed on a tick in a way tracking cannot go on from.
+    Perception(String),
+}
+
+/// Where each tracked object was last seen.
+#[derive(Default)]
+struct Seen {
+    anchor: BTreeMap<String, Point3<f64>>,
+    missing_since: BTreeMap<String, (usize, f64)>,
+}
+
+/// The executor: the registry that perceives, the solver, and how closely to watch.
+pub struct ClosedLoop<'a> {
+    registry: &'a Registry,
+    robot: &'a RobotModel,
+    solver: StageSolver<'a>,
+    options: LoopOptions,
+    setup: SolveSetup,
+}
+
+impl<'a> ClosedLoop<'a> {
+    /// An executor for `robot` (its base is the world frame) perceiving through `registry`.
+    pub fn new(
+        registry: &'a Registry,
+        robot: &'a RobotModel,
+        solver: &SolverOptions,
+        options: LoopOptions,
+    ) -> Result<ClosedLoop<'a>, trex_solver::SolveError> {
+        Ok(ClosedLoop {
+            registry,
+            robot,
+            solver: StageSolver::new(robot, &Isometry3::identity(), solver)?,
+            options,
+            setup: SolveSetup {
+                robot: robot.clone(),
+                ..SolveSetup::default()
+            },
+        })
+    }
+
+    /// Runs `plan` on the cell: `robot` moves, `camera` looks.
+    pub fn run(&self, plan: &Plan, robot: &mut dyn Robot, camera: &mut dyn Camera) -> LoopOutcome {
+        let mut run = Run {
+            lp: self,
+            plan,
+            out: LoopOutcome::default(),
+            state: RobotState::new(&robot.state().q, &Reps::default()),
+            ticks: Ticks::default(),
+            grasped_at: BTreeMap::new(),
+            executed: Vec::new(),
+        };
+        run.state.time = robot.state().time_s;
+        run.all(robot, camera);
+        let mut out = run.out;
+        out.stats = run.ticks.stats(out.stats.resolves, out.stats.recoveries);
+        out.trajectory = Some(PlanTrajectory {
+            instruction: plan.instruction.clone(),
+            world_from_base: trex_solver::pose::to_rows(&Isometry3::identity()),
+            complete: out.completed,
+            stages: run.executed,
+        });
+        out
+    }
+}
+
+/// Wall-clock samples, summarised into [`LoopStats`].
+#[derive(Default)]
+struct Ticks {
+    tick: Vec<f64>,
+    observe: Vec<f64>,
+    extract: Vec<f64>,
+    solve: Vec<f64>,
+    resolve: Vec<f64>,
+}
+
+impl Ticks {
+    fn stats(&self, resolves: usize, recoveries: usize) -> LoopStats {
+        let q = |xs: &[f64], p: f64| {
+            let mut v = xs.to_vec();
+            v.sort_by(f64::total_cmp);
+            if v.is_empty() {
+                0.0
+            } else {
+                v[((v.len() - 1) as f64 * p).round() as usize]
+            }
+        };
+        LoopStats {
+            ticks: self.tick.len(),
+            tick_p50_s: q(&self.tick, 0.5),
+            tick_p95_s: q(&self.tick, 0.95),
+            observe_p95_s: q(&self.observe, 0.95),
+            extract_p95_s: q(&self.extract, 0.95),
+            solve_p95_s: q(&self.solve, 0.95),
+            solve_p50_s: q(&self.solve, 0.5),
+            resolve_p50_s: q(&self.resolve, 0.5),
+            resolves,
+            recoveries,
+        }
+    }
+}
+
+/// One run's mutable state.
+struct Run<'r, 'a> {
+    lp: &'r ClosedLoop<'a>,
+    plan: &'r Plan,
+    out: LoopOutcome,
+    state: RobotState,
+    ticks: Ticks,
+    /// The stage that grasped each object last.
+    grasped_at: BTreeMap<String, usize>,
+    executed: Vec<StageTrajectory>,
+}
+
+impl Run<'_, '_> {
+    fn event(&mut self, time_s: f64, stage: &str, what: impl Into<String>) {
+        self.out.events.push(Event {
+            time: time_s,
+            stage: stage.to_string(),
+            what: what.into(),
+        });
+    }
+
+    fn notices(&mut self, stage: &str, notices: Vec<Notice>) {
+        for n in notices {
+            self.event(n.time_s, stage, n.what);
+        }
+    }
+
+    fn fail(&mut self, phase: Phase, reason: String) {
+        self.out.failure = Some(Failure { phase, reason });
+    }
+
+    fn all(&mut self, robot: &mut dyn Robot, camera: &mut dyn Camera) {
+        let stages = &self.plan.stages;
+        let mut visits = vec![0usize; stages.len()];
+        let mut retries = self.lp.options.retries;
+        let mut i = 0;
+        while i < stages.len() {
+            let stage = &stages[i];
+            visits[i] += 1;
+            if visits[i] > self.lp.options.max_stage_visits {
+                let reason = format!(
+                    "stage '{}' was entered {} times; giving up",
+                    stage.name,
+                    visits[i] - 1
+                );
+                self.fail(Phase::Execution, reason);
+                return;
+            }
+            let notices = robot.stage_started(&stage.name);
+            self.notices(&stage.name, notices);
+            sync(&mut self.state, self.lp.robot, robot);
+            let Some(frame) = self.boundary(stage, camera) else {
+                return;
+            };
+            let before = self.state.clone();
+            let Some(solved) = self.solve(stage, &frame) else {
+                return;
+            };
+            match self.follow(i, stage, solved, before, robot, camera) {
+                Ok(()) => i += 1,
+                Err(end) => {
+                    let time = robot.state().time_s;
+                    let (what, object) = match &end {
+                        StageEnd::Slipped { object, offset_m } => (
+                            format!(
+                                "slip detected: {object} is {:.0} mm from where the gripper holds it",
+                                offset_m * 1e3
+                            ),
+                            Some(object.clone()),
+                        ),
+                        StageEnd::GraspMissed { object, grip } => (
+                            format!("grasp not verified: {object} ({})", describe(grip)),
+                            Some(object.clone()),
+                        ),
+                        StageEnd::Lost { object, since_s } => (
+                            format!(
+                                "lost sight of {object} since t = {since_s:.2} s: the arm is stopped"
+                            ),
+                            None,
+                        ),
+                        StageEnd::Robot(why) => (format!("robot: {why}"), None),
+                        StageEnd::Perception(why) => (why.clone(), None),
+                    };
+                    self.event(time, &stage.name, what.clone());
+                    let back_to = object.as_ref().and_then(|o| {
+                        self.grasped_at
+                            .get(o)
+                            .copied()
+                            .or(stage_grasping(stages, o))
+                    });
+                    match back_to {
+                        Some(g) if retries > 0 => {
+                            retries -= 1;
+                            self.out.stats.recoveries += 1;
+                            self.recover(robot, &stage.name, &stages[g].name, object.as_deref());
+                            i = g;
+                        }
+                        _ => {
+                            robot.stop();
+                            self.fail(Phase::Execution, format!("stage '{}': {what}", stage.name));
+                            return;
+                        }
+                    }
+                }
+            }
+        }
+        self.out.completed = true;
+    }
+
+    /// Back to the stage that grasps `object`: the hand opens, and what the solver believed
+    /// it held is forgotten (the next boundary perceives it where it really is).
+    fn recover(&mut self, robot: &mut dyn Robot, stage: &str, to: &str, object: Option<&str>) {
+        let time = robot.state().time_s;
+        if let Err(e) = robot.open_gripper() {
+            self.event(time, stage, format!("opening the gripper failed: {e}"));
+        }
+        if let Some(object) = object {
+            self.state.ever_grasped.retain(|o| o != object);
+        }
+        self.state.held = None;
+        self.state.released = None;
+        self.event(time, stage, format!("recovering: back to stage '{to}'"));
+    }
+
+    /// The fresh frame and re-extraction at the start of `stage`; the representations merged
+    /// into the state (a held object's re-anchored at the hand as it is now).
+    fn boundary(&mut self, stage: &Stage, camera: &mut dyn Camera) -> Option<Frame> {
+        let frame = match camera.observe() {
+            Ok((frame, _)) => frame,
+            Err(e) => {
+                self.fail(
+                    Phase::Extraction,
+                    format!("stage '{}': no frame: {e}", stage.name),
+                );
+                return None;
+            }
+        };
+        let started = Instant::now();
+        let (results, error) = perceive(
+            self.lp.registry,
+            stage.tools.iter(),
+            &self.plan.instruction,
+            &frame,
+            &mut self.out.extractions,
+        );
+        self.out.extraction_s += started.elapsed().as_secs_f64();
+        if let Some(reason) = error {
+            self.fail(
+                Phase::Extraction,
+                format!("stage '{}': {reason}", stage.name),
+            );
+            return None;
+        }
+        let fresh = match Reps::from_json(&Value::Array(results.clone())) {
+            Ok(reps) => reps,
+            Err(e) => {
+                self.fail(
+                    Phase::Extraction,
+                    format!("the representations cannot be read: {e}"),
+                );
+                return None;
+            }
+        };
+        self.out.representations.extend(results);
+        let ee = self.lp.robot.fk(&self.state.q);
+        reanchor_held(&mut self.state, &ee);
+        // Seen in the hand now, a held object is where perception says (re-anchored above).
+        self.state.reps.0.extend(fresh.0);
+        Some(frame)
+    }
+
+    /// Solves `stage` from the state (synced to the robot), the collision world from `frame`.
+    fn solve(&mut self, stage: &Stage, frame: &Frame) -> Option<StageTrajectory> {
+        let world = collision_world(Some(frame), &self.lp.setup);
+        let mut views = ViewCache::new();
+        let started = Instant::now();
+        let solved = self
+            .lp
+            .solver
+            .solve(stage, &world, &mut views, &mut self.state);
+        let took = started.elapsed().as_secs_f64();
+        self.ticks.solve.push(took);
+        self.out.solve_s += took;
+        self.record(&solved);
+        if !solved.status.is_solved() {
+            let reason = format!(
+                "stage '{}' is {:?}: {}",
+                solved.name,
+                solved.status,
+                solved.report.reason.as_deref().unwrap_or("no reason given")
+            );
+            self.executed.push(solved);
+            self.fail(Phase::Solver, reason);
+            return None;
+        }
+        Some(solved)
+    }
+
+    fn record(&mut self, solved: &StageTrajectory) {
+        self.out.stages.push(StageRecord {
+            name: solved.name.clone(),
+            status: format!("{:?}", solved.status).to_lowercase(),
+            reason: solved.report.reason.clone(),
+        });
+    }
+
+    /// Streams `solved` and watches while it runs; re-solves when a target moves. `before` is
+    /// the state the stage was solved from (the solver advanced `self.state` past it).
+    #[allow(clippy::too_many_arguments)]
+    fn follow(
+        &mut self,
+        index: usize,
+        stage: &Stage,
+        mut solved: StageTrajectory,
+        before: RobotState,
+        robot: &mut dyn Robot,
+        camera: &mut dyn Camera,
+    ) -> Result<(), StageEnd> {
+        // What the stage's targets were solved for.
+        let mut solved_for = Self::anchors(stage, &before);
+        let mut seen = Seen::default();
+        for (object, at) in &solved_for {
+            seen.anchor.insert(object.clone(), *at);
+        }
+        let period = robot.period_s();
+        let mut next_tick = robot.state().time_s + self.lp.options.camera_period_s;
+        let mut k = 1;
+        'waypoints: while k < solved.waypoints.len() {
+            let (q0, q1) = (robot.state().q, solved.waypoints[k].joints.clone());
+            let gripper = solved.waypoints[k].gripper;
+            // Linear in joint space to the waypoint, arriving on its clock (at least a step).
+            let steps = ((solved.waypoints[k].time - robot.state().time_s) / period)
+                .ceil()
+                .max(1.0) as usize;
+            for j in 1..=steps {
+                let s = j as f64 / steps as f64;
+                let q: Vec<f64> = q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * s).collect();
+                let notices = robot
+                    .servo(&q)
+                    .map_err(|e| StageEnd::Robot(e.to_string()))?;
+                self.notices(&stage.name, notices);
+                if robot.state().time_s + 1e-9 >= next_tick {
+                    next_tick += self.lp.options.camera_period_s;
+                    let tick =
+                        self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera)?;
+                    if let Some(again) = tick {
+                        solved = again;
+                        k = 1;
+                        continue 'waypoints;
+                    }
+                }
+            }
+            self.gripper(stage, gripper, robot)?;
+            k += 1;
+        }
+        if let Some(object) = &stage.grasp {
+            self.grasped_at.insert(object.clone(), index);
+        }
+        self.executed.push(solved);
+        Ok(())
+    }
+
+    /// Carries out a waypoint's gripper command, verifying a grasp.
+    fn gripper(
+        &mut self,
+        stage: &Stage,
+        command: GripperCommand,
+        robot: &mut dyn Robot,
+    ) -> Result<(), StageEnd> {
+        let time = robot.state().time_s;
+        match command {
+            GripperCommand::Close => {
+                let grip = robot
+                    .close_gripper()
+                    .map_err(|e| StageEnd::Robot(e.to_string()))?;
+                let expected = stage.grasp.clone().unwrap_or_default();
+                let verified = match &grip {
+                    Grip::Holding { object, .. } => object
+                        .as_deref()
+                        .is_none_or(|o| expected.is_empty() || o == expected),
+                    _ => false,
+                };
+                self.event(time, &stage.name, describe(&grip));
+                if !verified {
+                    return Err(StageEnd::GraspMissed {
+                        object: expected,
+                        grip,
+                    });
+                }
+            }
+            GripperCommand::Open => {
+                if let Some(object) = robot
+                    .open_gripper()
+                    .map_err(|e| StageEnd::Robot(e.to_string()))?
+                {
+                    self.event(time, &stage.name, format!("released {object}"));
+                }
+            }
+            GripperCommand::Hold => {}
+        }
+        Ok(())
+    }
+
+    /// One camera period: observe, track, check the grip, and re-solve if a target moved
+    /// (the new trajectory starts where the arm is).
+    #[allow(clippy::too_many_arguments)]
+    fn tick(
+        &mut self,
+        stage: &Stage,
+        before: &RobotState,
+        solved_for: &mut BTreeMap<String, Point3<f64>>,
+        seen: &mut Seen,
+        robot: &mut dyn Robot,
+        camera: &mut dyn Camera,
+    ) -> Result<Option<StageTrajectory>, StageEnd> {
+        let started = Instant::now();
+        let (frame, _) = camera
+            .observe()
+            .map_err(|e| StageEnd::Perception(format!("no frame: {e}")))?;
+        self.ticks.observe.push(started.elapsed().as_secs_f64());
+        let now = robot.state();
+        let ee = self.lp.robot.fk(&now.q);
+        // The object the hand carries in this stage, and where it should be now.
+        let carried = before
+            .held
+            .as_ref()
+            .and_then(|h| Some((h.object.clone(), held_anchor(before, h, &ee)?)));
+        let extracting = Instant::now();
+        let mut fresh: BTreeMap<String, Rep> = BTreeMap::new();
+        for choice in stage.tools.iter().filter(|c| c.track) {
+            let object = choice.object.as_str();
+            // A held object is looked for where the hand has taken it.
+            let near = match &carried {
+                Some((held, at)) if held == object => Some(*at),
+                _ => seen.anchor.get(object).copied(),
+            };
+            let Some(near) = near else { continue };
+            let result = self.lp.registry.extract_near(
+                &choice.tool,
+                &frame,
+                object,
+                &self.plan.instruction,
+                &near,
+                self.lp.options.track_radius_m,
+            );
+            match result {
+                Ok((found, _searched @ (Searched::Crop | Searched::Frame))) => {
+                    self.out.extraction_s += found.elapsed_s;
+                    let json = found.world.to_json(&found.tool, found.elapsed_s);
+                    if let Ok(reps) = Reps::from_json(&json)
+                        && let Some(rep) = reps.get(object)
+                    {
+                        seen.missing_since.remove(object);
+                        if let Some(at) = centroid(rep) {
+                            seen.anchor.insert(object.to_string(), at);
+                        }
+                        fresh.insert(object.to_string(), rep.clone());
+                    }
+                }
+                Err(e) => {
+                    let entry = seen
+                        .missing_since
+                        .entry(object.to_string())
+                        .or_insert((0, now.time_s));
+                    entry.0 += 1;
+                    if entry.0 >= self.lp.options.lost_ticks {
+                        robot.stop();
+                        return Err(StageEnd::Lost {
+                            object: object.to_string(),
+                            since_s: entry.1,
+                        });
+                    }
+                    if !matches!(e, crate::RegistryError::Plugin { ref error, .. } if error.kind == trex_plugin_api::ErrorKind::NotFound)
+                    {
+                        return Err(StageEnd::Perception(format!("tracking {object}: {e}")));
+                    }
+                }
+            }
+        }
+        self.ticks.extract.push(extracting.elapsed().as_secs_f64());
+        // The grip, from perception: a held object far from where the hand holds it slipped.
+        if let Some((held, expected)) = &carried
+            && let Some(at) = fresh.get(held).and_then(centroid)
+        {
+            let offset_m = (at - expected).norm();
+            if offset_m > self.lp.options.slip_tolerance_m {
+                self.ticks.tick.push(started.elapsed().as_secs_f64());
+                return Err(StageEnd::Slipped {
+                    object: held.clone(),
+                    offset_m,
+                });
+            }
+        }
+        // A target that moved: re-solve from here. Not in a stage that pushes with the bare
+        // hand: there the target is meant to move, and the next boundary sees where it went.
+        // Not in the final approach either: the hand (and what it holds) hides the target and
+        // its perceived centre wanders, and the last few centimetres are a straight line.
+        let pushes = stage.grasp.is_none() && before.held.is_none();
+        let approaching = self.state.last.as_ref().is_some_and(|goal| {
+            (isometry(&goal.pose).translation.vector - ee.translation.vector).norm()
+                < self.lp.options.approach_zone_m
+        });
+        let moved: Vec<(String, f64)> = solved_for
+            .iter()
+            .filter_map(|(object, at)| {
+                let now_at = seen.anchor.get(object)?;
+                let d = (now_at - at).norm();
+                let watch = !pushes && !approaching && fresh.contains_key(object);
+                (watch && d > self.lp.options.track_tolerance_m).then(|| (object.clone(), d))
+            })
+            .collect();
+        let mut again = None;
+        if !moved.is_empty() {
+            let what: Vec<String> = moved
+                .iter()
+                .map(|(o, d)| format!("{o} moved {:.0} mm", d * 1e3))
+                .collect();
+            self.event(
+                now.time_s,
+                &stage.name,
+                format!("re-solving: {}", what.join(", ")),
+            );
+            let mut from = before.clone();
+            reanchor_held(&mut from, &ee);
+            from.reps.0.extend(fresh.clone());
+            // Warm: from the subgoal the stage was solved for (its last waypoint).
+            from.warm = self.state.last.as_ref().map(|w| isometry(&w.pose));
+            let resolving = Instant::now();
+            let from_reps = from.clone();
+            let mut state = from;
+            sync(&mut state, self.lp.robot, robot);
+            let world = collision_world(Some(&frame), &self.lp.setup);
+            let mut views = ViewCache::new();
+            let solved = self.lp.solver.solve(stage, &world, &mut views, &mut state);
+            let took = resolving.elapsed().as_secs_f64();
+            self.ticks.resolve.push(took);
+            self.ticks.solve.push(took);
+            self.out.solve_s += took;
+            self.out.stats.resolves += 1;
+            if solved.status.is_solved() {
+                self.record(&solved);
+                self.state = state;
+                *solved_for = Self::anchors(stage, &from_reps);
+                again = Some(solved);
+            } else {
+                // Go on with the last solution; re-solve again only if the target moves on.
+                for (object, _) in &moved {
+                    if let Some(at) = seen.anchor.get(object) {
+                        solved_for.insert(object.clone(), *at);
+                    }
+                }
+                let reason = solved.report.reason.clone().unwrap_or_default();
+                self.event(
+                    now.time_s,
+                    &stage.name,
+                    format!("re-solve failed ({reason}); going on with the last solution"),
+                );
+            }
+        }
+        self.ticks.tick.push(started.elapsed().as_secs_f64());
+        Ok(again)
+    }
+
+    /// Where each object the stage's constraints name is, as `state` (the stage's starting
+    /// state) knows it; the object the stage starts holding is not a target.
+    fn anchors(stage: &Stage, state: &RobotState) -> BTreeMap<String, Point3<f64>> {
+        stage
+            .constraints
+            .iter()
+            .flat_map(|c| c.objects.iter())
+            .filter(|o| state.held.as_ref().is_none_or(|h| &h.object != *o))
+            .filter_map(|o| Some((o.clone(), centroid(state.reps.get(o)?)?)))
+            .collect()
+    }
+}
+
+/// The state's joints and clock from the robot, and a waypoint there as the safety check's
+/// continuity reference.
+fn sync(state: &mut RobotState, model: &RobotModel, robot: &dyn Robot) {
+    let now = robot.state();
+    let gripper = state
+        .last
+        .as_ref()
+        .map_or(GripperCommand::Hold, |w| w.gripper);
+    state.last = Some(Waypoint {
+        pose: trex_solver::pose::to_rows(&model.fk(&now.q)),
+        gripper,
+        joints: now.q.clone(),
+        time: now.time_s,
+    });
+    state.q = now.q;
+    state.time = now.time_s;
+}
+
+/// The held object's representation moved to where the hand at `ee` has taken it, and its
+/// grasp re-anchored there: the same belief, stated at the hand's pose now, so that a new
+/// frame's cloud is excluded where the object is.
+fn reanchor_held(state: &mut RobotState, ee: &Isometry3<f64>) {
+    if let Some(held) = state.held.as_mut() {
+        let delta = held.delta(ee);
+        state.reps.move_with(&held.object, &delta);
+        held.ee_at_grasp = *ee;
+    }
+}
+
+/// Where a held object should be with the hand at `ee`: its representation as seen at the
+/// grasp, carried rigidly by the hand.
+fn held_anchor(
+    state: &RobotState,
+    held: &trex_solver::Held,
+    ee: &Isometry3<f64>,
+) -> Option<Point3<f64>> {
+    let rep = state.reps.get(&held.object)?;
+    centroid(rep).map(|p| held.delta(ee) * p)
+}
+
+/// The first stage that grasps `object`.
+fn stage_grasping(stages: &[Stage], object: &str) -> Option<usize> {
+    stages
+        .iter()
+        .position(|s| s.grasp.as_deref() == Some(object))
+}
+
+fn describe(grip: &Grip) -> String {
+    match grip {
+        Grip::Holding {
+            object: Some(o),
+            width_m,
+        } => format!("grasped {o} ({:.1} mm wide)", width_m * 1e3),
+        Grip::Holding {
+            object: None,
+            width_m,
+        } => format!("holding something {:.1} mm wide", width_m * 1e3),
+        Grip::Empty => "closed on nothing".to_string(),
+        Grip::Refused { object, width_m } => format!(
+            "{} is too wide to grasp here ({:.1} mm)",
+            object.as_deref().unwrap_or("the object"),
+            width_m * 1e3
+        ),
+    }
+}
+
+/// The mean of a representation's anchor points.
+fn centroid(rep: &Rep) -> Option<Point3<f64>> {
+    let points = anchor_points(rep);
+    if points.is_empty() {
+        return None;
+    }
+    let sum = points
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |s, p| s + p.coords);
+    Some(Point3::from(sum / points.len() as f64))
+}
+
+fn isometry(rows: &[[f64; 4]; 4]) -> Isometry3<f64> {
+    let m = nalgebra::Matrix4::from_fn(|r, c| rows[r][c]);
+    let rotation = nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+    )
+}
