@@ -146,3 +146,149 @@ impl Camera for Replay {
         self.frames.pop_front().ok_or(CameraError::Exhausted)
     }
 }
+
+/// Something that happened while following a trajectory, on the robot's clock.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Happened {
+    /// When.
+    pub time_s: f64,
+    /// The stage it happened in.
+    pub stage: String,
+    /// What.
+    pub what: String,
+}
+
+/// What following a trajectory came to.
+#[derive(Debug, Clone, Default)]
+pub struct Followed {
+    /// Gripper outcomes, the back-end's notices, where it stopped.
+    pub events: Vec<Happened>,
+    /// Every stage was solved and followed to its end.
+    pub completed: bool,
+}
+
+/// Moves from where the robot is to `target`, linear in joint space, arriving when the robot's
+/// clock reads `arrive_s` (one period at least), one target per period. `each` is told after
+/// every period (the closed loop observes from it); when it returns `true` the move stops
+/// there and this returns `Ok(false)`.
+pub fn move_to(
+    robot: &mut dyn Robot,
+    target: &[f64],
+    arrive_s: f64,
+    notices: &mut Vec<Notice>,
+    each: &mut dyn FnMut(&mut dyn Robot) -> bool,
+) -> Result<bool, RobotError> {
+    let from = robot.state();
+    let period = robot.period_s();
+    let steps = ((arrive_s - from.time_s) / period).ceil().max(1.0) as usize;
+    for k in 1..=steps {
+        let s = k as f64 / steps as f64;
+        let q: Vec<f64> = from
+            .q
+            .iter()
+            .zip(target)
+            .map(|(a, b)| a + (b - a) * s)
+            .collect();
+        notices.extend(robot.servo(&q)?);
+        if each(robot) {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// Follows a solved trajectory open loop: the waypoints' joints on their clock, the gripper
+/// commands where they are; stops before the first stage the solver did not solve (its
+/// waypoints are not safe to follow). The robot should be at the first waypoint.
+pub fn follow(robot: &mut dyn Robot, trajectory: &trex_trajectory::PlanTrajectory) -> Followed {
+    let mut out = Followed {
+        completed: true,
+        ..Followed::default()
+    };
+    let note = |out: &mut Followed, stage: &str, time_s: f64, what: String| {
+        out.events.push(Happened {
+            time_s,
+            stage: stage.to_string(),
+            what,
+        })
+    };
+    for stage in &trajectory.stages {
+        let name = stage.name.as_str();
+        for n in robot.stage_started(name) {
+            note(&mut out, name, n.time_s, n.what);
+        }
+        if !stage.status.is_solved() {
+            let time = robot.state().time_s;
+            note(
+                &mut out,
+                name,
+                time,
+                format!("not executed: the solver said {:?}", stage.status),
+            );
+            out.completed = false;
+            return out;
+        }
+        for waypoint in &stage.waypoints {
+            let mut notices = Vec::new();
+            let moved = move_to(
+                robot,
+                &waypoint.joints,
+                waypoint.time,
+                &mut notices,
+                &mut |_| false,
+            );
+            for n in notices {
+                note(&mut out, name, n.time_s, n.what);
+            }
+            let time = robot.state().time_s;
+            let what = match moved.and_then(|_| gripper(robot, waypoint.gripper)) {
+                Ok(what) => what,
+                Err(e) => {
+                    robot.stop();
+                    note(&mut out, name, time, e.to_string());
+                    out.completed = false;
+                    return out;
+                }
+            };
+            if let Some(what) = what {
+                note(&mut out, name, time, what);
+            }
+        }
+    }
+    out
+}
+
+/// Carries out a gripper command; what happened, in words, if anything did.
+fn gripper(
+    robot: &mut dyn Robot,
+    command: trex_trajectory::GripperCommand,
+) -> Result<Option<String>, RobotError> {
+    use trex_trajectory::GripperCommand;
+    Ok(match command {
+        GripperCommand::Close => Some(robot.close_gripper()?.to_string()),
+        GripperCommand::Open => robot.open_gripper()?.map(|o| format!("released {o}")),
+        GripperCommand::Hold => None,
+    })
+}
+
+impl std::fmt::Display for Grip {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Grip::Holding {
+                object: Some(o),
+                width_m,
+            } => write!(f, "grasped {o} ({:.1} mm wide)", width_m * 1e3),
+            Grip::Holding {
+                object: None,
+                width_m,
+            } => write!(f, "holding something {:.1} mm wide", width_m * 1e3),
+            Grip::Empty => f.write_str("closed on nothing"),
+            Grip::Refused { object, width_m } => write!(
+                f,
+                "{} is too wide to grasp here ({:.1} mm)",
+                object.as_deref().unwrap_or("the object"),
+                width_m * 1e3
+            ),
+        }
+    }
+}

@@ -19,6 +19,7 @@
 //! The loop runs on the robot's clock ([`trex_cell::Robot`]): the simulator's physics waits
 //! while the executor perceives and solves; the figures in [`LoopStats`] are wall-clock.
 
+use crate::pipeline::Event;
 use crate::pipeline::{ExtractionRecord, Failure, Phase, StageRecord, perceive};
 use crate::registry::Registry;
 use crate::registry::track::Searched;
@@ -33,7 +34,6 @@ use trex_constraints::{Rep, Reps};
 use trex_frame::Frame;
 use trex_plan::{Plan, Stage};
 use trex_robot::Robot as RobotModel;
-use trex_sim::execute::Event;
 use trex_solver::problem::anchor_points;
 use trex_solver::{
     GripperCommand, PlanTrajectory, RobotState, SolverOptions, StageSolver, StageTrajectory,
@@ -310,7 +310,7 @@ impl Run<'_, '_> {
                             Some(object.clone()),
                         ),
                         StageEnd::GraspMissed { object, grip } => (
-                            format!("grasp not verified: {object} ({})", describe(grip)),
+                            format!("grasp not verified: {object} ({grip})"),
                             Some(object.clone()),
                         ),
                         StageEnd::Lost { object, since_s } => (
@@ -463,33 +463,40 @@ impl Run<'_, '_> {
         for (object, at) in &solved_for {
             seen.anchor.insert(object.clone(), *at);
         }
-        let period = robot.period_s();
         let mut next_tick = robot.state().time_s + self.lp.options.camera_period_s;
         let mut k = 1;
-        'waypoints: while k < solved.waypoints.len() {
-            let (q0, q1) = (robot.state().q, solved.waypoints[k].joints.clone());
-            let gripper = solved.waypoints[k].gripper;
-            // Linear in joint space to the waypoint, arriving on its clock (at least a step).
-            let steps = ((solved.waypoints[k].time - robot.state().time_s) / period)
-                .ceil()
-                .max(1.0) as usize;
-            for j in 1..=steps {
-                let s = j as f64 / steps as f64;
-                let q: Vec<f64> = q0.iter().zip(&q1).map(|(a, b)| a + (b - a) * s).collect();
-                let notices = robot
-                    .servo(&q)
-                    .map_err(|e| StageEnd::Robot(e.to_string()))?;
-                self.notices(&stage.name, notices);
-                if robot.state().time_s + 1e-9 >= next_tick {
-                    next_tick += self.lp.options.camera_period_s;
-                    let tick =
-                        self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera)?;
-                    if let Some(again) = tick {
-                        solved = again;
-                        k = 1;
-                        continue 'waypoints;
+        while k < solved.waypoints.len() {
+            let (target, arrive, gripper) = {
+                let w = &solved.waypoints[k];
+                (w.joints.clone(), w.time, w.gripper)
+            };
+            let mut notices = Vec::new();
+            let mut ticked: Option<Result<Option<StageTrajectory>, StageEnd>> = None;
+            let camera_period = self.lp.options.camera_period_s;
+            let arrived = trex_cell::move_to(robot, &target, arrive, &mut notices, &mut |robot| {
+                if robot.state().time_s + 1e-9 < next_tick {
+                    return false;
+                }
+                next_tick += camera_period;
+                match self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera) {
+                    Ok(None) => false,
+                    other => {
+                        ticked = Some(other);
+                        true
                     }
                 }
+            });
+            self.notices(&stage.name, notices);
+            arrived.map_err(|e| StageEnd::Robot(e.to_string()))?;
+            match ticked {
+                Some(Err(end)) => return Err(end),
+                Some(Ok(Some(again))) => {
+                    // Re-solved: the new trajectory starts where the arm is.
+                    solved = again;
+                    k = 1;
+                    continue;
+                }
+                Some(Ok(None)) | None => {}
             }
             self.gripper(stage, gripper, robot)?;
             k += 1;
@@ -521,7 +528,7 @@ impl Run<'_, '_> {
                         .is_none_or(|o| expected.is_empty() || o == expected),
                     _ => false,
                 };
-                self.event(time, &stage.name, describe(&grip));
+                self.event(time, &stage.name, grip.to_string());
                 if !verified {
                     return Err(StageEnd::GraspMissed {
                         object: expected,
@@ -760,25 +767,6 @@ fn stage_grasping(stages: &[Stage], object: &str) -> Option<usize> {
     stages
         .iter()
         .position(|s| s.grasp.as_deref() == Some(object))
-}
-
-fn describe(grip: &Grip) -> String {
-    match grip {
-        Grip::Holding {
-            object: Some(o),
-            width_m,
-        } => format!("grasped {o} ({:.1} mm wide)", width_m * 1e3),
-        Grip::Holding {
-            object: None,
-            width_m,
-        } => format!("holding something {:.1} mm wide", width_m * 1e3),
-        Grip::Empty => "closed on nothing".to_string(),
-        Grip::Refused { object, width_m } => format!(
-            "{} is too wide to grasp here ({:.1} mm)",
-            object.as_deref().unwrap_or("the object"),
-            width_m * 1e3
-        ),
-    }
 }
 
 /// The mean of a representation's anchor points.

@@ -21,7 +21,7 @@ use trex_frame::Frame;
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
 use trex_sim::cell::SimCell;
-use trex_sim::execute::{Event, ExecOptions, execute};
+use trex_sim::disturb::{Disturbance, What, When};
 use trex_sim::render::{Camera, render};
 use trex_sim::rng::Rng;
 use trex_sim::{Scene, Verdict, World};
@@ -165,7 +165,10 @@ pub struct Pipeline<'a> {
     pub execution: Execution,
     /// Replaces every tool choice of the plan (the "w/o toolkit" ablation).
     pub fixed_tool: Option<String>,
-    pub exec: ExecOptions,
+    /// Longest wait for released objects to come to rest after the last stage, seconds.
+    pub settle_s: f64,
+    /// Schedule a disturbance per run (`--disturb`; see [`Pipeline::run_scene`]).
+    pub disturb: bool,
     pub solver: SolverOptions,
 }
 
@@ -207,7 +210,8 @@ impl<'a> Pipeline<'a> {
             registry,
             execution: Execution::ClosedLoop(LoopOptions::default()),
             fixed_tool,
-            exec: ExecOptions::default(),
+            settle_s: 2.0,
+            disturb: false,
             solver: SolverOptions::default(),
         })
     }
@@ -232,7 +236,9 @@ impl Pipeline<'_> {
         }
     }
 
-    /// Renders the scene (randomised by `seed`), then perceives, solves, executes and checks.
+    /// Renders the scene (randomised by `seed`), plans on that first frame, then executes in
+    /// the simulator — closed loop (perceiving and solving stage by stage) or open loop
+    /// (perceiving and solving once, then following blind) — and judges the scene's checks.
     pub fn run_scene(
         &self,
         scene: &Scene,
@@ -240,42 +246,89 @@ impl Pipeline<'_> {
         planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
-        if let Execution::ClosedLoop(options) = &self.execution {
-            return self.run_scene_closed(scene, seed, planner, out, options);
-        }
         let wall = Instant::now();
         let SimSetup {
             scene,
             robot,
             start,
-            mut world,
-            camera,
+            world,
             frame,
         } = SimSetup::new(scene, seed)?;
-        let base = Isometry3::identity();
         let instruction = scene
             .task
             .as_ref()
             .map_or_else(String::new, |t| t.instruction.clone());
         let mut report = self.report(&scene.name, instruction, seed);
         let mut products = Products::of(frame);
-        let planned = self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
-        if let (true, Some(trajectory)) = (planned, products.trajectory.as_ref()) {
-            let execution = execute(&mut world, &robot, &base, &start, trajectory, &self.exec);
-            report.times.execution_sim_s = execution.sim_time_s;
-            report.events = execution.events;
-            report.checks = scene
-                .checks
-                .iter()
-                .map(|c| c.judge(&execution.trace))
-                .collect();
-            report.success = report.checks.iter().all(|v| v.passed);
-            if !report.success {
+        let cell = SimCell::new(
+            &scene,
+            world,
+            robot.clone(),
+            Isometry3::identity(),
+            start.clone(),
+            seed.unwrap_or(0) ^ 0x5eed_c10c,
+        );
+        let executed = match &self.execution {
+            Execution::OpenLoop => {
+                let planned =
+                    self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
+                match (planned, products.trajectory.as_ref()) {
+                    (true, Some(trajectory)) => {
+                        let plan = products.plan.clone();
+                        self.schedule_disturbance(&cell, &scene, plan.as_ref(), seed, &mut report);
+                        let followed = trex_cell::follow(&mut cell.robot(), trajectory);
+                        report
+                            .events
+                            .extend(followed.events.into_iter().map(Event::from));
+                        true
+                    }
+                    _ => false,
+                }
+            }
+            Execution::ClosedLoop(options) => {
+                let planning = Instant::now();
+                let plan = self.plan(planner, &mut report, &mut products)?;
+                let plan_s = planning.elapsed().as_secs_f64();
+                match plan {
+                    Some(plan) => {
+                        self.schedule_disturbance(&cell, &scene, Some(&plan), seed, &mut report);
+                        let executor =
+                            ClosedLoop::new(self.registry, &robot, &self.solver, options.clone())
+                                .map_err(PipelineError::Solver)?;
+                        let outcome = executor.run(&plan, &mut cell.robot(), &mut cell.camera());
+                        report.extractions = outcome.extractions;
+                        report.stages = outcome.stages;
+                        report.events.extend(outcome.events);
+                        report.times.extraction_s = outcome.extraction_s;
+                        report.times.solve_s = outcome.solve_s;
+                        report.times.planning_s = plan_s + outcome.extraction_s + outcome.solve_s;
+                        report.closed_loop = Some(outcome.stats);
+                        report.failure = outcome.failure;
+                        products.representations = outcome.representations;
+                        products.trajectory = outcome.trajectory;
+                        true
+                    }
+                    None => false,
+                }
+            }
+        };
+        if executed {
+            let settling = cell.settle(self.settle_s);
+            report.events.extend(settling.into_iter().map(|n| Event {
+                time: n.time_s,
+                stage: "settle".into(),
+                what: n.what,
+            }));
+            report.times.execution_sim_s = cell.time_s();
+            let trace = cell.trace();
+            report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();
+            let completed = report.failure.is_none();
+            report.success = completed && report.checks.iter().all(|v| v.passed);
+            if completed && !report.success {
                 report.failure = Some(check_failure(&report));
             }
             // The hand would hide what it did: the final frame shows the objects alone.
-            products.final_frame =
-                Some(render(&camera, &scene.table, &world.drawables(false), None));
+            products.final_frame = Some(cell.render_objects());
         }
         report.times.wall_s = wall.elapsed().as_secs_f64();
         if let Some(out) = out {
@@ -284,76 +337,37 @@ impl Pipeline<'_> {
         Ok(report)
     }
 
-    /// The scene in the closed loop: the plan from the first frame, then the loop executor on
-    /// the simulator as a cell; the checks judge what it did.
-    fn run_scene_closed(
+    /// With `--disturb`: one of the scene's disturbances (picked by the trial's seed), or by
+    /// default the next target moved 5–10 cm in a seeded direction when the carrying stage
+    /// starts; said in the report's events.
+    fn schedule_disturbance(
         &self,
+        cell: &SimCell,
         scene: &Scene,
+        plan: Option<&Plan>,
         seed: Option<u64>,
-        planner: &dyn Planner,
-        out: Option<&Path>,
-        options: &LoopOptions,
-    ) -> Result<Report, PipelineError> {
-        let wall = Instant::now();
-        let SimSetup {
-            scene,
-            robot,
-            start,
-            world,
-            camera: _,
-            frame,
-        } = SimSetup::new(scene, seed)?;
-        let instruction = scene
-            .task
-            .as_ref()
-            .map_or_else(String::new, |t| t.instruction.clone());
-        let mut report = self.report(&scene.name, instruction, seed);
-        let mut products = Products::of(frame);
-        let planning = Instant::now();
-        let plan = self.plan(planner, &mut report, &mut products)?;
-        let plan_s = planning.elapsed().as_secs_f64();
-        if let Some(plan) = plan {
-            let cell = SimCell::new(
-                &scene,
-                world,
-                robot.clone(),
-                Isometry3::identity(),
-                start,
-                seed.unwrap_or(0) ^ 0x5eed_c10c,
-            );
-            let executor = ClosedLoop::new(self.registry, &robot, &self.solver, options.clone())
-                .map_err(PipelineError::Solver)?;
-            let outcome = executor.run(&plan, &mut cell.robot(), &mut cell.camera());
-            let settling = cell.settle(self.exec.settle_s);
-            report.extractions = outcome.extractions;
-            report.stages = outcome.stages;
-            report.events = outcome.events;
-            report.events.extend(settling.into_iter().map(|n| Event {
-                time: n.time_s,
-                stage: "settle".into(),
-                what: n.what,
-            }));
-            report.times.extraction_s = outcome.extraction_s;
-            report.times.solve_s = outcome.solve_s;
-            report.times.planning_s = plan_s + outcome.extraction_s + outcome.solve_s;
-            report.times.execution_sim_s = cell.time_s();
-            report.closed_loop = Some(outcome.stats);
-            products.representations = outcome.representations;
-            products.trajectory = outcome.trajectory;
-            let trace = cell.trace();
-            report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();
-            report.failure = outcome.failure;
-            report.success = outcome.completed && report.checks.iter().all(|v| v.passed);
-            if report.failure.is_none() && !report.success {
-                report.failure = Some(check_failure(&report));
-            }
-            products.final_frame = Some(cell.render_objects());
+        report: &mut Report,
+    ) {
+        if !self.disturb {
+            return;
         }
-        report.times.wall_s = wall.elapsed().as_secs_f64();
-        if let Some(out) = out {
-            write_products(out, &report, &products)?;
-        }
-        Ok(report)
+        let mut rng = Rng::new(seed.unwrap_or(0) ^ 0x00d1_570b);
+        let chosen = if scene.disturbances.is_empty() {
+            plan.and_then(|p| default_disturbance(p, scene, &mut rng))
+        } else {
+            let i = (rng.next_u64() % scene.disturbances.len() as u64) as usize;
+            Some(scene.disturbances[i].clone())
+        };
+        let what = match &chosen {
+            Some(d) => format!("disturbance scheduled: {}", describe_disturbance(d)),
+            None => "no disturbance: the plan has no carrying stage with a free target".into(),
+        };
+        report.events.push(Event {
+            time: 0.0,
+            stage: String::new(),
+            what,
+        });
+        cell.disturb(chosen.into_iter().collect());
     }
 
     /// Perceives and solves on a real frame; nothing is executed (`--backend dry-run`).
@@ -580,6 +594,74 @@ pub fn perceive<'c>(
     (results, first_error)
 }
 
+/// Something that happened during a run (`report.json`'s `events`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Event {
+    /// Simulated (robot) seconds.
+    pub time: f64,
+    /// The stage it happened in.
+    pub stage: String,
+    /// What, in words.
+    pub what: String,
+}
+
+impl From<trex_cell::Happened> for Event {
+    fn from(h: trex_cell::Happened) -> Event {
+        Event {
+            time: h.time_s,
+            stage: h.stage,
+            what: h.what,
+        }
+    }
+}
+
+/// The default disturbance: the first target of the carrying stage (the one after the first
+/// grasp), if it is free to move, moved 5–10 cm in a random horizontal direction.
+fn default_disturbance(plan: &Plan, scene: &Scene, rng: &mut Rng) -> Option<Disturbance> {
+    let grasp = plan.stages.iter().position(|s| s.grasp.is_some())?;
+    let carrying = plan.stages.get(grasp + 1)?;
+    let held = plan.stages[grasp].grasp.as_deref();
+    let target = carrying
+        .constraints
+        .iter()
+        .flat_map(|c| c.objects.iter())
+        .find(|o| {
+            Some(o.as_str()) != held
+                && scene
+                    .object(o)
+                    .is_some_and(|obj| !obj.fixed && obj.joint.is_none())
+        })?;
+    let distance = rng.uniform(0.05, 0.10);
+    let angle = rng.uniform(0.0, std::f64::consts::TAU);
+    Some(Disturbance {
+        when: When::Stage(carrying.name.clone()),
+        what: What::Move {
+            object: target.clone(),
+            offset: nalgebra::Vector3::new(distance * angle.cos(), distance * angle.sin(), 0.0),
+            yaw: 0.0,
+        },
+    })
+}
+
+fn describe_disturbance(d: &Disturbance) -> String {
+    let when = match &d.when {
+        When::Stage(s) => format!("when stage '{s}' starts"),
+        When::Time(t) => format!("at t = {t:.2} s"),
+    };
+    match &d.what {
+        What::Move {
+            object,
+            offset,
+            yaw,
+        } => format!(
+            "{object} moved {:.0} mm and turned {:.0}° {when}",
+            offset.norm() * 1e3,
+            yaw.to_degrees()
+        ),
+        What::Knock => format!("the held object knocked out of the grip {when}"),
+    }
+}
+
 /// The failed checks and what happened, as a failure of the execution phase.
 fn check_failure(report: &Report) -> Failure {
     let failed: Vec<String> = report
@@ -602,7 +684,6 @@ struct SimSetup {
     robot: Robot,
     start: Vec<f64>,
     world: World,
-    camera: Camera,
     frame: Frame,
 }
 
@@ -640,7 +721,6 @@ impl SimSetup {
             robot,
             start,
             world,
-            camera,
             frame,
         })
     }

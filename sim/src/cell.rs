@@ -6,6 +6,7 @@
 //! gives them back with [`SimCell::finish`].
 
 use crate::check::Snapshot;
+use crate::disturb::{Disturbance, When};
 use crate::render::{Camera, render};
 use crate::scene::{Scene, TableSpec};
 use crate::world::{DT, GraspOutcome, World};
@@ -29,6 +30,8 @@ struct Inner {
     table: TableSpec,
     /// Depth noise (metres, 1σ) and its generator's state.
     noise: Option<(f64, crate::rng::Rng)>,
+    /// Disturbances still to happen.
+    pending: Vec<Disturbance>,
 }
 
 /// The world, the robot and the camera of one simulated run.
@@ -70,11 +73,17 @@ impl SimCell {
             camera: Camera::from_spec(&scene.camera),
             table: scene.table.clone(),
             noise,
+            pending: Vec::new(),
         };
         inner.record();
         SimCell {
             inner: Rc::new(RefCell::new(inner)),
         }
+    }
+
+    /// Schedules `disturbances` (each happens once: when its stage starts or its time comes).
+    pub fn disturb(&self, disturbances: Vec<Disturbance>) {
+        self.inner.borrow_mut().pending.extend(disturbances);
     }
 
     /// The arm.
@@ -145,7 +154,9 @@ impl Inner {
         self.trace.push(self.world.snapshot());
     }
 
-    fn step(&mut self, q: &[f64]) -> Option<Notice> {
+    fn step(&mut self, q: &[f64]) -> Vec<Notice> {
+        let now = self.world.time();
+        let mut notices = self.happen(|when| matches!(when, When::Time(t) if *t <= now));
         let tcp = self.tcp(q);
         let slipped = self.world.step(&tcp);
         self.q = q.to_vec();
@@ -153,10 +164,25 @@ impl Inner {
         if self.steps.is_multiple_of(RECORD_EVERY) {
             self.record();
         }
-        slipped.map(|object| Notice {
+        notices.extend(slipped.map(|object| Notice {
             time_s: self.world.time(),
             what: format!("{object} slipped out of the grip"),
-        })
+        }));
+        notices
+    }
+
+    /// Applies (once) the pending disturbances whose time has come.
+    fn happen(&mut self, due: impl Fn(&When) -> bool) -> Vec<Notice> {
+        let (now, later): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|d| due(&d.when));
+        self.pending = later;
+        now.iter()
+            .map(|d| Notice {
+                time_s: self.world.time(),
+                what: d.apply(&mut self.world),
+            })
+            .collect()
     }
 }
 
@@ -182,7 +208,7 @@ impl trex_cell::Robot for SimRobot {
                 inner.q.len()
             )));
         }
-        Ok(inner.step(q).into_iter().collect())
+        Ok(inner.step(q))
     }
 
     fn close_gripper(&mut self) -> Result<Grip, RobotError> {
@@ -204,6 +230,12 @@ impl trex_cell::Robot for SimRobot {
     }
 
     fn stop(&mut self) {}
+
+    fn stage_started(&mut self, name: &str) -> Vec<Notice> {
+        self.inner
+            .borrow_mut()
+            .happen(|when| matches!(when, When::Stage(s) if s == name))
+    }
 }
 
 impl trex_cell::Camera for SimCamera {

@@ -96,6 +96,8 @@ pub struct SceneFile {
     pub checks: Vec<Check>,
     #[serde(default, rename = "goal")]
     pub goals: Vec<GoalSpec>,
+    #[serde(default, rename = "disturbance")]
+    pub disturbances: Vec<crate::disturb::DisturbanceSpec>,
 }
 
 /// A hand-placed goal state: where an object would be if the task were done. The checks'
@@ -431,6 +433,8 @@ pub struct Scene {
     pub checks: Vec<Check>,
     /// Goal poses by object (see [`GoalSpec`]).
     pub goals: Vec<(String, Isometry3<f64>)>,
+    /// What may happen to the scene while the robot works (see [`crate::disturb`]).
+    pub disturbances: Vec<crate::disturb::Disturbance>,
 }
 
 impl Scene {
@@ -522,6 +526,18 @@ impl Scene {
                 "width, height, fx and fy must be positive".into(),
             ));
         }
+        let movable: Vec<&str> = objects
+            .iter()
+            .filter(|o| !o.fixed && o.joint.is_none())
+            .map(|o| o.name.as_str())
+            .collect();
+        let mut disturbances = Vec::with_capacity(spec.disturbances.len());
+        for (i, d) in spec.disturbances.iter().enumerate() {
+            let checked = d.check(&movable).map_err(|(field, reason)| {
+                invalid(format!("disturbance[{i}].{field}"), reason.into())
+            })?;
+            disturbances.push(checked);
+        }
         let mut task = spec.task;
         if let Some(plan) = task.as_mut().and_then(|t| t.plan.as_mut()) {
             *plan = dir.join(&*plan);
@@ -542,6 +558,7 @@ impl Scene {
             objects,
             checks: spec.checks,
             goals,
+            disturbances,
         })
     }
 

@@ -281,6 +281,12 @@ impl World {
         true
     }
 
+    /// Where object `name` is now.
+    pub fn pose_of(&self, name: &str) -> Option<Isometry3<f64>> {
+        let o = self.objects.iter().find(|o| o.name == name)?;
+        self.bodies.get(o.body).map(|b| *b.position())
+    }
+
     /// Whether every free object has come to rest.
     pub fn settled(&self) -> bool {
         self.objects.iter().filter(|o| o.movable).all(|o| {

@@ -46,7 +46,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
         chosen.push((task, plan));
     }
     let mut pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
-    pipeline.execution = args.execution.execution();
+    args.execution.configure(&mut pipeline);
     let bench = Bench {
         pipeline,
         tasks: chosen,

@@ -26,7 +26,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let task = trex_host::tasks::load(&args.task)?;
     let plan = task.plan()?;
     let mut pipeline = Pipeline::new(registry, None)?;
-    pipeline.execution = args.execution.execution();
+    args.execution.configure(&mut pipeline);
     let report = pipeline.run_scene(&task.scene, args.seed, &plan, Some(&args.out))?;
     Ok(super::run::finish(&report, &args.out))
 }

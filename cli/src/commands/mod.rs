@@ -29,21 +29,26 @@ pub struct LoopArgs {
     /// that grasps the object.
     #[arg(long, default_value_t = 2)]
     retries: u32,
+    /// Disturb each run: one of the scene's [[disturbance]]s, picked by the seed, or else the
+    /// next target moved 5–10 cm when the carrying stage starts.
+    #[arg(long)]
+    disturb: bool,
 }
 
 impl LoopArgs {
-    /// The pipeline's execution mode.
-    pub fn execution(&self) -> trex_host::pipeline::Execution {
+    /// Sets the pipeline's execution mode and disturbances.
+    pub fn configure(&self, pipeline: &mut trex_host::pipeline::Pipeline<'_>) {
         use trex_host::closed_loop::LoopOptions;
         use trex_host::pipeline::Execution;
-        if self.open_loop {
+        pipeline.execution = if self.open_loop {
             Execution::OpenLoop
         } else {
             Execution::ClosedLoop(LoopOptions {
                 retries: self.retries,
                 ..LoopOptions::default()
             })
-        }
+        };
+        pipeline.disturb = self.disturb;
     }
 }
 

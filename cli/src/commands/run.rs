@@ -52,7 +52,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let task = args.scene.as_deref().map(tasks::load).transpose()?;
     let planner = planner(context, &args, task.as_ref())?;
     let mut pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
-    pipeline.execution = args.execution.execution();
+    args.execution.configure(&mut pipeline);
     let dry_run = args.backend == Backend::DryRun;
     let report = match (task, &args.frame) {
         (Some(_), Some(_)) => return usage("give --scene or --frame, not both"),
