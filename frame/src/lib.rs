@@ -26,22 +26,62 @@ pub struct Frame {
     pub depth_scale: f64,
 }
 
+/// Why a frame directory could not be loaded. Every variant names the path at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
+    /// The directory does not exist.
     #[error("{0}: no such frame directory")]
     NoDir(PathBuf),
+    /// One of the three files is absent.
     #[error("{0}: missing (a frame directory holds rgb.png, depth.png and camera.json)")]
     Missing(PathBuf),
-    #[error("{path}: cannot read: {reason}")]
-    Read { path: PathBuf, reason: String },
+    /// A file exists but could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    /// An image could not be decoded.
+    #[error("{path}: cannot read: {source}")]
+    Decode {
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
+    /// `camera.json` is not JSON, or not a camera description.
+    #[error("{path}: not a camera description: {source}")]
+    Camera {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// The files disagree, or an image has the wrong pixel format.
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
+    /// A field of `camera.json` has a value no camera has.
     #[error("{path}: field '{field}': {reason}")]
     Field {
         path: PathBuf,
         field: &'static str,
         reason: String,
     },
+}
+
+impl FrameError {
+    /// True when the frame directory's content (or the path given) is at fault; false when a
+    /// file could not be read, a runtime failure.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            FrameError::Read { .. } => false,
+            FrameError::Decode { source, .. } => !matches!(source, image::ImageError::IoError(_)),
+            FrameError::NoDir(_)
+            | FrameError::Missing(_)
+            | FrameError::Camera { .. }
+            | FrameError::Invalid { .. }
+            | FrameError::Field { .. } => true,
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -281,12 +321,12 @@ fn read_camera(path: &Path) -> Result<CameraJson, FrameError> {
         std::io::ErrorKind::NotFound => FrameError::Missing(path.to_path_buf()),
         _ => FrameError::Read {
             path: path.to_path_buf(),
-            reason: e.to_string(),
+            source: e,
         },
     })?;
-    serde_json::from_str(&text).map_err(|e| FrameError::Invalid {
+    serde_json::from_str(&text).map_err(|source| FrameError::Camera {
         path: path.to_path_buf(),
-        reason: format!("not a camera description: {e}"),
+        source,
     })
 }
 
@@ -296,14 +336,14 @@ fn open_png(path: &Path) -> Result<image::DynamicImage, FrameError> {
     }
     image::ImageReader::open(path)
         .and_then(|r| r.with_guessed_format())
-        .map_err(|e| FrameError::Read {
+        .map_err(|source| FrameError::Read {
             path: path.to_path_buf(),
-            reason: e.to_string(),
+            source,
         })?
         .decode()
-        .map_err(|e| FrameError::Read {
+        .map_err(|source| FrameError::Decode {
             path: path.to_path_buf(),
-            reason: e.to_string(),
+            source,
         })
 }
 
@@ -403,5 +443,54 @@ mod tests {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
         assert_eq!(read.world_point(1, 1), None, "pixel 5 has no reading");
+    }
+
+    #[test]
+    fn load_errors_name_the_file_keep_the_cause_and_say_whose_fault_they_are() {
+        use std::error::Error;
+        let dir = std::env::temp_dir().join(format!("trex-frame-errors-{}", std::process::id()));
+        small_frame().write_dir(&dir).unwrap();
+        let camera = dir.join("camera.json");
+
+        fs::write(&camera, "{\"width\": 4").unwrap();
+        let err = Frame::load(&dir).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with(&format!("{}: not a camera description: ", camera.display())),
+            "{err}"
+        );
+        assert!(err.is_bad_input());
+        assert!(err.source().is_some_and(|e| e.is::<serde_json::Error>()));
+
+        small_frame().write_dir(&dir).unwrap();
+        let rgb = dir.join("rgb.png");
+        fs::write(&rgb, b"not a png").unwrap();
+        let err = Frame::load(&dir).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with(&format!("{}: cannot read: ", rgb.display())),
+            "{err}"
+        );
+        assert!(
+            err.is_bad_input(),
+            "an undecodable image is bad input: {err:?}"
+        );
+        assert!(err.source().is_some_and(|e| e.is::<image::ImageError>()));
+
+        // A directory where a file should be: it exists, but reading it fails.
+        small_frame().write_dir(&dir).unwrap();
+        fs::remove_file(&camera).unwrap();
+        fs::create_dir(&camera).unwrap();
+        let err = Frame::load(&dir).unwrap_err();
+        let _ = fs::remove_dir_all(&dir);
+        assert!(matches!(err, FrameError::Read { .. }), "{err:?}");
+        assert!(!err.is_bad_input());
+        assert!(err.source().is_some_and(|e| e.is::<io::Error>()));
+
+        let err = Frame::load(Path::new("/nonexistent/frame")).unwrap_err();
+        assert!(
+            err.is_bad_input(),
+            "a directory that does not exist is bad usage"
+        );
     }
 }
