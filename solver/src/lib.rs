@@ -50,7 +50,7 @@ pub use collision::{CollisionWorld, Exclusion, SceneShape, SceneView, Shape, clo
 pub use path::{PathResult, PathStatus, solve_path};
 pub use plan::{SAFETY_CONTACT_TOLERANCE, solve_plan};
 pub use problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
-pub use safety::{SafetyLimits, check_trajectory};
+pub use safety::{Location, SafetyError, SafetyLimits, Violation, check_trajectory};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};
 pub use trajectory::{
     ConstraintCost, ConstraintRole, GripperCommand, IkStatus, PlanTrajectory, StageReport,

@@ -154,8 +154,8 @@ fn solve_stage(
     };
     let script = match compile(engine, stage) {
         Ok(s) => s,
-        Err(message) => {
-            out.report.reason = Some(message);
+        Err(e) => {
+            out.report.reason = Some(e.to_string());
             return out;
         }
     };
@@ -297,19 +297,17 @@ fn solve_stage(
     }
 }
 
-fn compile(engine: &Engine, stage: &Stage) -> Result<StageScript, String> {
-    let script = engine
-        .compile(&stage.name, &stage.code)
-        .map_err(|e| e.to_string())?;
+/// The stage's script, with every function its constraints name.
+fn compile(engine: &Engine, stage: &Stage) -> Result<StageScript, SolveError> {
+    let script = engine.compile(&stage.name, &stage.code)?;
     for c in &stage.constraints {
         if !script.has_function(&c.function) {
-            return Err(format!(
-                "stage \"{}\": constraint \"{}\" names function {}, which the code does not define (it has: {})",
-                stage.name,
-                c.text,
-                c.function,
-                script.functions().join(", ")
-            ));
+            return Err(SolveError::UndefinedFunction {
+                stage: stage.name.clone(),
+                constraint: c.text.clone(),
+                function: c.function.clone(),
+                available: script.functions(),
+            });
         }
     }
     Ok(script)
@@ -523,5 +521,48 @@ fn advance(
         if !state.ever_grasped.contains(object) {
             state.ever_grasped.push(object.clone());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trex_constraints::ConstraintError;
+
+    fn stage(code: &str) -> Stage {
+        let text = format!(
+            r#"{{"instruction": "x", "stages": [{{"name": "lift",
+                "constraints": [{{"text": "above the table", "objects": [], "type": "subgoal", "fn": "above"}}],
+                "code": {code:?}}}]}}"#
+        );
+        Plan::from_json_str("test", &text).unwrap().stages.remove(0)
+    }
+
+    #[test]
+    fn a_constraint_naming_an_undefined_function_is_refused_by_name() {
+        let engine = Engine::new(Limits::default());
+        let Err(e) = compile(&engine, &stage("fn below(ee, reps) { 0.0 }")) else {
+            panic!("compiled a stage whose constraint has no function");
+        };
+        assert!(
+            matches!(&e, SolveError::UndefinedFunction { function, .. } if function == "above"),
+            "{e:?}"
+        );
+        assert_eq!(
+            e.to_string(),
+            "stage \"lift\": constraint \"above the table\" names function above, which the code does not define (it has: below)"
+        );
+    }
+
+    #[test]
+    fn a_script_that_does_not_compile_keeps_the_engine_error() {
+        let engine = Engine::new(Limits::default());
+        let Err(e) = compile(&engine, &stage("fn above(ee, reps) { distance(")) else {
+            panic!("compiled broken code");
+        };
+        assert!(
+            matches!(&e, SolveError::Constraint(ConstraintError::Compile { stage, .. }) if stage == "lift"),
+            "{e:?}"
+        );
     }
 }

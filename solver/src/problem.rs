@@ -253,15 +253,31 @@ impl StageProblem<'_> {
 }
 
 /// Errors of the solver's entry points. Script errors name the stage and function (see
-/// `trex_constraints::ConstraintError`).
+/// `trex_constraints::ConstraintError`). Every variant is the inputs' fault — the start, the
+/// base pose or the plan's code; a stage the solver cannot solve is a status in the
+/// trajectory, not an error.
 #[derive(Debug, thiserror::Error)]
 pub enum SolveError {
+    /// The stage's constraint code failed to compile or to run.
     #[error(transparent)]
     Constraint(#[from] ConstraintError),
+    /// The start configuration has the wrong length or is outside the joint limits.
     #[error("start joints: {0}")]
     BadStart(String),
+    /// The robot's base pose is not a finite rigid transform.
     #[error("world_from_base is not a finite rigid transform")]
     BadBase,
-    #[error("stage \"{stage}\": {message}")]
-    Stage { stage: String, message: String },
+    /// A constraint of the stage names a function its code does not define.
+    #[error(
+        "stage \"{stage}\": constraint \"{constraint}\" names function {function}, which the code does not define (it has: {})",
+        available.join(", ")
+    )]
+    UndefinedFunction {
+        stage: String,
+        /// The constraint's text.
+        constraint: String,
+        function: String,
+        /// The functions the code does define.
+        available: Vec<String>,
+    },
 }

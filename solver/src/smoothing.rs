@@ -6,15 +6,25 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    DefaultSettingsBuilder, DefaultSettingsBuilderError, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverError, SolverStatus,
 };
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Why the smoothing QP gave no path; the caller keeps the unsmoothed one.
+#[derive(Debug, thiserror::Error)]
 pub enum SmoothingError {
+    /// The waypoints and the joint limits disagree on the number of joints.
     #[error("waypoints have {got} joints, the limits {expected}")]
     Dimension { expected: usize, got: usize },
+    /// clarabel refused its settings.
     #[error("the smoothing QP did not solve: {0}")]
-    Qp(String),
+    Settings(#[source] DefaultSettingsBuilderError),
+    /// clarabel refused the problem data.
+    #[error("the smoothing QP did not solve: {0}")]
+    Setup(#[source] SolverError),
+    /// clarabel ran and stopped without a solution (infeasible, out of iterations, …).
+    #[error("the smoothing QP did not solve: {0:?}")]
+    Status(SolverStatus),
 }
 
 /// Weight of the pull towards the input path: keeps the QP strictly convex and the result on
@@ -115,14 +125,14 @@ pub fn smooth_joint_path(
         .verbose(false)
         .max_iter(100)
         .build()
-        .map_err(|e| SmoothingError::Qp(e.to_string()))?;
+        .map_err(SmoothingError::Settings)?;
     let cones = [NonnegativeConeT(2 * n)];
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| SmoothingError::Qp(format!("{e:?}")))?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(SmoothingError::Setup)?;
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-        other => return Err(SmoothingError::Qp(format!("{other:?}"))),
+        other => return Err(SmoothingError::Status(other)),
     }
     let x = &solver.solution.x;
     let mut out = path.to_vec();
@@ -219,12 +229,15 @@ mod tests {
     #[test]
     fn wrong_dimension_is_an_error() {
         let err = smooth_joint_path(&[vec![0.0; 5]], &[(-1.0, 1.0); 6], 0.1).unwrap_err();
-        assert_eq!(
-            err,
-            SmoothingError::Dimension {
-                expected: 6,
-                got: 5
-            }
+        assert!(
+            matches!(
+                err,
+                SmoothingError::Dimension {
+                    expected: 6,
+                    got: 5
+                }
+            ),
+            "{err:?}"
         );
     }
 }
