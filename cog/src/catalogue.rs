@@ -74,8 +74,13 @@ impl Capabilities {
     }
 
     /// Whether `input` can be supplied, and if not, why not.
-    pub fn supplies(&self, input: &str) -> Result<(), String> {
-        let missing = |what: &str| Err(format!("needs {input}, but {what}"));
+    pub fn supplies(&self, input: &str) -> Result<(), Unsupplied> {
+        let missing = |why: &'static str| {
+            Err(Unsupplied::Missing {
+                input: input.to_string(),
+                why,
+            })
+        };
         match input {
             "rgb_image" if !self.rgb_image => missing("the frame has no RGB image"),
             "depth_image" if !self.depth_image => missing("the frame has no depth image"),
@@ -86,9 +91,53 @@ impl Capabilities {
             | "object_list"
             | "object"
             | "predefined_object_id" => Ok(()),
-            other => Err(format!(
-                "needs '{other}', an input this host does not know how to supply"
-            )),
+            other => Err(Unsupplied::Unknown {
+                input: other.to_string(),
+            }),
         }
+    }
+}
+
+/// A tool input the host cannot give (the text follows the tool's name in a plan problem).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Unsupplied {
+    /// An input the host knows, which this frame or task lacks.
+    #[error("needs {input}, but {why}")]
+    Missing { input: String, why: &'static str },
+    /// An input no host supplies.
+    #[error("needs '{input}', an input this host does not know how to supply")]
+    Unknown { input: String },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_input_is_missing_from_this_frame_or_unknown_to_any_host() {
+        let blind = Capabilities {
+            rgb_image: true,
+            depth_image: false,
+            instruction: true,
+            image_size: None,
+        };
+        assert_eq!(blind.supplies("rgb_image"), Ok(()));
+        let missing = blind.supplies("depth_image").unwrap_err();
+        assert!(matches!(missing, Unsupplied::Missing { .. }));
+        assert_eq!(
+            missing.to_string(),
+            "needs depth_image, but the frame has no depth image"
+        );
+        let unknown = blind.supplies("lidar").unwrap_err();
+        assert_eq!(
+            unknown,
+            Unsupplied::Unknown {
+                input: "lidar".into()
+            }
+        );
+        assert_eq!(
+            unknown.to_string(),
+            "needs 'lidar', an input this host does not know how to supply"
+        );
     }
 }

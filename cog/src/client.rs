@@ -272,8 +272,14 @@ pub trait Vlm: Send + Sync {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VlmError {
+    /// The configuration cannot work: no model, a URL that is not http(s), credentials in it.
     #[error("VLM configuration: {0}")]
     Config(String),
+    /// The HTTP client could not be built (TLS set-up). A string, like the transport
+    /// messages: the retry loop clones errors, and messages that could carry the URL have the
+    /// API key cut out, so reqwest's errors are not kept raw.
+    #[error("VLM configuration: cannot build the HTTP client: {0}")]
+    HttpClient(String),
     #[error("{endpoint}: HTTP {status}{}: {message}", attempts_note(*attempts))]
     Http {
         endpoint: String,
@@ -302,6 +308,14 @@ pub enum VlmError {
     Truncated { max_tokens: Option<u32> },
     #[error("{endpoint}: not a chat completion: {message}")]
     BadResponse { endpoint: String, message: String },
+}
+
+impl VlmError {
+    /// True when the configuration is at fault (no model name, a URL that is not one); false
+    /// for a runtime failure of the server or the network.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, VlmError::Config(_))
+    }
 }
 
 fn attempts_note(attempts: u32) -> String {
@@ -355,7 +369,7 @@ impl VlmClient {
             .timeout(config.timeout)
             .connect_timeout(config.connect_timeout)
             .build()
-            .map_err(|e| VlmError::Config(format!("cannot build the HTTP client: {e}")))?;
+            .map_err(|e| VlmError::HttpClient(e.to_string()))?;
         Ok(VlmClient {
             http,
             endpoint,

@@ -41,7 +41,7 @@ pub mod testing;
 pub mod transcript;
 pub mod validate;
 
-pub use catalogue::{Capabilities, Catalogue, CatalogueTool};
+pub use catalogue::{Capabilities, Catalogue, CatalogueTool, Unsupplied};
 pub use client::{
     AnswerSchema, ApiKey, ChatAnswer, ChatRequest, Message, PngImage, RetryPolicy, Role, Usage,
     Vlm, VlmClient, VlmConfig, VlmError,

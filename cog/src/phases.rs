@@ -19,7 +19,9 @@ use crate::catalogue::{Capabilities, Catalogue};
 use crate::client::{AnswerSchema, ChatRequest, Message, PngImage, Vlm, VlmError};
 use crate::prompts::{PromptError, Prompts, Vars};
 use crate::repair::{self, Budget};
-use crate::schema::{self, Code, Constraints, Decomposition, Phase, SingleAnswer, ToolSelection};
+use crate::schema::{
+    self, AnswerError, Code, Constraints, Decomposition, Phase, SingleAnswer, ToolSelection,
+};
 use crate::transcript::{Call, Transcript, Validation};
 use crate::validate::validate;
 
@@ -77,19 +79,42 @@ pub struct Task {
     pub capabilities: Capabilities,
 }
 
+/// Why planning produced no plan.
 #[derive(Debug, thiserror::Error)]
 pub enum CogError {
+    /// A call to the model failed.
     #[error("{call}: {source}")]
     Vlm { call: String, source: VlmError },
+    /// The prompt set could not be loaded or lacks a template or value.
     #[error(transparent)]
     Prompt(#[from] PromptError),
+    /// The model's answer could not be read, after every re-answer allowed.
     #[error("{call}: the answer could not be read, and no repairs are left: {error}")]
-    Unparseable { call: String, error: String },
+    Unparseable {
+        call: String,
+        #[source]
+        error: AnswerError,
+    },
+    /// The plan still has problems after every repair allowed.
     #[error("the plan still has {} problem(s) after {repairs} repair(s): {}", problems.len(), join(problems))]
     Invalid {
         problems: Vec<PlanProblem>,
         repairs: u32,
     },
+}
+
+impl CogError {
+    /// True when the user's setup is at fault (the VLM configuration, a prompt set missing a
+    /// template); false for a runtime failure: the model unreachable or refusing, an answer
+    /// that stayed unreadable or a plan that stayed invalid, a prompt file that could not be
+    /// read.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            CogError::Vlm { source, .. } => source.is_bad_input(),
+            CogError::Prompt(e) => e.is_bad_input(),
+            CogError::Unparseable { .. } | CogError::Invalid { .. } => false,
+        }
+    }
 }
 
 fn join(problems: &[PlanProblem]) -> String {
@@ -357,7 +382,7 @@ impl Asker<'_> {
                     return Ok(parsed);
                 }
                 Err(error) => {
-                    call.parse_error = Some(error.clone());
+                    call.parse_error = Some(error.to_string());
                     transcript.calls.push(call);
                     if !budget.take() {
                         return Err(CogError::Unparseable {
@@ -365,10 +390,10 @@ impl Asker<'_> {
                             error,
                         });
                     }
-                    let follow_up = self
-                        .cog
-                        .prompts
-                        .render("reanswer.md", &vars.clone().with("error", error))?;
+                    let follow_up = self.cog.prompts.render(
+                        "reanswer.md",
+                        &vars.clone().with("error", error.to_string()),
+                    )?;
                     request = repair::reanswer(&request, &answer.text, follow_up);
                     call_name = format!("{name} (re-answer)");
                 }

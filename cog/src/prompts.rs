@@ -20,18 +20,34 @@ pub const REQUIRED: [&str; 10] = [
     "examples.md",
 ];
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A prompt set that could not be loaded or rendered.
+#[derive(Debug, thiserror::Error)]
 pub enum PromptError {
-    #[error("{0}: cannot read the prompt directory: {1}")]
-    Dir(String, String),
+    /// The directory (or a file in it) could not be read.
+    #[error("{dir}: cannot read the prompt directory: {source}")]
+    Dir {
+        dir: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A template the phases need is not in the set.
     #[error("prompt set {version}: {file} is missing")]
     Missing { version: String, file: String },
+    /// A template names a placeholder no value was given for.
     #[error("prompt set {version}: {file}: no value for placeholder {{{{{name}}}}}")]
     Unfilled {
         version: String,
         file: String,
         name: String,
     },
+}
+
+impl PromptError {
+    /// True when the prompt set is at fault (a missing template or value); false when its
+    /// directory could not be read.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, PromptError::Dir { .. })
+    }
 }
 
 /// A prompt set: its version (the directory name) and its templates.
@@ -57,8 +73,10 @@ impl Prompts {
 
     /// Every `*.md` of `dir`; the version is the directory's name.
     pub fn from_dir(dir: &Path) -> Result<Prompts, PromptError> {
-        let unreadable =
-            |e: std::io::Error| PromptError::Dir(dir.display().to_string(), e.to_string());
+        let unreadable = |source: std::io::Error| PromptError::Dir {
+            dir: dir.display().to_string(),
+            source,
+        };
         let mut files = BTreeMap::new();
         for entry in std::fs::read_dir(dir).map_err(unreadable)? {
             let path = entry.map_err(unreadable)?.path();
@@ -179,6 +197,17 @@ mod tests {
             err.to_string(),
             "prompt set v: system.md: no value for placeholder {{what}}"
         );
+    }
+
+    #[test]
+    fn an_unreadable_directory_keeps_the_io_error() {
+        let err = Prompts::from_dir(Path::new("/nonexistent/cog-v0")).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("/nonexistent/cog-v0: cannot read the prompt directory: "),
+            "{err}"
+        );
+        assert!(std::error::Error::source(&err).is_some_and(|e| e.is::<std::io::Error>()));
     }
 
     #[test]

@@ -303,17 +303,32 @@ fn boolean() -> Value {
     json!({"type": "boolean"})
 }
 
+/// Why a model's answer could not be read. The text is what the model is shown when it is
+/// asked to answer again.
+#[derive(Debug, thiserror::Error)]
+pub enum AnswerError {
+    /// Nothing but whitespace.
+    #[error("the answer is empty")]
+    Empty,
+    /// No JSON in the answer; the error is the whole text's parse error.
+    #[error("the answer is not JSON ({0})")]
+    NotJson(#[source] serde_json::Error),
+    /// JSON, but not of the phase's schema.
+    #[error("the JSON does not match the schema: {0}")]
+    Schema(#[source] serde_json::Error),
+}
+
 /// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
 /// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
-pub fn extract_json(text: &str) -> Result<Value, String> {
+pub fn extract_json(text: &str) -> Result<Value, AnswerError> {
     let trimmed = text.trim();
     if trimmed.is_empty() {
-        return Err("the answer is empty".into());
+        return Err(AnswerError::Empty);
     }
-    let whole = serde_json::from_str::<Value>(trimmed);
-    if let Ok(value) = whole {
-        return Ok(value);
-    }
+    let whole_error = match serde_json::from_str::<Value>(trimmed) {
+        Ok(value) => return Ok(value),
+        Err(e) => e,
+    };
     if let Some(fenced) = fenced_block(trimmed)
         && let Ok(value) = serde_json::from_str::<Value>(fenced)
     {
@@ -324,8 +339,7 @@ pub fn extract_json(text: &str) -> Result<Value, String> {
     {
         return Ok(value);
     }
-    let reason = whole.err().map(|e| e.to_string()).unwrap_or_default();
-    Err(format!("the answer is not JSON ({reason})"))
+    Err(AnswerError::NotJson(whole_error))
 }
 
 fn fenced_block(text: &str) -> Option<&str> {
@@ -371,11 +385,11 @@ fn first_object(text: &str) -> Option<&str> {
 
 /// Parses an answer into `T` (and the JSON it came as), with an error fit to show the model:
 /// where, and what is wrong.
-pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), String> {
+pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), AnswerError> {
     let value = extract_json(text)?;
     match serde_json::from_value(value.clone()) {
         Ok(typed) => Ok((typed, value)),
-        Err(e) => Err(format!("the JSON does not match the schema: {e}")),
+        Err(e) => Err(AnswerError::Schema(e)),
     }
 }
 
@@ -588,7 +602,23 @@ mod tests {
             json!({"a": "}{"})
         );
         let err = extract_json("I cannot do that.").unwrap_err();
-        assert!(err.starts_with("the answer is not JSON"), "{err}");
+        assert!(matches!(err, AnswerError::NotJson(_)), "{err:?}");
+        assert!(
+            err.to_string().starts_with("the answer is not JSON ("),
+            "{err}"
+        );
+        assert!(matches!(
+            extract_json(" \n").unwrap_err(),
+            AnswerError::Empty
+        ));
+        let err = parse_answer::<Decomposition>("{\"stages\": 3}").unwrap_err();
+        assert!(matches!(err, AnswerError::Schema(_)), "{err:?}");
+        assert!(
+            err.to_string()
+                .starts_with("the JSON does not match the schema: "),
+            "{err}"
+        );
+        assert!(std::error::Error::source(&err).is_some_and(|e| e.is::<serde_json::Error>()));
     }
 
     #[test]

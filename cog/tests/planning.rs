@@ -231,6 +231,42 @@ fn an_answer_that_is_not_json_is_asked_again_in_the_same_conversation() {
 }
 
 #[test]
+fn an_answer_still_unreadable_with_no_repairs_left_keeps_why() {
+    let run = run(
+        vec![Reply::content("Sure! First we grasp the red block.")],
+        Options {
+            repairs: 0,
+            ..single(Mode::Single)
+        },
+    );
+    let err = run.result.as_ref().expect_err("no plan");
+    assert!(
+        matches!(
+            err,
+            trex_cog::CogError::Unparseable {
+                error: trex_cog::schema::AnswerError::NotJson(_),
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string().starts_with(
+            "single: the answer could not be read, and no repairs are left: the answer is not JSON ("
+        ),
+        "{err}"
+    );
+    assert!(!err.is_bad_input());
+    let json = std::error::Error::source(err)
+        .and_then(std::error::Error::source)
+        .and_then(|e| e.downcast_ref::<serde_json::Error>());
+    assert!(
+        json.is_some(),
+        "the chain ends at serde_json's error: {err:?}"
+    );
+}
+
+#[test]
 fn an_unknown_tool_is_sent_back_and_repaired_on_the_next_call() {
     let mut wrong = stack();
     wrong.stages[1].tools[1].tool = "MagicPointFinder".into();
@@ -327,6 +363,10 @@ fn a_refusal_ends_planning_with_an_error_naming_the_call() {
     let run = run(vec![Reply::refusal("I won't.")], single(Mode::Staged));
     let err = run.result.as_ref().expect_err("refused");
     assert_eq!(err.to_string(), "phase1: the model refused: I won't.");
+    assert!(
+        !err.is_bad_input(),
+        "a refusal is the model's doing, not the user's input"
+    );
     assert_eq!(
         run.transcript.calls[0].error.as_deref(),
         Some("the model refused: I won't.")
