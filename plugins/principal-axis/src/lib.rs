@@ -187,7 +187,7 @@ impl Plugin for PrincipalAxis {
             let points: Vec<Vec3> = surface.points.iter().map(|p| cloud::vec3(*p)).collect();
             let axis = self
                 .axis(&points, up)
-                .map_err(|why| PluginError::not_found(object, why))?;
+                .map_err(|why| PluginError::not_found(object, why.to_string()))?;
             let score = if axis.decided_by_rule {
                 axis.elongation
             } else {
@@ -212,10 +212,9 @@ export_plugin!(PrincipalAxis);
 impl PrincipalAxis {
     /// The oriented axis of an object's surface points (camera frame); `up` is the world's
     /// up direction in the camera frame. `Err` says why there is no axis.
-    pub fn axis(&self, points: &[Vec3], up: Vec3) -> Result<Axis, String> {
+    pub fn axis(&self, points: &[Vec3], up: Vec3) -> Result<Axis, NoAxis> {
         let thinned = cloud::voxel_downsample(points, self.voxel_m);
-        let pca =
-            Pca::of(&thinned).ok_or_else(|| "too few surface points for an axis".to_string())?;
+        let pca = Pca::of(&thinned).ok_or(NoAxis::TooFewPoints)?;
         let [l1, l2, _] = pca.variances;
         let elongation = if l1 > 0.0 {
             1.0 - (l2 / l1).sqrt()
@@ -223,10 +222,10 @@ impl PrincipalAxis {
             0.0
         };
         if elongation < self.min_elongation {
-            return Err(format!(
-                "it has no dominant direction (elongation {elongation:.2} < min_elongation {:.2})",
-                self.min_elongation
-            ));
+            return Err(NoAxis::NotElongated {
+                elongation,
+                min_elongation: self.min_elongation,
+            });
         }
         let a = pca.axis(0);
         let mut t: Vec<f64> = thinned.iter().map(|p| a.dot(&(p - pca.mean))).collect();
@@ -260,6 +259,22 @@ impl PrincipalAxis {
             decided_by_rule,
         })
     }
+}
+
+/// Why an object has no principal axis (the text follows the object's name in "not found").
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum NoAxis {
+    /// Fewer surface points than a PCA needs, after thinning.
+    #[error("too few surface points for an axis")]
+    TooFewPoints,
+    /// The points spread about as much across as along: a blob, not a bar.
+    #[error(
+        "it has no dominant direction (elongation {elongation:.2} < min_elongation {min_elongation:.2})"
+    )]
+    NotElongated {
+        elongation: f64,
+        min_elongation: f64,
+    },
 }
 
 /// How far the points of each end of the object spread across the axis (RMS distance from
@@ -438,6 +453,7 @@ mod tests {
         let e = tool(json!({"min_elongation": 0.3}))
             .axis(&blob, Vec3::y())
             .expect_err("no axis");
-        assert!(e.contains("min_elongation"), "{e}");
+        assert!(matches!(e, NoAxis::NotElongated { .. }), "{e:?}");
+        assert!(e.to_string().contains("min_elongation"), "{e}");
     }
 }

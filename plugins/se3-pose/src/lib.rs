@@ -40,7 +40,7 @@ use trex_plugin_api::{
 use trex_vision::cloud::{self, Pca, Vec3};
 use trex_vision::config::{Config, ConfigError, bad_value, object_key};
 use trex_vision::geometry;
-use trex_vision::icp::{self, IcpParams, Metric, Model};
+use trex_vision::icp::{self, IcpParams, Metric, Model, ModelError};
 use trex_vision::ply;
 use trex_vision::segment::{self, SEGMENT_KEYS, Segmenter};
 
@@ -460,12 +460,38 @@ fn load_models(
     Ok(models)
 }
 
-fn load_model(path: &Path, scale: f64, spacing: f64) -> Result<Model, String> {
-    let cloud = ply::read(path).map_err(|e| e.to_string())?.scaled(scale);
-    let (points, normals) = cloud
-        .surface_samples(spacing)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Model::new(points, normals).map_err(|e| format!("{}: {e}", path.display()))
+/// Why a model's PLY file gave no model for registration.
+#[derive(Debug, thiserror::Error)]
+enum ModelLoadError {
+    #[error(transparent)]
+    Ply(#[from] ply::PlyError),
+    #[error("{}: {source}", .path.display())]
+    Sampling {
+        path: PathBuf,
+        #[source]
+        source: ply::TooManySamples,
+    },
+    #[error("{}: {source}", .path.display())]
+    Model {
+        path: PathBuf,
+        #[source]
+        source: ModelError,
+    },
+}
+
+fn load_model(path: &Path, scale: f64, spacing: f64) -> Result<Model, ModelLoadError> {
+    let cloud = ply::read(path)?.scaled(scale);
+    let (points, normals) =
+        cloud
+            .surface_samples(spacing)
+            .map_err(|source| ModelLoadError::Sampling {
+                path: path.to_path_buf(),
+                source,
+            })?;
+    Model::new(points, normals).map_err(|source| ModelLoadError::Model {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn spins(config: &Config<'_>) -> Result<Vec<f64>, ConfigError> {
@@ -494,6 +520,39 @@ mod tests {
     #[test]
     fn the_manifest_is_valid() {
         assert_eq!(Se3Pose::manifest().problems(), Vec::<String>::new());
+    }
+
+    #[test]
+    fn model_file_errors_name_the_file_and_keep_the_cause() {
+        let missing = Path::new("/nonexistent/mug.ply");
+        let err = load_model(missing, 1.0, 0.005).unwrap_err();
+        assert!(
+            matches!(err, ModelLoadError::Ply(ply::PlyError::Read { .. })),
+            "{err:?}"
+        );
+        assert!(
+            err.to_string()
+                .starts_with("/nonexistent/mug.ply: cannot read: "),
+            "{err}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let square = dir.path().join("square.ply");
+        std::fs::write(
+            &square,
+            "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n\
+             property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
+             0 0 0\n0.1 0 0\n0.1 0.1 0\n0 0.1 0\n4 0 1 2 3\n",
+        )
+        .unwrap();
+        let err = load_model(&square, 1.0, 1e-6).unwrap_err();
+        assert!(matches!(err, ModelLoadError::Sampling { .. }), "{err:?}");
+        assert!(
+            err.to_string().starts_with(&format!(
+                "{}: sampling the mesh every 0.0 mm would take ",
+                square.display()
+            )),
+            "{err}"
+        );
     }
 
     #[test]

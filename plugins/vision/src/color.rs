@@ -78,10 +78,12 @@ fn one() -> f64 {
 }
 
 /// Why an [`HsvRange`] from config is unusable.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum RangeError {
-    #[error("{0}")]
-    Syntax(String),
+    /// Not a table of the six limits (an unknown key, a string for a number, …).
+    #[error(transparent)]
+    Syntax(serde_json::Error),
+    /// A limit outside the range of its channel.
     #[error("{field} = {value} is outside {lo}..={hi}")]
     OutOfBounds {
         field: &'static str,
@@ -89,6 +91,7 @@ pub enum RangeError {
         lo: f64,
         hi: f64,
     },
+    /// A minimum above its maximum (saturation or value; hue may wrap).
     #[error("{min_field} = {min} is greater than {max_field} = {max}")]
     Inverted {
         min_field: &'static str,
@@ -114,7 +117,7 @@ impl HsvRange {
     /// Parses and checks a range from a config value such as
     /// `{"h_min": 200, "h_max": 250, "s_min": 0.4}`.
     pub fn from_json(value: &serde_json::Value) -> Result<Self, RangeError> {
-        let range = HsvRange::deserialize(value).map_err(|e| RangeError::Syntax(e.to_string()))?;
+        let range = HsvRange::deserialize(value).map_err(RangeError::Syntax)?;
         range.validate()?;
         Ok(range)
     }

@@ -9,18 +9,39 @@
 use crate::cloud::{self, Vec3};
 use std::path::{Path, PathBuf};
 
+/// A PLY file that could not be read. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum PlyError {
-    #[error("{path}: cannot read: {reason}")]
-    Read { path: PathBuf, reason: String },
+    /// The file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The header is not a PLY header this reader understands.
     #[error("{path}: header line {line}: {reason}")]
     Header {
         path: PathBuf,
         line: usize,
         reason: String,
     },
+    /// The body does not match the header.
     #[error("{path}: {reason}")]
     Data { path: PathBuf, reason: String },
+}
+
+/// A mesh that would need too many surface samples at the spacing asked for.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "sampling the mesh every {:.1} mm would take {samples} points (more than {MAX_MESH_SAMPLES}): \
+     is its unit right (see `scale`)?",
+    1e3 * .spacing
+)]
+pub struct TooManySamples {
+    /// Metres.
+    pub spacing: f64,
+    pub samples: usize,
 }
 
 /// What a PLY file holds that registration can use.
@@ -107,9 +128,9 @@ struct Element {
 
 /// Reads `path`.
 pub fn read(path: &Path) -> Result<PlyCloud, PlyError> {
-    let bytes = std::fs::read(path).map_err(|e| PlyError::Read {
+    let bytes = std::fs::read(path).map_err(|source| PlyError::Read {
         path: path.to_path_buf(),
-        reason: e.to_string(),
+        source,
     })?;
     parse(&bytes).map_err(|e| match e {
         Failure::Header { line, reason } => PlyError::Header {
@@ -432,7 +453,7 @@ impl PlyCloud {
     /// has eight); a point cloud is thinned to the spacing. `Err` when a mesh would need
     /// more than [`MAX_MESH_SAMPLES`] grid points at this spacing (a model in millimetres
     /// read as metres, say).
-    pub fn surface_samples(&self, spacing: f64) -> Result<Samples, String> {
+    pub fn surface_samples(&self, spacing: f64) -> Result<Samples, TooManySamples> {
         if self.triangles.is_empty() {
             let keep = cloud::spaced_subset(&self.points, spacing);
             let points = keep.iter().map(|&i| self.points[i]).collect();
@@ -460,11 +481,10 @@ impl PlyCloud {
             })
             .fold(0usize, usize::saturating_add);
         if total > MAX_MESH_SAMPLES {
-            return Err(format!(
-                "sampling the mesh every {:.1} mm would take {total} points (more than {MAX_MESH_SAMPLES}): \
-                 is its unit right (see `scale`)?",
-                1e3 * spacing
-            ));
+            return Err(TooManySamples {
+                spacing,
+                samples: total,
+            });
         }
         let (mut points, mut normals) = (Vec::with_capacity(total), Vec::with_capacity(total));
         for &[a, b, c] in &self.triangles {
@@ -536,9 +556,15 @@ mod tests {
             assert_eq!(cloud.points.len(), 4);
             assert_eq!(cloud.triangles, vec![[0, 1, 2], [0, 2, 3]]);
             let (samples, normals) = cloud.surface_samples(0.01).expect("small enough");
+            let too_many = cloud
+                .surface_samples(1e-6)
+                .expect_err("100 mm at 1 µm is too many");
+            assert!(too_many.samples > MAX_MESH_SAMPLES, "{too_many:?}");
             assert!(
-                cloud.surface_samples(1e-6).is_err(),
-                "100 mm at 1 µm is too many"
+                too_many
+                    .to_string()
+                    .starts_with("sampling the mesh every 0.0 mm would take "),
+                "{too_many}"
             );
             // A 10 cm square at 1 cm spacing: about 11 × 11 samples, all on the square.
             assert!((100..=140).contains(&samples.len()), "{}", samples.len());

@@ -77,8 +77,15 @@ pub enum ServerError {
     HttpsUnsupported { url: String },
     #[error("detector URL '{url}' is not an http:// URL")]
     BadUrl { url: String },
-    #[error("cannot reach the detector server at {url}: {reason}")]
-    Unreachable { url: String, reason: String },
+    #[error(
+        "cannot reach the detector server at {url}: {}",
+        unreachable_reason(source)
+    )]
+    Unreachable {
+        url: String,
+        #[source]
+        source: ureq::Error,
+    },
     #[error("the detector server at {url} did not answer within {seconds} s")]
     Timeout { url: String, seconds: f64 },
     #[error("the detector server at {url} answered HTTP {status}: {body}")]
@@ -87,10 +94,44 @@ pub enum ServerError {
         status: u16,
         body: String,
     },
-    #[error("the detector server at {url} sent an answer that is not the expected JSON: {reason}")]
-    BadResponse { url: String, reason: String },
-    #[error("cannot encode the image for the detector server at {url} as PNG: {reason}")]
-    Encode { url: String, reason: String },
+    #[error("the detector server at {url} sent an answer that is not the expected JSON: {source}")]
+    BadResponse {
+        url: String,
+        #[source]
+        source: ResponseError,
+    },
+    #[error("cannot encode the image for the detector server at {url} as PNG: {source}")]
+    Encode {
+        url: String,
+        #[source]
+        source: image::ImageError,
+    },
+}
+
+/// Why an answer of the detector server is not the predictions expected.
+#[derive(Debug, thiserror::Error)]
+pub enum ResponseError {
+    /// Not JSON, or not `{"predictions": [...]}`; `body` is the start of what came.
+    #[error("{source} (body: {body})")]
+    Json {
+        #[source]
+        source: serde_json::Error,
+        body: String,
+    },
+    /// A box with a NaN, infinite or negative number.
+    #[error("prediction {index} ('{class}') has a non-finite or negative number")]
+    BadNumber { index: usize, class: String },
+}
+
+/// What to say about a transport failure: the two a user can act on in plain words.
+fn unreachable_reason(error: &ureq::Error) -> String {
+    match error {
+        ureq::Error::Io(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+            "connection refused (is the server running?)".to_string()
+        }
+        ureq::Error::HostNotFound => "host not found".to_string(),
+        other => other.to_string(),
+    }
 }
 
 /// A connection to one detector server. Cheap to share: the agent pools connections.
@@ -131,9 +172,9 @@ impl DetectorClient {
     ) -> Result<Vec<Detection>, ServerError> {
         let region = request.search_region();
         let url = &self.config.url;
-        let png = encode_png(request, region).map_err(|e| ServerError::Encode {
+        let png = encode_png(request, region).map_err(|source| ServerError::Encode {
             url: url.clone(),
-            reason: e.to_string(),
+            source,
         })?;
         let body = serde_json::json!({
             "image": {"type": "base64", "value": base64::engine::general_purpose::STANDARD.encode(&png)},
@@ -157,9 +198,9 @@ impl DetectorClient {
                 body: excerpt(&text, 200),
             });
         }
-        let predictions = parse_predictions(&text).map_err(|reason| ServerError::BadResponse {
+        let predictions = parse_predictions(&text).map_err(|source| ServerError::BadResponse {
             url: url.clone(),
-            reason,
+            source,
         })?;
         Ok(predictions
             .into_iter()
@@ -179,20 +220,7 @@ impl DetectorClient {
                 url,
                 seconds: self.config.timeout.as_secs_f64(),
             },
-            ureq::Error::Io(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
-                ServerError::Unreachable {
-                    url,
-                    reason: "connection refused (is the server running?)".to_string(),
-                }
-            }
-            ureq::Error::HostNotFound => ServerError::Unreachable {
-                url,
-                reason: "host not found".to_string(),
-            },
-            other => ServerError::Unreachable {
-                url,
-                reason: other.to_string(),
-            },
+            other => ServerError::Unreachable { url, source: other },
         }
     }
 }
@@ -277,9 +305,11 @@ struct Prediction {
     confidence: f64,
 }
 
-fn parse_predictions(text: &str) -> Result<Vec<Detection>, String> {
-    let response: Response =
-        serde_json::from_str(text).map_err(|e| format!("{e} (body: {})", excerpt(text, 200)))?;
+fn parse_predictions(text: &str) -> Result<Vec<Detection>, ResponseError> {
+    let response: Response = serde_json::from_str(text).map_err(|source| ResponseError::Json {
+        source,
+        body: excerpt(text, 200),
+    })?;
     response
         .predictions
         .into_iter()
@@ -287,10 +317,10 @@ fn parse_predictions(text: &str) -> Result<Vec<Detection>, String> {
         .map(|(i, p)| {
             let numbers = [p.x, p.y, p.width, p.height, p.confidence];
             if !numbers.iter().all(|v| v.is_finite()) || p.width < 0.0 || p.height < 0.0 {
-                return Err(format!(
-                    "prediction {i} ('{}') has a non-finite or negative number",
-                    p.class
-                ));
+                return Err(ResponseError::BadNumber {
+                    index: i,
+                    class: p.class,
+                });
             }
             Ok(Detection {
                 class: p.class,
@@ -478,8 +508,37 @@ mod tests {
         })
         .unwrap_err();
         server.join().expect("server");
-        assert!(matches!(err, ServerError::BadResponse { .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                ServerError::BadResponse {
+                    source: ResponseError::Json { .. },
+                    ..
+                }
+            ),
+            "{err}"
+        );
         assert!(err.to_string().contains("predictions"), "{err}");
+        assert!(
+            err.to_string().ends_with(r#"(body: {"boxes": []})"#),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_box_with_a_negative_size_is_named() {
+        let err = parse_predictions(
+            r#"{"predictions": [{"x": 1, "y": 2, "width": -3, "height": 4, "class": "mug", "confidence": 0.5}]}"#,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(&err, ResponseError::BadNumber { index: 0, class } if class == "mug"),
+            "{err:?}"
+        );
+        assert_eq!(
+            err.to_string(),
+            "prediction 0 ('mug') has a non-finite or negative number"
+        );
     }
 
     #[test]
@@ -500,6 +559,7 @@ mod tests {
         let text = err.to_string();
         assert!(matches!(err, ServerError::Unreachable { .. }), "{text}");
         assert!(text.contains(&url) && text.contains("refused"), "{text}");
+        assert!(std::error::Error::source(&err).is_some_and(|e| e.is::<ureq::Error>()));
     }
 
     #[test]
