@@ -243,12 +243,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// The error and its causes, joined. Library errors keep their cause as `source()` and also
+/// show its text in their own message, so a cause whose text the message before it already
+/// holds is not repeated.
 fn sentence(error: &anyhow::Error) -> String {
-    error
-        .chain()
-        .map(|e| e.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
+    let mut parts: Vec<String> = Vec::new();
+    for text in error.chain().map(|e| e.to_string()) {
+        if !parts
+            .last()
+            .is_some_and(|previous| previous.contains(&text))
+        {
+            parts.push(text);
+        }
+    }
+    parts.join(": ")
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
@@ -822,4 +830,21 @@ fn write_plan(
         println!("  {}. {}: {}", i + 1, stage.name, tools.join(", "));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_the_message_already_shows_is_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let plan = trex_plan::Plan::from_file(Path::new("/nonexistent/plan.json")).unwrap_err();
+        let shown = plan.to_string();
+        let error = anyhow::Error::new(plan).context("loading the plan");
+        assert_eq!(sentence(&error), format!("loading the plan: {shown}"));
+        // A cause that is not in the message is still told.
+        let error = anyhow::Error::new(io).context("reading x");
+        assert_eq!(sentence(&error), "reading x: no such file");
+    }
 }
