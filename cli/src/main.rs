@@ -83,8 +83,9 @@ fn sentence(error: &anyhow::Error) -> String {
     let mut parts: Vec<String> = Vec::new();
     for cause in error.chain() {
         let text = cause.to_string();
-        // A transparent wrapper repeats its source's text: say it once.
-        if parts.last().is_none_or(|last| !last.ends_with(&text)) {
+        // Library errors keep their cause as `source()` and also show its text in their own
+        // message (and a transparent wrapper repeats it): say it once.
+        if parts.last().is_none_or(|last| !last.contains(&text)) {
             parts.push(text);
         }
     }
@@ -97,4 +98,22 @@ fn exit_code(error: &anyhow::Error) -> u8 {
         return trex_host::ErrorKind::BadInput.exit_code();
     }
     trex_host::error::kind_of(error.as_ref()).exit_code()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cause_the_message_already_shows_is_not_repeated() {
+        let plan =
+            trex_plan::Plan::from_file(std::path::Path::new("/nonexistent/plan.json")).unwrap_err();
+        let shown = plan.to_string();
+        let error = anyhow::Error::new(plan).context("loading the plan");
+        assert_eq!(sentence(&error), format!("loading the plan: {shown}"));
+        // A cause that is not in the message is still told.
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let error = anyhow::Error::new(io).context("reading x");
+        assert_eq!(sentence(&error), "reading x: no such file");
+    }
 }

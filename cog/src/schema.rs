@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use trex_plan::{Constraint, Plan, PlanProblem, Stage, ToolChoice};
+use trex_sandbox::json::JsonError;
 
 use crate::client::AnswerSchema;
 
@@ -303,19 +304,37 @@ fn boolean() -> Value {
     json!({"type": "boolean"})
 }
 
+/// Why a model's answer could not be read. The text is what the model is shown when it is
+/// asked to answer again.
+#[derive(Debug, thiserror::Error)]
+pub enum AnswerError {
+    /// Nothing but whitespace.
+    #[error("the answer is empty")]
+    Empty,
+    /// No JSON in the answer (why the whole text does not parse).
+    #[error(transparent)]
+    NotJson(JsonError),
+    /// JSON, but not of the phase's schema.
+    #[error("the JSON does not match the schema: {0}")]
+    Schema(#[source] serde_json::Error),
+}
+
 /// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
 /// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
-pub fn extract_json(text: &str) -> Result<Value, String> {
-    trex_sandbox::json::extract(text).map_err(|e| e.to_string())
+pub fn extract_json(text: &str) -> Result<Value, AnswerError> {
+    trex_sandbox::json::extract(text).map_err(|e| match e {
+        JsonError::Empty => AnswerError::Empty,
+        JsonError::NotJson { .. } => AnswerError::NotJson(e),
+    })
 }
 
 /// Parses an answer into `T` (and the JSON it came as), with an error fit to show the model:
 /// where, and what is wrong.
-pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), String> {
+pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), AnswerError> {
     let value = extract_json(text)?;
     match serde_json::from_value(value.clone()) {
         Ok(typed) => Ok((typed, value)),
-        Err(e) => Err(format!("the JSON does not match the schema: {e}")),
+        Err(e) => Err(AnswerError::Schema(e)),
     }
 }
 
@@ -529,7 +548,23 @@ mod tests {
             json!({"a": "}{"})
         );
         let err = extract_json("I cannot do that.").unwrap_err();
-        assert!(err.starts_with("the answer is not JSON"), "{err}");
+        assert!(matches!(err, AnswerError::NotJson(_)), "{err:?}");
+        assert!(
+            err.to_string().starts_with("the answer is not JSON ("),
+            "{err}"
+        );
+        assert!(matches!(
+            extract_json(" \n").unwrap_err(),
+            AnswerError::Empty
+        ));
+        let err = parse_answer::<Decomposition>("{\"stages\": 3}").unwrap_err();
+        assert!(matches!(err, AnswerError::Schema(_)), "{err:?}");
+        assert!(
+            err.to_string()
+                .starts_with("the JSON does not match the schema: "),
+            "{err}"
+        );
+        assert!(std::error::Error::source(&err).is_some_and(|e| e.is::<serde_json::Error>()));
     }
 
     #[test]
