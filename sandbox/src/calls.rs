@@ -8,7 +8,9 @@ use std::collections::{BTreeMap, BTreeSet};
 /// Function name → the argument counts it can be called with.
 pub type Arities = BTreeMap<String, BTreeSet<usize>>;
 
-/// Names Rhai resolves itself rather than as registered functions.
+/// Names Rhai resolves itself rather than as registered functions. `curry` is among them
+/// because Rhai's closures capture variables through it (the parser writes the call); a
+/// script cannot write it itself: the sandbox disables the symbol.
 const ENGINE_KEYWORDS: &[&str] = &[
     "print",
     "debug",

@@ -10,6 +10,12 @@ use crate::Limits;
 ///   file, network, process, environment or clock functions exist to be called. (Rhai is
 ///   built without modules in this workspace: `import` is a syntax error.)
 /// * `eval` is a disabled symbol: a script cannot compile code at run time.
+/// * `curry` is a disabled symbol: `f = f.curry(i)` in a loop copies a growing argument list
+///   in one operation each time, quadratic work the operation limit does not see (2000 of
+///   them took 25 ms a call, 10 000 took 650 ms). Closures still capture variables (Rhai
+///   curries the captured values itself, a fixed number per closure in the source), and
+///   `Fn("curry")` is refused by Rhai, so no function's curried arguments can grow at run
+///   time.
 /// * Strict variables: an undefined variable is a compile error, found before anything runs.
 /// * `print` and `debug` are dropped; [`set_logger`] routes them.
 ///
@@ -19,6 +25,7 @@ pub fn engine(limits: &Limits) -> rhai::Engine {
     let mut rhai = rhai::Engine::new_raw();
     rhai.register_global_module(standard_module());
     rhai.disable_symbol("eval");
+    rhai.disable_symbol("curry");
     rhai.set_strict_variables(true);
     limits.apply(&mut rhai);
     rhai.on_print(|_| {});
@@ -121,6 +128,37 @@ mod tests {
         assert!(compile_error("eval(\"1 + 1\")").contains("eval"));
         assert!(compile_error("let e = eval; 0").contains("eval"));
         assert!(compile_error("let a = 1; b + a").contains("Undefined variable"));
+    }
+
+    #[test]
+    fn curry_does_not_compile_but_closures_still_capture() {
+        assert!(compile_error("let f = |x, y| x + y; curry(f, 1)").contains("curry"));
+        // The method form fails where the property name should be: at `curry`.
+        let err = engine(&limits())
+            .compile("let f = |x, y| x + y;\nlet g = f.curry(1);")
+            .expect_err("curry compiled");
+        assert_eq!(
+            (err.position().line(), err.position().position()),
+            (Some(2), Some(11))
+        );
+        // A pointer to it is refused by Rhai itself when it is made, whatever builds the name.
+        let engine = engine(&limits());
+        for code in [
+            "let f = |x, y| x + y; Fn(\"curry\").call(f, 1)",
+            "let n = \"cur\"; n += \"ry\"; Fn(n)",
+        ] {
+            let err = engine
+                .eval::<rhai::Dynamic>(code)
+                .expect_err("a pointer to curry");
+            assert!(err.to_string().contains("curry"), "{code}: {err}");
+        }
+        // Closures capture by currying internally; that is not the `curry` symbol.
+        assert_eq!(
+            engine
+                .eval::<i64>("let y = 2; let f = |x| x + y; f.call(1)")
+                .ok(),
+            Some(3)
+        );
     }
 
     #[test]

@@ -6,7 +6,7 @@
 //! * [`engine`]: a raw Rhai engine (no file, network, process, clock or module access exists
 //!   in it, and the workspace builds Rhai without module support, so `import` does not even
 //!   compile), the standard packages the two languages need flattened into one module, `eval`
-//!   disabled, undefined variables a compile error, `print`/`debug` dropped until
+//!   and `curry` disabled, undefined variables a compile error, `print`/`debug` dropped until
 //!   [`set_logger`] routes them to the caller;
 //! * [`Limits`]: operations, call levels, expression depth, string/array/map sizes, variables
 //!   and an optional wall-clock budget per call; [`LimitKind::of`] tells which one stopped a

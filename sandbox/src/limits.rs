@@ -31,9 +31,13 @@ pub struct Limits {
 }
 
 /// How often (in operations) a call with a [`Limits::time_budget`] reads the clock: rarely
-/// enough that the check costs nothing next to the operations, often enough that a call
-/// overruns its budget by well under a millisecond of script.
-pub const TIME_CHECK_EVERY: u64 = 1024;
+/// enough that the check costs nothing next to the operations (a clock read is ~20 ns, 64
+/// cheap operations a few µs), often enough that a call overruns its budget by little even
+/// when each operation is expensive. One operation can be one native call over a whole array
+/// (`a.contains(x)`, `a == b`, `a.sort()`): ~0.3 µs an element, so with arrays of 1000
+/// elements 64 of them are ~20 ms, where 1024 were a third of a second (and, with arrays of
+/// 10 000, four seconds). Keep arrays small where the budget matters.
+pub const TIME_CHECK_EVERY: u64 = 64;
 
 /// Which limit stopped a script.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -142,15 +146,18 @@ thread_local! {
     static CALL_START: Cell<Option<Instant>> = const { Cell::new(None) };
 }
 
-/// Stops a call after `budget` of wall-clock time. Rhai counts operations from 1 afresh in
-/// every call and reports each to `on_progress`: operation 1 marks the call's start.
+/// Stops a call after `budget` of wall-clock time, counted from its
+/// [`TIME_CHECK_EVERY`]-th operation. Rhai counts operations from 1 afresh in every call and
+/// reports each to `on_progress`: that operation marks the call's start, and every multiple
+/// of it after checks the clock. A call shorter than that (every legitimate constraint call)
+/// never reads the clock; the operations before the start are bounded as the overrun is.
 fn enforce_time_budget(engine: &mut rhai::Engine, budget: Duration) {
     engine.on_progress(move |operations| {
-        if operations == 1 {
-            CALL_START.set(Some(Instant::now()));
+        if !operations.is_multiple_of(TIME_CHECK_EVERY) {
             return None;
         }
-        if !operations.is_multiple_of(TIME_CHECK_EVERY) {
+        if operations == TIME_CHECK_EVERY {
+            CALL_START.set(Some(Instant::now()));
             return None;
         }
         let started = CALL_START.get()?;
@@ -229,8 +236,8 @@ mod tests {
         assert_eq!(failure.limit(), Some(LimitKind::Time), "{}", failure.error);
         assert_eq!(failure.line, Some(2));
         assert!(took >= budget, "stopped early: {took:?}");
-        // A debug build runs Rhai ~10× slower than release; TIME_CHECK_EVERY operations of
-        // it are still well under a tenth of a second, and the machine may be busy.
+        // A debug build runs Rhai ~10× slower than release; 2 × TIME_CHECK_EVERY operations
+        // of it are still well under a tenth of a second, and the machine may be busy.
         assert!(took < budget + Duration::from_secs(2), "took {took:?}");
 
         // The budget is per call: the next call starts its clock afresh.
@@ -240,6 +247,28 @@ mod tests {
                 .ok(),
             Some(1_999_000)
         );
+    }
+
+    #[test]
+    fn a_loop_of_expensive_operations_stops_soon_after_its_budget() {
+        // Each `contains` compares all 10 000 elements in one operation (~3 ms): with the
+        // clock read every 1024 operations a call overran its budget by a second or more.
+        let budget = Duration::from_millis(20);
+        let limits = Limits {
+            max_array_size: 10_000,
+            time_budget: Some(budget),
+            ..limits()
+        };
+        let engine = crate::engine(&limits);
+        let start = Instant::now();
+        let err = engine
+            .eval::<()>("let a = [];\na.pad(10000, 1.5);\nloop { a.contains(2.0); }")
+            .unwrap_err();
+        let took = start.elapsed();
+        assert_eq!(crate::Failure::of(*err).limit(), Some(LimitKind::Time));
+        println!("stopped after {took:?}");
+        // 64 operations of this are ~0.1 s even on a busy machine.
+        assert!(took < budget + Duration::from_millis(500), "took {took:?}");
     }
 
     #[test]
