@@ -6,7 +6,21 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use trex_constraints::{Engine, Isometry3, Point3, Rep, Reps, Vector3};
+use trex_constraints::{Engine, Isometry3, Limits, Point3, Rep, Reps, Vector3};
+
+const FUNCTIONS: [&str; 11] = [
+    "zero",
+    "make_vec",
+    "make_vecf",
+    "get_pos",
+    "get_rep",
+    "arith",
+    "above",
+    "tilt",
+    "top_down",
+    "same_orientation",
+    "centroid",
+];
 
 const SCRIPT: &str = r#"
 fn above(ee, reps) {
@@ -77,6 +91,33 @@ fn timing_ns(batches: usize, per_batch: usize, mut f: impl FnMut()) -> (f64, f64
     (times[times.len() / 2], times[0])
 }
 
+/// Medians of `a` and `b` timed in alternating batches, so that load on a shared machine
+/// falls on both alike.
+fn interleaved_ns(
+    batches: usize,
+    per_batch: usize,
+    mut a: impl FnMut(),
+    mut b: impl FnMut(),
+) -> (f64, f64) {
+    let batch = |f: &mut dyn FnMut()| {
+        let start = Instant::now();
+        for _ in 0..per_batch {
+            f();
+        }
+        start.elapsed().as_nanos() as f64 / per_batch as f64
+    };
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    for _ in 0..batches {
+        ta.push(batch(&mut a));
+        tb.push(batch(&mut b));
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (median(ta), median(tb))
+}
+
 fn report(what: &str, (median, fastest): (f64, f64)) {
     println!(
         "  {what:<31} median {:>7.2} µs   fastest batch {:>7.2} µs",
@@ -94,20 +135,19 @@ fn main() {
     let mut eval = script.bind(&engine, &reps);
     let ee = Isometry3::new(Vector3::new(0.4, 0.1, 0.2), Vector3::new(3.0, 0.0, 0.0));
 
+    // The same engine without a wall-clock budget: no progress callback at all, so the
+    // difference is what the time budget costs a call.
+    let unclocked = Engine::new(Limits {
+        time_budget: None,
+        ..Limits::default()
+    });
+    let unclocked_script = unclocked
+        .compile("bench", SCRIPT)
+        .expect("the bench script compiles");
+    let mut unclocked_eval = unclocked_script.bind(&unclocked, &reps);
+
     println!("constraint evaluation, median per call:");
-    for function in [
-        "zero",
-        "make_vec",
-        "make_vecf",
-        "get_pos",
-        "get_rep",
-        "arith",
-        "above",
-        "tilt",
-        "top_down",
-        "same_orientation",
-        "centroid",
-    ] {
+    for function in FUNCTIONS {
         // Warm up, and fail loudly rather than time an error path.
         eval.cost(function, &ee)
             .expect("the bench function evaluates");
@@ -115,6 +155,29 @@ fn main() {
             black_box(eval.cost(black_box(function), black_box(&ee)).ok());
         });
         report(&format!("cost {function}"), t);
+    }
+    println!("the same without the time budget (interleaved batches, median per call):");
+    for function in FUNCTIONS {
+        let (clocked, plain) = interleaved_ns(
+            51,
+            2_000,
+            || {
+                black_box(eval.cost(black_box(function), black_box(&ee)).ok());
+            },
+            || {
+                black_box(
+                    unclocked_eval
+                        .cost(black_box(function), black_box(&ee))
+                        .ok(),
+                );
+            },
+        );
+        println!(
+            "  {function:<18} with budget {:>6.3} µs   without {:>6.3} µs   ({:+.1} %)",
+            clocked / 1000.0,
+            plain / 1000.0,
+            100.0 * (clocked - plain) / plain
+        );
     }
     let t = timing_ns(51, 2_000, || {
         eval.set_reps(black_box(&reps));

@@ -1,6 +1,7 @@
 //! The sandboxed engine: compile a stage's script once, evaluate its cost functions many times.
 
 use std::collections::BTreeSet;
+use std::time::Duration;
 
 use nalgebra::Isometry3;
 use rhai::{ASTNode, CallFnOptions, Dynamic, EvalAltResult, Expr, Scope};
@@ -21,11 +22,26 @@ pub struct Limits {
     pub max_call_levels: usize,
     /// Bytes of any one string.
     pub max_string_size: usize,
-    /// Elements of any one array.
+    /// Elements of any one array (nested arrays count their elements; a representation's
+    /// `.points` and `.vectors` are arrays too).
     pub max_array_size: usize,
     /// Entries of any one object map.
     pub max_map_size: usize,
+    /// Wall-clock time per call, or none; checked every [`trex_sandbox::TIME_CHECK_EVERY`]
+    /// operations.
+    pub time_budget: Option<Duration>,
 }
+
+/// The default [`Limits::time_budget`] of one cost call: 50 ms.
+///
+/// A legitimate cost function takes microseconds (the bench's take 0.4–4 µs), and a call that
+/// loops on cheap operations stops at the operation limit after a few milliseconds. The budget
+/// stops what the operation count cannot: a call whose operations are each expensive (a
+/// search, comparison or sort over a whole array is one operation). It is ten thousand times a
+/// legitimate call and several times the operation limit's worth of cheap operations even on
+/// a busy machine, so that no legitimate call, and no call the operation limit would stop, is
+/// stopped by the clock instead.
+pub const DEFAULT_TIME_BUDGET: Duration = Duration::from_millis(50);
 
 impl Default for Limits {
     fn default() -> Self {
@@ -35,8 +51,12 @@ impl Default for Limits {
             max_operations: 100_000,
             max_call_levels: 32,
             max_string_size: 10_000,
-            max_array_size: 10_000,
+            // A representation has a few points (the bundled keypoint tools give at most 64);
+            // one operation over a whole array costs ~0.3 µs an element, so this keeps any one
+            // operation under a millisecond and the time budget's overrun small.
+            max_array_size: 1_000,
             max_map_size: 1_000,
+            time_budget: Some(DEFAULT_TIME_BUDGET),
         }
     }
 }
@@ -46,8 +66,8 @@ impl Default for Limits {
 pub const MAX_EXPR_DEPTH: usize = 64;
 
 impl Limits {
-    /// The sandbox's limits: these, the fixed expression depth, no limit on variables (Rhai's
-    /// default) and no time budget (a cost call is bounded by its operations).
+    /// The sandbox's limits: these, the fixed expression depth and no limit on variables
+    /// (Rhai's default).
     fn sandbox(&self) -> trex_sandbox::Limits {
         trex_sandbox::Limits {
             max_operations: self.max_operations,
@@ -57,7 +77,7 @@ impl Limits {
             max_array_size: self.max_array_size,
             max_map_size: self.max_map_size,
             max_variables: usize::MAX,
-            time_budget: None,
+            time_budget: self.time_budget,
         }
     }
 }
@@ -87,13 +107,17 @@ pub enum ConstraintError {
         function: String,
         line: Option<usize>,
         message: String,
+        /// Whether the error depends on how many elements the data has.
+        kind: RuntimeKind,
     },
-    #[error("stage \"{stage}\", function {function}: stopped at the limit on {what} ({limit}){}", at_line(*line))]
+    #[error("stage \"{stage}\", function {function}: stopped at the limit on {what} ({limit}{}){}", unit(what), at_line(*line))]
     Limit {
         stage: String,
         function: String,
-        /// `operations`, `call depth`, `string size`, `array size`, `map size` or `variables`.
+        /// `operations`, `call depth`, `string size`, `array size`, `map size`, `variables` or
+        /// `time`.
         what: String,
+        /// The limit's value; for `time`, in milliseconds.
         limit: u64,
         line: Option<usize>,
     },
@@ -105,6 +129,30 @@ pub enum ConstraintError {
         function: String,
         found: String,
     },
+}
+
+/// What kind of run-time error a [`ConstraintError::Runtime`] is. Plan validation evaluates
+/// every function once on stand-in representations whose lengths are arbitrary: an index past
+/// their end says nothing about the function, anything else does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RuntimeKind {
+    /// An index past the end of an array, string or bit field (or one an indexer refuses).
+    OutOfRange,
+    /// Anything else: a value of the wrong type, a function or property that does not exist
+    /// for it, a prelude function's domain error (`normalize` of a zero vector), `throw`.
+    Other,
+}
+
+impl RuntimeKind {
+    fn of(err: &EvalAltResult) -> RuntimeKind {
+        match err {
+            EvalAltResult::ErrorArrayBounds(..)
+            | EvalAltResult::ErrorStringBounds(..)
+            | EvalAltResult::ErrorBitFieldBounds(..)
+            | EvalAltResult::ErrorIndexNotFound(..) => RuntimeKind::OutOfRange,
+            _ => RuntimeKind::Other,
+        }
+    }
 }
 
 impl ConstraintError {
@@ -137,6 +185,15 @@ impl ConstraintError {
             | ConstraintError::Limit { line, .. } => *line,
             ConstraintError::UnknownFunction { .. } | ConstraintError::BadResult { .. } => None,
         }
+    }
+}
+
+/// The unit of a limit's value in messages: only the time budget has one.
+fn unit(what: &str) -> &'static str {
+    if what == trex_sandbox::LimitKind::Time.what() {
+        " ms"
+    } else {
+        ""
     }
 }
 
@@ -228,6 +285,12 @@ impl Engine {
             if message.contains("'eval'") {
                 message.push_str(": constraint scripts cannot evaluate code");
             }
+            // Rhai's own words for `f.curry(x)` are "Expecting name of a property".
+            if message.contains("curry") || word_at(code, err.position()) == Some("curry") {
+                message = "`curry` is disabled: constraint scripts cannot curry functions; pass \
+                           the values as arguments, or capture them in a closure"
+                    .to_owned();
+            }
             if message.starts_with("Undefined variable") {
                 message.push_str(
                     " (a function sees only its parameters and its own variables: define \
@@ -276,6 +339,20 @@ impl Engine {
     pub fn prelude_doc() -> &'static str {
         prelude::DOC
     }
+}
+
+/// The identifier starting at `position` in `code`, if one does: what a parse error points at.
+fn word_at(code: &str, position: rhai::Position) -> Option<&str> {
+    let line = code.lines().nth(position.line()?.checked_sub(1)?)?;
+    let start = line
+        .char_indices()
+        .nth(position.position()?.checked_sub(1)?)
+        .map(|(i, _)| i)?;
+    let rest = &line[start..];
+    let end = rest
+        .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+        .unwrap_or(rest.len());
+    (end > 0).then(|| &rest[..end])
 }
 
 /// A call to a function that exists neither in the script nor in the prelude with that many
@@ -495,6 +572,7 @@ impl Evaluator<'_> {
             };
         }
         failure.error.clear_position();
+        let kind = RuntimeKind::of(&failure.error);
         let mut message = match &failure.error {
             // A script's own `throw "…"`, and the prelude's errors: the text alone reads best.
             EvalAltResult::ErrorRuntime(value, ..) if value.is_string() => value.to_string(),
@@ -511,6 +589,7 @@ impl Evaluator<'_> {
             function,
             line,
             message,
+            kind,
         }
     }
 }

@@ -4,7 +4,7 @@
 //! small documented prelude ([`Engine::prelude_doc`]). This crate compiles each script once
 //! ([`Engine::compile`]), binds it to the world-frame representations ([`StageScript::bind`])
 //! and evaluates a cost for any end-effector pose ([`Evaluator::cost`]) inside operation,
-//! call-depth and size limits ([`Limits`]).
+//! call-depth, size and wall-clock limits ([`Limits`]).
 //!
 //! ```
 //! use trex_constraints::{Engine, Isometry3, Point3, Rep, Reps};
@@ -25,7 +25,10 @@ mod prelude;
 mod reps;
 mod values;
 
-pub use engine::{ConstraintError, Engine, Evaluator, Limits, MAX_EXPR_DEPTH, StageScript};
+pub use engine::{
+    ConstraintError, DEFAULT_TIME_BUDGET, Engine, Evaluator, Limits, MAX_EXPR_DEPTH, RuntimeKind,
+    StageScript,
+};
 pub use nalgebra::{Isometry3, Point3, Vector3};
 pub use reps::{KINDS, Rep, Reps, RepsError, Transition};
 

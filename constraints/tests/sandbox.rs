@@ -4,7 +4,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use trex_constraints::{ConstraintError, Engine, Isometry3, Limits};
+use trex_constraints::{ConstraintError, Engine, Isometry3, Limits, RuntimeKind};
 
 /// Generous even for a debug build on a loaded 2-core machine; each case prints its time.
 const QUICK: Duration = Duration::from_secs(2);
@@ -148,6 +148,68 @@ fn huge_strings_arrays_and_maps_stop_at_the_size_limits() {
     );
 }
 
+#[test]
+fn expensive_operations_stop_at_the_time_budget() {
+    // `contains` compares a whole array in one operation: 100 000 operations of it are ten
+    // seconds, which the operation limit alone allowed.
+    let engine = Engine::default();
+    assert_eq!(
+        engine.limits().time_budget,
+        Some(trex_constraints::DEFAULT_TIME_BUDGET)
+    );
+    assert_limit(
+        &engine,
+        "time",
+        "fn f(ee, reps) {\n  let a = [];\n  a.pad(1000, 1.5);\n  loop { a.contains(2.0); }\n}",
+    );
+    let err = run(
+        &engine,
+        "fn f(ee, reps) { let a = []; a.pad(1000, 1.5); for i in 0..100000 { a.index_of(2.0); } 0 }",
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string()
+            .ends_with("function f: stopped at the limit on time (50 ms)"),
+        "{err}"
+    );
+    // Without a budget the same call is bounded by its operations only.
+    let engine = Engine::new(Limits {
+        time_budget: None,
+        ..Limits::default()
+    });
+    assert_eq!(engine.limits().time_budget, None);
+}
+
+#[test]
+fn the_fault_reports_scripts_fail_at_once() {
+    // 2000 sorts of a 9999-element array, each one operation: 57 s of solve before. Arrays
+    // are limited to 1000 elements now, which keeps any one operation under a millisecond.
+    assert_limit(
+        &Engine::default(),
+        "array size",
+        "fn f(ee, reps) { let a = []; a.pad(9999, 1.5); for i in 0..2000 { a.sort(); a.reverse(); } 0.0 }",
+    );
+    assert_eq!(Limits::default().max_array_size, 1_000);
+    // A function curried 2000 times a call (7.7 s of solve): `curry` does not compile.
+    assert_compile_error(
+        "fn f(ee, reps) {\n  let f = |x| x;\n  for i in 0..2000 { f = f.curry(i); }\n  0.0\n}",
+        "cannot curry functions",
+    );
+    assert_compile_error(
+        "fn f(ee, reps) {\n  let g = |x, y| x + y;\n  curry(g, 1).call(2)\n}",
+        "cannot curry functions",
+    );
+    // Closures that capture still work: Rhai curries the captured values itself.
+    assert_eq!(
+        run(
+            &Engine::default(),
+            "fn f(ee, reps) { let k = 2; let g = |x| x * k; g.call(3) }"
+        )
+        .expect("a capturing closure"),
+        6.0
+    );
+}
+
 fn assert_compile_error(code: &str, expect: &str) {
     let start = Instant::now();
     let result = Engine::default().compile("stage 3", code);
@@ -242,6 +304,7 @@ fn there_is_no_file_process_clock_or_module_access() {
                 function,
                 line,
                 message,
+                ..
             }) => {
                 assert_eq!(
                     (stage.as_str(), function.as_str(), line),
@@ -360,6 +423,7 @@ fn runtime_errors_name_stage_function_and_the_line_inside_helpers() {
             function,
             line,
             message,
+            ..
         } => {
             assert_eq!(
                 (stage.as_str(), function.as_str(), *line),
@@ -382,6 +446,31 @@ fn runtime_errors_name_stage_function_and_the_line_inside_helpers() {
 
     let err = run(&engine, "fn f(ee, reps) {\n  throw \"no grasp\";\n}").unwrap_err();
     assert!(err.to_string().ends_with("(line 2): no grasp"), "{err}");
+}
+
+#[test]
+fn runtime_errors_say_whether_they_depend_on_how_long_the_data_is() {
+    let engine = Engine::default();
+    let kind = |code: &str| match run(&engine, code) {
+        Err(ConstraintError::Runtime { kind, .. }) => kind,
+        other => panic!("`{code}`: expected a run-time error, got {other:?}"),
+    };
+    // `common::scene()`'s red block has 2 points.
+    for code in [
+        "fn f(ee, reps) { reps[\"red block\"].points[7].z }",
+        "fn f(ee, reps) { \"ab\".sub_string(5, 1).len() + \"ab\"[9].len() }",
+    ] {
+        assert_eq!(kind(code), RuntimeKind::OutOfRange, "{code}");
+    }
+    for code in [
+        "fn f(ee, reps) { relu(ee.z.z > 0) }",
+        "fn f(ee, reps) { ee.pos + 1 }",
+        "fn f(ee, reps) { ee.elbow }",
+        "fn f(ee, reps) { normalize(vec3(0, 0, 0)).z }",
+        "fn f(ee, reps) { throw \"no\" }",
+    ] {
+        assert_eq!(kind(code), RuntimeKind::Other, "{code}");
+    }
 }
 
 #[test]
