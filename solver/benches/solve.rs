@@ -116,6 +116,7 @@ fn bench_problem(robot: &Robot, problem: &Problem, starts: &[Vec<f64>], worlds: 
                 grasp: stage.grasp.clone(),
                 release: stage.release,
                 held,
+                deadline: None,
             };
             let mut eval = script.bind(&engine, &problem.reps);
             let t0 = Instant::now();

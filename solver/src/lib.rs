@@ -31,6 +31,11 @@
 //!   inside a trust region, kept only if it passes the same checks.
 //! - **Output** ([`trajectory`], [`safety`]): waypoints are FK of their joints, timed at a
 //!   fraction of the joint speed limits; [`check_trajectory`] gates every stage.
+//! - **Time**: constraint code is untrusted. Each cost call is bounded by the constraint
+//!   engine (operations, sizes, a 50 ms wall-clock budget); a stage by
+//!   [`SolverOptions::stage_time_limit`] and the plan by [`SolverOptions::plan_time_limit`],
+//!   checked after every constraint evaluation ([`Deadline`]). A stage out of time fails with
+//!   status `error` and a reason naming it and the function that was running.
 
 pub mod body;
 pub mod collision;
@@ -48,7 +53,9 @@ pub use body::BodyModel;
 pub use collision::{CollisionWorld, Exclusion, SceneShape, SceneView, Shape, cloud_from_depth};
 pub use path::{PathResult, PathStatus, solve_path};
 pub use plan::{SAFETY_CONTACT_TOLERANCE, solve_plan};
-pub use problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
+pub use problem::{
+    Deadline, Held, SolveError, SolverOptions, StageProblem, TimeLimit, exclusion_for,
+};
 pub use safety::{SafetyLimits, check_trajectory};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};
 pub use trajectory::{

@@ -15,7 +15,7 @@ use crate::body::BodyModel;
 use crate::collision::{CollisionWorld, Exclusion, SceneView};
 use crate::path::{PathStatus, solve_path};
 use crate::pose::to_rows;
-use crate::problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
+use crate::problem::{Deadline, Held, SolveError, SolverOptions, StageProblem, exclusion_for};
 use crate::safety::{SafetyLimits, check_trajectory};
 use crate::subgoal::{SubgoalStatus, solve_subgoal};
 use crate::trajectory::{
@@ -42,6 +42,7 @@ pub fn solve_plan(
     options: &SolverOptions,
 ) -> Result<PlanTrajectory, SolveError> {
     check_inputs(robot, world_from_base, start_q)?;
+    let plan_start = Instant::now();
     let engine = Engine::new(Limits::default());
     let body = BodyModel::new(robot);
     let mut state = RobotState {
@@ -59,6 +60,7 @@ pub fn solve_plan(
     let mut stages = Vec::with_capacity(plan.stages.len());
     for stage in &plan.stages {
         let world_now = moved_world.as_ref().unwrap_or(world);
+        let deadline = Deadline::for_stage(options, plan_start, Instant::now());
         let out = solve_stage(
             robot,
             &body,
@@ -69,6 +71,7 @@ pub fn solve_plan(
             &mut views,
             &mut state,
             options,
+            deadline,
         );
         if let Some((object, delta)) = state.released.take() {
             moved_world = Some(world_now.moved_object(&object, &delta));
@@ -144,6 +147,7 @@ fn solve_stage(
     views: &mut HashMap<(bool, Vec<String>), SceneView>,
     state: &mut RobotState,
     options: &SolverOptions,
+    deadline: Deadline,
 ) -> StageTrajectory {
     let started = Instant::now();
     let mut out = StageTrajectory {
@@ -152,6 +156,15 @@ fn solve_stage(
         waypoints: Vec::new(),
         report: StageReport::empty(),
     };
+    if deadline.passed() {
+        let late = SolveError::OutOfTime {
+            stage: stage.name.clone(),
+            limit: deadline.limit,
+            function: None,
+        };
+        out.report.reason = Some(late.to_string());
+        return out;
+    }
     let script = match compile(engine, stage) {
         Ok(s) => s,
         Err(message) => {
@@ -247,6 +260,7 @@ fn solve_stage(
         grasp: stage.grasp.clone(),
         release: stage.release,
         held: state.held.clone(),
+        deadline: Some(deadline),
     };
     let mut eval = script.bind(engine, &state.reps);
     let outcome = plan_stage(&problem, &mut eval, state, options);

@@ -2,6 +2,9 @@
 //! object, the representations (the held object's moving rigidly with the hand), the stage's
 //! constraint functions, and the options every solver phase shares.
 
+use std::fmt;
+use std::time::{Duration, Instant};
+
 use nalgebra::{Isometry3, Point3};
 use trex_constraints::{ConstraintError, Evaluator, Rep, Reps};
 use trex_robot::Robot;
@@ -51,6 +54,17 @@ pub struct SolverOptions {
     pub workspace: ([f64; 3], [f64; 3]),
     /// Largest joint step (rad) between consecutive path samples: more is a branch flip.
     pub max_joint_step: f64,
+    /// Wall-clock time one stage may take, subgoal and path (default 10 s; a stage of the
+    /// bundled tasks takes milliseconds to a second). Checked after every constraint
+    /// evaluation: past it the stage fails with status `error` and a reason naming the stage
+    /// and the function that was running. Each call is bounded by the constraint engine's own
+    /// time budget ([`trex_constraints::DEFAULT_TIME_BUDGET`]), so a stage ends at most one
+    /// call after its limit.
+    pub stage_time_limit: Duration,
+    /// Wall-clock time the whole plan may take (default 60 s), checked as the stage limit is
+    /// and before each stage starts: a stage that finds it spent fails as above, and the plan
+    /// ends there like after any failed stage.
+    pub plan_time_limit: Duration,
 }
 
 impl Default for SolverOptions {
@@ -75,7 +89,61 @@ impl Default for SolverOptions {
             gripper_time: 0.5,
             workspace: ([-1.2, -1.2, -0.05], [1.2, 1.2, 1.3]),
             max_joint_step: 0.35,
+            stage_time_limit: Duration::from_secs(10),
+            plan_time_limit: Duration::from_secs(60),
         }
+    }
+}
+
+/// Which time limit a [`Deadline`] enforces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TimeLimit {
+    /// [`SolverOptions::stage_time_limit`].
+    Stage(Duration),
+    /// [`SolverOptions::plan_time_limit`].
+    Plan(Duration),
+}
+
+impl fmt::Display for TimeLimit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TimeLimit::Stage(limit) => {
+                write!(f, "the stage's time limit ({} s)", limit.as_secs_f64())
+            }
+            TimeLimit::Plan(limit) => {
+                write!(f, "the plan's time limit ({} s)", limit.as_secs_f64())
+            }
+        }
+    }
+}
+
+/// When a stage must be done by, and which limit says so.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Deadline {
+    pub at: Instant,
+    pub limit: TimeLimit,
+}
+
+impl Deadline {
+    /// The earlier of the stage's limit from `stage_start` and the plan's from `plan_start`.
+    pub fn for_stage(
+        options: &SolverOptions,
+        plan_start: Instant,
+        stage_start: Instant,
+    ) -> Deadline {
+        let stage = Deadline {
+            at: stage_start + options.stage_time_limit,
+            limit: TimeLimit::Stage(options.stage_time_limit),
+        };
+        let plan = Deadline {
+            at: plan_start + options.plan_time_limit,
+            limit: TimeLimit::Plan(options.plan_time_limit),
+        };
+        if plan.at < stage.at { plan } else { stage }
+    }
+
+    pub fn passed(&self) -> bool {
+        Instant::now() >= self.at
     }
 }
 
@@ -169,6 +237,8 @@ pub struct StageProblem<'a> {
     pub grasp: Option<String>,
     pub release: bool,
     pub held: Option<Held>,
+    /// When the stage must be done by (none: no limit).
+    pub deadline: Option<Deadline>,
 }
 
 impl StageProblem<'_> {
@@ -184,17 +254,27 @@ impl StageProblem<'_> {
         }
     }
 
-    /// Costs of `functions` at `ee`, into `out`.
+    /// Costs of `functions` at `ee`, into `out`; past the stage's deadline, an error naming
+    /// the function whose call crossed it (the one that spends the time, most likely).
     pub(crate) fn costs(
         &self,
         eval: &mut Evaluator<'_>,
         ee: &Isometry3<f64>,
         functions: &[String],
         out: &mut Vec<f64>,
-    ) -> Result<(), ConstraintError> {
+    ) -> Result<(), SolveError> {
         out.clear();
         for f in functions {
             out.push(eval.cost(f, ee)?);
+            if let Some(deadline) = &self.deadline
+                && deadline.passed()
+            {
+                return Err(SolveError::OutOfTime {
+                    stage: self.name.clone(),
+                    limit: deadline.limit,
+                    function: Some(f.clone()),
+                });
+            }
         }
         Ok(())
     }
@@ -264,4 +344,18 @@ pub enum SolveError {
     BadBase,
     #[error("stage \"{stage}\": {message}")]
     Stage { stage: String, message: String },
+    /// A stage ran out of time: while `function` was being evaluated, or (none) before the
+    /// stage started.
+    #[error(
+        "stage \"{stage}\": {limit} ran out {}",
+        match function {
+            Some(f) => format!("while evaluating function {f}"),
+            None => "before the stage started".to_owned(),
+        }
+    )]
+    OutOfTime {
+        stage: String,
+        limit: TimeLimit,
+        function: Option<String>,
+    },
 }
