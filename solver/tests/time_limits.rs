@@ -65,15 +65,15 @@ fn assert_first_stage_failed(t: &PlanTrajectory, words: &[&str]) {
     assert_eq!(PlanTrajectory::from_json(&t.to_json()).expect("JSON"), *t);
 }
 
-/// A cost call of ~60 000 cheap operations: a few milliseconds, inside both the operation
-/// limit and the per-call time budget, thousands of times a stage.
+/// A cost call of ~80 000 cheap operations: a few milliseconds, inside both the operation
+/// limit and the per-call time budget, hundreds of times a stage (the plan takes ~1.4 s).
 const SLOW: &str = "fn slow(ee, reps) { let s = 0; for i in 0..20000 { s += i; } 0.0 }";
 
 #[test]
 fn a_stage_of_slow_calls_fails_at_the_stage_time_limit_naming_the_function() {
     let (plan, reps, world) = plan_with(SLOW);
     let options = SolverOptions {
-        stage_time_limit: Duration::from_millis(500),
+        stage_time_limit: Duration::from_millis(200),
         ..SolverOptions::default()
     };
     let (t, took) = solve(&plan, &reps, &world, &options);
@@ -82,18 +82,18 @@ fn a_stage_of_slow_calls_fails_at_the_stage_time_limit_naming_the_function() {
         &t,
         &[
             "stage \"grasp red block\"",
-            "the stage's time limit (0.5 s) ran out while evaluating function slow",
+            "the stage's time limit (0.2 s) ran out while evaluating function slow",
         ],
     );
-    assert!(took < Duration::from_millis(500) + SLACK, "took {took:?}");
-    assert!(t.stages[0].report.solve_time_s >= 0.5);
+    assert!(took < Duration::from_millis(200) + SLACK, "took {took:?}");
+    assert!(t.stages[0].report.solve_time_s >= 0.2);
 }
 
 #[test]
 fn the_plan_time_limit_ends_the_plan_where_it_runs_out() {
     let (plan, reps, world) = plan_with(SLOW);
     let options = SolverOptions {
-        plan_time_limit: Duration::from_millis(300),
+        plan_time_limit: Duration::from_millis(200),
         ..SolverOptions::default()
     };
     let (t, took) = solve(&plan, &reps, &world, &options);
@@ -101,10 +101,10 @@ fn the_plan_time_limit_ends_the_plan_where_it_runs_out() {
         &t,
         &[
             "stage \"grasp red block\"",
-            "the plan's time limit (0.3 s) ran out while evaluating function slow",
+            "the plan's time limit (0.2 s) ran out while evaluating function slow",
         ],
     );
-    assert!(took < Duration::from_millis(300) + SLACK, "took {took:?}");
+    assert!(took < Duration::from_millis(200) + SLACK, "took {took:?}");
 
     // A limit already spent fails the first stage before it starts.
     let good = pick_and_place();
