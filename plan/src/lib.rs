@@ -87,6 +87,22 @@ pub struct ToolChoice {
     pub why: String,
 }
 
+/// Most stages a plan may have. A task takes a handful (the bundled ones 1–4); a plan of
+/// 10 000 stages was accepted, then solved for a minute into a 131 MB trajectory.
+pub const MAX_STAGES: usize = 64;
+/// Most constraints one stage may have: each is a function the solver evaluates at every
+/// candidate pose.
+pub const MAX_CONSTRAINTS_PER_STAGE: usize = 32;
+/// Most tool choices one stage may have (one per object).
+pub const MAX_TOOLS_PER_STAGE: usize = 32;
+/// Most objects one constraint may name.
+pub const MAX_OBJECTS_PER_CONSTRAINT: usize = 32;
+/// Most bytes of one stage's `code` (and of its `policy`): a stage's functions are a few
+/// hundred bytes; the engine compiles the whole script for every stage.
+pub const MAX_CODE_BYTES: usize = 64 * 1024;
+/// Most characters of a name: a stage's, an object's, a tool's, a function's.
+pub const MAX_NAME_CHARS: usize = 200;
+
 /// A structural problem, located by stage and field (e.g. `stages[1].constraints[0].fn`).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{at}: {message}")]
@@ -129,53 +145,106 @@ impl Plan {
 
     /// Problems visible without the registry or the engine: no stages, empty or duplicate
     /// names, constraints naming no function, tools for no object, a grasp of an object no
-    /// tool extracts in that stage.
+    /// tool extracts in that stage, and more than the limits allow ([`MAX_STAGES`] and the
+    /// other `MAX_` constants). Only the first [`MAX_STAGES`] stages (and the first
+    /// [`MAX_CONSTRAINTS_PER_STAGE`] constraints, [`MAX_TOOLS_PER_STAGE`] tools of each) are
+    /// checked further: a plan over a limit is refused anyway, and the list of its problems
+    /// stays short enough to send back to the VLM.
     pub fn problems(&self) -> Vec<PlanProblem> {
         let mut problems = Vec::new();
         let mut problem = |at: String, message: String| problems.push(PlanProblem { at, message });
         if self.stages.is_empty() {
             problem("stages".into(), "the plan has no stages".into());
         }
-        for (i, stage) in self.stages.iter().enumerate() {
+        if let Some(message) = too_many(self.stages.len(), MAX_STAGES, "stages", "") {
+            problem("stages".into(), message);
+        }
+        let stages = &self.stages[..self.stages.len().min(MAX_STAGES)];
+        for (i, stage) in stages.iter().enumerate() {
             let at = format!("stages[{i}]");
             if stage.name.trim().is_empty() {
                 problem(format!("{at}.name"), "is empty".into());
             }
-            if self.stages[..i].iter().any(|s| s.name == stage.name) {
+            if let Some(message) = too_long_name(&stage.name) {
+                problem(format!("{at}.name"), message);
+            } else if stages[..i].iter().any(|s| s.name == stage.name) {
                 problem(
                     format!("{at}.name"),
                     format!("'{}' names an earlier stage too", stage.name),
                 );
             }
-            for (j, c) in stage.constraints.iter().enumerate() {
-                if !is_identifier(&c.function) {
+            if let Some(message) = too_many(
+                stage.constraints.len(),
+                MAX_CONSTRAINTS_PER_STAGE,
+                "constraints",
+                " a stage",
+            ) {
+                problem(format!("{at}.constraints"), message);
+            }
+            if let Some(message) =
+                too_many(stage.tools.len(), MAX_TOOLS_PER_STAGE, "tools", " a stage")
+            {
+                problem(format!("{at}.tools"), message);
+            }
+            for (field, text) in [("code", Some(&stage.code)), ("policy", stage.policy.as_ref())] {
+                if let Some(message) = text.and_then(|t| too_big_code(t)) {
+                    problem(format!("{at}.{field}"), message);
+                }
+            }
+            let constraints =
+                &stage.constraints[..stage.constraints.len().min(MAX_CONSTRAINTS_PER_STAGE)];
+            for (j, c) in constraints.iter().enumerate() {
+                if let Some(message) = too_long_name(&c.function) {
+                    problem(format!("{at}.constraints[{j}].fn"), message);
+                } else if !is_identifier(&c.function) {
                     problem(
                         format!("{at}.constraints[{j}].fn"),
                         format!("'{}' is not a function name", c.function),
                     );
                 }
+                if let Some(message) = too_many(
+                    c.objects.len(),
+                    MAX_OBJECTS_PER_CONSTRAINT,
+                    "objects",
+                    " a constraint",
+                ) {
+                    problem(format!("{at}.constraints[{j}].objects"), message);
+                }
+                for (k, object) in c.objects.iter().take(MAX_OBJECTS_PER_CONSTRAINT).enumerate() {
+                    if let Some(message) = too_long_name(object) {
+                        problem(format!("{at}.constraints[{j}].objects[{k}]"), message);
+                    }
+                }
             }
-            for (j, t) in stage.tools.iter().enumerate() {
+            let tools = &stage.tools[..stage.tools.len().min(MAX_TOOLS_PER_STAGE)];
+            for (j, t) in tools.iter().enumerate() {
                 if t.object.trim().is_empty() {
                     problem(format!("{at}.tools[{j}].object"), "is empty".into());
                 }
                 if t.tool.trim().is_empty() {
                     problem(format!("{at}.tools[{j}].tool"), "is empty".into());
                 }
-                if stage.tools[..j].iter().any(|u| u.object == t.object) {
+                if let Some(message) = too_long_name(&t.tool) {
+                    problem(format!("{at}.tools[{j}].tool"), message);
+                }
+                if let Some(message) = too_long_name(&t.object) {
+                    problem(format!("{at}.tools[{j}].object"), message);
+                } else if tools[..j].iter().any(|u| u.object == t.object) {
                     problem(
                         format!("{at}.tools[{j}].object"),
                         format!("'{}' has a tool already in this stage", t.object),
                     );
                 }
             }
-            if let Some(object) = &stage.grasp
-                && !stage.tools.iter().any(|t| &t.object == object)
-            {
-                problem(
-                    format!("{at}.grasp"),
-                    format!("'{object}' is grasped but no tool in this stage extracts it"),
-                );
+            if let Some(object) = &stage.grasp {
+                if let Some(message) = too_long_name(object) {
+                    problem(format!("{at}.grasp"), message);
+                } else if !stage.tools.iter().any(|t| &t.object == object) {
+                    problem(
+                        format!("{at}.grasp"),
+                        format!("'{object}' is grasped but no tool in this stage extracts it"),
+                    );
+                }
             }
             if stage.grasp.is_some() && stage.release {
                 problem(
@@ -203,6 +272,30 @@ impl Stage {
             .filter(move |c| c.kind == kind)
             .map(|c| c.function.as_str())
     }
+}
+
+/// "has N <what>; at most MAX<per>", when `count` is over `max`.
+fn too_many(count: usize, max: usize, what: &str, per: &str) -> Option<String> {
+    (count > max).then(|| format!("has {count} {what}; at most {max}{per}"))
+}
+
+/// Why `name` is too long to be a name, if it is (the name itself is not repeated).
+fn too_long_name(name: &str) -> Option<String> {
+    let chars = name.chars().count();
+    (chars > MAX_NAME_CHARS).then(|| {
+        format!("is {chars} characters long; a name is at most {MAX_NAME_CHARS}")
+    })
+}
+
+/// Why `code` is too big for one stage, if it is.
+fn too_big_code(code: &str) -> Option<String> {
+    (code.len() > MAX_CODE_BYTES).then(|| {
+        format!(
+            "is {} bytes; at most {MAX_CODE_BYTES} ({} KiB) a stage",
+            code.len(),
+            MAX_CODE_BYTES / 1024
+        )
+    })
 }
 
 fn is_identifier(name: &str) -> bool {
