@@ -26,6 +26,34 @@ mod reps;
 mod values;
 
 pub use engine::{ConstraintError, Engine, Evaluator, Limits, MAX_EXPR_DEPTH, StageScript};
+
+/// The constraint language's prelude and representation values, for another sandboxed script
+/// language that reads the same representations: a stage's policy (trex-policy) sees `reps`
+/// exactly as constraint code does.
+pub mod embed {
+    use crate::reps::Reps;
+
+    /// Registers the prelude (every function and type of `prelude.md`) into `engine`, a
+    /// [`trex_sandbox::engine`]. Turn fast operators off on it, as [`crate::Engine`] does:
+    /// otherwise `/` of two ints bypasses the prelude's float division.
+    pub fn register_prelude(engine: &mut rhai::Engine) {
+        crate::prelude::register(engine);
+    }
+
+    /// `reps` as the script value a function's `reps` parameter receives (`reps["name"]`,
+    /// `reps.item`, …), to pass to `call_fn`.
+    pub fn reps_value(reps: &Reps) -> rhai::Dynamic {
+        rhai::Dynamic::from(crate::values::RepsVal::new(reps))
+    }
+
+    /// Whether `err`, the innermost error of a failed call ([`trex_sandbox::Failure::of`]),
+    /// is a read of something the representations do not have — an object that is not
+    /// there, a field its kind lacks (`.order` on points), `reps.item` outside a repeated
+    /// block — rather than a failure that depends on their values.
+    pub fn is_access_error(err: &rhai::EvalAltResult) -> bool {
+        crate::values::is_access_error(err)
+    }
+}
 pub use nalgebra::{Isometry3, Point3, Vector3};
 pub use reps::{KINDS, Rep, Reps, RepsError, Transition};
 

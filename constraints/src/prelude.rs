@@ -375,6 +375,7 @@ fn register_reps(engine: &mut rhai::Engine) {
         reps.contains(&name)
     });
     engine.register_fn("names", |reps: &mut RepsVal| reps.names());
+    engine.register_get("item", |reps: &mut RepsVal| reps.item());
     engine.register_fn("to_string", |r: &mut RepsVal| r.to_string());
     engine.register_fn("to_debug", |r: &mut RepsVal| r.to_string());
 

@@ -138,8 +138,12 @@ pub enum RepsError {
 }
 
 /// Representations of all objects of a scene, by object name, in the world frame.
+///
+/// The second field is the element a policy's `repeat(names)` binds while its block of stages
+/// runs (script `reps.item`; [`Reps::with_item`]): not a representation, so neither
+/// [`Reps::to_json`] nor [`Reps::from_json`] carries it.
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Reps(pub BTreeMap<String, Rep>);
+pub struct Reps(pub BTreeMap<String, Rep>, Option<String>);
 
 impl Reps {
     /// Reads any of the accepted shapes (see the module docs). When two tool results report
@@ -217,6 +221,23 @@ impl Reps {
             .iter()
             .map(|(name, rep)| (name.clone(), rep.kind()))
             .collect()
+    }
+
+    /// These representations with `item` as the element of a policy's repeat that the stage
+    /// runs for: constraint code (and a policy) reads it as `reps.item`, an object name.
+    pub fn with_item(mut self, item: impl Into<String>) -> Reps {
+        self.1 = Some(item.into());
+        self
+    }
+
+    /// Sets (`Some`) or clears (`None`) the element `reps.item` reads.
+    pub fn set_item(&mut self, item: Option<String>) {
+        self.1 = item;
+    }
+
+    /// The element of a policy's repeat these representations are bound to, if any.
+    pub fn item(&self) -> Option<&str> {
+        self.1.as_deref()
     }
 
     pub fn get(&self, object: &str) -> Option<&Rep> {

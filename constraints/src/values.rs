@@ -206,7 +206,7 @@ impl ObjectVal {
                 )
             }
         };
-        Err(runtime_error(message))
+        Err(access_error(message))
     }
 }
 
@@ -216,23 +216,28 @@ impl fmt::Display for ObjectVal {
     }
 }
 
-/// All objects, by name. Script type name `reps`; read with `reps["name"]`.
+/// All objects, by name, and the element of a policy's repeat, if one is bound. Script type
+/// name `reps`; read with `reps["name"]` and `reps.item`.
 #[derive(Debug, Clone, Default)]
-pub(crate) struct RepsVal(Arc<BTreeMap<String, ObjectVal>>);
+pub(crate) struct RepsVal(Arc<BTreeMap<String, ObjectVal>>, Option<ImmutableString>);
 
 impl RepsVal {
     pub fn new(reps: &Reps) -> RepsVal {
-        RepsVal(Arc::new(
-            reps.0
-                .iter()
-                .map(|(name, rep)| (name.clone(), ObjectVal::new(name, rep)))
-                .collect(),
-        ))
+        RepsVal(
+            Arc::new(
+                reps.0
+                    .iter()
+                    .map(|(name, rep)| (name.clone(), ObjectVal::new(name, rep)))
+                    .collect(),
+            ),
+            reps.item().map(ImmutableString::from),
+        )
     }
 
     /// Makes these the script values of `reps`, rebuilding only the objects that changed: the
     /// solver updates after every move of a grasped object, and usually one object moved.
     pub fn update(&mut self, reps: &Reps) {
+        self.1 = reps.item().map(ImmutableString::from);
         let objects = Arc::make_mut(&mut self.0);
         if !objects.keys().eq(reps.0.keys()) {
             *self = RepsVal::new(reps);
@@ -260,9 +265,20 @@ impl RepsVal {
         } else {
             format!("it has {}", have.join(", "))
         };
-        Err(runtime_error(format!(
+        Err(access_error(format!(
             "reps has no object \"{name}\"; {have}"
         )))
+    }
+
+    /// `reps.item`: the element of the policy's repeat the stage runs for, or an error saying
+    /// that no repeat binds one here.
+    pub fn item(&self) -> Result<ImmutableString, Box<EvalAltResult>> {
+        self.1.clone().ok_or_else(|| {
+            access_error(
+                "reps.item is not set: it names the current element only in the stages of a \
+                 block repeated by a policy's repeat(names), and this stage is not running in one",
+            )
+        })
     }
 
     pub fn contains(&self, name: &str) -> bool {
@@ -291,4 +307,22 @@ pub(crate) fn runtime_error(message: impl Into<String>) -> Box<EvalAltResult> {
         Dynamic::from(message.into()),
         Position::NONE,
     ))
+}
+
+/// The tag (an i16, Rhai's smallest tag type) on the message of an [`access_error`]: it tells a read of something the
+/// representations do not have from a failure that depends on their values, without
+/// matching words (plan validation reports the first kind from a trial on placeholders).
+pub(crate) const ACCESS_ERROR_TAG: i16 = 0x7265;
+
+/// A [`runtime_error`] for reading what the representations do not have: an object that is
+/// not there, a field its kind lacks, `reps.item` outside a repeated block.
+pub(crate) fn access_error(message: impl Into<String>) -> Box<EvalAltResult> {
+    let mut message = Dynamic::from(message.into());
+    message.set_tag(ACCESS_ERROR_TAG.into());
+    Box::new(EvalAltResult::ErrorRuntime(message, Position::NONE))
+}
+
+/// Whether `err` (the innermost error of a failed call) is an [`access_error`].
+pub(crate) fn is_access_error(err: &EvalAltResult) -> bool {
+    matches!(err, EvalAltResult::ErrorRuntime(value, _) if i64::from(value.tag()) == i64::from(ACCESS_ERROR_TAG))
 }

@@ -321,3 +321,47 @@ fn set_reps_follows_moved_added_and_removed_objects() {
             .contains("no object \"red block\"")
     );
 }
+
+#[test]
+fn reps_item_names_the_element_a_repeat_binds_and_is_an_error_without_one() {
+    let engine = Engine::default();
+    let script = engine
+        .compile(
+            "put {item} in the box",
+            "fn at_item(ee, reps) { distance(ee.pos, reps[reps.item].point) }",
+        )
+        .expect("compiles");
+    let at = Isometry3::translation(0.5, 0.1, 0.025);
+    // Unbound: the error names reps.item and where it is set.
+    let reps = scene();
+    let err = script
+        .bind(&engine, &reps)
+        .cost("at_item", &at)
+        .unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("reps.item is not set")
+            && text.contains("repeat(names)")
+            && text.contains("stage \"put {item} in the box\""),
+        "{text}"
+    );
+    // Bound to the green block (0.5, 0.1, 0.025): the gripper is at it.
+    let bound = scene().with_item("green block");
+    assert_eq!(bound.item(), Some("green block"));
+    let mut evaluator = script.bind(&engine, &bound);
+    assert!(evaluator.cost("at_item", &at).unwrap() < 1e-12);
+    // Rebinding to the next element follows it, with no object changed.
+    let mut next = bound.clone();
+    next.set_item(Some("red block".into()));
+    evaluator.set_reps(&next);
+    let to_red = evaluator.cost("at_item", &at).unwrap();
+    assert!(
+        (to_red - (0.1f64.powi(2) + 0.2f64.powi(2)).sqrt()).abs() < 1e-9,
+        "{to_red}"
+    );
+    // The element is not a representation: JSON does not carry it.
+    assert_eq!(Reps::from_json(&bound.to_json()).unwrap().item(), None);
+    next.set_item(None);
+    evaluator.set_reps(&next);
+    assert!(evaluator.cost("at_item", &at).is_err());
+}
