@@ -30,6 +30,7 @@ pub fn validate(
         check.constraint_objects();
         check.code(engine);
     }
+    problems.extend(policy_problems(plan, catalogue));
     problems
 }
 
@@ -221,4 +222,202 @@ fn region_problem([x, y, w, h]: [u32; 4], (width, height): (u32, u32)) -> Option
 fn function_list<'a>(names: impl Iterator<Item = &'a str>) -> String {
     let names: Vec<&str> = names.collect();
     names.join(", ")
+}
+
+/// Every problem of the plan's policies and of the `"{item}"` they bind:
+///
+/// * each stage's `policy` compiles (as [`trex_policy::Policy::compile`]: `fn policy(reps)`,
+///   known calls only);
+/// * every stage it names as a literal (`go_to("…")`, `repeat(names, "…")`) is a stage of the
+///   plan, and a block's last stage does not come before the policy's own;
+/// * `"{item}"` (in `grasp`, `tools[].object`, `constraints[].objects`) appears only in stages
+///   a repeat could cover. Kept simple: any stage at or after a stage whose policy calls
+///   `repeat` counts as covered, wherever that repeat's block ends;
+/// * constraint code reads the element as `reps[reps.item]`, never as `reps["{item}"]`;
+/// * a trial decision on placeholder representations — one per tool of the stage, of the
+///   kind the tool outputs — raises no error the values cannot excuse (a field the kind lacks,
+///   an object the stage does not extract, no action returned, a limit reached):
+///   [`trex_policy::PolicyError::is_plan_error`]. A failure that depends on the values (a
+///   `throw`, an index past the end of the placeholder order) is not reported.
+pub fn policy_problems(plan: &Plan, catalogue: &Catalogue) -> Vec<PlanProblem> {
+    let mut problems = Vec::new();
+    let mut problem = |at: String, message: String| problems.push(PlanProblem { at, message });
+    let names: Vec<&str> = plan.stages.iter().map(|s| s.name.as_str()).collect();
+    // Whether a stage at or before this one calls repeat: "{item}" can stand for something.
+    let mut covered = false;
+    for (i, stage) in plan.stages.iter().enumerate() {
+        let at = format!("stages[{i}]");
+        let policy = match stage.policy.as_deref() {
+            None => None,
+            Some(text) if text.trim().is_empty() => {
+                problem(
+                    format!("{at}.policy"),
+                    "is empty: a stage without a policy has \"policy\": null".to_string(),
+                );
+                None
+            }
+            Some(text) => match trex_policy::Policy::compile(&stage.name, text) {
+                Ok(policy) => Some(policy),
+                Err(error) => {
+                    problem(format!("{at}.policy"), compile_problem(&error));
+                    None
+                }
+            },
+        };
+        if let Some(policy) = &policy {
+            for message in stage_name_problems(policy, &names, i) {
+                problem(format!("{at}.policy"), message);
+            }
+            covered |= policy.repeats();
+        }
+        if !covered {
+            for (field, value) in item_fields(stage) {
+                problem(
+                    format!("{at}.{field}"),
+                    format!(
+                        "\"{}\" stands for the element of a policy's repeat, but no stage at or \
+                         before this one has a policy that calls repeat (found '{value}')",
+                        trex_policy::ITEM
+                    ),
+                );
+            }
+        }
+        let literal_item = format!("\"{}\"", trex_policy::ITEM);
+        if stage.code.contains(&literal_item) {
+            problem(
+                format!("{at}.code"),
+                format!(
+                    "reads {literal_item} literally; constraint code reads the element a \
+                     repeat binds as reps[reps.item]"
+                ),
+            );
+        }
+        if let Some(policy) = &policy
+            && let Err(error) = policy.decide(&placeholder_reps(stage, catalogue, covered))
+            && error.is_plan_error()
+        {
+            let line = error
+                .line()
+                .map(|l| format!(" (line {l})"))
+                .unwrap_or_default();
+            problem(
+                format!("{at}.policy"),
+                format!(
+                    "fails on placeholder representations of the kinds this stage's tools \
+                     output{line}: {}",
+                    error.detail()
+                ),
+            );
+        }
+    }
+    problems
+}
+
+/// A compile error as validation words it (the location is the field).
+fn compile_problem(error: &trex_policy::PolicyError) -> String {
+    let line = error
+        .line()
+        .map(|l| format!(" (line {l})"))
+        .unwrap_or_default();
+    match error {
+        trex_policy::PolicyError::Compile { message, .. } => {
+            format!("does not compile{line}: {message}")
+        }
+        other => other.detail().replacen("the policy ", "", 1),
+    }
+}
+
+/// The literal stage names of `policy` (the policy of stage `index`) that are not stages of
+/// the plan, or that end a block before the block starts.
+fn stage_name_problems(policy: &trex_policy::Policy, names: &[&str], index: usize) -> Vec<String> {
+    let at_line = |line: Option<usize>| line.map(|l| format!(" (line {l})")).unwrap_or_default();
+    let mut problems = Vec::new();
+    for (name, line) in policy.named_stages() {
+        if !names.contains(&name.as_str()) {
+            let known: Vec<String> = names.iter().map(|n| format!("'{n}'")).collect();
+            problems.push(format!(
+                "names the stage '{name}'{}, but the plan has no such stage; its stages are {}",
+                at_line(line),
+                known.join(", ")
+            ));
+        }
+    }
+    for (name, line) in policy.repeat_ends() {
+        if let Some(end) = names.iter().position(|n| *n == name)
+            && end < index
+        {
+            problems.push(format!(
+                "repeat(names, '{name}'){} ends its block at a stage before this one; a block \
+                 runs forwards, from this stage through its last",
+                at_line(line)
+            ));
+        }
+    }
+    problems
+}
+
+/// The fields of `stage` that use `"{item}"`, as (field, value).
+fn item_fields(stage: &Stage) -> Vec<(String, String)> {
+    let item = trex_policy::ITEM;
+    let mut fields = Vec::new();
+    if let Some(grasp) = &stage.grasp
+        && grasp.contains(item)
+    {
+        fields.push(("grasp".to_string(), grasp.clone()));
+    }
+    for (j, tool) in stage.tools.iter().enumerate() {
+        if tool.object.contains(item) {
+            fields.push((format!("tools[{j}].object"), tool.object.clone()));
+        }
+    }
+    for (j, constraint) in stage.constraints.iter().enumerate() {
+        for object in constraint.objects.iter().filter(|o| o.contains(item)) {
+            fields.push((format!("constraints[{j}].objects"), object.clone()));
+        }
+    }
+    fields
+}
+
+/// One representation per tool of `stage`, of the kind the tool outputs, with made-up
+/// values: distinct points (so that directions between objects exist), two states, and as
+/// the order the stage's objects whose tools output orders. A sub-image or an unknown tool
+/// gives none, as at run time. With `covered`, `reps.item` is `"{item}"`: the object a tool
+/// for `"{item}"` extracts.
+fn placeholder_reps(stage: &Stage, catalogue: &Catalogue, covered: bool) -> trex_constraints::Reps {
+    use trex_constraints::{Isometry3, Point3, Reps, Transition};
+    let kind_of = |tool: &str| catalogue.get(tool).map(|t| t.output_kind.as_str());
+    let ordered: Vec<String> = stage
+        .tools
+        .iter()
+        .filter(|t| kind_of(&t.tool) == Some("order"))
+        .map(|t| t.object.clone())
+        .collect();
+    let mut reps = Reps::default();
+    for (j, choice) in stage.tools.iter().enumerate() {
+        let offset = 0.05 * j as f64;
+        let point = Point3::new(0.4 + offset, -0.1 + offset, 0.05);
+        let rep = match kind_of(&choice.tool) {
+            Some("points") => Rep::Points(vec![point]),
+            Some("vectors") => {
+                Rep::Vectors(vec![(point, point + trex_constraints::Vector3::z() * 0.1)])
+            }
+            Some("pose") => Rep::Pose(Isometry3::translation(point.x, point.y, point.z)),
+            Some("state_machine") => Rep::StateMachine {
+                states: vec!["state 1".into(), "state 2".into()],
+                current: "state 1".into(),
+                transitions: vec![Transition {
+                    from: "state 1".into(),
+                    to: "state 2".into(),
+                    trigger: "trigger".into(),
+                }],
+            },
+            Some("order") => Rep::Order(ordered.clone()),
+            _ => continue,
+        };
+        reps.insert(choice.object.clone(), rep);
+    }
+    if covered {
+        reps.set_item(Some(trex_policy::ITEM.to_string()));
+    }
+    reps
 }

@@ -402,6 +402,13 @@ fn the_documentation_covers_only_and_all_tested_functions() {
         "beside_box",
         "keep_upright",
         "if",
+        // The Policies section: a policy's function and its actions, which trex-policy
+        // registers and tests (its tests also compile the section's examples as policies).
+        "policy",
+        "run",
+        "repeat",
+        "go_to",
+        "finish",
     ] {
         documented.remove(not_prelude);
     }

@@ -404,3 +404,85 @@ fn actions_print_as_the_script_writes_them() {
     );
     assert_eq!(default_limits().time_budget, Some(trex_policy::TIME_BUDGET));
 }
+
+/// The Policies section of the prelude the VLM reads (`constraints/src/prelude.md`).
+fn documented_section() -> &'static str {
+    let doc = trex_constraints::Engine::prelude_doc();
+    let start = doc
+        .find("## Policies")
+        .expect("the prelude documents policies");
+    let rest = &doc[start + 3..];
+    &rest[..rest.find("\n## ").unwrap_or(rest.len())]
+}
+
+#[test]
+fn every_documented_action_decides_as_documented() {
+    let section = documented_section();
+    let actions: Vec<&str> = section
+        .lines()
+        .filter(|line| line.starts_with("| `"))
+        .filter_map(|line| line.split('`').nth(1))
+        .collect();
+    assert_eq!(
+        actions,
+        [
+            "run()",
+            "repeat(names)",
+            "repeat(names, \"last stage\")",
+            "go_to(\"stage name\")",
+            "finish(\"why\")"
+        ]
+    );
+    let expected = [
+        Action::Run,
+        Action::Repeat {
+            items: vec!["a".into()],
+            through: None,
+        },
+        Action::Repeat {
+            items: vec!["a".into()],
+            through: Some("last stage".into()),
+        },
+        Action::Goto("stage name".into()),
+        Action::Finish("why".into()),
+    ];
+    for (action, expected) in actions.iter().zip(expected) {
+        let script = format!("fn policy(reps) {{\n    let names = [\"a\"];\n    {action}\n}}");
+        assert_eq!(decide(&script, &Reps::default()), Ok(expected), "{action}");
+    }
+}
+
+#[test]
+fn the_documented_examples_compile_and_decide() {
+    let examples: Vec<&str> = documented_section()
+        .split("```policy")
+        .skip(1)
+        .map(|block| block.split("```").next().unwrap_or_default())
+        .collect();
+    assert_eq!(examples.len(), 2, "the order example and the state example");
+    let toys = Policy::compile("choose the next toy", examples[0]).expect("compiles");
+    let mut reps = Reps::default();
+    let order = vec!["purple car".to_string(), "yellow duck".to_string()];
+    reps.insert("yellow duck", Rep::Order(order.clone()));
+    reps.insert("purple car", Rep::Order(order.clone()));
+    assert_eq!(
+        toys.decide(&reps),
+        Ok(Action::Repeat {
+            items: order,
+            through: Some("drop the toy into the box".into())
+        })
+    );
+    let drawer = Policy::compile("check the drawer", examples[1]).expect("compiles");
+    assert_eq!(
+        drawer.named_stages(),
+        [("grasp the drawer handle".to_string(), Some(5))]
+    );
+    assert_eq!(
+        drawer.decide(&scene("closed")),
+        Ok(Action::Goto("grasp the drawer handle".into()))
+    );
+    assert_eq!(
+        drawer.decide(&scene("open")),
+        Ok(Action::Finish("the drawer is already open".into()))
+    );
+}
