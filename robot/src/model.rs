@@ -4,7 +4,7 @@
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
-use nalgebra::{Isometry3, Matrix6xX, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix6xX, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::RobotError;
 use crate::rng::XorShift64;
@@ -292,6 +292,44 @@ impl Robot {
             (false, true) => (hi - 2.0 * span, hi),
             (false, false) => (-span, span),
         }
+    }
+
+    /// How fast a point fixed to chain frame `chain_index` (see [`Robot::link_frames`]) at
+    /// `local` in that frame can move per unit of each joint's motion, in any configuration:
+    /// element j bounds |∂p/∂q_j|. For a revolute joint that is the point's largest possible
+    /// distance from the joint's axis — the lengths of the links between them plus `local`'s
+    /// distance from its frame's origin (triangle inequality along the chain, each link
+    /// rigid) — in metres per radian; for a prismatic joint 1. Joints past the frame do not
+    /// move the point (0). Summed against each joint's travel, the bounds bound the point's
+    /// travel along any joint-space motion, which is what a continuous collision check needs.
+    ///
+    /// # Panics
+    /// If `chain_index > self.dof()`.
+    pub fn point_motion_bounds(&self, chain_index: usize, local: &Point3<f64>) -> Vec<f64> {
+        assert!(
+            chain_index <= self.dof(),
+            "chain index {chain_index} past the tip"
+        );
+        // reach[m]: the longest the way from frame m's origin to the point can be.
+        let mut bounds = vec![0.0; self.dof()];
+        let mut reach = local.coords.norm();
+        for m in (0..chain_index).rev() {
+            let joint = &self.joints[m];
+            bounds[m] = match joint.kind {
+                JointKind::Revolute => reach,
+                JointKind::Prismatic => 1.0,
+            };
+            // From frame m to frame m + 1: the joint's fixed offset, plus its slide.
+            let slide = match joint.kind {
+                JointKind::Revolute => 0.0,
+                JointKind::Prismatic => {
+                    let (lo, hi) = self.limits[m];
+                    lo.abs().max(hi.abs())
+                }
+            };
+            reach += joint.origin.translation.vector.norm() + slide;
+        }
+        bounds
     }
 
     /// Pose of the tip link in the base link frame.

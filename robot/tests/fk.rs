@@ -3,7 +3,9 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use trex_robot::{CollisionShape, Isometry3, Robot, UR5E_URDF, Vector3, XorShift64, dh_fk_ur5e};
+use trex_robot::{
+    CollisionShape, Isometry3, Point3, Robot, UR5E_URDF, Vector3, XorShift64, dh_fk_ur5e,
+};
 
 fn ur5e_to(tip: &str) -> Robot {
     Robot::from_urdf_str(UR5E_URDF, "base_link", tip).expect("bundled URDF loads")
@@ -246,4 +248,32 @@ fn robot_is_clone_send_sync() {
     let here = robot.fk(&q);
     let there = std::thread::spawn(move || robot.fk(&q)).join().unwrap();
     assert_eq!(here, there);
+}
+
+/// The point-motion bounds hold: along random joint moves, every point of every collision
+/// frame travels at most Σ_j bound_j · |Δq_j|, and the bounds are not wildly loose (the
+/// tool flange's bound for the base joint is within its reach from the base axis).
+#[test]
+fn point_motion_bounds_bound_how_far_points_move() {
+    let robot = Robot::ur5e();
+    let mut rng = XorShift64::new(11);
+    let local = Point3::new(0.03, -0.02, 0.05);
+    for _ in 0..300 {
+        let q = robot.random_joints(&mut rng);
+        let dq: Vec<f64> = (0..robot.dof()).map(|_| rng.uniform(-0.05, 0.05)).collect();
+        let q2: Vec<f64> = q.iter().zip(&dq).map(|(a, d)| a + d).collect();
+        let (f1, f2) = (robot.link_frames(&q), robot.link_frames(&q2));
+        for k in 0..=robot.dof() {
+            let bounds = robot.point_motion_bounds(k, &local);
+            let allowed: f64 = bounds.iter().zip(&dq).map(|(b, d)| b * d.abs()).sum();
+            let moved = (f2[k] * local - f1[k] * local).norm();
+            assert!(
+                moved <= allowed * (1.0 + 1e-9) + 1e-12,
+                "frame {k}: {moved} > {allowed}"
+            );
+            assert!(bounds[k..].iter().all(|b| *b == 0.0));
+        }
+    }
+    let tip = robot.point_motion_bounds(robot.dof(), &Point3::origin());
+    assert!(tip[0] > 0.5 && tip[0] < 1.5, "{tip:?}");
 }

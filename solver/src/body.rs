@@ -173,6 +173,90 @@ impl BodyModel {
         best
     }
 
+    /// Per sphere, how fast its centre can move per unit of each joint's motion, in any
+    /// configuration ([`Robot::point_motion_bounds`]): the continuous collision check's
+    /// Lipschitz constants.
+    pub fn sphere_rates(&self, robot: &Robot) -> Vec<Vec<f64>> {
+        self.spheres
+            .iter()
+            .map(|s| robot.point_motion_bounds(s.chain_index, &s.centre))
+            .collect()
+    }
+
+    /// How many link pairs the self-collision check looks at (the length of
+    /// [`BodyModel::self_gaps`]' output).
+    pub fn self_pair_count(&self) -> usize {
+        self.self_pairs.len()
+    }
+
+    /// Per self-collision link pair, how fast the gap between the two links can change per
+    /// unit of each joint's motion: only the joints between the two links' frames move one
+    /// relative to the other, each by at most the largest rate of the outer link's spheres.
+    pub fn self_pair_rates(&self, sphere_rates: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        self.self_pairs
+            .iter()
+            .map(|&(a, b)| {
+                let chain = |g: &LinkGroup| self.spheres[g.spheres[0]].chain_index;
+                let (ga, gb) = (&self.links[a], &self.links[b]);
+                let (inner, outer) = if chain(ga) <= chain(gb) {
+                    (ga, gb)
+                } else {
+                    (gb, ga)
+                };
+                let from = chain(inner);
+                (0..self.dof)
+                    .map(|j| {
+                        if j < from {
+                            return 0.0;
+                        }
+                        outer
+                            .spheres
+                            .iter()
+                            .map(|&i| sphere_rates[i][j])
+                            .fold(0.0, f64::max)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Per self-collision link pair, a lower bound on the gap between the two links (the
+    /// exact smallest sphere gap where the links are within `near` of each other, the
+    /// bounding-sphere distance otherwise), into `out`.
+    pub fn self_gaps(&self, centres: &[Point3<f64>], near: f64, out: &mut Vec<f64>) {
+        out.clear();
+        for &(a, b) in &self.self_pairs {
+            let (ga, gb) = (&self.links[a], &self.links[b]);
+            let bound =
+                (centres[ga.spheres[0]] - centres[gb.spheres[0]]).norm() - ga.reach - gb.reach;
+            if bound > near {
+                out.push(bound);
+                continue;
+            }
+            let mut best = f64::INFINITY;
+            for &i in &ga.spheres {
+                for &j in &gb.spheres {
+                    best = best.min(
+                        (centres[i] - centres[j]).norm()
+                            - self.spheres[i].radius
+                            - self.spheres[j].radius,
+                    );
+                }
+            }
+            out.push(best);
+        }
+    }
+
+    /// The names of the links of self-collision pair `pair` (an index into
+    /// [`BodyModel::self_gaps`]' output).
+    pub fn self_pair_links(&self, pair: usize) -> (&str, &str) {
+        let (a, b) = self.self_pairs[pair];
+        (
+            &self.spheres[self.links[a].spheres[0]].link,
+            &self.spheres[self.links[b].spheres[0]].link,
+        )
+    }
+
     /// Smallest signed distance from the arm (all spheres not on the last frame, which the
     /// hand covers) to the scene; base spheres ignore the table they stand on.
     pub fn arm_scene_distance(&self, scene: &SceneView, centres: &[Point3<f64>]) -> f64 {

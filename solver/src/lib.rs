@@ -42,6 +42,8 @@ pub mod problem;
 pub mod safety;
 pub mod smoothing;
 pub mod subgoal;
+mod sweep;
+pub mod timing;
 /// The `trajectory.json` types, from [`trex_trajectory`] (kept at this path for callers).
 pub use trex_trajectory as trajectory;
 
@@ -52,6 +54,10 @@ pub use plan::{SAFETY_CONTACT_TOLERANCE, solve_plan};
 pub use problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
 pub use safety::{SafetyLimits, check_trajectory};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};
+pub use timing::{
+    JointState, MotionConfig, MotionLimits, TimedPath, TimingError, TimingOptions, time_path,
+    time_path_with,
+};
 pub use trajectory::{
     ConstraintCost, ConstraintRole, GripperCommand, IkStatus, PlanTrajectory, StageReport,
     StageStatus, StageTrajectory, Waypoint,

@@ -465,6 +465,8 @@ fn timed_waypoints(
             pose: to_rows(&tcp),
             gripper: GripperCommand::Hold,
             joints: q.clone(),
+            velocity: Vec::new(),
+            acceleration: Vec::new(),
             time,
         });
     }

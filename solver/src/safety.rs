@@ -244,6 +244,8 @@ mod tests {
             pose: to_rows(&robot.fk(&q)),
             gripper: GripperCommand::Hold,
             joints: q,
+            velocity: Vec::new(),
+            acceleration: Vec::new(),
             time,
         }
     }

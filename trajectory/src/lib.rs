@@ -3,9 +3,13 @@
 //! the solver's report. Poses are FK of the joint positions (× the base pose), always.
 //!
 //! Plain data in its own crate: the solver writes it, the simulator follows it and the host
-//! stores it, and none of them needs the others to read it.
+//! stores it, and none of them needs the others to read it. How the robot moves between
+//! waypoints (quintic Hermite segments through each waypoint's position, velocity and
+//! acceleration) is defined once, in [`motion`].
 
 use serde::{Deserialize, Serialize};
+
+pub mod motion;
 
 /// What the gripper does at a waypoint.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
@@ -28,6 +32,13 @@ pub struct Waypoint {
     pub gripper: GripperCommand,
     /// Joint positions, radians.
     pub joints: Vec<f64>,
+    /// Joint velocities at this waypoint, rad/s. Empty (or absent in the JSON, as in files
+    /// written before it existed): at rest.
+    #[serde(default)]
+    pub velocity: Vec<f64>,
+    /// Joint accelerations at this waypoint, rad/s². Empty or absent: zero.
+    #[serde(default)]
+    pub acceleration: Vec<f64>,
     /// Seconds from the start of the plan.
     pub time: f64,
 }
@@ -108,6 +119,10 @@ pub struct StageReport {
     pub subgoal_time_s: f64,
     /// Wall-clock seconds spent on the path.
     pub path_time_s: f64,
+    /// Wall-clock seconds spent timing the path within the joint velocity, acceleration and
+    /// jerk limits (absent in files written before it existed: 0).
+    #[serde(default)]
+    pub timing_time_s: f64,
     /// Wall-clock seconds spent on the whole stage.
     pub solve_time_s: f64,
     /// Cost-function evaluations, subgoal and path together.
@@ -126,6 +141,7 @@ impl StageReport {
             ik: IkStatus::NotRun,
             subgoal_time_s: 0.0,
             path_time_s: 0.0,
+            timing_time_s: 0.0,
             solve_time_s: 0.0,
             evaluations: 0,
             reason: None,
@@ -195,6 +211,8 @@ mod tests {
                     pose: [[0.0; 4]; 4],
                     gripper: GripperCommand::Close,
                     joints: vec![0.0; 6],
+                    velocity: vec![0.0; 6],
+                    acceleration: vec![0.0; 6],
                     time: 1.5,
                 }],
                 report: StageReport {

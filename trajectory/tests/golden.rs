@@ -35,12 +35,24 @@ fn sample() -> PlanTrajectory {
                         pose,
                         gripper: GripperCommand::Hold,
                         joints: vec![0.0, -FRAC_PI_2, FRAC_PI_2],
+                        velocity: vec![0.0, 0.0, 0.0],
+                        acceleration: vec![0.0, 0.0, 0.0],
                         time: 0.0,
+                    },
+                    Waypoint {
+                        pose: IDENTITY,
+                        gripper: GripperCommand::Hold,
+                        joints: vec![0.05, -1.53, 1.4],
+                        velocity: vec![0.12, 0.08, -0.35],
+                        acceleration: vec![0.0, -0.5, 1.25],
+                        time: 0.9375,
                     },
                     Waypoint {
                         pose: IDENTITY,
                         gripper: GripperCommand::Close,
                         joints: vec![0.1, -1.5, 1.25],
+                        velocity: vec![0.0, 0.0, 0.0],
+                        acceleration: vec![0.0, 0.0, 0.0],
                         time: 1.875,
                     },
                 ],
@@ -63,6 +75,7 @@ fn sample() -> PlanTrajectory {
                     ik: IkStatus::Ok,
                     subgoal_time_s: 0.254089656,
                     path_time_s: 0.043302429,
+                    timing_time_s: 0.000412,
                     solve_time_s: 0.412014642,
                     evaluations: 242,
                     reason: None,
@@ -87,6 +100,26 @@ fn the_json_is_written_exactly_as_before() {
     let written = sample().to_json();
     assert_eq!(written, expected.trim_end(), "\n{written}");
     assert_eq!(PlanTrajectory::from_json(expected).unwrap(), sample());
+}
+
+/// A file written before waypoints carried velocities and accelerations (and reports the
+/// timing's time) still reads: its waypoints are at rest, its timing took no time.
+#[test]
+fn files_without_the_motion_fields_still_read() {
+    let mut old: serde_json::Value = serde_json::from_str(include_str!("golden.json")).unwrap();
+    for stage in old["stages"].as_array_mut().unwrap() {
+        for w in stage["waypoints"].as_array_mut().unwrap() {
+            let w = w.as_object_mut().unwrap();
+            assert!(w.remove("velocity").is_some() && w.remove("acceleration").is_some());
+        }
+        let report = stage["report"].as_object_mut().unwrap();
+        assert!(report.remove("timing_time_s").is_some());
+    }
+    let read = PlanTrajectory::from_json(&old.to_string()).unwrap();
+    let w = &read.stages[0].waypoints[1];
+    assert!(w.velocity.is_empty() && w.acceleration.is_empty());
+    assert_eq!(read.stages[0].report.timing_time_s, 0.0);
+    assert_eq!(w.joints, vec![0.05, -1.53, 1.4]);
 }
 
 /// A value as its JSON text.
