@@ -1,13 +1,16 @@
-//! Executes a solved trajectory in the [`World`]: the robot follows the waypoints' joint
-//! positions (linear in joint space between them, on the waypoints' clock), the gripper body
-//! follows the TCP, and the gripper commands grasp and release. Afterwards the world settles.
+//! Executes a solved trajectory in the [`World`]: the robot follows the trajectory's motion
+//! (the quintic Hermite segments through the waypoints' positions, velocities and
+//! accelerations, [`trex_trajectory::motion`]) sampled at every physics step on the
+//! trajectory's clock, the gripper body follows the TCP, and a waypoint's gripper command
+//! runs when the clock reaches it. Afterwards the world settles. Deterministic: the steps'
+//! times are a function of the trajectory alone.
 
 use crate::check::Snapshot;
 use crate::world::{DT, GraspOutcome, World};
 use nalgebra::Isometry3;
 use serde::Serialize;
 use trex_robot::Robot;
-use trex_trajectory::{GripperCommand, PlanTrajectory};
+use trex_trajectory::{GripperCommand, PlanTrajectory, Waypoint, motion};
 
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
@@ -80,8 +83,8 @@ pub fn execute(
             break;
         }
         run.stage = stage.name.clone();
-        for waypoint in &stage.waypoints {
-            run.move_to(&waypoint.joints, waypoint.time);
+        for (i, waypoint) in stage.waypoints.iter().enumerate() {
+            run.follow(&stage.waypoints[..=i], waypoint.time);
             match waypoint.gripper {
                 GripperCommand::Close => {
                     let what = match run.world.close_gripper() {
@@ -159,23 +162,24 @@ impl Run<'_> {
         self.trace.push(self.world.snapshot());
     }
 
-    /// Moves in joint space from the current joints to `target`, arriving at `time` on the
-    /// trajectory's clock (at least one step).
-    fn move_to(&mut self, target: &[f64], time: f64) {
-        let from = self.q.clone();
-        let duration = (time - self.clock).max(DT);
+    /// Follows the motion along `waypoints` (the last is the target) until the clock reaches
+    /// `time`, one physics step at a time, and ends exactly at the target's joints. A target
+    /// at or before the clock still takes one step (as a jump would).
+    fn follow(&mut self, waypoints: &[Waypoint], time: f64) {
+        let Some(target) = waypoints.last() else {
+            return;
+        };
+        let from = self.clock;
+        let duration = (time - from).max(DT);
         let steps = (duration / DT).ceil() as usize;
-        for k in 1..=steps {
-            let s = k as f64 / steps as f64;
-            let q: Vec<f64> = from
-                .iter()
-                .zip(target)
-                .map(|(a, b)| a + (b - a) * s)
-                .collect();
+        for k in 1..steps {
+            let t = from + duration * k as f64 / steps as f64;
+            let q = motion::sample(waypoints, t).map_or_else(|| target.joints.clone(), |s| s.0);
             self.step(&q);
         }
-        self.q = target.to_vec();
-        self.clock = time.max(self.clock + DT);
+        self.step(&target.joints);
+        self.q = target.joints.clone();
+        self.clock = time.max(from + DT);
     }
 
     /// Holds the robot still until the objects rest (at least a quarter second).

@@ -52,7 +52,7 @@ pub use collision::{CollisionWorld, Exclusion, SceneShape, SceneView, Shape, clo
 pub use path::{PathResult, PathStatus, solve_path};
 pub use plan::{SAFETY_CONTACT_TOLERANCE, solve_plan};
 pub use problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
-pub use safety::{SafetyLimits, check_trajectory};
+pub use safety::{GateScenes, SWEEP_TOLERANCE, SafetyLimits, check_trajectory, check_trajectory_in};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};
 pub use timing::{
     JointState, MotionConfig, MotionLimits, TimedPath, TimingError, TimingOptions, time_path,

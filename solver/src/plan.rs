@@ -16,7 +16,8 @@ use crate::collision::{CollisionWorld, Exclusion, SceneView};
 use crate::path::{PathStatus, solve_path};
 use crate::pose::to_rows;
 use crate::problem::{Held, SolveError, SolverOptions, StageProblem, exclusion_for};
-use crate::safety::{SafetyLimits, check_trajectory};
+use crate::safety::{GateScenes, SafetyLimits, check_trajectory_in};
+use crate::timing::{JointState, MotionLimits, TimedPath, TimingOptions, time_path_with};
 use crate::subgoal::{SubgoalStatus, solve_subgoal};
 use crate::trajectory::{
     ConstraintCost, ConstraintRole, GripperCommand, IkStatus, PlanTrajectory, StageReport,
@@ -42,6 +43,11 @@ pub fn solve_plan(
     options: &SolverOptions,
 ) -> Result<PlanTrajectory, SolveError> {
     check_inputs(robot, world_from_base, start_q)?;
+    let gate = SafetyLimits::for_options(robot, options, SAFETY_CONTACT_TOLERANCE)?;
+    let motion = Motion {
+        timing: gate.motion.with_speed_fraction(options.speed_fraction),
+        gate,
+    };
     let engine = Engine::new(Limits::default());
     let body = BodyModel::new(robot);
     let mut state = RobotState {
@@ -69,6 +75,7 @@ pub fn solve_plan(
             &mut views,
             &mut state,
             options,
+            &motion,
         );
         if let Some((object, delta)) = state.released.take() {
             moved_world = Some(world_now.moved_object(&object, &delta));
@@ -115,11 +122,19 @@ fn check_inputs(
     Ok(())
 }
 
-/// What carries from one stage to the next.
+/// The limits a stage's motion is timed within and the gate enforces.
+struct Motion {
+    /// The gate's: URDF velocities, configured acceleration and jerk.
+    gate: SafetyLimits,
+    /// What the timing plans within: the gate's, velocities at the speed fraction.
+    timing: MotionLimits,
+}
+
 /// Half the hand's width across its fingers (the palm, 12.5 cm): how far round a pushed
 /// object's representation the hand may touch it.
 const HAND_HALF_WIDTH: f64 = 0.0625;
 
+/// What carries from one stage to the next.
 struct RobotState {
     q: Vec<f64>,
     time: f64,
@@ -144,6 +159,7 @@ fn solve_stage(
     views: &mut HashMap<(bool, Vec<String>), SceneView>,
     state: &mut RobotState,
     options: &SolverOptions,
+    motion: &Motion,
 ) -> StageTrajectory {
     let started = Instant::now();
     let mut out = StageTrajectory {
@@ -249,7 +265,7 @@ fn solve_stage(
         held: state.held.clone(),
     };
     let mut eval = script.bind(engine, &state.reps);
-    let outcome = plan_stage(&problem, &mut eval, state, options);
+    let outcome = plan_stage(&problem, &mut eval, state, options, &motion.timing);
     out.report.solve_time_s = started.elapsed().as_secs_f64();
     match outcome {
         Err(e) => {
@@ -258,27 +274,20 @@ fn solve_stage(
         }
         Ok(mut planned) => {
             planned.report.solve_time_s = started.elapsed().as_secs_f64();
-            if planned.status == StageStatus::Solved {
-                let limits = SafetyLimits {
-                    workspace: options.workspace,
-                    scene_margin: -SAFETY_CONTACT_TOLERANCE,
-                    self_margin: 0.0,
-                    max_joint_step: options.max_joint_step,
-                    fk_tolerance: 1e-9,
-                };
-                if let Err(reason) = check_trajectory(
+            if planned.status == StageStatus::Solved
+                && let Err(reason) = check_trajectory_in(
                     robot,
                     body,
                     world_from_base,
-                    scene,
+                    GateScenes::one(scene),
                     state.held.as_ref(),
                     &planned.waypoints,
                     state.last.as_ref(),
-                    &limits,
-                ) {
-                    planned.status = StageStatus::Unsafe;
-                    planned.report.reason = Some(format!("safety check: {reason}"));
-                }
+                    &motion.gate,
+                )
+            {
+                planned.status = StageStatus::Unsafe;
+                planned.report.reason = Some(format!("safety check: {reason}"));
             }
             drop(problem);
             if planned.status == StageStatus::Solved {
@@ -321,6 +330,7 @@ fn plan_stage(
     eval: &mut trex_constraints::Evaluator<'_>,
     state: &RobotState,
     options: &SolverOptions,
+    limits: &MotionLimits,
 ) -> Result<StageTrajectory, SolveError> {
     let mut out = StageTrajectory {
         name: problem.name.clone(),
@@ -364,7 +374,16 @@ fn plan_stage(
         out.report.reason = Some(format!("no path: {reason}"));
         return Ok(out);
     }
-    out.waypoints = timed_waypoints(problem, &path.joints, state.time, options);
+    let timing = Instant::now();
+    let timed = timed_waypoints(problem, &path.joints, state.time, options, limits);
+    out.report.timing_time_s = timing.elapsed().as_secs_f64();
+    match timed {
+        Ok((waypoints, _)) => out.waypoints = waypoints,
+        Err(e) => {
+            out.status = StageStatus::Error;
+            out.report.reason = Some(format!("timing: {e}"));
+        }
+    }
     Ok(out)
 }
 
@@ -434,42 +453,39 @@ fn finite(d: f64) -> Option<f64> {
     d.is_finite().then_some(d)
 }
 
-/// Waypoints for the joint path, timed so that no joint exceeds `speed_fraction` of its limit
-/// and the TCP no `max_tcp_speed`; grasp stages end with a close, release stages with an open.
+/// The joint path timed within `limits` from rest to rest (blending through every sample) and
+/// the TCP no faster than `max_tcp_speed` between samples: its knots as waypoints from
+/// `start_time` on; grasp stages end with a close, release stages with an open, once the
+/// robot has stopped.
 fn timed_waypoints(
     problem: &StageProblem<'_>,
     joints: &[Vec<f64>],
     start_time: f64,
     options: &SolverOptions,
-) -> Vec<Waypoint> {
-    let speeds = problem.robot.max_joint_speed();
-    let mut time = start_time;
-    let mut out: Vec<Waypoint> = Vec::with_capacity(joints.len() + 1);
-    let mut prev_tcp = None;
-    for (i, q) in joints.iter().enumerate() {
-        let tcp = problem.tcp(q);
-        if i > 0 {
-            let joint_time = q
-                .iter()
-                .zip(&joints[i - 1])
-                .zip(speeds)
-                .map(|((a, b), v)| (a - b).abs() / (v * options.speed_fraction))
-                .fold(0.0, f64::max);
-            let tcp_time = prev_tcp.map_or(0.0, |p: Isometry3<f64>| {
-                (tcp.translation.vector - p.translation.vector).norm() / options.max_tcp_speed
-            });
-            time += joint_time.max(tcp_time);
-        }
-        prev_tcp = Some(tcp);
-        out.push(Waypoint {
-            pose: to_rows(&tcp),
+    limits: &MotionLimits,
+) -> Result<(Vec<Waypoint>, TimedPath), crate::timing::TimingError> {
+    let tcps: Vec<Isometry3<f64>> = joints.iter().map(|q| problem.tcp(q)).collect();
+    let min_segment_s = tcps
+        .windows(2)
+        .map(|w| (w[1].translation.vector - w[0].translation.vector).norm() / options.max_tcp_speed)
+        .collect();
+    let start = joints
+        .first()
+        .map(|q| JointState::at_rest(q))
+        .unwrap_or_else(|| JointState::at_rest(&[]));
+    let timed = time_path_with(joints, &start, limits, &TimingOptions { min_segment_s })?;
+    let mut out: Vec<Waypoint> = timed
+        .knots()
+        .iter()
+        .map(|k| Waypoint {
+            pose: to_rows(&problem.tcp(&k.state.q)),
             gripper: GripperCommand::Hold,
-            joints: q.clone(),
-            velocity: Vec::new(),
-            acceleration: Vec::new(),
-            time,
-        });
-    }
+            joints: k.state.q.clone(),
+            velocity: k.state.qd.clone(),
+            acceleration: k.state.qdd.clone(),
+            time: start_time + k.t,
+        })
+        .collect();
     let action = if problem.grasp.is_some() {
         Some(GripperCommand::Close)
     } else if problem.release {
@@ -484,7 +500,7 @@ fn timed_waypoints(
             ..last
         });
     }
-    out
+    Ok((out, timed))
 }
 
 /// After a solved stage: the robot is at its last waypoint, holding what it grasped, and a

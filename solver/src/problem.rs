@@ -41,9 +41,10 @@ pub struct SolverOptions {
     pub sample_turn: f64,
     /// Box trust region (rad per joint) of the smoothing QP about the collision-free path.
     pub smoothing_trust: f64,
-    /// Fraction of each joint's speed limit the timing uses.
+    /// Fraction of each joint's URDF speed limit the timing plans at (the global speed
+    /// fraction; the safety gate allows the full limit).
     pub speed_fraction: f64,
-    /// Cap on the TCP's speed (m/s).
+    /// Cap on the TCP's speed (m/s): no segment between path samples is faster on average.
     pub max_tcp_speed: f64,
     /// Time allowed for the gripper to open or close (s).
     pub gripper_time: f64,
@@ -51,6 +52,9 @@ pub struct SolverOptions {
     pub workspace: ([f64; 3], [f64; 3]),
     /// Largest joint step (rad) between consecutive path samples: more is a branch flip.
     pub max_joint_step: f64,
+    /// Joint acceleration and jerk limits (UR5e defaults) the timing plans within and the
+    /// safety gate enforces, with the URDF's velocity limits.
+    pub motion: crate::timing::MotionConfig,
 }
 
 impl Default for SolverOptions {
@@ -75,6 +79,7 @@ impl Default for SolverOptions {
             gripper_time: 0.5,
             workspace: ([-1.2, -1.2, -0.05], [1.2, 1.2, 1.3]),
             max_joint_step: 0.35,
+            motion: crate::timing::MotionConfig::default(),
         }
     }
 }
@@ -264,4 +269,7 @@ pub enum SolveError {
     BadBase,
     #[error("stage \"{stage}\": {message}")]
     Stage { stage: String, message: String },
+    /// The motion limits in the options do not fit the robot.
+    #[error(transparent)]
+    Motion(#[from] crate::timing::TimingError),
 }

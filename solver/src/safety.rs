@@ -1,13 +1,21 @@
-//! The one safety check every trajectory passes before any backend sees it: finite joint
-//! values within the limits, poses that are FK of their joints, the TCP inside the workspace,
-//! no scene or self collision at the waypoints and between them, joint speeds within limits.
+//! The one safety check every trajectory passes before any backend sees it, whatever produced
+//! it: finite joint values within the limits, poses that are FK of their joints, the TCP inside
+//! the workspace; the motion between waypoints — the quintic Hermite segments of
+//! [`trex_trajectory::motion`], what the executor follows — within the joint position,
+//! velocity, acceleration and jerk limits everywhere (exact per segment), starting and ending
+//! at rest; and no scene or self collision anywhere along it, proven continuously (see
+//! [`crate::sweep`]): at every waypoint within the margins, between waypoints within the
+//! margins less [`SafetyLimits::sweep_tolerance`].
 
-use nalgebra::{Isometry3, Matrix4, Point3};
+use nalgebra::{Isometry3, Matrix4};
 use trex_robot::Robot;
+use trex_trajectory::motion::{Quintic, segment};
 
 use crate::body::BodyModel;
 use crate::collision::SceneView;
-use crate::problem::Held;
+use crate::problem::{Held, SolverOptions};
+use crate::sweep::{Mover, Probe, Required};
+use crate::timing::{MotionLimits, TimingError};
 use crate::trajectory::Waypoint;
 
 /// What the check allows.
@@ -19,15 +27,75 @@ pub struct SafetyLimits {
     pub scene_margin: f64,
     /// Smallest gap between non-adjacent links allowed.
     pub self_margin: f64,
-    /// Largest joint step between waypoints (rad): more would leave the straight joint-space
-    /// move between them unchecked.
+    /// Largest joint step between waypoints (rad): more is an IK branch flip, not a motion.
     pub max_joint_step: f64,
     /// A waypoint pose may differ from FK of its joints by this much (each matrix entry).
     pub fk_tolerance: f64,
+    /// Joint velocity, acceleration and jerk limits the whole motion keeps.
+    pub motion: MotionLimits,
+    /// Between waypoints the clearances are proven to within this (metres) of the margins.
+    pub sweep_tolerance: f64,
 }
 
-/// Checks `waypoints` (after `previous`, the last waypoint already accepted, if any); `Err`
-/// carries the first violation, naming the waypoint.
+/// The sweep between waypoints is proven to within this of the margins (metres).
+pub const SWEEP_TOLERANCE: f64 = 5e-4;
+
+/// Limits are met within this relative slack (the timing's own rounding).
+const LIMIT_SLACK: f64 = 1e-6;
+
+impl SafetyLimits {
+    /// The solver's gate: the robot's URDF velocity limits (not the fraction the timing plans
+    /// at) and `options`' acceleration and jerk limits, contact up to `contact_tolerance`
+    /// (penetration never), no self contact.
+    pub fn for_options(
+        robot: &Robot,
+        options: &SolverOptions,
+        contact_tolerance: f64,
+    ) -> Result<SafetyLimits, TimingError> {
+        Ok(SafetyLimits {
+            workspace: options.workspace,
+            scene_margin: -contact_tolerance,
+            self_margin: 0.0,
+            max_joint_step: options.max_joint_step,
+            fk_tolerance: 1e-9,
+            motion: MotionLimits::for_robot(robot, &options.motion)?,
+            sweep_tolerance: SWEEP_TOLERANCE,
+        })
+    }
+}
+
+/// The scene a stage's motion is checked against: `approach` until `contact` says otherwise —
+/// from that time on (a push or press: the part of the stage where the constraints make
+/// contact) the scene without the pushed objects.
+#[derive(Clone, Copy)]
+pub struct GateScenes<'a> {
+    /// The scene before contact (and throughout, without `contact`).
+    pub approach: &'a SceneView,
+    /// From this time (seconds from the plan's start) on, this scene.
+    pub contact: Option<(f64, &'a SceneView)>,
+}
+
+impl<'a> GateScenes<'a> {
+    /// One scene throughout.
+    pub fn one(scene: &'a SceneView) -> GateScenes<'a> {
+        GateScenes {
+            approach: scene,
+            contact: None,
+        }
+    }
+
+    /// The scene a motion ending at `time` is checked in.
+    fn at(&self, time: f64) -> &'a SceneView {
+        match self.contact {
+            Some((from, scene)) if time > from => scene,
+            _ => self.approach,
+        }
+    }
+}
+
+/// Checks `waypoints` (after `previous`, the last waypoint already accepted, if any) in one
+/// scene; `Err` carries the first violation, naming the waypoint (and for the motion's limits
+/// the joint, the time and the value).
 #[allow(clippy::too_many_arguments)]
 pub fn check_trajectory(
     robot: &Robot,
@@ -39,59 +107,264 @@ pub fn check_trajectory(
     previous: Option<&Waypoint>,
     limits: &SafetyLimits,
 ) -> Result<(), String> {
-    let mut frames = Vec::new();
-    let mut centres = Vec::new();
-    let mut last = previous;
+    check_trajectory_in(
+        robot,
+        body,
+        world_from_base,
+        GateScenes::one(scene),
+        held,
+        waypoints,
+        previous,
+        limits,
+    )
+}
+
+/// [`check_trajectory`] with the scene changing at contact.
+#[allow(clippy::too_many_arguments)]
+pub fn check_trajectory_in(
+    robot: &Robot,
+    body: &BodyModel,
+    world_from_base: &Isometry3<f64>,
+    scenes: GateScenes<'_>,
+    held: Option<&Held>,
+    waypoints: &[Waypoint],
+    previous: Option<&Waypoint>,
+    limits: &SafetyLimits,
+) -> Result<(), String> {
+    let dof = robot.dof();
+    if limits.motion.dof() != dof {
+        return Err(format!(
+            "motion limits for {} joints, the robot has {dof}",
+            limits.motion.dof()
+        ));
+    }
+    let mut mover = Mover::new(robot, body, world_from_base, held);
+    let mut last: Option<(&Waypoint, Probe)> = None;
+    if let Some(p) = previous {
+        check_joint_values(robot, &p.joints).map_err(|e| format!("previous waypoint: {e}"))?;
+        let probe = mover.probe(scenes.at(p.time), &p.joints);
+        last = Some((p, probe));
+    }
     for (i, w) in waypoints.iter().enumerate() {
-        check_joint_values(robot, &w.joints).map_err(|e| format!("waypoint {i}: {e}"))?;
+        let at = |e: String| format!("waypoint {i} (t = {:.3} s): {e}", w.time);
+        check_joint_values(robot, &w.joints).map_err(at)?;
+        check_rates(w, &limits.motion).map_err(at)?;
         let tcp = world_from_base * robot.fk(&w.joints);
-        check_pose_matches(&w.pose, &tcp, limits.fk_tolerance)
-            .map_err(|e| format!("waypoint {i}: {e}"))?;
-        check_workspace(&tcp, &limits.workspace).map_err(|e| format!("waypoint {i}: {e}"))?;
-        check_collision(
-            robot,
-            body,
-            world_from_base,
-            scene,
-            held,
-            &w.joints,
-            limits,
-            &mut frames,
-            &mut centres,
-        )
-        .map_err(|e| format!("waypoint {i}: {e}"))?;
-        if let Some(prev) = last {
-            check_speed(robot, prev, w).map_err(|e| format!("waypoint {i}: {e}"))?;
-            let step = max_step(&prev.joints, &w.joints);
-            if step > limits.max_joint_step {
-                return Err(format!(
-                    "waypoint {i}: a joint moves {step:.3} rad from the previous waypoint (at most {:.3})",
-                    limits.max_joint_step
-                ));
+        check_pose_matches(&w.pose, &tcp, limits.fk_tolerance).map_err(at)?;
+        check_workspace(&tcp, &limits.workspace).map_err(at)?;
+        let scene = scenes.at(w.time);
+        let probe = mover.probe(scene, &w.joints);
+        check_clearance(&mover, &probe, limits).map_err(at)?;
+        match &last {
+            None => {
+                if !at_rest(w) {
+                    return Err(at("the motion does not start at rest".into()));
+                }
             }
-            // The move between waypoints is linear in joint space: check its middle too.
-            let mid: Vec<f64> = prev
-                .joints
-                .iter()
-                .zip(&w.joints)
-                .map(|(a, b)| 0.5 * (a + b))
-                .collect();
-            check_collision(
-                robot,
-                body,
-                world_from_base,
-                scene,
-                held,
-                &mid,
-                limits,
-                &mut frames,
-                &mut centres,
-            )
-            .map_err(|e| format!("between waypoints {} and {i}: {e}", i.saturating_sub(1)))?;
+            Some((prev, prev_probe)) => {
+                let between = |e: String| {
+                    format!(
+                        "between waypoints {} and {i} (t = {:.3}–{:.3} s): {e}",
+                        i as isize - 1,
+                        prev.time,
+                        w.time
+                    )
+                };
+                let step = max_step(&prev.joints, &w.joints);
+                if step > limits.max_joint_step {
+                    return Err(at(format!(
+                        "a joint moves {step:.3} rad from the previous waypoint (at most {:.3})",
+                        limits.max_joint_step
+                    )));
+                }
+                let segments = check_segment(robot, prev, w, &limits.motion).map_err(between)?;
+                if let Some(segments) = segments {
+                    // Re-probe the previous waypoint in this segment's scene if it changed.
+                    let start = if std::ptr::eq(scenes.at(prev.time), scene) {
+                        prev_probe.clone()
+                    } else {
+                        mover.probe(scene, &prev.joints)
+                    };
+                    check_sweep(&mut mover, scene, prev, &start, &probe, &segments, limits)
+                        .map_err(between)?;
+                }
+            }
         }
-        last = Some(w);
+        last = Some((w, probe));
+    }
+    if let Some(w) = waypoints.last()
+        && !at_rest(w)
+    {
+        return Err(format!(
+            "waypoint {} (t = {:.3} s): the motion does not end at rest",
+            waypoints.len() - 1,
+            w.time
+        ));
     }
     Ok(())
+}
+
+fn at_rest(w: &Waypoint) -> bool {
+    w.velocity.iter().chain(&w.acceleration).all(|v| *v == 0.0)
+}
+
+/// The waypoint's own velocities and accelerations: one per joint (or none), finite, within
+/// the limits.
+fn check_rates(w: &Waypoint, limits: &MotionLimits) -> Result<(), String> {
+    for (what, values, bounds, unit) in [
+        ("velocity", &w.velocity, &limits.velocity, "rad/s"),
+        ("acceleration", &w.acceleration, &limits.acceleration, "rad/s²"),
+    ] {
+        if !values.is_empty() && values.len() != w.joints.len() {
+            return Err(format!(
+                "{} {what} values for {} joints",
+                values.len(),
+                w.joints.len()
+            ));
+        }
+        for (j, (v, limit)) in values.iter().zip(bounds).enumerate() {
+            if !v.is_finite() || v.abs() > limit * (1.0 + LIMIT_SLACK) {
+                return Err(format!(
+                    "joint {j}'s {what} is {v:.4} {unit} (limit {limit:.4} {unit})"
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The motion from `a` to `b` per joint, checked against the position, velocity,
+/// acceleration and jerk limits; `None` when no time passes (then nothing may change).
+fn check_segment(
+    robot: &Robot,
+    a: &Waypoint,
+    b: &Waypoint,
+    limits: &MotionLimits,
+) -> Result<Option<Vec<Quintic>>, String> {
+    let dt = b.time - a.time;
+    if dt.is_nan() || dt < 0.0 {
+        return Err(format!(
+            "time goes backwards ({} s after {} s)",
+            b.time, a.time
+        ));
+    }
+    if dt == 0.0 {
+        let same = |x: &[f64], y: &[f64], tolerance: f64| {
+            (0..a.joints.len()).all(|j| {
+                let (u, v) = (x.get(j).unwrap_or(&0.0), y.get(j).unwrap_or(&0.0));
+                (u - v).abs() <= tolerance
+            })
+        };
+        if same(&a.joints, &b.joints, 1e-12)
+            && same(&a.velocity, &b.velocity, 1e-9)
+            && same(&a.acceleration, &b.acceleration, 1e-9)
+        {
+            return Ok(None);
+        }
+        return Err(format!(
+            "the joints jump at t = {:.3} s (two different states at one time)",
+            a.time
+        ));
+    }
+    let segments = segment(a, b);
+    let names = ["moves at", "accelerates at", "has a jerk of"];
+    let units = ["rad/s", "rad/s²", "rad/s³"];
+    for (j, s) in segments.iter().enumerate() {
+        let bounds = [
+            limits.velocity[j],
+            limits.acceleration[j],
+            limits.jerk[j],
+        ];
+        for order in 0..3 {
+            let (value, tau) = s.max_abs(order + 1);
+            if value > bounds[order] * (1.0 + LIMIT_SLACK) {
+                return Err(format!(
+                    "joint {j} {} {value:.3} {} at t = {:.3} s (limit {:.3} {})",
+                    names[order],
+                    units[order],
+                    a.time + tau,
+                    bounds[order],
+                    units[order]
+                ));
+            }
+        }
+        let (lo, hi) = robot.joint_limits()[j];
+        let (low, high) = s.range(0);
+        if low < lo || high > hi {
+            return Err(format!(
+                "joint {j} reaches {:.4} rad between {:.3} and {:.3} s, outside its limits [{lo:.4}, {hi:.4}]",
+                if low < lo { low } else { high },
+                a.time,
+                b.time
+            ));
+        }
+    }
+    Ok(Some(segments))
+}
+
+/// The sweep from `a` to `b` (probes `start`, `end`) proven clear: each joint travels at most
+/// its largest speed times the duration.
+#[allow(clippy::too_many_arguments)]
+fn check_sweep(
+    mover: &mut Mover<'_>,
+    scene: &SceneView,
+    a: &Waypoint,
+    start: &Probe,
+    end: &Probe,
+    segments: &[Quintic],
+    limits: &SafetyLimits,
+) -> Result<(), String> {
+    let dt = segments.first().map_or(0.0, |s| s.duration);
+    let travel: Vec<f64> = segments.iter().map(|s| s.max_abs(1).0 * dt).collect();
+    let required = |_: &Probe| Required {
+        scene: limits.scene_margin,
+        own: limits.self_margin,
+    };
+    let at = |lambda: f64| -> Vec<f64> { segments.iter().map(|s| s.at(lambda * dt).q).collect() };
+    mover
+        .prove(
+            scene,
+            start,
+            end,
+            &travel,
+            limits.sweep_tolerance,
+            &required,
+            &at,
+        )
+        .map(|_| ())
+        .map_err(|breach| {
+            let t = a.time + breach.at * dt;
+            match clearance_problem(mover, &breach.probe, limits) {
+                Some(e) => format!("at t = {t:.3} s {e}"),
+                None => format!("at t = {t:.3} s the sweep comes too close"),
+            }
+        })
+}
+
+fn check_clearance(mover: &Mover<'_>, probe: &Probe, limits: &SafetyLimits) -> Result<(), String> {
+    match clearance_problem(mover, probe, limits) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+fn clearance_problem(mover: &Mover<'_>, probe: &Probe, limits: &SafetyLimits) -> Option<String> {
+    let (gap, pair) = probe.min_self();
+    if gap < limits.self_margin {
+        return Some(format!(
+            "self collision between {} (gap {gap:.4} m)",
+            mover.pair_name(pair)
+        ));
+    }
+    let (d, sphere) = probe.min_scene();
+    if d < limits.scene_margin {
+        return Some(format!(
+            "{} is {d:.4} m from the scene (at least {} m)",
+            mover.sphere_name(sphere),
+            limits.scene_margin
+        ));
+    }
+    None
 }
 
 fn check_joint_values(robot: &Robot, q: &[f64]) -> Result<(), String> {
@@ -150,81 +423,6 @@ fn check_workspace(tcp: &Isometry3<f64>, workspace: &([f64; 3], [f64; 3])) -> Re
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn check_collision(
-    robot: &Robot,
-    body: &BodyModel,
-    world_from_base: &Isometry3<f64>,
-    scene: &SceneView,
-    held: Option<&Held>,
-    q: &[f64],
-    limits: &SafetyLimits,
-    frames: &mut Vec<Isometry3<f64>>,
-    centres: &mut Vec<Point3<f64>>,
-) -> Result<(), String> {
-    body.world_spheres(robot, world_from_base, q, frames, centres);
-    let (gap, pair) = body.self_distance(centres);
-    if gap < limits.self_margin {
-        let names = pair
-            .map(|(a, b)| format!("{} and {}", body.spheres[a].link, body.spheres[b].link))
-            .unwrap_or_default();
-        return Err(format!("self collision between {names} (gap {gap:.4} m)"));
-    }
-    for (s, c) in body.spheres.iter().zip(centres.iter()) {
-        let d = if s.chain_index == 0 {
-            scene.signed_distance_above_table(c)
-        } else {
-            scene.signed_distance(c)
-        } - s.radius;
-        if d < limits.scene_margin {
-            return Err(format!(
-                "{} is {d:.4} m from the scene (at least {} m)",
-                s.link, limits.scene_margin
-            ));
-        }
-    }
-    if let Some(held) = held {
-        let tcp = world_from_base * robot.fk(q);
-        for (c, r) in &held.spheres {
-            let d = scene.sphere_distance(&(tcp * c), *r);
-            if d < limits.scene_margin {
-                return Err(format!(
-                    "the held {} is {d:.4} m from the scene (at least {} m)",
-                    held.object, limits.scene_margin
-                ));
-            }
-        }
-    }
-    Ok(())
-}
-
-fn check_speed(robot: &Robot, a: &Waypoint, b: &Waypoint) -> Result<(), String> {
-    let dt = b.time - a.time;
-    if dt.is_nan() || dt < 0.0 {
-        return Err(format!(
-            "time goes backwards ({} s after {} s)",
-            b.time, a.time
-        ));
-    }
-    for (j, ((x, y), vmax)) in a
-        .joints
-        .iter()
-        .zip(&b.joints)
-        .zip(robot.max_joint_speed())
-        .enumerate()
-    {
-        let dq = (y - x).abs();
-        // A tiny relative slack: times are rounded to the nanosecond-scale of f64 sums.
-        if dq > vmax * dt * (1.0 + 1e-9) + 1e-12 {
-            let speed = if dt > 0.0 { dq / dt } else { f64::INFINITY };
-            return Err(format!(
-                "joint {j} moves at {speed:.3} rad/s (limit {vmax:.3} rad/s)"
-            ));
-        }
-    }
-    Ok(())
-}
-
 fn max_step(a: &[f64], b: &[f64]) -> f64 {
     a.iter()
         .zip(b)
@@ -257,6 +455,8 @@ mod tests {
             self_margin: 0.0,
             max_joint_step: 0.35,
             fk_tolerance: 1e-9,
+            motion: MotionLimits::for_robot(&Robot::ur5e(), &Default::default()).unwrap(),
+            sweep_tolerance: SWEEP_TOLERANCE,
         }
     }
 
@@ -313,5 +513,81 @@ mod tests {
                 .unwrap_err()
                 .contains("from the scene")
         );
+    }
+
+    /// The motion's limits hold between waypoints, not only at them; a refusal names the
+    /// joint, the time and the value.
+    #[test]
+    fn refuses_motions_a_real_arm_cannot_follow() {
+        let robot = Robot::ur5e();
+        let body = BodyModel::new(&robot);
+        let scene = CollisionWorld::empty().with_table(0.0).view(&[]);
+        let base = Isometry3::identity();
+        let home = robot.home();
+        let to = |dq: f64| {
+            let mut q = home.clone();
+            q[0] += dq;
+            q
+        };
+        let check = |w: &[Waypoint]| {
+            check_trajectory(&robot, &body, &base, &scene, None, w, None, &limits())
+        };
+        // Rest to rest, 0.2 rad in 0.3 s: peak acceleration 10/√3 · 0.2 / 0.09 = 12.8 rad/s².
+        let hasty = [waypoint(&robot, home.clone(), 0.0), waypoint(&robot, to(0.2), 0.3)];
+        let e = check(&hasty).unwrap_err();
+        assert!(e.contains("joint 0 accelerates at 12.830 rad/s²"), "{e}");
+        assert!(e.contains("t = 0.") && e.contains("limit 5.000"), "{e}");
+        // 0.02 rad in 0.2 s: gentle, but the jerk is 60 · 0.02 / 0.008 = 150 rad/s³.
+        let jerky = [waypoint(&robot, home.clone(), 0.0), waypoint(&robot, to(0.02), 0.2)];
+        let e = check(&jerky).unwrap_err();
+        assert!(e.contains("joint 0 has a jerk of 150.000 rad/s³ at t = 0.000 s"), "{e}");
+        // Starting or ending in motion.
+        let mut moving = [waypoint(&robot, home.clone(), 0.0), waypoint(&robot, to(0.2), 2.0)];
+        moving[0].velocity = vec![0.1, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert!(check(&moving).unwrap_err().contains("start at rest"));
+        moving[0].velocity.clear();
+        moving[1].velocity = vec![0.1, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert!(check(&moving).unwrap_err().contains("end at rest"));
+        // A waypoint's own velocity beyond the limit.
+        moving[1].velocity = vec![0.0, 4.0, 0.0, 0.0, 0.0, 0.0];
+        let e = check(&moving).unwrap_err();
+        assert!(e.contains("joint 1's velocity is 4.0000 rad/s"), "{e}");
+    }
+
+    /// A thin obstacle between two waypoints that are clear, with their midpoint clear too
+    /// (the check of old looked there and nowhere else): the sweep is refused.
+    #[test]
+    fn the_sweep_between_waypoints_is_checked() {
+        let robot = Robot::ur5e();
+        let body = BodyModel::new(&robot);
+        let base = Isometry3::identity();
+        let (mut a, mut b) = (robot.home(), robot.home());
+        a[0] = -0.6;
+        b[0] = 0.6;
+        let mid = |t: f64| -> Vec<f64> { a.iter().zip(&b).map(|(x, y)| x + (y - x) * t).collect() };
+        let flange = robot.link_frames(&mid(0.3))[robot.dof()];
+        let scene = CollisionWorld::empty()
+            .with_shape(None, flange.translation.into(), Shape::Sphere { radius: 0.004 })
+            .view(&[]);
+        let w = [waypoint(&robot, a.clone(), 0.0), waypoint(&robot, b.clone(), 4.0)];
+        let mut frames = Vec::new();
+        let mut centres = Vec::new();
+        for q in [&a, &b, &mid(0.5)] {
+            body.world_spheres(&robot, &base, q, &mut frames, &mut centres);
+            let clear = body
+                .spheres
+                .iter()
+                .zip(&centres)
+                .all(|(s, c)| scene.signed_distance(c) > s.radius);
+            assert!(clear);
+        }
+        // One long segment: its ends and middle alone would say it is clear.
+        let long = SafetyLimits {
+            max_joint_step: 2.0,
+            ..limits()
+        };
+        let e = check_trajectory(&robot, &body, &base, &scene, None, &w, None, &long).unwrap_err();
+        assert!(e.starts_with("between waypoints 0 and 1"), "{e}");
+        assert!(e.contains("from the scene"), "{e}");
     }
 }

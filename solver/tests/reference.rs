@@ -49,13 +49,12 @@ fn safe_again(
         .collect();
     let scene = world.view(&exclusions);
     let options = SolverOptions::default();
-    let limits = SafetyLimits {
-        workspace: options.workspace,
-        scene_margin: -trex_solver::plan::SAFETY_CONTACT_TOLERANCE,
-        self_margin: 0.0,
-        max_joint_step: options.max_joint_step,
-        fk_tolerance: 1e-9,
-    };
+    let limits = SafetyLimits::for_options(
+        robot,
+        &options,
+        trex_solver::plan::SAFETY_CONTACT_TOLERANCE,
+    )
+    .expect("the default motion limits fit the UR5e");
     let mut previous = None;
     for stage in &trajectory.stages {
         // The held object is not re-modelled here: hand and arm against the rest of the scene.

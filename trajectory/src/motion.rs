@@ -91,6 +91,21 @@ impl Quintic {
         6.0 * self.c[3] + t * (24.0 * self.c[4] + t * 60.0 * self.c[5])
     }
 
+    /// The smallest and largest value of the `order`-th derivative over the segment (0: the
+    /// position), exactly like [`Quintic::max_abs`].
+    pub fn range(&self, order: usize) -> (f64, f64) {
+        let p = self.derivative(order);
+        let end = self.duration.max(0.0);
+        let mut candidates = vec![0.0, end];
+        candidates.extend(roots_in(&derivative_of(&p), 0.0, end));
+        candidates
+            .iter()
+            .map(|t| eval(&p, *t))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            })
+    }
+
     /// The largest |value| of the `order`-th derivative over the segment (1: velocity,
     /// 2: acceleration, 3: jerk) and the τ where it is reached. Exact up to root-finding
     /// precision: the extremes of a polynomial on an interval are at its ends or at roots of
@@ -286,6 +301,10 @@ mod tests {
         assert!((a - 10.0 / 3f64.sqrt()).abs() < 1e-9, "{a}");
         // Jerk 60 at the ends.
         assert!((s.max_abs(3).0 - 60.0).abs() < 1e-9);
+        // Overshooting: from 0 at speed 3 back to 0 at rest, it peaks above both ends.
+        let over = Quintic::hermite(k(0.0, 3.0, 0.0), k(0.0, 0.0, 0.0), 1.0);
+        let (lo, hi) = over.range(0);
+        assert!(lo.abs() < 1e-9 && hi > 0.3, "{lo} {hi}");
     }
 
     fn waypoint(q: f64, qd: f64, time: f64) -> Waypoint {
