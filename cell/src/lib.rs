@@ -8,6 +8,7 @@
 //! clock advances one physics step per target, a real controller's by the wall clock.
 
 use trex_frame::Frame;
+use trex_trajectory::Waypoint;
 
 /// What the gripper found when it closed.
 #[derive(Debug, Clone, PartialEq)]
@@ -167,34 +168,49 @@ pub struct Followed {
     pub completed: bool,
 }
 
-/// Moves from where the robot is to `target`, linear in joint space, arriving when the robot's
-/// clock reads `arrive_s` (one period at least), one target per period. `each` is told after
-/// every period (the closed loop observes from it); when it returns `true` the move stops
-/// there and this returns `Ok(false)`.
+/// Moves along the trajectory's segment from waypoint `from` to waypoint `to` as the file
+/// defines it ([`trex_trajectory::motion`]: every joint on the quintic that meets both ends'
+/// position, velocity and acceleration), one target per period on the robot's clock from now,
+/// arriving at `to.time` (one period at least). `each` is told after every period (the closed
+/// loop observes from it); when it returns `true` the move stops there and this returns
+/// `Ok(false)`.
 pub fn move_to(
     robot: &mut dyn Robot,
-    target: &[f64],
-    arrive_s: f64,
+    from: &Waypoint,
+    to: &Waypoint,
     notices: &mut Vec<Notice>,
     each: &mut dyn FnMut(&mut dyn Robot) -> bool,
 ) -> Result<bool, RobotError> {
-    let from = robot.state();
+    let now = robot.state().time_s;
     let period = robot.period_s();
-    let steps = ((arrive_s - from.time_s) / period).ceil().max(1.0) as usize;
+    let segment = trex_trajectory::motion::segment(from, to);
+    let steps = ((to.time - now) / period).ceil().max(1.0) as usize;
     for k in 1..=steps {
-        let s = k as f64 / steps as f64;
-        let q: Vec<f64> = from
-            .q
-            .iter()
-            .zip(target)
-            .map(|(a, b)| a + (b - a) * s)
-            .collect();
+        let t = (now + k as f64 * period).min(to.time);
+        let q: Vec<f64> = if k == steps {
+            to.joints.clone()
+        } else {
+            segment.iter().map(|s| s.at(t - from.time).q).collect()
+        };
         notices.extend(robot.servo(&q)?);
         if each(robot) {
             return Ok(false);
         }
     }
     Ok(true)
+}
+
+/// A waypoint at rest where the robot is now: where a motion starts when nothing came before
+/// it. Its pose and gripper are `like`'s (only joints, rates and time shape the motion).
+pub fn at_rest_here(robot: &dyn Robot, like: &Waypoint) -> Waypoint {
+    let now = robot.state();
+    Waypoint {
+        joints: now.q,
+        velocity: Vec::new(),
+        acceleration: Vec::new(),
+        time: now.time_s,
+        ..like.clone()
+    }
 }
 
 /// Follows a solved trajectory open loop: the waypoints' joints on their clock, the gripper
@@ -212,6 +228,7 @@ pub fn follow(robot: &mut dyn Robot, trajectory: &trex_trajectory::PlanTrajector
             what,
         })
     };
+    let mut previous: Option<Waypoint> = None;
     for stage in &trajectory.stages {
         let name = stage.name.as_str();
         for n in robot.stage_started(name) {
@@ -230,13 +247,11 @@ pub fn follow(robot: &mut dyn Robot, trajectory: &trex_trajectory::PlanTrajector
         }
         for waypoint in &stage.waypoints {
             let mut notices = Vec::new();
-            let moved = move_to(
-                robot,
-                &waypoint.joints,
-                waypoint.time,
-                &mut notices,
-                &mut |_| false,
-            );
+            let from = previous
+                .take()
+                .unwrap_or_else(|| at_rest_here(robot, waypoint));
+            let moved = move_to(robot, &from, waypoint, &mut notices, &mut |_| false);
+            previous = Some(waypoint.clone());
             for n in notices {
                 note(&mut out, name, n.time_s, n.what);
             }

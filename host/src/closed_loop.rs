@@ -466,14 +466,12 @@ impl Run<'_, '_> {
         let mut next_tick = robot.state().time_s + self.lp.options.camera_period_s;
         let mut k = 1;
         while k < solved.waypoints.len() {
-            let (target, arrive, gripper) = {
-                let w = &solved.waypoints[k];
-                (w.joints.clone(), w.time, w.gripper)
-            };
+            let (from, to) = (solved.waypoints[k - 1].clone(), solved.waypoints[k].clone());
+            let gripper = to.gripper;
             let mut notices = Vec::new();
             let mut ticked: Option<Result<Option<StageTrajectory>, StageEnd>> = None;
             let camera_period = self.lp.options.camera_period_s;
-            let arrived = trex_cell::move_to(robot, &target, arrive, &mut notices, &mut |robot| {
+            let arrived = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |robot| {
                 if robot.state().time_s + 1e-9 < next_tick {
                     return false;
                 }
@@ -734,6 +732,9 @@ fn sync(state: &mut RobotState, model: &RobotModel, robot: &dyn Robot) {
         pose: trex_solver::pose::to_rows(&model.fk(&now.q)),
         gripper,
         joints: now.q.clone(),
+        // The solver starts each stage's motion from rest.
+        velocity: Vec::new(),
+        acceleration: Vec::new(),
         time: now.time_s,
     });
     state.q = now.q;

@@ -216,7 +216,10 @@ impl Plan {
             {
                 problem(format!("{at}.tools"), message);
             }
-            for (field, text) in [("code", Some(&stage.code)), ("policy", stage.policy.as_ref())] {
+            for (field, text) in [
+                ("code", Some(&stage.code)),
+                ("policy", stage.policy.as_ref()),
+            ] {
                 if let Some(message) = text.and_then(|t| too_big_code(t)) {
                     problem(format!("{at}.{field}"), message);
                 }
@@ -240,7 +243,12 @@ impl Plan {
                 ) {
                     problem(format!("{at}.constraints[{j}].objects"), message);
                 }
-                for (k, object) in c.objects.iter().take(MAX_OBJECTS_PER_CONSTRAINT).enumerate() {
+                for (k, object) in c
+                    .objects
+                    .iter()
+                    .take(MAX_OBJECTS_PER_CONSTRAINT)
+                    .enumerate()
+                {
                     if let Some(message) = too_long_name(object) {
                         problem(format!("{at}.constraints[{j}].objects[{k}]"), message);
                     }
@@ -312,9 +320,8 @@ fn too_many(count: usize, max: usize, what: &str, per: &str) -> Option<String> {
 /// Why `name` is too long to be a name, if it is (the name itself is not repeated).
 fn too_long_name(name: &str) -> Option<String> {
     let chars = name.chars().count();
-    (chars > MAX_NAME_CHARS).then(|| {
-        format!("is {chars} characters long; a name is at most {MAX_NAME_CHARS}")
-    })
+    (chars > MAX_NAME_CHARS)
+        .then(|| format!("is {chars} characters long; a name is at most {MAX_NAME_CHARS}"))
 }
 
 /// Why `code` is too big for one stage, if it is.

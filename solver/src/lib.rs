@@ -47,6 +47,8 @@ pub mod problem;
 pub mod safety;
 pub mod smoothing;
 pub mod subgoal;
+mod sweep;
+pub mod timing;
 /// The `trajectory.json` types, from [`trex_trajectory`] (kept at this path for callers).
 pub use trex_trajectory as trajectory;
 
@@ -57,8 +59,14 @@ pub use plan::{RobotState, SAFETY_CONTACT_TOLERANCE, StageSolver, ViewCache, sol
 pub use problem::{
     Deadline, Held, SolveError, SolverOptions, StageProblem, TimeLimit, exclusion_for,
 };
-pub use safety::{Location, SafetyError, SafetyLimits, Violation, check_trajectory};
+pub use safety::{
+    GateScenes, SWEEP_TOLERANCE, SafetyLimits, check_trajectory, check_trajectory_in,
+};
 pub use subgoal::{SubgoalResult, SubgoalStatus, solve_subgoal};
+pub use timing::{
+    JointState, MotionConfig, MotionLimits, TimedPath, TimingError, TimingOptions, time_path,
+    time_path_with,
+};
 pub use trajectory::{
     ConstraintCost, ConstraintRole, GripperCommand, IkStatus, PlanTrajectory, StageReport,
     StageStatus, StageTrajectory, Waypoint,

@@ -44,9 +44,10 @@ pub struct SolverOptions {
     pub sample_turn: f64,
     /// Box trust region (rad per joint) of the smoothing QP about the collision-free path.
     pub smoothing_trust: f64,
-    /// Fraction of each joint's speed limit the timing uses.
+    /// Fraction of each joint's URDF speed limit the timing plans at (the global speed
+    /// fraction; the safety gate allows the full limit).
     pub speed_fraction: f64,
-    /// Cap on the TCP's speed (m/s).
+    /// Cap on the TCP's speed (m/s): no segment between path samples is faster on average.
     pub max_tcp_speed: f64,
     /// Time allowed for the gripper to open or close (s).
     pub gripper_time: f64,
@@ -65,6 +66,9 @@ pub struct SolverOptions {
     /// and before each stage starts: a stage that finds it spent fails as above, and the plan
     /// ends there like after any failed stage.
     pub plan_time_limit: Duration,
+    /// Joint acceleration and jerk limits (UR5e defaults) the timing plans within and the
+    /// safety gate enforces, with the URDF's velocity limits.
+    pub motion: crate::timing::MotionConfig,
 }
 
 impl Default for SolverOptions {
@@ -91,6 +95,7 @@ impl Default for SolverOptions {
             max_joint_step: 0.35,
             stage_time_limit: Duration::from_secs(10),
             plan_time_limit: Duration::from_secs(60),
+            motion: crate::timing::MotionConfig::default(),
         }
     }
 }
@@ -374,4 +379,7 @@ pub enum SolveError {
         limit: TimeLimit,
         function: Option<String>,
     },
+    /// The motion limits in the options do not fit the robot.
+    #[error(transparent)]
+    Motion(#[from] crate::timing::TimingError),
 }

@@ -26,5 +26,11 @@ fn main() {
         Ok(t) => t,
         Err(e) => panic!("the bench config must open: {e}"),
     };
-    bench_workbench("PositionStateEstimator", &tool, &["red block"], CALLS, GOAL_MS);
+    bench_workbench(
+        "PositionStateEstimator",
+        &tool,
+        &["red block"],
+        CALLS,
+        GOAL_MS,
+    );
 }

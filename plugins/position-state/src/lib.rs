@@ -121,10 +121,12 @@ impl Plugin for PositionState {
         let mut keys: Vec<&str> = SEGMENT_KEYS.to_vec();
         keys.push(OBJECTS_KEY);
         let config = Config::new(config, &keys)?;
-        let table = config.table(OBJECTS_KEY)?.ok_or_else(|| ConfigError::Missing {
-            key: OBJECTS_KEY.to_string(),
-            why: "configure each object's states as [config.objects.\"<object>\"]".to_string(),
-        })?;
+        let table = config
+            .table(OBJECTS_KEY)?
+            .ok_or_else(|| ConfigError::Missing {
+                key: OBJECTS_KEY.to_string(),
+                why: "configure each object's states as [config.objects.\"<object>\"]".to_string(),
+            })?;
         let mut objects: Vec<(String, Configured)> = Vec::with_capacity(table.len());
         for (name, entry) in table {
             let key = object_key(name);
@@ -257,10 +259,18 @@ fn parse_object(name: &str, entry: &Value) -> Result<Configured, ConfigError> {
     let states = parse_states(entry, &at("states"))?;
     let transitions = parse_transitions(entry, &states, &at("transitions"))?;
     let reference = match entry.get("reference") {
-        None => return Err(invalid(&at("reference"), "is required: a world point [x, y, z] or an object's name")),
+        None => {
+            return Err(invalid(
+                &at("reference"),
+                "is required: a world point [x, y, z] or an object's name",
+            ));
+        }
         Some(Value::String(other)) if !other.trim().is_empty() => {
             if object_key(other) == object_key(name) {
-                return Err(invalid(&at("reference"), "an object cannot be its own reference"));
+                return Err(invalid(
+                    &at("reference"),
+                    "an object cannot be its own reference",
+                ));
             }
             Reference::Object(other.clone())
         }
@@ -301,7 +311,12 @@ fn parse_states(entry: &Map<String, Value>, key: &str) -> Result<Vec<String>, Co
                 }
                 states.push(state.to_string());
             }
-            _ => return Err(invalid(key, format!("must hold non-empty strings, got {item}"))),
+            _ => {
+                return Err(invalid(
+                    key,
+                    format!("must hold non-empty strings, got {item}"),
+                ));
+            }
         }
     }
     if states.len() < 2 {
@@ -349,7 +364,10 @@ fn parse_thresholds(
     states: usize,
     key: &str,
 ) -> Result<Vec<f64>, ConfigError> {
-    let need = format!("{} increasing distances in metres, one fewer than the states", states - 1);
+    let need = format!(
+        "{} increasing distances in metres, one fewer than the states",
+        states - 1
+    );
     let items = entry
         .get("thresholds")
         .and_then(Value::as_array)
@@ -367,10 +385,16 @@ fn parse_thresholds(
 
 /// `[x, y, z]` as a vector.
 fn vector(value: &Value, key: &str) -> Result<Vector3<f64>, ConfigError> {
-    let xyz: Option<Vec<f64>> = value
-        .as_array()
-        .filter(|items| items.len() == 3)
-        .and_then(|items| items.iter().map(|v| v.as_f64().filter(|x| x.is_finite())).collect());
+    let xyz: Option<Vec<f64>> =
+        value
+            .as_array()
+            .filter(|items| items.len() == 3)
+            .and_then(|items| {
+                items
+                    .iter()
+                    .map(|v| v.as_f64().filter(|x| x.is_finite()))
+                    .collect()
+            });
     xyz.map(|v| Vector3::new(v[0], v[1], v[2]))
         .ok_or_else(|| invalid(key, format!("must be [x, y, z] in metres, got {value}")))
 }
@@ -404,7 +428,9 @@ mod tests {
     #[test]
     fn a_configured_object_reads_its_state_off_the_distance() {
         let tool = PositionState::open(&drawer(good())).expect("opens");
-        let machine = tool.configured("Orange Drawer").expect("configured, any case");
+        let machine = tool
+            .configured("Orange Drawer")
+            .expect("configured, any case");
         assert_eq!(machine.axis, Some(Vector3::new(-1.0, 0.0, 0.0)));
         let reference = Vector3::new(0.75, 0.04, 0.0);
         let at = |x: f64| machine.state_at(machine.distance(Vector3::new(x, 0.1, 0.2), reference));
@@ -416,7 +442,10 @@ mod tests {
         entry.as_object_mut().unwrap().remove("axis");
         let tool = PositionState::open(&drawer(entry)).expect("opens");
         let machine = tool.configured("orange drawer").expect("configured");
-        assert_eq!(machine.distance(Vector3::new(0.0, 3.0, 4.0), Vector3::zeros()), 5.0);
+        assert_eq!(
+            machine.distance(Vector3::new(0.0, 3.0, 4.0), Vector3::zeros()),
+            5.0
+        );
     }
 
     #[test]
@@ -439,16 +468,28 @@ mod tests {
             (with("state", json!(1)), "objects.\"orange drawer\".state'"),
             (without("states"), ".states'"),
             (with("states", json!(["closed"])), ".states'"),
-            (with("states", json!(["closed", "closed", "open"])), "listed twice"),
+            (
+                with("states", json!(["closed", "closed", "open"])),
+                "listed twice",
+            ),
             (with("states", json!(["closed", 2, "open"])), ".states'"),
             (
-                with("transitions", json!([{"from": "shut", "to": "open", "trigger": "t"}])),
+                with(
+                    "transitions",
+                    json!([{"from": "shut", "to": "open", "trigger": "t"}]),
+                ),
                 ".transitions[0].from'",
             ),
-            (with("transitions", json!([{"from": "closed", "to": "open"}])), ".transitions[0].trigger'"),
+            (
+                with("transitions", json!([{"from": "closed", "to": "open"}])),
+                ".transitions[0].trigger'",
+            ),
             (without("reference"), ".reference'"),
             (with("reference", json!([1, 2])), ".reference'"),
-            (with("reference", json!("Orange drawer")), "its own reference"),
+            (
+                with("reference", json!("Orange drawer")),
+                "its own reference",
+            ),
             (with("axis", json!([0, 0, 0])), ".axis'"),
             (without("thresholds"), ".thresholds'"),
             (with("thresholds", json!([0.2])), ".thresholds'"),
@@ -462,7 +503,10 @@ mod tests {
         for (config, named) in cases {
             let e = PositionState::open(&config).expect_err("refused");
             assert_eq!(e.kind, ErrorKind::BadInput, "{config}: {e}");
-            assert!(e.message.contains(named), "{config}: '{e}' should name {named}");
+            assert!(
+                e.message.contains(named),
+                "{config}: '{e}' should name {named}"
+            );
         }
         // A reference object by name is accepted.
         PositionState::open(&with("reference", json!("green cabinet"))).expect("opens");

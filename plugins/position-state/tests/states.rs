@@ -15,7 +15,13 @@ const ORANGE: [u8; 3] = [240, 140, 20];
 /// `out` metres in front of the front face; everything shifted by `dx` along x.
 fn cabinet(out: f64, dx: f64) -> Scene {
     Scene::on_table(vec![
-        BoxObject::new("green cabinet", [0.40 + dx, 0.0, 0.10], [0.20, 0.26, 0.20], 0.0, GREEN),
+        BoxObject::new(
+            "green cabinet",
+            [0.40 + dx, 0.0, 0.10],
+            [0.20, 0.26, 0.20],
+            0.0,
+            GREEN,
+        ),
         BoxObject::new(
             "orange drawer",
             [0.51 + out + dx, 0.0, 0.15],
@@ -75,10 +81,19 @@ fn a_drawer_is_closed_or_open_by_how_far_its_handle_stands_out() {
     assert_eq!(states, ["closed", "open"]);
     assert_eq!(closed[0].transitions.len(), 2);
     assert_eq!(closed[0].transitions[0].trigger.as_str(), "pull the handle");
-    assert_eq!(state(&config, &cabinet(0.15, 0.0).render(), "orange drawer"), "open");
+    assert_eq!(
+        state(&config, &cabinet(0.15, 0.0).render(), "orange drawer"),
+        "open"
+    );
     // Half way is past the 8 cm threshold.
-    assert_eq!(state(&config, &cabinet(0.09, 0.0).render(), "orange drawer"), "open");
-    assert_eq!(state(&config, &cabinet(0.04, 0.0).render(), "orange drawer"), "closed");
+    assert_eq!(
+        state(&config, &cabinet(0.09, 0.0).render(), "orange drawer"),
+        "open"
+    );
+    assert_eq!(
+        state(&config, &cabinet(0.04, 0.0).render(), "orange drawer"),
+        "closed"
+    );
 }
 
 #[test]
@@ -173,5 +188,8 @@ fn unconfigured_unseen_and_unseen_reference_objects_are_refused() {
     .render();
     let err = machines(&config, &handle_only, &["orange drawer"]).unwrap_err();
     assert_eq!(err.kind, ErrorKind::NotFound, "{err}");
-    assert!(err.message.contains("reference object 'green cabinet'"), "{err}");
+    assert!(
+        err.message.contains("reference object 'green cabinet'"),
+        "{err}"
+    );
 }
