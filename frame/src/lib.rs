@@ -6,6 +6,7 @@ use serde::Deserialize;
 use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
+use trex_geometry::{SeededRng, SplitMix64};
 use trex_plugin_api::{
     Intrinsics, Request,
     std_types::{ROption, RStr},
@@ -260,9 +261,9 @@ impl Frame {
     /// Zeroes about `fraction` of the depth pixels, chosen by a seeded generator: the same
     /// seed gives the same holes.
     pub fn with_depth_holes(mut self, fraction: f64, seed: u64) -> Frame {
-        let mut rng = SplitMix64(seed);
+        let mut rng = SplitMix64::new(seed);
         for d in &mut self.depth {
-            if rng.next_unit() < fraction {
+            if rng.next_f64() < fraction {
                 *d = 0.0;
             }
         }
@@ -341,24 +342,6 @@ fn read_depth(path: &Path) -> Result<(u32, u32, Vec<u16>), FrameError> {
 
 fn invalid(message: String) -> io::Error {
     io::Error::new(io::ErrorKind::InvalidData, message)
-}
-
-/// SplitMix64: tiny, any seed (including 0) is fine, and good enough to scatter holes.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    fn next_unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
 }
 
 #[cfg(test)]

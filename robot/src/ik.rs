@@ -7,8 +7,8 @@ use nalgebra::{DMatrix, DVector, Isometry3, Matrix6xX, Vector6};
 
 use crate::error::IkError;
 use crate::model::{JointKind, Robot};
-use crate::rng::XorShift64;
 use crate::ur::{pose_error, solve_dh};
+use trex_geometry::XorShift64;
 
 /// A joint vector reaching the target, with the residual it leaves.
 #[derive(Debug, Clone, PartialEq)]

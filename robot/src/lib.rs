@@ -16,17 +16,17 @@
 mod error;
 mod ik;
 mod model;
-mod rng;
 mod ur;
 
 use std::sync::OnceLock;
 
 pub use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+/// The seeded generator of IK restarts and random joint configurations (see trex-geometry).
+pub use trex_geometry::{SeededRng, XorShift64};
 
 pub use error::{IkError, RobotError};
 pub use ik::{IkOptions, IkSolution};
 pub use model::{CollisionShape, LinkCollision, Robot};
-pub use rng::XorShift64;
 pub use ur::{UrParams, dh_fk, dh_fk_ur5e};
 
 /// The bundled UR5e + parallel gripper URDF (`host/assets/robots/ur5e.urdf`).

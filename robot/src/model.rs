@@ -7,8 +7,8 @@ use std::path::Path;
 use nalgebra::{Isometry3, Matrix6xX, Translation3, Unit, UnitQuaternion, Vector3};
 
 use crate::error::RobotError;
-use crate::rng::XorShift64;
 use crate::ur::UrClosedForm;
+use trex_geometry::{SeededRng, XorShift64};
 
 /// A collision primitive in its own frame (see [`LinkCollision::origin`]).
 #[derive(Debug, Clone, PartialEq)]

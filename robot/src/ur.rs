@@ -16,7 +16,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::RobotError;
 use crate::model::{JointKind, Robot};
-use crate::rng::XorShift64;
+use trex_geometry::{SeededRng, XorShift64};
 
 /// The six non-zero DH lengths of a UR arm, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -3,7 +3,7 @@
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
-use trex_robot::{IkError, Isometry3, Robot, Vector3, XorShift64};
+use trex_robot::{IkError, Isometry3, Robot, SeededRng, Vector3, XorShift64};
 
 fn errors(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     (

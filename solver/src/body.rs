@@ -275,10 +275,11 @@ mod tests {
     fn covered(shape: &CollisionShape, exact: &Shape) {
         let spheres = cover(shape);
         let r = exact.bounding_radius();
-        let mut rng = crate::optimise::Rng::new(3);
+        use trex_geometry::SeededRng;
+        let mut rng = trex_geometry::SplitMix64::new(3);
         let mut inside = 0;
         for _ in 0..20_000 {
-            let p = Point3::new(rng.range(-r, r), rng.range(-r, r), rng.range(-r, r));
+            let p = Point3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r));
             if exact.signed_distance_local(&p) <= 0.0 {
                 inside += 1;
                 assert!(

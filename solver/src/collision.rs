@@ -619,13 +619,14 @@ mod tests {
             }
         }
         let grid = DistanceGrid::build(&points, 0.01, 0.25).unwrap();
-        let mut rng = crate::optimise::Rng::new(9);
+        use trex_geometry::SeededRng;
+        let mut rng = trex_geometry::SplitMix64::new(9);
         let mut worst_near = 0.0f64;
         for _ in 0..2000 {
             let q = Point3::new(
-                rng.range(-0.1, 0.4),
-                rng.range(-0.1, 0.4),
-                rng.range(-0.1, 0.2),
+                rng.uniform(-0.1, 0.4),
+                rng.uniform(-0.1, 0.4),
+                rng.uniform(-0.1, 0.2),
             );
             let exact = points
                 .iter()

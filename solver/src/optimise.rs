@@ -301,40 +301,6 @@ impl LevenbergMarquardt {
     }
 }
 
-/// SplitMix64: small, fast, seedable, and good enough to scatter starting points.
-#[derive(Clone, Debug)]
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Rng {
-        Rng(seed)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u = self.uniform().max(1e-300);
-        let v = self.uniform();
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -439,19 +405,5 @@ mod tests {
             Err("boom")
         );
         assert_eq!(calls, 4);
-    }
-
-    #[test]
-    fn rng_is_deterministic_and_uniform_enough() {
-        let mut a = Rng::new(42);
-        let mut b = Rng::new(42);
-        let xs: Vec<f64> = (0..10_000).map(|_| a.uniform()).collect();
-        assert!(
-            xs.iter()
-                .zip((0..10_000).map(|_| b.uniform()))
-                .all(|(x, y)| *x == y)
-        );
-        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
-        assert!((mean - 0.5).abs() < 0.02);
     }
 }

@@ -8,9 +8,10 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use trex_constraints::Evaluator;
 
-use crate::optimise::{LevenbergMarquardt, NelderMead, Rng};
+use crate::optimise::{LevenbergMarquardt, NelderMead};
 use crate::pose::{params_from_pose, pose_from_params, rotation_angle};
 use crate::problem::{SolveError, SolverOptions, StageProblem, anchor_points};
+use trex_geometry::{SeededRng, SplitMix64};
 
 /// ReKep's weights (see notes/solver-reference.md).
 const W_CONSTRAINT: f64 = 200.0;
@@ -297,7 +298,7 @@ pub fn solve_subgoal(
 ) -> Result<SubgoalResult, SolveError> {
     let started = Instant::now();
     let mut objective = Objective::new(problem, start_q, options);
-    let mut rng = Rng::new(options.seed ^ hash(&problem.name));
+    let mut rng = SplitMix64::new(options.seed ^ hash(&problem.name));
     let budget = options.subgoal_evaluations.max(10);
 
     // Global phase: score the candidates, keep the best distinct few.
@@ -428,7 +429,7 @@ fn candidates(
     start: &Isometry3<f64>,
     warm: Option<&Isometry3<f64>>,
     options: &SolverOptions,
-    rng: &mut Rng,
+    rng: &mut SplitMix64,
 ) -> Vec<Isometry3<f64>> {
     let mut out = vec![*start];
     out.extend(warm.copied());
@@ -496,9 +497,9 @@ fn candidates(
     let wanted = options.global_samples.max(out.len());
     while out.len() < wanted {
         let p = Vector3::new(
-            rng.range(lo.x, hi.x),
-            rng.range(lo.y, hi.y),
-            rng.range(lo.z, hi.z),
+            rng.uniform(lo.x, hi.x),
+            rng.uniform(lo.y, hi.y),
+            rng.uniform(lo.z, hi.z),
         );
         let base = orientations[(rng.next_u64() % orientations.len() as u64) as usize];
         let spin = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.6;

@@ -5,9 +5,9 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use trex_constraints::{Rep, Reps};
+use trex_geometry::{SeededRng, SplitMix64};
 use trex_plan::Plan;
 use trex_robot::Robot;
-use trex_solver::optimise::Rng;
 use trex_solver::{BodyModel, CollisionWorld, Shape};
 
 pub struct Problem {
@@ -225,14 +225,14 @@ pub fn random_starts(robot: &Robot, world: &CollisionWorld, n: usize, seed: u64)
     let scene = world.view(&[]);
     let home = robot.home();
     let spread = [1.2, 0.5, 0.5, 0.6, 0.6, 1.5];
-    let mut rng = Rng::new(seed);
+    let mut rng = SplitMix64::new(seed);
     let mut out = Vec::with_capacity(n);
     let (mut frames, mut centres) = (Vec::new(), Vec::new());
     while out.len() < n {
         let q: Vec<f64> = home
             .iter()
             .zip(spread)
-            .map(|(h, s)| h + rng.range(-s, s))
+            .map(|(h, s)| h + rng.uniform(-s, s))
             .collect();
         if !robot.within_limits(&q) {
             continue;
@@ -264,10 +264,7 @@ pub fn trials() -> usize {
     if cfg!(debug_assertions) { 10 } else { 100 }
 }
 
+/// The median (NaN for no values), for reporting.
 pub fn median(values: &mut [f64]) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    values.sort_by(|a, b| a.total_cmp(b));
-    values[values.len() / 2]
+    trex_geometry::median(values).unwrap_or(f64::NAN)
 }
