@@ -6,7 +6,7 @@ use serde::Deserialize;
 use std::fs;
 use std::io;
 use std::path::{Path, PathBuf};
-use trex_geometry::{SeededRng, SplitMix64};
+use trex_geometry::{Isometry3, Point3, SeededRng, SplitMix64, isometry_from_row_major};
 use trex_plugin_api::{
     Intrinsics, Request,
     std_types::{ROption, RStr},
@@ -16,14 +16,20 @@ use trex_plugin_api::{
 /// that every tool call borrows the same buffers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Row-major RGB8.
     pub rgb: Vec<u8>,
     /// Row-major metres; 0 = no reading.
     pub depth: Vec<f32>,
+    /// The pinhole intrinsics of the images.
     pub intrinsics: Intrinsics,
-    pub world_from_camera: [f64; 16],
+    /// The camera's pose in the world (camera.json holds it as a row-major 4×4 matrix; the
+    /// plugin ABI's [`Request`] too, converted in [`Frame::request`]).
+    pub world_from_camera: Isometry3<f64>,
+    /// Metres per unit of `depth.png`.
     pub depth_scale: f64,
 }
 
@@ -137,16 +143,12 @@ impl Frame {
                 format!("{} is not a positive scale", camera.depth_scale),
             ));
         }
-        let world_from_camera = camera
+        let matrix = camera
             .world_from_camera
             .to_array()
             .map_err(|reason| field("world_from_camera", reason))?;
-        if let Some(problem) = trex_plugin_api::rigid_transform_problem(&world_from_camera) {
-            return Err(field(
-                "world_from_camera",
-                problem.replace("pose", "matrix"),
-            ));
-        }
+        let world_from_camera = isometry_from_row_major(&matrix)
+            .map_err(|e| field("world_from_camera", e.to_string()))?;
         let scale = camera.depth_scale;
         let depth = raw_depth
             .iter()
@@ -163,7 +165,8 @@ impl Frame {
         })
     }
 
-    /// A request borrowing this frame's buffers.
+    /// A request borrowing this frame's buffers. The one place a frame's pose becomes the
+    /// ABI's row-major array.
     pub fn request<'a>(&'a self, objects: &'a [RStr<'a>], instruction: &'a str) -> Request<'a> {
         Request {
             width: self.width,
@@ -171,7 +174,7 @@ impl Frame {
             rgb: self.rgb.as_slice().into(),
             depth: self.depth.as_slice().into(),
             intrinsics: self.intrinsics,
-            world_from_camera: self.world_from_camera,
+            world_from_camera: trex_geometry::row_major(&self.world_from_camera),
             roi: ROption::RNone,
             objects: objects.into(),
             instruction: instruction.into(),
@@ -179,7 +182,7 @@ impl Frame {
     }
 
     /// The world-frame point seen at pixel `(u, v)`, or `None` without a depth reading.
-    pub fn world_point(&self, u: u32, v: u32) -> Option<[f64; 3]> {
+    pub fn world_point(&self, u: u32, v: u32) -> Option<Point3<f64>> {
         if u >= self.width || v >= self.height {
             return None;
         }
@@ -188,12 +191,7 @@ impl Frame {
             return None;
         }
         let p = self.intrinsics.back_project(f64::from(u), f64::from(v), z);
-        let m = &self.world_from_camera;
-        Some([
-            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
-            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
-        ])
+        Some(self.world_from_camera * Point3::new(p.x, p.y, p.z))
     }
 
     /// Writes the frame directory the host reads: `rgb.png`, `depth.png` (16-bit, value =
@@ -242,8 +240,7 @@ impl Frame {
     }
 
     fn camera_json(&self) -> String {
-        let m = &self.world_from_camera;
-        let rows: Vec<&[f64]> = m.chunks(4).collect();
+        let rows = trex_geometry::rows(&self.world_from_camera);
         let json = serde_json::json!({
             "width": self.width,
             "height": self.height,
@@ -365,9 +362,10 @@ mod tests {
                 cx: 2.0,
                 cy: 1.5,
             },
-            world_from_camera: [
+            world_from_camera: isometry_from_row_major(&[
                 0.0, -1.0, 0.0, 0.3, 1.0, 0.0, 0.0, -0.2, 0.0, 0.0, 1.0, 0.8, 0.0, 0.0, 0.0, 1.0,
-            ],
+            ])
+            .expect("rigid"),
             depth_scale: 0.001,
         }
     }
@@ -381,10 +379,21 @@ mod tests {
         let _ = fs::remove_dir_all(&dir);
         assert_eq!(read.rgb, frame.rgb);
         assert_eq!(read.intrinsics, frame.intrinsics);
-        assert_eq!(read.world_from_camera, frame.world_from_camera);
+        // camera.json holds the pose as a 4×4 matrix, the frame as an isometry (a quaternion):
+        // the round trip through the matrix is exact up to rounding.
+        let moved = (read.world_from_camera.to_homogeneous()
+            - frame.world_from_camera.to_homogeneous())
+        .abs()
+        .max();
+        assert!(moved < 1e-15, "{moved}");
         for (a, b) in read.depth.iter().zip(&frame.depth) {
             assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
         assert_eq!(read.world_point(1, 1), None, "pixel 5 has no reading");
+        // Pixel (0, 0) at 0.5 m: (-0.01, -0.5 × 1.5 / 110, 0.5) in the camera, turned 90° about
+        // z and shifted.
+        let p = read.world_point(0, 0).expect("a reading");
+        let want = Point3::new(0.3 + 0.75 / 110.0, -0.2 - 0.01, 1.3);
+        assert!((p - want).norm() < 1e-6, "{p}");
     }
 }

@@ -54,7 +54,7 @@ fn plugin_path() -> PathBuf {
 /// small and the call overhead shows.
 fn roi_around(scene: &Scene, name: &str, half: u32) -> Roi {
     let top = scene.truth_top_center(name).expect("fixture object");
-    let (u, v) = scene.camera.project(top).expect("object in view");
+    let (u, v) = scene.camera.project(&top).expect("object in view");
     Roi {
         x: u as u32 - half,
         y: v as u32 - half,

@@ -218,7 +218,7 @@ pub fn write_frame(frame: &Frame, dir: &Path) -> Result<(), CropError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trex_plugin_api::{IDENTITY, Point3};
+    use trex_plugin_api::Point3;
 
     fn full() -> Frame {
         let (width, height) = (8u32, 6u32);
@@ -233,7 +233,7 @@ mod tests {
                 cx: 3.5,
                 cy: 2.5,
             },
-            world_from_camera: IDENTITY,
+            world_from_camera: trex_geometry::Isometry3::identity(),
             depth_scale: 0.001,
         }
     }

@@ -5,6 +5,8 @@
 use image::{Rgb, RgbImage};
 use serde_json::Value;
 use trex_frame::Frame;
+use trex_geometry::{Point3, Vector3};
+use trex_render::Camera;
 
 const LABEL: Rgb<u8> = Rgb([255, 255, 255]);
 const SHADOW: Rgb<u8> = Rgb([0, 0, 0]);
@@ -18,7 +20,7 @@ const AXIS_M: f64 = 0.05;
 pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
     let mut img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
         .unwrap_or_else(|| RgbImage::new(frame.width, frame.height));
-    let project = Projector::new(frame);
+    let camera = camera(frame);
     for result in results {
         let Some(objects) = result.get("objects").and_then(Value::as_object) else {
             continue;
@@ -28,7 +30,7 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
             match rep.get("kind").and_then(Value::as_str) {
                 Some("points") => {
                     for p in rep["points"].as_array().into_iter().flatten() {
-                        if let Some(px) = point(p).and_then(|p| project.pixel(p)) {
+                        if let Some(px) = point(p).and_then(|p| camera.project(&p)) {
                             disc(&mut img, px, 4, SHADOW);
                             disc(&mut img, px, 3, POINT);
                             anchor.get_or_insert(px);
@@ -38,8 +40,8 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
                 Some("vectors") => {
                     for v in rep["vectors"].as_array().into_iter().flatten() {
                         let (Some(a), Some(b)) = (
-                            point(&v["start"]).and_then(|p| project.pixel(p)),
-                            point(&v["end"]).and_then(|p| project.pixel(p)),
+                            point(&v["start"]).and_then(|p| camera.project(&p)),
+                            point(&v["end"]).and_then(|p| camera.project(&p)),
                         ) else {
                             continue;
                         };
@@ -51,17 +53,13 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
                     let Some(m) = pose(&rep["pose"]) else {
                         continue;
                     };
-                    let origin = [m[0][3], m[1][3], m[2][3]];
-                    let Some(o) = project.pixel(origin) else {
+                    let origin = Point3::new(m[0][3], m[1][3], m[2][3]);
+                    let Some(o) = camera.project(&origin) else {
                         continue;
                     };
                     for (axis, color) in AXES.iter().enumerate() {
-                        let tip = [
-                            origin[0] + AXIS_M * m[0][axis],
-                            origin[1] + AXIS_M * m[1][axis],
-                            origin[2] + AXIS_M * m[2][axis],
-                        ];
-                        if let Some(t) = project.pixel(tip) {
+                        let direction = Vector3::new(m[0][axis], m[1][axis], m[2][axis]);
+                        if let Some(t) = camera.project(&(origin + direction * AXIS_M)) {
                             thick_line(&mut img, o, t, *color);
                         }
                     }
@@ -77,60 +75,23 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
     img
 }
 
-struct Projector {
-    /// camera_from_world, row-major 3×4.
-    m: [[f64; 4]; 3],
-    fx: f64,
-    fy: f64,
-    cx: f64,
-    cy: f64,
-}
-
-impl Projector {
-    fn new(frame: &Frame) -> Projector {
-        let w = &frame.world_from_camera;
-        // The inverse of a rigid transform: Rᵀ, −Rᵀt.
-        let r = |i: usize, j: usize| w[4 * i + j];
-        let t = [w[3], w[7], w[11]];
-        let mut m = [[0.0; 4]; 3];
-        for (i, row) in m.iter_mut().enumerate() {
-            for (j, cell) in row.iter_mut().take(3).enumerate() {
-                *cell = r(j, i);
-            }
-            row[3] = -(r(0, i) * t[0] + r(1, i) * t[1] + r(2, i) * t[2]);
-        }
-        let k = &frame.intrinsics;
-        Projector {
-            m,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-        }
-    }
-
-    fn pixel(&self, p: [f64; 3]) -> Option<(f64, f64)> {
-        let c: Vec<f64> = self
-            .m
-            .iter()
-            .map(|row| row[0] * p[0] + row[1] * p[1] + row[2] * p[2] + row[3])
-            .collect();
-        (c[2] > 1e-6).then(|| {
-            (
-                self.fx * c[0] / c[2] + self.cx,
-                self.fy * c[1] / c[2] + self.cy,
-            )
-        })
+/// The frame's camera: where a world point appears in the image.
+fn camera(frame: &Frame) -> Camera {
+    Camera {
+        width: frame.width,
+        height: frame.height,
+        intrinsics: frame.intrinsics,
+        world_from_camera: frame.world_from_camera,
     }
 }
 
-fn point(v: &Value) -> Option<[f64; 3]> {
+fn point(v: &Value) -> Option<Point3<f64>> {
     let a = v.as_array()?;
-    Some([
+    Some(Point3::new(
         a.first()?.as_f64()?,
         a.get(1)?.as_f64()?,
         a.get(2)?.as_f64()?,
-    ])
+    ))
 }
 
 fn pose(v: &Value) -> Option<[[f64; 4]; 3]> {
@@ -296,7 +257,7 @@ mod tests {
                 cx: 32.0,
                 cy: 24.0,
             },
-            world_from_camera: trex_plugin_api::IDENTITY,
+            world_from_camera: trex_geometry::Isometry3::identity(),
             depth_scale: 0.001,
         };
         // 0.1 m right of the axis at 1 m: 5 px right of the centre.

@@ -16,11 +16,11 @@ use std::path::Path;
 use std::time::Instant;
 use trex_constraints::Reps;
 use trex_frame::Frame;
+use trex_geometry::{SeededRng, XorShift64};
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
 use trex_sim::execute::{Event, ExecOptions, execute};
 use trex_sim::render::{Camera, render};
-use trex_sim::rng::Rng;
 use trex_sim::{Scene, Verdict, World};
 use trex_solver::{PlanTrajectory, SolverOptions, solve_plan};
 
@@ -412,7 +412,7 @@ struct SimSetup {
 impl SimSetup {
     fn new(scene: &Scene, seed: Option<u64>) -> Result<SimSetup, PipelineError> {
         let scene = match seed {
-            Some(s) => scene.randomized(&mut Rng::new(s)),
+            Some(s) => scene.randomized(&mut XorShift64::new(s)),
             None => scene.clone(),
         };
         let robot = scene_robot(&scene)?;
@@ -434,10 +434,12 @@ impl SimSetup {
         for _ in 0..60 {
             world.step(&tcp);
         }
-        let camera = Camera::from_spec(&scene.camera);
-        let mut noise_rng = Rng::new(seed.unwrap_or(0) ^ 0x5eed);
-        let noise = (scene.camera.depth_noise_m > 0.0)
-            .then_some((scene.camera.depth_noise_m, &mut noise_rng));
+        let camera = scene.camera.camera();
+        let mut noise_rng = XorShift64::new(seed.unwrap_or(0) ^ 0x5eed);
+        let noise = (scene.camera.depth_noise_m > 0.0).then_some((
+            scene.camera.depth_noise_m,
+            &mut noise_rng as &mut dyn SeededRng,
+        ));
         let frame = render(&camera, &scene.table, &world.drawables(false), noise);
         Ok(SimSetup {
             scene,

@@ -148,7 +148,7 @@ mod tests {
                 cx: 1.0,
                 cy: 0.5,
             },
-            world_from_camera: trex_plugin_api::IDENTITY,
+            world_from_camera: trex_geometry::Isometry3::identity(),
             depth_scale: 0.001,
         }
     }

@@ -4,6 +4,7 @@
 use std::path::Path;
 use trex_constraints::Reps;
 use trex_frame::Frame;
+use trex_geometry::{isometry_from_row_major, row_major};
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
 use trex_solver::{CollisionWorld, PlanTrajectory, SolverOptions, cloud_from_depth, solve_plan};
@@ -112,7 +113,6 @@ pub fn collision_world(frame: Option<&Frame>, setup: &SolveSetup) -> CollisionWo
         world = world.with_table(height);
     }
     if let Some(frame) = frame {
-        let world_from_camera = isometry_from_row_major(&frame.world_from_camera);
         let k = &frame.intrinsics;
         let cloud = cloud_from_depth(
             &frame.depth,
@@ -122,12 +122,21 @@ pub fn collision_world(frame: Option<&Frame>, setup: &SolveSetup) -> CollisionWo
             k.fy,
             k.cx,
             k.cy,
-            &world_from_camera,
+            &cloud_pose(&frame.world_from_camera),
             setup.cloud_stride.max(1),
         );
         world = world.with_cloud(without_table(cloud, setup.table_height));
     }
     world
+}
+
+/// The camera pose the depth is back-projected with: the frame's pose through its 4×4 matrix
+/// and back (re-orthonormalised), bit for bit the pose the solver was always given, so that a
+/// seeded trial's collision world, and with it its trajectory, is the one its results were
+/// quoted with. (Differences of 1e-16 in the cloud move an optimised trajectory by up to 1e-7.)
+fn cloud_pose(world_from_camera: &Isometry3<f64>) -> Isometry3<f64> {
+    // The matrix of an isometry is rigid, so the fallback is never taken.
+    isometry_from_row_major(&row_major(world_from_camera)).unwrap_or(*world_from_camera)
 }
 
 /// Depth readings of the table top itself, within this of its plane, are the table: the plane
@@ -146,16 +155,4 @@ fn without_table(
             .collect(),
         None => cloud,
     }
-}
-
-/// A checked rigid row-major 4×4 (as frames hold) as an isometry; the rotation is projected
-/// onto the nearest exact rotation so rounding in camera.json cannot skew it.
-fn isometry_from_row_major(m: &[f64; 16]) -> Isometry3<f64> {
-    use trex_robot::{UnitQuaternion, Vector3};
-    let r = nalgebra::Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
-    let rotation = nalgebra::Rotation3::from_matrix(&r);
-    Isometry3::from_parts(
-        Vector3::new(m[3], m[7], m[11]).into(),
-        UnitQuaternion::from_rotation_matrix(&rotation),
-    )
 }

@@ -3,36 +3,18 @@
 //! Plugins answer in the camera frame; everything downstream of extraction is world.
 
 use serde_json::{Map, Value, json};
-use trex_plugin_api::{Extraction, Point3, Representation};
+use trex_geometry::{Isometry3, Matrix4, Point3};
+use trex_plugin_api::{Extraction, Representation};
 
-/// A row-major 4×4 rigid transform.
-pub type Matrix4 = [f64; 16];
-
-pub fn transform_point(m: &Matrix4, p: Point3) -> [f64; 3] {
-    [
-        m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
-        m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-        m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
-    ]
+/// `world_from_camera` applied to a camera-frame point of a plugin's answer.
+fn world_point(world_from_camera: &Matrix4<f64>, p: &trex_plugin_api::Point3) -> [f64; 3] {
+    let w = world_from_camera.transform_point(&Point3::new(p.x, p.y, p.z));
+    [w.x, w.y, w.z]
 }
 
-pub fn multiply(a: &Matrix4, b: &Matrix4) -> Matrix4 {
-    let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[4 * r + c] = (0..4).map(|k| a[4 * r + k] * b[4 * k + c]).sum();
-        }
-    }
-    out
-}
-
-pub fn rows(m: &Matrix4) -> [[f64; 4]; 4] {
-    [
-        [m[0], m[1], m[2], m[3]],
-        [m[4], m[5], m[6], m[7]],
-        [m[8], m[9], m[10], m[11]],
-        [m[12], m[13], m[14], m[15]],
-    ]
+/// The rows of a 4×4 matrix, as the JSON formats write poses.
+fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
 }
 
 /// One tool's result in the world frame, as `object → representation JSON`, in the order the
@@ -43,12 +25,15 @@ pub struct WorldExtraction {
 }
 
 impl WorldExtraction {
-    pub fn from_camera(extraction: &Extraction, world_from_camera: &Matrix4) -> Self {
+    pub fn from_camera(extraction: &Extraction, world_from_camera: &Isometry3<f64>) -> Self {
+        // As a matrix: a plugin's pose is rigid only within the ABI's tolerance, and is moved
+        // to the world as the plugin gave it (reading the representations projects it).
+        let world_from_camera = world_from_camera.to_homogeneous();
         let objects = extraction
             .objects
             .iter()
             .map(|o| {
-                let mut value = to_world_json(&o.representation, world_from_camera);
+                let mut value = to_world_json(&o.representation, &world_from_camera);
                 if let (Some(score), Value::Object(map)) = (o.score.into_option(), &mut value) {
                     map.insert("score".into(), json!(score));
                 }
@@ -65,21 +50,21 @@ impl WorldExtraction {
     }
 }
 
-fn to_world_json(representation: &Representation, w: &Matrix4) -> Value {
+fn to_world_json(representation: &Representation, w: &Matrix4<f64>) -> Value {
     match representation {
         Representation::Points(points) => {
-            let points: Vec<[f64; 3]> = points.iter().map(|p| transform_point(w, *p)).collect();
+            let points: Vec<[f64; 3]> = points.iter().map(|p| world_point(w, p)).collect();
             json!({"kind": "points", "points": points})
         }
         Representation::Vectors(vectors) => {
             let vectors: Vec<Value> = vectors
                 .iter()
-                .map(|v| json!({"start": transform_point(w, v.start), "end": transform_point(w, v.end)}))
+                .map(|v| json!({"start": world_point(w, &v.start), "end": world_point(w, &v.end)}))
                 .collect();
             json!({"kind": "vectors", "vectors": vectors})
         }
         Representation::Pose(pose) => {
-            json!({"kind": "pose", "pose": rows(&multiply(w, &pose.matrix))})
+            json!({"kind": "pose", "pose": rows(&(w * Matrix4::from_row_slice(&pose.matrix)))})
         }
         Representation::SubImage(s) => json!({
             "kind": "sub_image",
@@ -104,16 +89,24 @@ fn to_world_json(representation: &Representation, w: &Matrix4) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use trex_plugin_api::{Pose, Vector3};
+    use trex_geometry::nalgebra::Quaternion;
+    use trex_geometry::{Translation3, UnitQuaternion};
+    use trex_plugin_api::{Point3, Pose, Vector3};
 
-    const SHIFT_AND_TURN: Matrix4 = [
-        0.0, -1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0, 0.0, 1.0,
-    ];
+    /// A shift by (1, 2, 3) and the turn that takes x to y, y to z and z to x: a quaternion
+    /// of halves, whose matrix is exact.
+    fn shift_and_turn() -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(1.0, 2.0, 3.0),
+            UnitQuaternion::new_unchecked(Quaternion::new(0.5, 0.5, 0.5, 0.5)),
+        )
+    }
 
     #[test]
     fn points_vectors_and_poses_move_to_the_world() {
         let p = Point3::new(1.0, 0.0, 0.0);
-        assert_eq!(transform_point(&SHIFT_AND_TURN, p), [1.0, 3.0, 3.0]);
+        let m = shift_and_turn().to_homogeneous();
+        assert_eq!(world_point(&m, &p), [1.0, 3.0, 3.0]);
         let extraction = Extraction::new()
             .with("a", Representation::Points(vec![p].into()))
             .with(
@@ -132,13 +125,21 @@ mod tests {
                     matrix: trex_plugin_api::IDENTITY,
                 }),
             );
-        let world = WorldExtraction::from_camera(&extraction, &SHIFT_AND_TURN).to_json("T", 0.5);
+        let world = WorldExtraction::from_camera(&extraction, &shift_and_turn()).to_json("T", 0.5);
         assert_eq!(world["objects"]["a"]["points"], json!([[1.0, 3.0, 3.0]]));
         assert_eq!(
             world["objects"]["b"]["vectors"][0]["start"],
             json!([1.0, 2.0, 3.0])
         );
-        assert_eq!(world["objects"]["c"]["pose"], json!(rows(&SHIFT_AND_TURN)));
+        assert_eq!(
+            world["objects"]["c"]["pose"],
+            json!([
+                [0.0, 0.0, 1.0, 1.0],
+                [1.0, 0.0, 0.0, 2.0],
+                [0.0, 1.0, 0.0, 3.0],
+                [0.0, 0.0, 0.0, 1.0]
+            ])
+        );
         assert_eq!(world["elapsed_s"], json!(0.5));
     }
 }

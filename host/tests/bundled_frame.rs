@@ -19,7 +19,10 @@ fn the_bundled_blocks_frame_is_the_rendered_scene() {
         .map(|o| {
             (
                 o.name.clone(),
-                json!({"top_face_center": scene.truth_top_center(&o.name), "size": o.size}),
+                json!({
+                    "top_face_center": scene.truth_top_center(&o.name).map(<[f64; 3]>::from),
+                    "size": <[f64; 3]>::from(o.size),
+                }),
             )
         })
         .collect();

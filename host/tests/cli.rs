@@ -98,7 +98,7 @@ fn extract_finds_the_blocks_and_history_keeps_the_measured_mean() {
                 p[1].as_f64().unwrap(),
                 p[2].as_f64().unwrap(),
             ];
-            let truth = scene.truth_top_center(name).unwrap();
+            let truth: [f64; 3] = scene.truth_top_center(name).unwrap().into();
             let error = distance(p, truth);
             println!(
                 "{name}: world {p:?}, top-face centre {truth:?}, error {:.1} mm",
@@ -426,7 +426,7 @@ fn registry_paths_are_relative_to_the_registry_file_not_the_working_directory() 
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
     let pose = &json["objects"]["red block"]["pose"];
     let at = [0, 1, 2].map(|r| pose[r][3].as_f64().unwrap());
-    let truth = scene.object("red block").unwrap().center;
+    let truth: [f64; 3] = scene.object("red block").unwrap().center.into();
     assert!(distance(at, truth) < 0.005, "{at:?} vs {truth:?}");
 
     let out = run(&["check", "SE3PoseEstimator"]);

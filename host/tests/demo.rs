@@ -9,7 +9,6 @@ use serde_json::Value;
 use std::fs;
 use std::path::Path;
 use trex_sim::Scene;
-use trex_sim::render::Camera;
 
 fn registry() -> std::path::PathBuf {
     workspace().join("registry.d")
@@ -64,7 +63,7 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
 
     // The overlay's markers sit on the blocks' top faces, as the camera sees them.
     let scene = Scene::load(&workspace().join("host/assets/scenes/stack-blocks.toml")).unwrap();
-    let camera = Camera::from_spec(&scene.camera);
+    let camera = scene.camera.camera();
     let overlay = image::open(out.join("overlay.png")).unwrap().to_rgb8();
     for name in ["red block", "green block"] {
         let o = scene.object(name).unwrap();

@@ -11,9 +11,7 @@ mod common;
 
 use common::*;
 use serde_json::Value;
-use trex_conformance::fixtures::{
-    BoxObject, Camera, Scene, compound, invert_rigid, transform_direction,
-};
+use trex_conformance::fixtures::{BoxObject, Camera, Scene, compound};
 use trex_host::{Granularity, Registry, RegistryError, ToolResult};
 use trex_plugin_api::Representation;
 
@@ -168,10 +166,11 @@ fn fine_keeps_the_thin_bar_of_a_far_dumbbell_that_coarse_cuts() {
     assert!(fine_error * 4.0 < coarse_error);
 
     // The principal axis: the dumbbell's long axis at fine, a cube's arbitrary one at coarse.
-    let axis_truth = transform_direction(
-        &invert_rigid(&scene.camera.world_from_camera),
-        scene.parts(object)[0].axis(0),
-    );
+    let axis_truth: [f64; 3] = scene
+        .camera
+        .world_from_camera
+        .inverse_transform_vector(&scene.parts(object)[0].axis(0))
+        .into();
     let coarse = extract(
         &registry,
         "PrincipalAxisExtractor",
@@ -204,7 +203,7 @@ fn fine_finds_a_far_cube_below_coarses_minimum_area() {
     let scene = far_scene();
     let frame = scene.render();
     let object = "blue cube";
-    let truth = scene.truth_top_center(object).expect("in the scene");
+    let truth: [f64; 3] = scene.truth_top_center(object).expect("in the scene").into();
 
     let coarse = extract(
         &registry,
@@ -358,12 +357,9 @@ fn a_sub_image_cut_from_a_crop_is_placed_in_the_full_frame() {
     assert_eq!([u0, v0], inner.offset.map(f64::from), "{:?}", inner.offset);
     // The block's top centre lands inside it, by its own intrinsics.
     let top = scene.truth_top_center(object).expect("in the scene");
-    let p = trex_conformance::fixtures::transform_point(
-        &invert_rigid(&scene.camera.world_from_camera),
-        top,
-    );
+    let p = scene.camera.world_from_camera.inverse_transform_point(&top);
     let (u, v) = k
-        .project(trex_plugin_api::Point3::new(p[0], p[1], p[2]))
+        .project(trex_plugin_api::Point3::new(p.x, p.y, p.z))
         .expect("in front");
     assert!(
         (0.0..f64::from(inner.width)).contains(&u) && (0.0..f64::from(inner.height)).contains(&v),

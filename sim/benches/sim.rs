@@ -3,12 +3,11 @@
 
 use std::path::Path;
 use std::time::Instant;
-use trex_sim::render::{Camera, render};
+use trex_sim::render::render;
 use trex_sim::{Scene, World};
 
 fn median(mut xs: Vec<f64>) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    xs[xs.len() / 2]
+    trex_geometry::median(&mut xs).expect("timed at least once")
 }
 
 fn main() {
@@ -27,7 +26,7 @@ fn main() {
     for file in files {
         let scene = Scene::load(&file).unwrap_or_else(|e| panic!("{e}"));
         let mut world = World::new(&scene, &far);
-        let camera = Camera::from_spec(&scene.camera);
+        let camera = scene.camera.camera();
         let parts = world.drawables(false);
         let render_ms = median(
             (0..7)

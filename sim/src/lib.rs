@@ -11,7 +11,6 @@ pub mod check;
 pub mod execute;
 pub mod obj;
 pub mod render;
-pub mod rng;
 pub mod scene;
 pub mod world;
 

@@ -27,10 +27,11 @@
 //! ```
 
 use crate::check::Check;
-use crate::rng::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use trex_geometry::SeededRng;
+use trex_render::Camera;
 
 /// A scene file that could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -124,6 +125,21 @@ fn default_height() -> u32 {
 }
 fn default_focal() -> f64 {
     615.0
+}
+
+impl CameraSpec {
+    /// The camera this describes: at `eye` looking at `target`, the principal point in the
+    /// middle of the image.
+    pub fn camera(&self) -> Camera {
+        Camera::look_at(
+            self.eye,
+            self.target,
+            self.width,
+            self.height,
+            self.fx,
+            self.fy,
+        )
+    }
 }
 
 impl Default for CameraSpec {
@@ -518,7 +534,7 @@ impl Scene {
 
     /// The scene with every object's `random` offsets drawn from `rng`. Objects on a joint
     /// move with their parent: a parent's offset carries over to its children.
-    pub fn randomized(&self, rng: &mut Rng) -> Scene {
+    pub fn randomized(&self, rng: &mut impl SeededRng) -> Scene {
         let mut scene = self.clone();
         let mut moves: Vec<(String, Isometry3<f64>)> = Vec::new();
         for o in &mut scene.objects {

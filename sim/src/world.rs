@@ -33,12 +33,7 @@ pub mod gripper {
 }
 
 /// One part as the renderer needs it.
-#[derive(Clone)]
-pub struct Drawable {
-    pub shape: SharedShape,
-    pub pose: Isometry3<f64>,
-    pub color: [u8; 3],
-}
+pub use trex_render::Drawable;
 
 struct Part {
     body: RigidBodyHandle,

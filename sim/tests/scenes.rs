@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use trex_sim::render::{Camera, render};
+use trex_sim::render::render;
 use trex_sim::{Scene, World};
 
 fn scenes_dir() -> PathBuf {
@@ -31,7 +31,7 @@ fn far_tcp() -> nalgebra::Isometry3<f64> {
 fn every_scene_renders_its_objects_into_the_frame() {
     for scene in scenes() {
         let world = World::new(&scene, &far_tcp());
-        let camera = Camera::from_spec(&scene.camera);
+        let camera = scene.camera.camera();
         let start = Instant::now();
         let frame = render(&camera, &scene.table, &world.drawables(false), None);
         println!("{}: rendered in {:?}", scene.name, start.elapsed());
@@ -159,7 +159,7 @@ fn a_mesh_object_is_rendered_and_simulated_and_a_flat_mesh_is_refused() {
         z.abs() < 0.004,
         "the tetrahedron rests on the table: bottom at {z}"
     );
-    let camera = Camera::from_spec(&scene.camera);
+    let camera = scene.camera.camera();
     let frame = render(&camera, &scene.table, &world.drawables(false), None);
     let (u, v) = camera
         .project(&nalgebra::Point3::new(0.515, 0.015, 0.015))

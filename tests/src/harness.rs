@@ -84,8 +84,8 @@ pub fn median_call_s<P: Plugin>(
         tool.extract(&request, &host)?;
         times.push(start.elapsed().as_secs_f64());
     }
-    times.sort_by(f64::total_cmp);
-    Ok(times[times.len() / 2])
+    // At least one call was timed, so there is a median.
+    Ok(trex_geometry::median(&mut times).unwrap_or_default())
 }
 
 /// A plugin's `cargo bench`: the median of `calls` calls on the 640×480 workbench frame

@@ -19,10 +19,12 @@
 
 use serde_json::Value;
 use std::time::Duration;
+use trex_geometry::Vector3;
 use trex_plugin_api::{
     Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Representation,
     RepresentationKind, Request, Roi, export_plugin,
 };
+use trex_vision::abi;
 use trex_vision::config::Config;
 use trex_vision::geometry::{self, OutlierRejection, TopSurface};
 use trex_vision::segment::{
@@ -173,7 +175,7 @@ impl ColorBackend {
             .for_object(object));
         }
         OutlierRejection::default().retain_inliers(&mut points);
-        visual_centre(&points, &request.world_from_camera).ok_or_else(|| {
+        visual_centre(&points, &abi::up_in_camera(request)).ok_or_else(|| {
             PluginError::not_found(object, "no depth readings left after outlier rejection")
         })
     }
@@ -190,8 +192,7 @@ impl ColorBackend {
 /// Measured on the fixture blocks frame (camera ~48° down): the plain robust mean is
 /// 16–19 mm from the top-face centres, this centroid 3–4 mm (the residual is the upper strip
 /// of the front face that the height band admits).
-fn visual_centre(points: &[Point3], world_from_camera: &[f64; 16]) -> Option<Point3> {
-    let up = geometry::up_in_camera(world_from_camera);
+fn visual_centre(points: &[Point3], up: &Vector3<f64>) -> Option<Point3> {
     if geometry::looks_down(up) {
         TopSurface::default().centroid(points, up)
     } else {

@@ -40,12 +40,9 @@ fn the_point(result: &Extraction, object: &str) -> Point3 {
     }
 }
 
-fn to_world(m: &[f64; 16], p: Point3) -> [f64; 3] {
-    [
-        m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
-        m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-        m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
-    ]
+/// A camera-frame answer in the world frame.
+fn to_world(frame: &Frame, p: Point3) -> trex_geometry::Point3<f64> {
+    frame.world_from_camera * trex_geometry::Point3::new(p.x, p.y, p.z)
 }
 
 /// Each block's error to its top-face centre, metres, printed.
@@ -53,14 +50,10 @@ fn errors(scene: &Scene, frame: &Frame, result: &Extraction, label: &str) -> Vec
     BLOCKS
         .iter()
         .map(|block| {
-            let world = to_world(&frame.world_from_camera, the_point(result, block));
+            let world = to_world(frame, the_point(result, block));
             let truth = scene.truth_top_center(block).expect("a block of the scene");
-            let d = [
-                world[0] - truth[0],
-                world[1] - truth[1],
-                world[2] - truth[2],
-            ];
-            let err = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let d = world - truth;
+            let err = d.norm();
             println!(
                 "{label}: {block:12} error {:5.1} mm (dx {:+5.1}, dy {:+5.1}, dz {:+5.1} mm)",
                 1e3 * err,
@@ -105,7 +98,7 @@ fn a_region_of_interest_limits_the_search() {
     // A region around the red block only: the red block is found, the blue one is not.
     let (u, v) = scene
         .camera
-        .project(scene.truth_top_center("red block").expect("red"))
+        .project(&scene.truth_top_center("red block").expect("red"))
         .expect("in view");
     let roi = Roi {
         x: (u - 60.0) as u32,

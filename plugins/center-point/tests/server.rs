@@ -64,7 +64,7 @@ fn run(tool: &CenterPoint, frame: &Frame, objects: &[&str]) -> Result<Extraction
 fn prediction(scene: &Scene, name: &str, class: &str, confidence: f64) -> Value {
     let (x, y) = scene
         .camera
-        .project(scene.truth_top_center(name).expect("a block"))
+        .project(&scene.truth_top_center(name).expect("a block"))
         .expect("in view");
     json!({"x": x, "y": y, "width": 40, "height": 36, "class": class, "confidence": confidence})
 }
@@ -102,13 +102,8 @@ fn boxes_are_back_projected_and_the_request_carries_image_and_prompts() {
         let Some(Representation::Points(points)) = result.get(block) else {
             panic!("{block}: no points");
         };
-        let m = &frame.world_from_camera;
         let p = points[0];
-        let world = [
-            m[0] * p.x + m[1] * p.y + m[2] * p.z + m[3],
-            m[4] * p.x + m[5] * p.y + m[6] * p.z + m[7],
-            m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11],
-        ];
+        let world = frame.world_from_camera * trex_geometry::Point3::new(p.x, p.y, p.z);
         let truth = scene.truth_top_center(block).expect("a block");
         let err = (0..3)
             .map(|i| (world[i] - truth[i]).powi(2))

@@ -29,6 +29,7 @@ use trex_plugin_api::{
     Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Representation,
     RepresentationKind, Request, Vector3, export_plugin,
 };
+use trex_vision::abi;
 use trex_vision::cloud::{self, Pca, Vec3};
 use trex_vision::config::{Config, ConfigError};
 use trex_vision::geometry;
@@ -180,7 +181,7 @@ impl Plugin for PrincipalAxis {
                 .appearance(object)
                 .map_err(|e| e.for_object(object))?;
         }
-        let up = Vec3::from(geometry::up_in_camera(&request.world_from_camera));
+        let up = abi::up_in_camera(request);
         let mut result = Extraction::new();
         for object in objects {
             let (_, surface) = self.segmenter.object_surface(request, object)?;

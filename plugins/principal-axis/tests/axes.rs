@@ -2,9 +2,7 @@
 //! axis (the bar), signed by the configured rule.
 
 use serde_json::{Value, json};
-use trex_conformance::fixtures::{
-    BoxObject, Frame, Scene, compound, invert_rigid, transform_direction, with_depth_noise,
-};
+use trex_conformance::fixtures::{BoxObject, Frame, Scene, Vector3, compound, with_depth_noise};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Representation,
@@ -42,8 +40,11 @@ fn direction(result: &Extraction, object: &str) -> [f64; 3] {
 }
 
 /// The angle in degrees between a camera-frame direction and a world-frame one.
-fn angle_deg(scene: &Scene, camera_dir: [f64; 3], world_dir: [f64; 3]) -> f64 {
-    let truth = transform_direction(&invert_rigid(&scene.camera.world_from_camera), world_dir);
+fn angle_deg(scene: &Scene, camera_dir: [f64; 3], world_dir: impl Into<Vector3<f64>>) -> f64 {
+    let truth = scene
+        .camera
+        .world_from_camera
+        .inverse_transform_vector(&world_dir.into());
     let c: f64 = (0..3).map(|i| camera_dir[i] * truth[i]).sum();
     c.clamp(-1.0, 1.0).acos().to_degrees()
 }

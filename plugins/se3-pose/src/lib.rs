@@ -34,9 +34,10 @@ use nalgebra::Point3 as NPoint;
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 use trex_plugin_api::{
-    Extraction, Host, InputKind, Manifest, Plugin, PluginError, Pose, Representation,
-    RepresentationKind, Request, export_plugin,
+    Extraction, Host, InputKind, Manifest, Plugin, PluginError, Representation, RepresentationKind,
+    Request, export_plugin,
 };
+use trex_vision::abi;
 use trex_vision::cloud::{self, Pca, Vec3};
 use trex_vision::config::{Config, ConfigError, bad_value, object_key};
 use trex_vision::geometry;
@@ -204,9 +205,7 @@ impl Plugin for Se3Pose {
         let mut result = Extraction::new();
         for (object, model) in objects.iter().zip(models) {
             let estimate = self.estimate(request, object, model)?;
-            let pose = Pose {
-                matrix: icp::to_row_major(&estimate.pose),
-            };
+            let pose = abi::pose(&estimate.pose);
             result.push(
                 object,
                 Representation::Pose(pose),

@@ -3,7 +3,7 @@
 //! `se3-pose.toml` names them.
 
 use std::path::PathBuf;
-use trex_conformance::fixtures::{PlyEncoding, Scene, transform_point, write_ply};
+use trex_conformance::fixtures::{PlyEncoding, Point3, Scene, write_ply};
 
 /// (file, object of the workbench scene).
 const MODELS: [(&str, &str); 3] = [
@@ -44,7 +44,7 @@ fn the_committed_models_are_the_workbench_surfaces() {
             .iter()
             .map(|p| {
                 scene
-                    .surface_distance(object, transform_point(&pose, [p.x, p.y, p.z]))
+                    .surface_distance(object, &(pose * Point3::new(p.x, p.y, p.z)))
                     .expect("known")
             })
             .fold(0.0, f64::max);

@@ -5,8 +5,9 @@
 use serde_json::{Value, json};
 use std::path::Path;
 use trex_conformance::fixtures::{
-    Frame, PlyEncoding, Scene, compound, transform_point, with_depth_noise, write_ply,
+    Frame, Isometry3, PlyEncoding, Scene, compound, with_depth_noise, write_ply,
 };
+use trex_geometry::isometry_from_row_major;
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Representation,
@@ -64,28 +65,19 @@ fn tool_for(scene: &Scene, dir: &Path, extra: Value) -> Se3Pose {
     Se3Pose::open(&config).unwrap_or_else(|e| panic!("opens: {e}"))
 }
 
-fn pose(result: &Extraction, object: &str) -> [f64; 16] {
+fn pose(result: &Extraction, object: &str) -> Isometry3<f64> {
     match result.get(object) {
-        Some(Representation::Pose(p)) => p.matrix,
+        Some(Representation::Pose(p)) => {
+            isometry_from_row_major(&p.matrix).unwrap_or_else(|e| panic!("{object}: {e}"))
+        }
         other => panic!("{object}: expected a pose, got {other:?}"),
     }
 }
 
 /// Translation (m) and rotation (degrees) between an estimated and a true pose.
-fn errors(estimate: &[f64; 16], truth: &[f64; 16]) -> (f64, f64) {
-    let dt = ((estimate[3] - truth[3]).powi(2)
-        + (estimate[7] - truth[7]).powi(2)
-        + (estimate[11] - truth[11]).powi(2))
-    .sqrt();
-    // trace(Rᵀ_truth · R_estimate) = 1 + 2 cos θ.
-    let trace: f64 = (0..3)
-        .map(|i| {
-            (0..3)
-                .map(|k| truth[4 * k + i] * estimate[4 * k + i])
-                .sum::<f64>()
-        })
-        .sum();
-    let angle = ((trace - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees();
+fn errors(estimate: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
+    let dt = (estimate.translation.vector - truth.translation.vector).norm();
+    let angle = estimate.rotation.angle_to(&truth.rotation).to_degrees();
     (dt, angle)
 }
 
@@ -164,14 +156,13 @@ fn symmetric_cubes_land_on_their_surfaces() {
         // ADD-S: the mean distance from the posed model to the true surface. A cube has 24
         // right answers; any of them puts the model on the cube.
         let estimate = pose(&result, object);
-        let world_from_camera = frame.world_from_camera;
+        let world_from_object = frame.world_from_camera * estimate;
         let samples = scene.model_surface(object, 0.005).expect("cube");
         let mean: f64 = samples
             .iter()
             .map(|s| {
-                let cam = transform_point(&estimate, s.point);
                 scene
-                    .surface_distance(object, transform_point(&world_from_camera, cam))
+                    .surface_distance(object, &(world_from_object * s.point))
                     .expect("known")
             })
             .sum::<f64>()

@@ -2,7 +2,7 @@
 //! spread over the object's parts, bounded, in a stable order.
 
 use serde_json::{Value, json};
-use trex_conformance::fixtures::{BoxObject, Frame, Scene, invert_rigid, transform_point};
+use trex_conformance::fixtures::{self, BoxObject, Frame, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Point3, Representation,
@@ -34,23 +34,23 @@ fn tool(config: Value) -> SemanticKeypoints {
     SemanticKeypoints::open(&config).expect("opens")
 }
 
-fn world_points(frame: &Frame, result: &Extraction, object: &str) -> Vec<[f64; 3]> {
+fn world_points(frame: &Frame, result: &Extraction, object: &str) -> Vec<fixtures::Point3<f64>> {
     match result.get(object) {
         Some(Representation::Points(p)) => p
             .iter()
-            .map(|p: &Point3| transform_point(&frame.world_from_camera, [p.x, p.y, p.z]))
+            .map(|p: &Point3| frame.world_from_camera * fixtures::Point3::new(p.x, p.y, p.z))
             .collect(),
         other => panic!("{object}: expected points, got {other:?}"),
     }
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+fn dist(a: &fixtures::Point3<f64>, b: &fixtures::Point3<f64>) -> f64 {
+    (a - b).norm()
 }
 
 /// Which face of a box a point on it lies on: (axis, side), or `None` off its faces.
-fn face(part: &BoxObject, p: [f64; 3]) -> Option<(usize, i8)> {
-    let local = transform_point(&invert_rigid(&part.world_from_box()), p);
+fn face(part: &BoxObject, p: &fixtures::Point3<f64>) -> Option<(usize, i8)> {
+    let local = part.world_from_box().inverse_transform_point(p);
     (0..3).find_map(|a| {
         let h = part.size[a] / 2.0;
         ((local[a].abs() - h).abs() < 1.5e-3).then_some((a, if local[a] > 0.0 { 1 } else { -1 }))
@@ -67,12 +67,12 @@ fn keypoints_lie_on_the_surfaces_are_bounded_and_ordered() {
         let points = world_points(&frame, &result, object);
         let off = points
             .iter()
-            .map(|p| scene.surface_distance(object, *p).expect("known"))
+            .map(|p| scene.surface_distance(object, p).expect("known"))
             .fold(0.0, f64::max);
         let mut closest = f64::INFINITY;
         for (i, a) in points.iter().enumerate() {
             for b in &points[..i] {
-                closest = closest.min(dist(*a, *b));
+                closest = closest.min(dist(a, b));
             }
         }
         println!(
@@ -90,7 +90,7 @@ fn keypoints_lie_on_the_surfaces_are_bounded_and_ordered() {
         // Ordered by image row.
         let rows: Vec<f64> = points
             .iter()
-            .map(|p| scene.camera.project(*p).expect("in front").1.round())
+            .map(|p| scene.camera.project(p).expect("in front").1.round())
             .collect();
         assert!(
             rows.windows(2).all(|w| w[0] <= w[1]),
@@ -114,7 +114,7 @@ fn keypoints_spread_over_the_parts() {
         for (i, part) in scene.parts(object).iter().enumerate() {
             let on = points
                 .iter()
-                .filter(|p| part.surface_distance(**p) < 1.5e-3)
+                .filter(|p| part.surface_distance(p) < 1.5e-3)
                 .count();
             println!("{object}: part {i} ({:?}) has {on} keypoints", part.size);
             assert!(on >= 1, "{object} part {i}");
@@ -124,7 +124,7 @@ fn keypoints_spread_over_the_parts() {
         let part = scene.object(object).expect("cube");
         let mut faces: Vec<(usize, i8)> = world_points(&frame, &result, object)
             .iter()
-            .filter_map(|p| face(part, *p))
+            .filter_map(|p| face(part, p))
             .collect();
         faces.sort();
         faces.dedup();
@@ -144,12 +144,12 @@ fn depth_holes_keep_keypoints_on_the_surface_and_near_the_clean_ones() {
         let b = world_points(&frame, &holed, object);
         let off = b
             .iter()
-            .map(|p| scene.surface_distance(object, *p).expect("known"))
+            .map(|p| scene.surface_distance(object, p).expect("known"))
             .fold(0.0, f64::max);
         assert!(off < 0.001, "{object}: {off}");
         let moved = a
             .iter()
-            .map(|p| b.iter().map(|q| dist(*p, *q)).fold(f64::INFINITY, f64::min))
+            .map(|p| b.iter().map(|q| dist(p, q)).fold(f64::INFINITY, f64::min))
             .fold(0.0, f64::max);
         println!(
             "{object:14} clean {} / holed {} keypoints; farthest clean keypoint {:.1} mm from a holed one",

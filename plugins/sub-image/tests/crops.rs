@@ -1,7 +1,7 @@
 //! Crops on rendered fixture frames with known ground truth.
 
 use serde_json::json;
-use trex_conformance::fixtures::{Frame, Scene};
+use trex_conformance::fixtures::{Frame, Point3, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Representation, SubImage,
@@ -25,7 +25,7 @@ fn sub_image<'a>(result: &'a Extraction, object: &str) -> &'a SubImage {
 }
 
 /// The 8 corners of every box of the object, in the world.
-fn corners(scene: &Scene, object: &str) -> Vec<[f64; 3]> {
+fn corners(scene: &Scene, object: &str) -> Vec<Point3<f64>> {
     let mut out = Vec::new();
     for part in scene.parts(object) {
         for k in 0..8 {
@@ -35,11 +35,7 @@ fn corners(scene: &Scene, object: &str) -> Vec<[f64; 3]> {
             };
             let (x, y, z) = (part.axis(0), part.axis(1), part.axis(2));
             let (a, b, c) = (s(1, 0), s(2, 1), s(4, 2));
-            out.push([
-                part.center[0] + a * x[0] + b * y[0] + c * z[0],
-                part.center[1] + a * x[1] + b * y[1] + c * z[1],
-                part.center[2] + a * x[2] + b * y[2] + c * z[2],
-            ]);
+            out.push(part.center + x * a + y * b + z * c);
         }
     }
     out
@@ -67,12 +63,10 @@ fn each_crop_holds_the_whole_object_with_padding_and_matching_intrinsics() {
         // Every corner of the object, projected with the *crop's* intrinsics, lands inside
         // the crop at least the padding from its border, less two pixels: the mask holds
         // pixel centres, and the 3×3 opening trims the sharpest tips of the silhouette.
-        let cam_from_world =
-            trex_conformance::fixtures::invert_rigid(&scene.camera.world_from_camera);
         let mut margin = f64::INFINITY;
         for c in corners(&scene, object) {
-            let p = trex_conformance::fixtures::transform_point(&cam_from_world, c);
-            let p = trex_plugin_api::Point3::new(p[0], p[1], p[2]);
+            let p = scene.camera.world_from_camera.inverse_transform_point(&c);
+            let p = trex_plugin_api::Point3::new(p.x, p.y, p.z);
             let (u, v) = s.intrinsics.project(p).expect("in front");
             let (fu, fv) = frame.intrinsics.project(p).expect("in front");
             assert!((u + f64::from(x0) - fu).abs() < 1e-9 && (v + f64::from(y0) - fv).abs() < 1e-9);
@@ -106,7 +100,7 @@ fn a_crop_at_the_image_border_is_clipped() {
         .world_point(632, 300)
         .expect("the table is seen there");
     let mut scene = Scene::blocks();
-    scene.objects[0].center = [target[0], target[1], 0.025];
+    scene.objects[0].center = Point3::new(target.x, target.y, 0.025);
     let frame = scene.render();
     let tool = SubImageTool::open(&json!({})).expect("opens");
     let result = run(&tool, &frame, &["red block"]).expect("found");
@@ -146,7 +140,6 @@ fn an_upsampled_crop_is_the_same_view_with_more_pixels() {
     // 3×: every third output pixel (1, 4, 7, …) sits exactly on a source pixel centre.
     let tool =
         SubImageTool::open(&json!({"upsample": 3, "max_upsampled_px": 4096})).expect("opens");
-    let cam_from_world = trex_conformance::fixtures::invert_rigid(&scene.camera.world_from_camera);
     for object in OBJECTS {
         let base = run(&plain, &frame, &[object]).expect("found");
         let base = sub_image(&base, object);
@@ -160,8 +153,8 @@ fn an_upsampled_crop_is_the_same_view_with_more_pixels() {
         );
         // The object's corners land where the crop's pixels say.
         for c in corners(&scene, object) {
-            let p = trex_conformance::fixtures::transform_point(&cam_from_world, c);
-            let p = trex_plugin_api::Point3::new(p[0], p[1], p[2]);
+            let p = scene.camera.world_from_camera.inverse_transform_point(&c);
+            let p = trex_plugin_api::Point3::new(p.x, p.y, p.z);
             let (u, v) = s.intrinsics.project(p).expect("in front");
             let (bu, bv) = base.intrinsics.project(p).expect("in front");
             assert!(

@@ -2,7 +2,7 @@
 //! separated by the spacing, covering what is visible.
 
 use serde_json::json;
-use trex_conformance::fixtures::{Frame, Scene, transform_point};
+use trex_conformance::fixtures::{self, Frame, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Point3, Representation,
@@ -38,30 +38,30 @@ fn points<'a>(result: &'a Extraction, object: &str) -> &'a [Point3] {
     }
 }
 
-fn world(frame: &Frame, p: &Point3) -> [f64; 3] {
-    transform_point(&frame.world_from_camera, [p.x, p.y, p.z])
+fn world(frame: &Frame, p: &Point3) -> fixtures::Point3<f64> {
+    frame.world_from_camera * fixtures::Point3::new(p.x, p.y, p.z)
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+fn dist(a: &fixtures::Point3<f64>, b: &fixtures::Point3<f64>) -> f64 {
+    (a - b).norm()
 }
 
 /// Checks one frame's answer and returns (worst off-surface distance, worst coverage gap).
 fn check(scene: &Scene, frame: &Frame, result: &Extraction, label: &str) -> (f64, f64) {
     let (mut off, mut gap) = (0.0f64, 0.0f64);
     for object in OBJECTS {
-        let keypoints: Vec<[f64; 3]> = points(result, object)
+        let keypoints: Vec<fixtures::Point3<f64>> = points(result, object)
             .iter()
             .map(|p| world(frame, p))
             .collect();
         let worst_off = keypoints
             .iter()
-            .map(|k| scene.surface_distance(object, *k).expect("known"))
+            .map(|k| scene.surface_distance(object, k).expect("known"))
             .fold(0.0, f64::max);
         let mut closest = f64::INFINITY;
         for (i, a) in keypoints.iter().enumerate() {
             for b in &keypoints[..i] {
-                closest = closest.min(dist(*a, *b));
+                closest = closest.min(dist(a, b));
             }
         }
         // Coverage: every pixel inside the object's silhouette is within reach of a
@@ -71,7 +71,7 @@ fn check(scene: &Scene, frame: &Frame, result: &Extraction, label: &str) -> (f64
         // is all rim.
         let on = |u: u32, v: u32| {
             frame.world_point(u, v).is_some_and(|p| {
-                p[2] > 0.002 && scene.surface_distance(object, p).expect("known") < 0.001
+                p.z > 0.002 && scene.surface_distance(object, &p).expect("known") < 0.001
             })
         };
         let mut worst_gap = 0.0f64;
@@ -83,7 +83,7 @@ fn check(scene: &Scene, frame: &Frame, result: &Extraction, label: &str) -> (f64
                 if on(u, v) && on(u - 1, v) && on(u + 1, v) && on(u, v - 1) && on(u, v + 1) {
                     let nearest = keypoints
                         .iter()
-                        .map(|k| dist(*k, p))
+                        .map(|k| dist(k, &p))
                         .fold(f64::INFINITY, f64::min);
                     worst_gap = worst_gap.max(nearest);
                 }

@@ -1,6 +1,7 @@
 //! The frame a script runs on: an owned copy of the request's RGB-D image, shared by every
 //! operator of one run.
 
+use trex_geometry::{Isometry3, row_major};
 use trex_plugin_api::std_types::{ROption, RSlice};
 use trex_plugin_api::{Intrinsics, PluginError, Point3, Request, Roi};
 
@@ -15,7 +16,8 @@ pub struct ScriptFrame {
     rgb: Vec<u8>,
     depth: Vec<f32>,
     pub intrinsics: Intrinsics,
-    pub world_from_camera: [f64; 16],
+    /// The camera's pose in the world, converted from the request's matrix once.
+    pub world_from_camera: Isometry3<f64>,
     /// Where the caller expects the objects; the whole image when it gave no region.
     pub search_region: Roi,
     /// The objects asked for, each once, in order.
@@ -24,7 +26,7 @@ pub struct ScriptFrame {
 }
 
 impl ScriptFrame {
-    /// Copies `request`'s frame, after checking it is self-consistent.
+    /// Copies `request`'s frame, after checking it is self-consistent and its pose rigid.
     pub fn from_request(request: &Request<'_>) -> Result<ScriptFrame, PluginError> {
         request.check_frame()?;
         let mut objects: Vec<String> = Vec::new();
@@ -39,7 +41,7 @@ impl ScriptFrame {
             rgb: request.rgb.as_slice().to_vec(),
             depth: request.depth.as_slice().to_vec(),
             intrinsics: request.intrinsics,
-            world_from_camera: request.world_from_camera,
+            world_from_camera: trex_vision::abi::world_from_camera(request)?,
             search_region: request.search_region(),
             objects,
             instruction: request.instruction.as_str().to_string(),
@@ -54,7 +56,7 @@ impl ScriptFrame {
             rgb: self.rgb.as_slice().into(),
             depth: self.depth.as_slice().into(),
             intrinsics: self.intrinsics,
-            world_from_camera: self.world_from_camera,
+            world_from_camera: row_major(&self.world_from_camera),
             roi: ROption::RSome(self.search_region),
             objects: RSlice::from_slice(&[]),
             instruction: self.instruction.as_str().into(),
@@ -102,8 +104,7 @@ impl ScriptFrame {
 
     /// The world-frame height (z) of a camera-frame point.
     pub fn world_height(&self, p: Point3) -> f64 {
-        let m = &self.world_from_camera;
-        m[8] * p.x + m[9] * p.y + m[10] * p.z + m[11]
+        (self.world_from_camera * trex_geometry::Point3::new(p.x, p.y, p.z)).z
     }
 
     /// Whether any pixel of the search region has a depth reading.

@@ -4,7 +4,7 @@
 use serde_json::{Value, json};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use trex_conformance::fixtures::{BoxObject, Frame, Scene, invert_rigid, transform_point};
+use trex_conformance::fixtures::{BoxObject, Frame, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_vision_script::pixels::back_project;
 use trex_vision_script::{Limits, Sandbox, ScriptError, ScriptFrame};
@@ -50,8 +50,11 @@ fn the_red_blocks_top_face_centre_back_projects_within_a_centimetre() {
     );
     let p = back_project(&frame, [f(&value[0]), f(&value[1])], 2).expect("depth there");
     let truth = scene.truth_top_center("red block").expect("red block");
-    let truth = transform_point(&invert_rigid(&scene.camera.world_from_camera), truth);
-    let err = distance(p.to_array(), truth);
+    let truth = scene
+        .camera
+        .world_from_camera
+        .inverse_transform_point(&truth);
+    let err = distance(p.to_array(), [truth.x, truth.y, truth.z]);
     println!(
         "red block top-face centre: {:.1} mm from the truth",
         err * 1e3

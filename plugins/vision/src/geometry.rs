@@ -6,6 +6,7 @@
 //! skips missing readings and uses medians and MAD rather than means and standard deviations.
 
 use crate::mask::intersect;
+use trex_geometry::Vector3;
 pub use trex_geometry::{MAD_TO_SIGMA, median, median_and_mad, quantile};
 use trex_plugin_api::{Point3, Request, Roi};
 
@@ -81,23 +82,11 @@ pub fn robust_centroid(points: &[Point3], rejection: OutlierRejection) -> Option
     weighted_mean(&inliers, area_weight)
 }
 
-/// The world's up direction (+z) expressed in the camera frame, from a row-major
-/// `world_from_camera`: the third row of its rotation.
-pub fn up_in_camera(world_from_camera: &[f64; 16]) -> [f64; 3] {
-    let m = world_from_camera;
-    let up = [m[8], m[9], m[10]];
-    let norm = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
-    if norm > 0.0 {
-        [up[0] / norm, up[1] / norm, up[2] / norm]
-    } else {
-        up
-    }
-}
-
-/// Whether a camera with this up direction looks down on the scene, and so sees the top
-/// surfaces of objects: its viewing axis (camera +z) points below the horizon.
-pub fn looks_down(up: [f64; 3]) -> bool {
-    up[2] < 0.0
+/// Whether a camera with this up direction (world +z in the camera frame, see
+/// [`crate::abi::up_in_camera`]) looks down on the scene, and so sees the top surfaces of
+/// objects: its viewing axis (camera +z) points below the horizon.
+pub fn looks_down(up: &Vector3<f64>) -> bool {
+    up.z < 0.0
 }
 
 /// How to find an object's top surface among its points.
@@ -131,8 +120,8 @@ impl TopSurface {
     /// top centre. Keeping only the points near the highest level measured along `up` and
     /// averaging them over area gives the top face's centre for boxes and cylinders, and the
     /// centre of the cap for round objects.
-    pub fn centroid(&self, points: &[Point3], up: [f64; 3]) -> Option<Point3> {
-        let height = |p: &Point3| up[0] * p.x + up[1] * p.y + up[2] * p.z;
+    pub fn centroid(&self, points: &[Point3], up: &Vector3<f64>) -> Option<Point3> {
+        let height = |p: &Point3| up.dot(&Vector3::new(p.x, p.y, p.z));
         let mut heights: Vec<f64> = points.iter().map(height).collect();
         let top = quantile(&mut heights, self.top_quantile)?;
         let mut top_points = points.to_vec();
@@ -374,8 +363,10 @@ mod tests {
                 points.push(Point3::new(a, -0.025, 0.025 + b)); // front
             }
         }
-        let up = [0.0, 0.0, 1.0];
-        let top = TopSurface::default().centroid(&points, up).expect("points");
+        let up = Vector3::z();
+        let top = TopSurface::default()
+            .centroid(&points, &up)
+            .expect("points");
         let plain = weighted_mean(&points, |_| 1.0).expect("points");
         let err = |p: Point3| ((p.x).powi(2) + (p.y).powi(2) + (p.z - 0.05).powi(2)).sqrt();
         assert!(
@@ -390,14 +381,12 @@ mod tests {
     }
 
     #[test]
-    fn up_from_pose_and_looking_down() {
-        // A camera looking straight down: camera z = world -z, camera x = world x.
-        let down = [
-            1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0, 1.0,
-        ];
-        assert_eq!(up_in_camera(&down), [0.0, 0.0, -1.0]);
-        assert!(looks_down(up_in_camera(&down)));
-        assert!(!looks_down(up_in_camera(&IDENTITY)));
+    fn looking_down_is_up_pointing_away_from_the_view() {
+        // Straight down (camera z = world -z), and level (the identity pose).
+        assert!(looks_down(&Vector3::new(0.0, 0.0, -1.0)));
+        assert!(looks_down(&Vector3::new(0.0, -0.7, -0.7)));
+        assert!(!looks_down(&Vector3::z()));
+        assert!(!looks_down(&Vector3::new(0.0, -1.0, 0.0)));
     }
 
     #[test]

@@ -371,25 +371,6 @@ pub fn rotation_angle(a: &Pose, b: &Pose) -> f64 {
     a.rotation.angle_to(&b.rotation)
 }
 
-/// A pose as a row-major 4×4 matrix.
-pub fn to_row_major(pose: &Pose) -> [f64; 16] {
-    let m = pose.to_homogeneous();
-    let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[4 * r + c] = m[(r, c)];
-        }
-    }
-    out
-}
-
-/// A pose from a row-major 4×4 matrix (its rotation re-orthonormalised).
-pub fn from_row_major(m: &[f64; 16]) -> Pose {
-    let r = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
-    let rotation = UnitQuaternion::from_matrix(&r);
-    Isometry3::from_parts(Translation3::new(m[3], m[7], m[11]), rotation)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -493,7 +474,7 @@ mod tests {
     }
 
     #[test]
-    fn candidates_and_matrices() {
+    fn candidates_and_models() {
         assert_eq!(axis_rotations().len(), 24);
         let (points, normals) = box_model([0.12, 0.05, 0.03], 0.01);
         let model = Model::new(points, Some(normals)).expect("model");
@@ -501,10 +482,6 @@ mod tests {
         let c = pca_candidates(&model, &scene, &[0.0, 30.0]);
         assert_eq!(c.len(), 48);
         assert!(c.iter().any(|p| p.rotation.angle() < 1e-9));
-        let m = to_row_major(&truth());
-        assert_eq!(m[12..], [0.0, 0.0, 0.0, 1.0]);
-        let back = from_row_major(&m);
-        assert!(rotation_angle(&back, &truth()) < 1e-9);
         assert!(Model::new(vec![Vec3::zeros(); 3], None).is_err());
     }
 }

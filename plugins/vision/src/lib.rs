@@ -3,6 +3,8 @@
 //! Small, dependency-light building blocks that operate directly on a borrowed
 //! [`Request`](trex_plugin_api::Request):
 //!
+//! * [`abi`]: the request's `world_from_camera` and the plugins' poses as nalgebra types,
+//!   converted in this one place.
 //! * [`color`]: RGB→HSV, named colour ranges for the common colour words, explicit HSV ranges
 //!   from config, and a colour [`mask`](color::mask) over a region.
 //! * [`mask`]: a bitmask over a region of the image, with morphological opening.
@@ -26,6 +28,7 @@
 //! Everything here is deterministic and allocation-conscious: the per-pixel loops allocate
 //! nothing, so a plugin built from these parts stays within a few milliseconds on 640×480.
 
+pub mod abi;
 pub mod cloud;
 pub mod color;
 pub mod components;

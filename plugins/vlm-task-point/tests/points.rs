@@ -3,7 +3,7 @@
 
 use serde_json::json;
 use std::time::{Duration, Instant};
-use trex_conformance::fixtures::{Frame, Scene, invert_rigid, transform_point};
+use trex_conformance::fixtures::{Frame, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, ImageInput, LogLevel, OfflineServices, Plugin, PluginError,
@@ -44,7 +44,11 @@ fn points(result: &Extraction, object: &str) -> Vec<[f64; 3]> {
 /// The scene's truth for `object`'s top-face centre, in the camera frame.
 fn truth_in_camera(scene: &Scene, object: &str) -> [f64; 3] {
     let world = scene.truth_top_center(object).expect("in the scene");
-    transform_point(&invert_rigid(&scene.camera.world_from_camera), world)
+    let p = scene
+        .camera
+        .world_from_camera
+        .inverse_transform_point(&world);
+    [p.x, p.y, p.z]
 }
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -3,9 +3,7 @@
 
 use serde_json::json;
 use std::time::{Duration, Instant};
-use trex_conformance::fixtures::{
-    BoxObject, Frame, Scene, invert_rigid, transform_direction, transform_point,
-};
+use trex_conformance::fixtures::{BoxObject, Frame, Point3, Scene};
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, ImageInput, OfflineServices, Plugin, PluginError, Representation,
@@ -35,8 +33,12 @@ fn vectors(result: &Extraction, object: &str) -> Vec<Vector3> {
     }
 }
 
-fn camera(scene: &Scene, world: [f64; 3]) -> [f64; 3] {
-    transform_point(&invert_rigid(&scene.camera.world_from_camera), world)
+fn camera(scene: &Scene, world: Point3<f64>) -> [f64; 3] {
+    let p = scene
+        .camera
+        .world_from_camera
+        .inverse_transform_point(&world);
+    [p.x, p.y, p.z]
 }
 
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -103,8 +105,10 @@ fn a_bars_top_face_axis_is_within_5_degrees_of_the_bar() {
             v.end.z - v.start.z,
         ];
         let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let truth =
-            transform_direction(&invert_rigid(&scene.camera.world_from_camera), bar.axis(0));
+        let truth = scene
+            .camera
+            .world_from_camera
+            .inverse_transform_vector(&bar.axis(0));
         let c: f64 = (0..3).map(|i| d[i] / n * truth[i]).sum();
         let angle = c.abs().min(1.0).acos().to_degrees();
         println!(

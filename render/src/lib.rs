@@ -1,0 +1,513 @@
+//! # trex-render: the ray-cast RGB-D camera
+//!
+//! One renderer for the simulator's scenes and the conformance kit's fixture scenes: a
+//! pinhole [`Camera`], horizontal [`Plane`]s (a table top, the floor around it) and parry
+//! shapes with colours ([`Drawable`]) in, a [`Frame`] like a real camera's out — 8-bit RGB with
+//! Lambert shading, depth in metres quantised to a 16-bit image's millimetres, intrinsics and
+//! `world_from_camera` — optionally with Gaussian depth noise from a seeded generator.
+//!
+//! Only pixels inside a part's projected bounding box are tested against it, so a 640×480
+//! frame of a dozen objects costs tens of milliseconds.
+//!
+//! Frames: OpenCV camera axes (x right, y down, z forward); world z up, metres, radians.
+
+#![warn(missing_docs)]
+
+use parry3d_f64::query::Ray;
+use parry3d_f64::shape::SharedShape;
+use trex_frame::Frame;
+use trex_geometry::{
+    Isometry3, Point3, Rotation3, SeededRng, Translation3, UnitQuaternion, Vector3,
+    nalgebra::Matrix3,
+};
+use trex_plugin_api::Intrinsics;
+
+/// parry, re-exported: the shapes a [`Drawable`] is made of.
+pub use parry3d_f64;
+
+/// Depth images hold millimetres in 16 bits, as a RealSense writes them.
+pub const DEPTH_SCALE: f64 = 0.001;
+
+/// A pinhole camera in the world (OpenCV axes: x right, y down, z forward).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal lengths and principal point, pixels.
+    pub intrinsics: Intrinsics,
+    /// The camera's pose in the world.
+    pub world_from_camera: Isometry3<f64>,
+}
+
+impl Camera {
+    /// A `width`×`height` camera at `eye` looking at `target` with the image's up towards
+    /// world +z and the principal point in the middle of the image. Looking straight down or
+    /// up leaves "up" undefined; the image's up is then world +x.
+    pub fn look_at(
+        eye: impl Into<Point3<f64>>,
+        target: impl Into<Point3<f64>>,
+        width: u32,
+        height: u32,
+        fx: f64,
+        fy: f64,
+    ) -> Camera {
+        let (eye, target) = (eye.into().coords, target.into().coords);
+        let forward = (target - eye).normalize();
+        let mut right = forward.cross(&Vector3::z());
+        if right.norm() < 1e-9 {
+            right = forward.cross(&Vector3::x());
+        }
+        let right = right.normalize();
+        let down = forward.cross(&right);
+        let rotation =
+            Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[right, down, forward]));
+        Camera {
+            width,
+            height,
+            intrinsics: Intrinsics {
+                fx,
+                fy,
+                cx: f64::from(width) / 2.0,
+                cy: f64::from(height) / 2.0,
+            },
+            world_from_camera: Isometry3::from_parts(
+                Translation3::from(eye),
+                UnitQuaternion::from_rotation_matrix(&rotation),
+            ),
+        }
+    }
+
+    /// 640×480 with fx = fy = 615, roughly a RealSense D435i's colour stream.
+    pub fn d435i_like(eye: impl Into<Point3<f64>>, target: impl Into<Point3<f64>>) -> Camera {
+        Camera::look_at(eye, target, 640, 480, 615.0, 615.0)
+    }
+
+    /// The pixel `(u, v)` a world point projects to, or `None` unless it is in front of the
+    /// camera (at least a micrometre).
+    pub fn project(&self, world: &Point3<f64>) -> Option<(f64, f64)> {
+        let p = self.world_from_camera.inverse_transform_point(world);
+        (p.z > 1e-6).then(|| {
+            let k = &self.intrinsics;
+            (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy)
+        })
+    }
+
+    /// The ray through the centre of pixel `(u, v)` (integer coordinates, as the plugin API's
+    /// intrinsics assume), scaled so that its camera-frame z is 1: a hit's time of impact is
+    /// then its depth.
+    fn ray(&self, u: usize, v: usize) -> Ray {
+        let k = &self.intrinsics;
+        let d = self.world_from_camera.rotation
+            * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+        Ray::new(Point3::from(self.world_from_camera.translation.vector), d)
+    }
+}
+
+/// A shape the camera sees: a parry shape at a pose, in one colour.
+#[derive(Clone)]
+pub struct Drawable {
+    /// The shape in its own frame.
+    pub shape: SharedShape,
+    /// `world_from_shape`.
+    pub pose: Isometry3<f64>,
+    /// RGB before shading.
+    pub color: [u8; 3],
+}
+
+/// Which part of a horizontal plane exists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Extent {
+    /// Only the rectangle (a table top).
+    Inside,
+    /// Everything but the rectangle (the floor around a table).
+    Outside,
+}
+
+/// A horizontal plane at `height`, inside or outside an axis-aligned rectangle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    /// World z, metres.
+    pub height: f64,
+    /// The rectangle's x range, metres (inclusive).
+    pub x: [f64; 2],
+    /// The rectangle's y range, metres (inclusive).
+    pub y: [f64; 2],
+    /// Whether the plane is the rectangle or what lies around it.
+    pub extent: Extent,
+    /// RGB before shading.
+    pub color: [u8; 3],
+}
+
+impl Plane {
+    /// The time of impact of `ray` on the plane, if it meets the part that exists.
+    fn hit(&self, ray: &Ray) -> Option<f64> {
+        if ray.dir.z.abs() < 1e-12 {
+            return None;
+        }
+        let t = (self.height - ray.origin.z) / ray.dir.z;
+        let p = ray.point_at(t);
+        let in_rectangle =
+            (self.x[0]..=self.x[1]).contains(&p.x) && (self.y[0]..=self.y[1]).contains(&p.y);
+        (t > 0.0 && in_rectangle == (self.extent == Extent::Inside)).then_some(t)
+    }
+}
+
+/// How a scene looks apart from its geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Look {
+    /// What a ray that hits nothing shows, as it is (unshaded; it has no depth reading).
+    pub background: [u8; 3],
+    /// Towards the one light (need not be unit length).
+    pub light_towards: Vector3<f64>,
+    /// Light faces seen from behind (inside a mesh) like their front; otherwise a face turned
+    /// away from the light gets the ambient term only.
+    pub two_sided: bool,
+    /// Nothing further than this (metres along the camera axis) is seen.
+    pub max_range_m: f64,
+}
+
+/// The share of a surface's colour every face gets, lit or not.
+const AMBIENT: f64 = 0.45;
+/// The share that Lambert's cosine term scales (1 − [`AMBIENT`]).
+const DIFFUSE: f64 = 0.55;
+
+impl Look {
+    fn shade(&self, color: [u8; 3], normal: &Vector3<f64>, light: &Vector3<f64>) -> [u8; 3] {
+        let cosine = normal.dot(light);
+        let lambert = if self.two_sided {
+            cosine.abs()
+        } else {
+            cosine.max(0.0)
+        };
+        let k = AMBIENT + DIFFUSE * lambert;
+        color.map(|x| (f64::from(x) * k).round().clamp(0.0, 255.0) as u8)
+    }
+}
+
+/// Renders `parts` and `planes` from `camera`. With `noise`, every depth reading gets Gaussian
+/// noise of that many metres (standard deviation) drawn from the generator, pixel by pixel in
+/// row-major order, before quantisation.
+pub fn render(
+    camera: &Camera,
+    planes: &[Plane],
+    parts: &[Drawable],
+    look: &Look,
+    noise: Option<(f64, &mut dyn SeededRng)>,
+) -> Frame {
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    // Per pixel: camera z of the nearest hit, its colour and normal.
+    let mut z_buf = vec![f64::INFINITY; w * h];
+    let mut color = vec![look.background; w * h];
+    let mut normals = vec![Vector3::z(); w * h];
+    for v in 0..h {
+        for u in 0..w {
+            let ray = camera.ray(u, v);
+            let i = v * w + u;
+            for plane in planes {
+                if let Some(t) = plane.hit(&ray)
+                    && t < z_buf[i]
+                {
+                    z_buf[i] = t;
+                    color[i] = plane.color;
+                    normals[i] = Vector3::z();
+                }
+            }
+        }
+    }
+    for part in parts {
+        let Some((u0, u1, v0, v1)) = screen_rect(camera, part) else {
+            continue;
+        };
+        for v in v0..v1 {
+            for u in u0..u1 {
+                let i = v * w + u;
+                let ray = camera.ray(u, v);
+                if let Some(hit) = part.shape.cast_ray_and_get_normal(
+                    &part.pose,
+                    &ray,
+                    z_buf[i].min(look.max_range_m),
+                    true,
+                ) && hit.time_of_impact < z_buf[i]
+                {
+                    z_buf[i] = hit.time_of_impact;
+                    color[i] = part.color;
+                    normals[i] = hit.normal;
+                }
+            }
+        }
+    }
+    let light = look.light_towards.normalize();
+    let mut rgb = Vec::with_capacity(3 * w * h);
+    for ((c, n), z) in color.iter().zip(&normals).zip(&z_buf) {
+        if z.is_finite() {
+            rgb.extend(look.shade(*c, n, &light));
+        } else {
+            rgb.extend(look.background);
+        }
+    }
+    let mut noise = noise;
+    let depth = z_buf
+        .iter()
+        .map(|&z| {
+            if !z.is_finite() || z > look.max_range_m {
+                return 0.0;
+            }
+            let z = match noise.as_mut() {
+                Some((sigma, rng)) if *sigma > 0.0 => z + *sigma * rng.normal(),
+                _ => z,
+            };
+            quantise_depth(z)
+        })
+        .collect();
+    Frame {
+        width: camera.width,
+        height: camera.height,
+        rgb,
+        depth,
+        intrinsics: camera.intrinsics,
+        world_from_camera: camera.world_from_camera,
+        depth_scale: DEPTH_SCALE,
+    }
+}
+
+/// Rounds a depth to what a 16-bit depth image in [`DEPTH_SCALE`] units holds (0, no reading,
+/// outside its range), so that writing and reading the frame is lossless.
+pub fn quantise_depth(z: f64) -> f32 {
+    let steps = (z / DEPTH_SCALE).round();
+    if !(1.0..=f64::from(u16::MAX)).contains(&steps) {
+        return 0.0;
+    }
+    (steps * DEPTH_SCALE) as f32
+}
+
+/// The pixel rectangle `[u0, u1) × [v0, v1)` a part's bounding box covers.
+fn screen_rect(camera: &Camera, part: &Drawable) -> Option<(usize, usize, usize, usize)> {
+    let aabb = part.shape.compute_aabb(&part.pose);
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    let (mut u0, mut u1, mut v0, mut v1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for corner in aabb.vertices() {
+        match camera.project(&corner) {
+            Some((u, v)) => {
+                u0 = u0.min(u);
+                u1 = u1.max(u);
+                v0 = v0.min(v);
+                v1 = v1.max(v);
+            }
+            // A corner behind the camera: the box may cover anything.
+            None => return Some((0, camera.width as usize, 0, camera.height as usize)),
+        }
+    }
+    let clamp = |x: f64, hi: f64| x.clamp(0.0, hi) as usize;
+    let rect = (
+        clamp(u0.floor() - 1.0, w),
+        clamp(u1.ceil() + 2.0, w),
+        clamp(v0.floor() - 1.0, h),
+        clamp(v1.ceil() + 2.0, h),
+    );
+    (rect.0 < rect.1 && rect.2 < rect.3).then_some(rect)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use trex_geometry::{SplitMix64, XorShift64};
+
+    const LIGHT_FROM_ABOVE: Look = Look {
+        background: [1, 2, 3],
+        light_towards: Vector3::new(0.0, 0.0, 1.0),
+        two_sided: false,
+        max_range_m: 6.0,
+    };
+
+    /// 64×48, 1 m above the origin looking straight down (the image's up is world +x).
+    fn overhead() -> Camera {
+        Camera::look_at([0.0, 0.0, 1.0], [0.0, 0.0, 0.0], 64, 48, 60.0, 60.0)
+    }
+
+    fn cube(centre: [f64; 3], half: f64, color: [u8; 3]) -> Drawable {
+        Drawable {
+            shape: SharedShape::cuboid(half, half, half),
+            pose: Isometry3::translation(centre[0], centre[1], centre[2]),
+            color,
+        }
+    }
+
+    fn pixel(frame: &Frame, u: u32, v: u32) -> ([u8; 3], f32) {
+        let i = (v * frame.width + u) as usize;
+        let rgb = [frame.rgb[3 * i], frame.rgb[3 * i + 1], frame.rgb[3 * i + 2]];
+        (rgb, frame.depth[i])
+    }
+
+    #[test]
+    fn a_box_is_seen_at_its_depth_in_its_lit_colour() {
+        let camera = overhead();
+        let frame = render(
+            &camera,
+            &[],
+            &[cube([0.0, 0.0, 0.0], 0.1, [200, 100, 50])],
+            &LIGHT_FROM_ABOVE,
+            None,
+        );
+        // The top face (z = 0.1) faces the light: full colour, 0.9 m away.
+        assert_eq!(pixel(&frame, 32, 24), ([200, 100, 50], 0.9));
+        assert_eq!(frame.world_from_camera, camera.world_from_camera);
+        assert_eq!(frame.depth_scale, DEPTH_SCALE);
+        // The corner pixels look past the cube at nothing: the background, unshaded.
+        assert_eq!(pixel(&frame, 0, 0), ([1, 2, 3], 0.0));
+    }
+
+    #[test]
+    fn the_camera_looks_where_it_is_pointed() {
+        let camera = Camera::d435i_like([1.0, 0.0, 0.5], [0.0, 0.0, 0.0]);
+        let (u, v) = camera.project(&Point3::origin()).expect("in front");
+        assert!(
+            (u - 320.0).abs() < 1e-9 && (v - 240.0).abs() < 1e-9,
+            "{u} {v}"
+        );
+        // Looking along -x: world +y is on the image's right, world +z towards its top.
+        let (u_right, _) = camera
+            .project(&Point3::new(0.0, 0.1, 0.0))
+            .expect("in front");
+        let (_, v_up) = camera
+            .project(&Point3::new(0.0, 0.0, 0.1))
+            .expect("in front");
+        assert!(u_right > 320.0 && v_up < 240.0);
+        assert_eq!(camera.project(&Point3::new(2.0, 0.0, 0.5)), None, "behind");
+        // Straight down, the image's up is world +x.
+        let (_, v) = overhead()
+            .project(&Point3::new(0.1, 0.0, 0.0))
+            .expect("below");
+        assert!(v < 24.0, "{v}");
+    }
+
+    #[test]
+    fn a_plane_exists_inside_or_outside_its_rectangle() {
+        let table = Plane {
+            height: 0.0,
+            x: [-0.1, 0.1],
+            y: [-0.1, 0.1],
+            extent: Extent::Inside,
+            color: [100, 100, 100],
+        };
+        let floor = Plane {
+            height: -0.5,
+            extent: Extent::Outside,
+            color: [50, 60, 70],
+            ..table
+        };
+        let frame = render(&overhead(), &[table, floor], &[], &LIGHT_FROM_ABOVE, None);
+        assert_eq!(pixel(&frame, 32, 24), ([100, 100, 100], 1.0));
+        assert_eq!(pixel(&frame, 0, 0), ([50, 60, 70], 1.5));
+    }
+
+    #[test]
+    fn one_sided_light_leaves_a_face_turned_away_ambient_two_sided_lights_it() {
+        // From below, the cube's bottom face points away from a light above.
+        let below = Camera::look_at([0.0, 0.0, -1.0], [0.0, 0.0, 0.0], 64, 48, 60.0, 60.0);
+        let part = [cube([0.0, 0.0, 0.0], 0.1, [200, 100, 50])];
+        let one = render(&below, &[], &part, &LIGHT_FROM_ABOVE, None);
+        assert_eq!(pixel(&one, 32, 24).0, [90, 45, 23]);
+        let look = Look {
+            two_sided: true,
+            ..LIGHT_FROM_ABOVE
+        };
+        let two = render(&below, &[], &part, &look, None);
+        assert_eq!(pixel(&two, 32, 24).0, [200, 100, 50]);
+    }
+
+    #[test]
+    fn nothing_beyond_the_range_is_seen() {
+        let far = [cube([0.0, 0.0, -7.0], 0.5, [200, 100, 50])];
+        let frame = render(&overhead(), &[], &far, &LIGHT_FROM_ABOVE, None);
+        assert_eq!(pixel(&frame, 32, 24), ([1, 2, 3], 0.0));
+        let look = Look {
+            max_range_m: f64::INFINITY,
+            ..LIGHT_FROM_ABOVE
+        };
+        let frame = render(&overhead(), &[], &far, &look, None);
+        assert_eq!(pixel(&frame, 32, 24), ([200, 100, 50], 7.5));
+    }
+
+    /// Culling by the projected bounding box is an optimisation: casting every pixel against
+    /// every part gives the same frame, also for a part partly behind the camera.
+    #[test]
+    fn culling_changes_no_pixel() {
+        let camera = Camera::d435i_like([0.6, 0.0, 0.3], [0.0, 0.0, 0.0]);
+        let parts = [
+            cube([0.0, 0.0, 0.0], 0.05, [200, 30, 30]),
+            cube([0.05, 0.04, 0.02], 0.05, [30, 200, 30]),
+            Drawable {
+                shape: SharedShape::ball(0.03),
+                pose: Isometry3::translation(-0.1, -0.1, 0.05),
+                color: [30, 30, 200],
+            },
+            // Around the camera: some corners behind it.
+            cube([0.6, 0.05, 0.3], 0.2, [90, 90, 90]),
+        ];
+        let look = Look {
+            two_sided: true,
+            ..LIGHT_FROM_ABOVE
+        };
+        let culled = render(&camera, &[], &parts, &look, None);
+        let light = look.light_towards.normalize();
+        for v in 0..camera.height as usize {
+            for u in 0..camera.width as usize {
+                let ray = camera.ray(u, v);
+                let nearest = parts
+                    .iter()
+                    .filter_map(|p| {
+                        p.shape
+                            .cast_ray_and_get_normal(&p.pose, &ray, look.max_range_m, true)
+                            .map(|hit| (hit, p.color))
+                    })
+                    .min_by(|a, b| a.0.time_of_impact.total_cmp(&b.0.time_of_impact));
+                let want = match nearest {
+                    Some((hit, c)) => (
+                        look.shade(c, &hit.normal, &light),
+                        quantise_depth(hit.time_of_impact),
+                    ),
+                    None => (look.background, 0.0),
+                };
+                assert_eq!(pixel(&culled, u as u32, v as u32), want, "pixel {u}, {v}");
+            }
+        }
+    }
+
+    #[test]
+    fn noise_is_drawn_from_the_generator_given() {
+        let camera = overhead();
+        let part = [cube([0.0, 0.0, 0.0], 0.5, [200, 100, 50])];
+        let noisy = |rng: &mut dyn SeededRng| {
+            render(&camera, &[], &part, &LIGHT_FROM_ABOVE, Some((0.01, rng)))
+        };
+        let a = noisy(&mut XorShift64::new(1));
+        assert_eq!(a, noisy(&mut XorShift64::new(1)));
+        assert_ne!(a, noisy(&mut XorShift64::new(2)));
+        assert_ne!(a, noisy(&mut SplitMix64::new(1)));
+        let clean = render(&camera, &[], &part, &LIGHT_FROM_ABOVE, None);
+        assert_eq!(a.rgb, clean.rgb);
+        let moved: Vec<f32> = a
+            .depth
+            .iter()
+            .zip(&clean.depth)
+            .map(|(x, y)| x - y)
+            .collect();
+        assert!(moved.iter().any(|d| d.abs() > 0.0));
+        assert!(moved.iter().all(|d| d.abs() < 0.06), "within 6σ");
+    }
+
+    #[test]
+    fn depth_is_quantised_to_what_a_16_bit_image_holds() {
+        assert_eq!(quantise_depth(0.12345), 0.123);
+        assert_eq!(quantise_depth(0.0004), 0.0);
+        assert_eq!(quantise_depth(70.0), 0.0);
+        assert_eq!(quantise_depth(f64::NAN), 0.0);
+    }
+}
