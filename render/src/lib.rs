@@ -93,15 +93,33 @@ impl Camera {
             (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy)
         })
     }
+}
+
+/// The rays through a camera's pixels, with what they share taken out of the camera once
+/// (the loops below cast hundreds of thousands).
+struct Rays {
+    eye: Point3<f64>,
+    rotation: UnitQuaternion<f64>,
+    k: Intrinsics,
+}
+
+impl Rays {
+    fn new(camera: &Camera) -> Rays {
+        Rays {
+            eye: Point3::from(camera.world_from_camera.translation.vector),
+            rotation: camera.world_from_camera.rotation,
+            k: camera.intrinsics,
+        }
+    }
 
     /// The ray through the centre of pixel `(u, v)` (integer coordinates, as the plugin API's
     /// intrinsics assume), scaled so that its camera-frame z is 1: a hit's time of impact is
     /// then its depth.
-    fn ray(&self, u: usize, v: usize) -> Ray {
-        let k = &self.intrinsics;
-        let d = self.world_from_camera.rotation
-            * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
-        Ray::new(Point3::from(self.world_from_camera.translation.vector), d)
+    fn at(&self, u: usize, v: usize) -> Ray {
+        let k = &self.k;
+        let d =
+            self.rotation * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+        Ray::new(self.eye, d)
     }
 }
 
@@ -197,13 +215,17 @@ pub fn render(
     noise: Option<(f64, &mut dyn SeededRng)>,
 ) -> Frame {
     let (w, h) = (camera.width as usize, camera.height as usize);
-    // Per pixel: camera z of the nearest hit, its colour and normal.
+    let light = look.light_towards.normalize();
+    // Per pixel: camera z of the nearest hit, its colour and normal. A miss keeps the light's
+    // own direction as its normal: lit head-on (the cosine is 1 within an ulp, which rounding
+    // to 8 bits cannot see), it shows the background as it is, with no branch per pixel.
     let mut z_buf = vec![f64::INFINITY; w * h];
     let mut color = vec![look.background; w * h];
-    let mut normals = vec![Vector3::z(); w * h];
+    let mut normals = vec![light; w * h];
+    let rays = Rays::new(camera);
     for v in 0..h {
         for u in 0..w {
-            let ray = camera.ray(u, v);
+            let ray = rays.at(u, v);
             let i = v * w + u;
             for plane in planes {
                 if let Some(t) = plane.hit(&ray)
@@ -223,7 +245,7 @@ pub fn render(
         for v in v0..v1 {
             for u in u0..u1 {
                 let i = v * w + u;
-                let ray = camera.ray(u, v);
+                let ray = rays.at(u, v);
                 if let Some(hit) = part.shape.cast_ray_and_get_normal(
                     &part.pose,
                     &ray,
@@ -238,14 +260,9 @@ pub fn render(
             }
         }
     }
-    let light = look.light_towards.normalize();
     let mut rgb = Vec::with_capacity(3 * w * h);
-    for ((c, n), z) in color.iter().zip(&normals).zip(&z_buf) {
-        if z.is_finite() {
-            rgb.extend(look.shade(*c, n, &light));
-        } else {
-            rgb.extend(look.background);
-        }
+    for (c, n) in color.iter().zip(&normals) {
+        rgb.extend(look.shade(*c, n, &light));
     }
     let mut noise = noise;
     let depth = z_buf
@@ -457,9 +474,10 @@ mod tests {
         };
         let culled = render(&camera, &[], &parts, &look, None);
         let light = look.light_towards.normalize();
+        let rays = Rays::new(&camera);
         for v in 0..camera.height as usize {
             for u in 0..camera.width as usize {
-                let ray = camera.ray(u, v);
+                let ray = rays.at(u, v);
                 let nearest = parts
                     .iter()
                     .filter_map(|p| {
