@@ -192,8 +192,7 @@ fn timing_on_640x480() {
             start.elapsed().as_secs_f64()
         })
         .collect();
-    times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
+    let median = trex_geometry::median(&mut times).expect("21 calls timed");
     println!(
         "median {:.2} ms per call (3 objects, 640x480)",
         1e3 * median
