@@ -95,31 +95,42 @@ impl Camera {
     }
 }
 
-/// The rays through a camera's pixels, with what they share taken out of the camera once
-/// (the loops below cast hundreds of thousands).
+/// The rays through a camera's pixels, with what they share worked out once: the loops below
+/// cast hundreds of thousands, and a pixel's camera-frame x depends on its column only, its y
+/// on its row only.
 struct Rays {
     eye: Point3<f64>,
     rotation: UnitQuaternion<f64>,
-    k: Intrinsics,
+    /// `(u - cx) / fx` of every column `u`.
+    x: Vec<f64>,
+    /// `(v - cy) / fy` of every row `v`.
+    y: Vec<f64>,
 }
 
 impl Rays {
     fn new(camera: &Camera) -> Rays {
+        let k = &camera.intrinsics;
         Rays {
             eye: Point3::from(camera.world_from_camera.translation.vector),
             rotation: camera.world_from_camera.rotation,
-            k: camera.intrinsics,
+            x: (0..camera.width)
+                .map(|u| (f64::from(u) - k.cx) / k.fx)
+                .collect(),
+            y: (0..camera.height)
+                .map(|v| (f64::from(v) - k.cy) / k.fy)
+                .collect(),
         }
     }
 
     /// The ray through the centre of pixel `(u, v)` (integer coordinates, as the plugin API's
     /// intrinsics assume), scaled so that its camera-frame z is 1: a hit's time of impact is
     /// then its depth.
+    #[inline]
     fn at(&self, u: usize, v: usize) -> Ray {
-        let k = &self.k;
-        let d =
-            self.rotation * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
-        Ray::new(self.eye, d)
+        Ray::new(
+            self.eye,
+            self.rotation * Vector3::new(self.x[u], self.y[v], 1.0),
+        )
     }
 }
 
@@ -160,6 +171,7 @@ pub struct Plane {
 
 impl Plane {
     /// The time of impact of `ray` on the plane, if it meets the part that exists.
+    #[inline]
     fn hit(&self, ray: &Ray) -> Option<f64> {
         if ray.dir.z.abs() < 1e-12 {
             return None;
@@ -192,6 +204,7 @@ const AMBIENT: f64 = 0.45;
 const DIFFUSE: f64 = 0.55;
 
 impl Look {
+    #[inline]
     fn shade(&self, color: [u8; 3], normal: &Vector3<f64>, light: &Vector3<f64>) -> [u8; 3] {
         let cosine = normal.dot(light);
         let lambert = if self.two_sided {
