@@ -18,12 +18,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 use trex_constraints::Reps;
 use trex_frame::Frame;
+use trex_geometry::{SeededRng, XorShift64};
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
 use trex_sim::cell::SimCell;
 use trex_sim::disturb::{Disturbance, What, When};
-use trex_sim::render::{Camera, render};
-use trex_sim::rng::Rng;
+use trex_sim::render::render;
 use trex_sim::{Scene, Verdict, World};
 use trex_solver::{SolverOptions, solve_plan};
 use trex_trajectory::PlanTrajectory;
@@ -351,7 +351,7 @@ impl Pipeline<'_> {
         if !self.disturb {
             return;
         }
-        let mut rng = Rng::new(seed.unwrap_or(0) ^ 0x00d1_570b);
+        let mut rng = XorShift64::new(seed.unwrap_or(0) ^ 0x00d1_570b);
         let chosen = if scene.disturbances.is_empty() {
             plan.and_then(|p| default_disturbance(p, scene, &mut rng))
         } else {
@@ -617,7 +617,7 @@ impl From<trex_cell::Happened> for Event {
 
 /// The default disturbance: the first target of the carrying stage (the one after the first
 /// grasp), if it is free to move, moved 5–10 cm in a random horizontal direction.
-fn default_disturbance(plan: &Plan, scene: &Scene, rng: &mut Rng) -> Option<Disturbance> {
+fn default_disturbance(plan: &Plan, scene: &Scene, rng: &mut XorShift64) -> Option<Disturbance> {
     let grasp = plan.stages.iter().position(|s| s.grasp.is_some())?;
     let carrying = plan.stages.get(grasp + 1)?;
     let held = plan.stages[grasp].grasp.as_deref();
@@ -690,7 +690,7 @@ struct SimSetup {
 impl SimSetup {
     fn new(scene: &Scene, seed: Option<u64>) -> Result<SimSetup, PipelineError> {
         let scene = match seed {
-            Some(s) => scene.randomized(&mut Rng::new(s)),
+            Some(s) => scene.randomized(&mut XorShift64::new(s)),
             None => scene.clone(),
         };
         let robot = scene_robot(&scene)?;
@@ -711,10 +711,12 @@ impl SimSetup {
         for _ in 0..60 {
             world.step(&tcp);
         }
-        let camera = Camera::from_spec(&scene.camera);
-        let mut noise_rng = Rng::new(seed.unwrap_or(0) ^ 0x5eed);
-        let noise = (scene.camera.depth_noise_m > 0.0)
-            .then_some((scene.camera.depth_noise_m, &mut noise_rng));
+        let camera = scene.camera.camera();
+        let mut noise_rng = XorShift64::new(seed.unwrap_or(0) ^ 0x5eed);
+        let noise = (scene.camera.depth_noise_m > 0.0).then_some((
+            scene.camera.depth_noise_m,
+            &mut noise_rng as &mut dyn SeededRng,
+        ));
         let frame = render(&camera, &scene.table, &world.drawables(false), noise);
         Ok(SimSetup {
             scene,

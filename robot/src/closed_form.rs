@@ -8,8 +8,8 @@ use nalgebra::Translation3;
 
 use crate::error::RobotError;
 use crate::model::{JointKind, Robot};
-use crate::rng::XorShift64;
 use crate::ur::{UrClosedForm, UrParams, dh_fk, pose_error};
+use trex_geometry::{SeededRng, XorShift64};
 
 impl Robot {
     /// Enables the UR closed form for this chain. The chain must have six revolute joints and

@@ -175,7 +175,7 @@ pub(crate) fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::XorShift64;
+    use trex_geometry::{SeededRng, XorShift64};
 
     #[test]
     fn wrap_range() {

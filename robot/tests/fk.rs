@@ -4,7 +4,7 @@
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use trex_robot::{
-    CollisionShape, Isometry3, Point3, Robot, UR5E_URDF, Vector3, XorShift64, dh_fk_ur5e,
+    CollisionShape, Isometry3, Point3, Robot, SeededRng, UR5E_URDF, Vector3, XorShift64, dh_fk_ur5e,
 };
 
 fn ur5e_to(tip: &str) -> Robot {

@@ -29,7 +29,7 @@ struct Inner {
     camera: Camera,
     table: TableSpec,
     /// Depth noise (metres, 1σ) and its generator's state.
-    noise: Option<(f64, crate::rng::Rng)>,
+    noise: Option<(f64, trex_geometry::XorShift64)>,
     /// Disturbances still to happen.
     pending: Vec<Disturbance>,
 }
@@ -61,8 +61,12 @@ impl SimCell {
         q: Vec<f64>,
         noise_seed: u64,
     ) -> SimCell {
-        let noise = (scene.camera.depth_noise_m > 0.0)
-            .then(|| (scene.camera.depth_noise_m, crate::rng::Rng::new(noise_seed)));
+        let noise = (scene.camera.depth_noise_m > 0.0).then(|| {
+            (
+                scene.camera.depth_noise_m,
+                trex_geometry::XorShift64::new(noise_seed),
+            )
+        });
         let mut inner = Inner {
             world,
             robot,
@@ -70,7 +74,7 @@ impl SimCell {
             q,
             steps: 0,
             trace: Vec::new(),
-            camera: Camera::from_spec(&scene.camera),
+            camera: scene.camera.camera(),
             table: scene.table.clone(),
             noise,
             pending: Vec::new(),
@@ -243,7 +247,10 @@ impl trex_cell::Camera for SimCamera {
         let mut inner = self.inner.borrow_mut();
         let inner = &mut *inner;
         let drawables = inner.world.drawables(false);
-        let noise = inner.noise.as_mut().map(|(sigma, rng)| (*sigma, rng));
+        let noise = inner
+            .noise
+            .as_mut()
+            .map(|(sigma, rng)| (*sigma, rng as &mut dyn trex_geometry::SeededRng));
         let frame = render(&inner.camera, &inner.table, &drawables, noise);
         Ok((frame, inner.world.time()))
     }

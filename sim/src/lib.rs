@@ -16,7 +16,6 @@ pub mod disturb;
 pub mod execute;
 pub mod obj;
 pub mod render;
-pub mod rng;
 pub mod scene;
 pub mod world;
 

@@ -68,22 +68,15 @@ fn mapped_back(result: ToolResult, cropped: &Frame, full: &Frame) -> ToolResult 
 /// projects onto, as a frame of its own; `None` if the point is behind the camera or the box
 /// misses the image.
 pub fn crop_around(frame: &Frame, near: &Point3<f64>, radius_m: f64) -> Option<Frame> {
-    let m = &frame.world_from_camera;
-    // camera = R^T (world - t), with R the rotation and t the translation of world_from_camera.
-    let d = [near.x - m[3], near.y - m[7], near.z - m[11]];
-    let p = [
-        m[0] * d[0] + m[4] * d[1] + m[8] * d[2],
-        m[1] * d[0] + m[5] * d[1] + m[9] * d[2],
-        m[2] * d[0] + m[6] * d[1] + m[10] * d[2],
-    ];
-    let z = p[2];
+    let p = frame.world_from_camera.inverse_transform_point(near);
+    let z = p.z;
     if !(z.is_finite() && z > radius_m.max(1e-3)) {
         return None;
     }
     let k = &frame.intrinsics;
     // The box's nearest face is the largest in the image: project at z − radius.
     let near_z = z - radius_m;
-    let (u, v) = (k.fx * p[0] / z + k.cx, k.fy * p[1] / z + k.cy);
+    let (u, v) = (k.fx * p.x / z + k.cx, k.fy * p.y / z + k.cy);
     let (half_u, half_v) = (k.fx * radius_m / near_z, k.fy * radius_m / near_z);
     let clamp = |x: f64, limit: u32| x.clamp(0.0, f64::from(limit)) as u32;
     let (x0, x1) = (
@@ -143,9 +136,7 @@ mod tests {
                 cy: 24.0,
             },
             // Camera at the origin looking along world z.
-            world_from_camera: [
-                1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
-            ],
+            world_from_camera: nalgebra::Isometry3::identity(),
             depth_scale: 0.001,
         }
     }

@@ -119,7 +119,7 @@ fn an_object_partly_hidden_behind_a_nearer_one_comes_after_it_though_taller() {
     let apart = Scene::on_table(vec![
         tall,
         BoxObject {
-            center: [0.59, 0.25, 0.025],
+            center: trex_conformance::fixtures::Point3::new(0.59, 0.25, 0.025),
             ..front
         },
     ]);
