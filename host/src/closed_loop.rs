@@ -33,6 +33,7 @@ use trex_cell::{Camera, Grip, Notice, Robot};
 use trex_constraints::{Rep, Reps};
 use trex_frame::Frame;
 use trex_plan::{Plan, Stage};
+use trex_policy::{Applied, Cursor, Policy};
 use trex_robot::Robot as RobotModel;
 use trex_solver::problem::anchor_points;
 use trex_solver::{
@@ -239,6 +240,61 @@ impl Ticks {
     }
 }
 
+impl StageEnd {
+    /// The event's words, and the object to back off for (a slip or a missed grasp).
+    fn described(&self) -> (String, Option<String>) {
+        match self {
+            StageEnd::Slipped { object, offset_m } => (
+                format!(
+                    "slip detected: {object} is {:.0} mm from where the gripper holds it",
+                    offset_m * 1e3
+                ),
+                Some(object.clone()),
+            ),
+            StageEnd::GraspMissed { object, grip } => (
+                format!("grasp not verified: {object} ({grip})"),
+                Some(object.clone()),
+            ),
+            StageEnd::Lost { object, since_s } => (
+                format!("lost sight of {object} since t = {since_s:.2} s: the arm is stopped"),
+                None,
+            ),
+            StageEnd::Robot(why) => (format!("robot: {why}"), None),
+            StageEnd::Perception(why) => (why.clone(), None),
+        }
+    }
+}
+
+/// What consulting a policy came to.
+enum Decided {
+    /// Run the stage at the cursor (it did not move).
+    Continue,
+    /// The cursor moved: start over at its stage.
+    Moved,
+    /// The run is over (finished, or failed).
+    Ended,
+}
+
+/// Every stage's policy, compiled (validation compiled them already; this keeps the
+/// executor honest on a plan that skipped it).
+fn compile_policies(plan: &Plan) -> Result<Vec<Option<Policy>>, trex_policy::PolicyError> {
+    plan.stages
+        .iter()
+        .map(|s| {
+            s.policy
+                .as_deref()
+                .map(|text| Policy::compile(&s.name, text))
+                .transpose()
+        })
+        .collect()
+}
+
+/// A stage with nothing to move for: no constraints, no grasp, no release (it exists for
+/// its policy).
+fn decides_only(stage: &Stage) -> bool {
+    stage.constraints.is_empty() && stage.grasp.is_none() && !stage.release
+}
+
 /// One run's mutable state.
 struct Run<'r, 'a> {
     lp: &'r ClosedLoop<'a>,
@@ -271,74 +327,82 @@ impl Run<'_, '_> {
     }
 
     fn all(&mut self, robot: &mut dyn Robot, camera: &mut dyn Camera) {
-        let stages = &self.plan.stages;
-        let mut visits = vec![0usize; stages.len()];
+        let plan = self.plan;
+        let policies = match compile_policies(plan) {
+            Ok(p) => p,
+            Err(e) => {
+                self.fail(Phase::Planning, e.to_string());
+                return;
+            }
+        };
+        // Visits per stage and element: a repeat enters its block once per element.
+        let mut visits: BTreeMap<(usize, Option<String>), usize> = BTreeMap::new();
         let mut retries = self.lp.options.retries;
-        let mut i = 0;
-        while i < stages.len() {
-            let stage = &stages[i];
-            visits[i] += 1;
-            if visits[i] > self.lp.options.max_stage_visits {
+        let mut cursor = Cursor::new();
+        while !cursor.done(plan) {
+            let i = cursor.index();
+            let name = plan.stages[i].name.clone();
+            let entered = visits
+                .entry((i, cursor.item().map(str::to_string)))
+                .or_default();
+            *entered += 1;
+            if *entered > self.lp.options.max_stage_visits {
                 let reason = format!(
-                    "stage '{}' was entered {} times; giving up",
-                    stage.name,
-                    visits[i] - 1
+                    "stage '{name}' was entered {} times; giving up",
+                    *entered - 1
                 );
                 self.fail(Phase::Execution, reason);
                 return;
             }
-            let notices = robot.stage_started(&stage.name);
-            self.notices(&stage.name, notices);
+            let notices = robot.stage_started(&name);
+            self.notices(&name, notices);
             sync(&mut self.state, self.lp.robot, robot);
-            let Some(frame) = self.boundary(stage, camera) else {
+            if let Some(policy) = policies[i].as_ref().filter(|_| cursor.needs_decision(plan)) {
+                match self.decide(policy, &mut cursor, robot, camera) {
+                    Decided::Continue => {}
+                    Decided::Moved => continue,
+                    Decided::Ended => return,
+                }
+            }
+            let Some(stage) = cursor.stage(plan) else {
+                break;
+            };
+            self.state.reps.set_item(cursor.item().map(str::to_string));
+            if decides_only(&stage) {
+                // A stage that only decides (its policy ran above) moves nothing.
+                cursor.advance();
+                continue;
+            }
+            let Some(frame) = self.boundary(&stage, camera) else {
                 return;
             };
             let before = self.state.clone();
-            let Some(solved) = self.solve(stage, &frame) else {
+            let Some(solved) = self.solve(&stage, &frame) else {
                 return;
             };
-            match self.follow(i, stage, solved, before, robot, camera) {
-                Ok(()) => i += 1,
+            match self.follow(i, &stage, solved, before, robot, camera) {
+                Ok(()) => cursor.advance(),
                 Err(end) => {
                     let time = robot.state().time_s;
-                    let (what, object) = match &end {
-                        StageEnd::Slipped { object, offset_m } => (
-                            format!(
-                                "slip detected: {object} is {:.0} mm from where the gripper holds it",
-                                offset_m * 1e3
-                            ),
-                            Some(object.clone()),
-                        ),
-                        StageEnd::GraspMissed { object, grip } => (
-                            format!("grasp not verified: {object} ({grip})"),
-                            Some(object.clone()),
-                        ),
-                        StageEnd::Lost { object, since_s } => (
-                            format!(
-                                "lost sight of {object} since t = {since_s:.2} s: the arm is stopped"
-                            ),
-                            None,
-                        ),
-                        StageEnd::Robot(why) => (format!("robot: {why}"), None),
-                        StageEnd::Perception(why) => (why.clone(), None),
-                    };
-                    self.event(time, &stage.name, what.clone());
+                    let (what, object) = end.described();
+                    self.event(time, &name, what.clone());
                     let back_to = object.as_ref().and_then(|o| {
                         self.grasped_at
                             .get(o)
                             .copied()
-                            .or(stage_grasping(stages, o))
+                            .or(stage_grasping(&plan.stages, o))
                     });
                     match back_to {
                         Some(g) if retries > 0 => {
                             retries -= 1;
                             self.out.stats.recoveries += 1;
-                            self.recover(robot, &stage.name, &stages[g].name, object.as_deref());
-                            i = g;
+                            let to = plan.stages[g].name.clone();
+                            self.recover(robot, &name, &to, object.as_deref());
+                            cursor.jump(g);
                         }
                         _ => {
                             robot.stop();
-                            self.fail(Phase::Execution, format!("stage '{}': {what}", stage.name));
+                            self.fail(Phase::Execution, format!("stage '{name}': {what}"));
                             return;
                         }
                     }
@@ -346,6 +410,53 @@ impl Run<'_, '_> {
             }
         }
         self.out.completed = true;
+    }
+
+    /// Consults the policy of the stage at `cursor` on what is seen now (the objects its
+    /// tools extract that do not wait for a repeat's element) and moves the cursor as it
+    /// decides. Every decision is an event.
+    fn decide(
+        &mut self,
+        policy: &Policy,
+        cursor: &mut Cursor,
+        robot: &mut dyn Robot,
+        camera: &mut dyn Camera,
+    ) -> Decided {
+        let plan = self.plan;
+        let at = cursor.index();
+        let mut inputs = plan.stages[at].clone();
+        inputs
+            .tools
+            .retain(|t| !t.object.contains(trex_policy::ITEM));
+        if self.boundary(&inputs, camera).is_none() {
+            return Decided::Ended;
+        }
+        let time = robot.state().time_s;
+        let action = match policy.decide(&self.state.reps) {
+            Ok(action) => action,
+            Err(e) => {
+                robot.stop();
+                self.fail(Phase::Execution, e.to_string());
+                return Decided::Ended;
+            }
+        };
+        self.event(time, &inputs.name, format!("policy: {action}"));
+        match cursor.apply(plan, &action) {
+            Err(e) => {
+                robot.stop();
+                self.fail(Phase::Execution, e.to_string());
+                Decided::Ended
+            }
+            Ok(Applied::Finished(why)) => {
+                self.event(time, &inputs.name, format!("finished: {why}"));
+                self.out.completed = true;
+                Decided::Ended
+            }
+            Ok(Applied::Continue) if cursor.index() == at && !cursor.done(plan) => {
+                Decided::Continue
+            }
+            Ok(Applied::Continue) => Decided::Moved,
+        }
     }
 
     /// Back to the stage that grasps `object`: the hand opens, and what the solver believed

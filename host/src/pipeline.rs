@@ -455,6 +455,19 @@ impl Pipeline<'_> {
         let Some(plan) = self.plan(planner, report, products)? else {
             return Ok(false);
         };
+        if let Some(stage) = plan.stages.iter().find(|s| s.policy.is_some()) {
+            // A policy decides from what the robot sees when its stage starts: a trajectory
+            // solved ahead of time has nothing to decide on.
+            report.failure = Some(Failure {
+                phase: Phase::Planning,
+                reason: format!(
+                    "stage '{}' has a policy, and policies run in the closed loop only \
+                     (run without --open-loop)",
+                    stage.name
+                ),
+            });
+            return Ok(false);
+        }
         let (representations, extraction_error) = perceive(
             self.registry,
             plan.tool_uses().into_iter().map(|(_, choice)| choice),

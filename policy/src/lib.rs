@@ -47,6 +47,10 @@
 //! assert_eq!(policy.decide(&reps).unwrap(), Action::Finish("the drawer is open already".into()));
 //! ```
 
+mod cursor;
+
+pub use cursor::{Applied, Cursor, CursorError, instantiate};
+
 use std::fmt;
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
