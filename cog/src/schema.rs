@@ -311,9 +311,9 @@ pub enum AnswerError {
     /// Nothing but whitespace.
     #[error("the answer is empty")]
     Empty,
-    /// No JSON in the answer (why the whole text does not parse).
-    #[error(transparent)]
-    NotJson(JsonError),
+    /// No JSON in the answer; the error is the whole text's parse error.
+    #[error("the answer is not JSON ({0})")]
+    NotJson(#[source] serde_json::Error),
     /// JSON, but not of the phase's schema.
     #[error("the JSON does not match the schema: {0}")]
     Schema(#[source] serde_json::Error),
@@ -322,9 +322,15 @@ pub enum AnswerError {
 /// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
 /// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
 pub fn extract_json(text: &str) -> Result<Value, AnswerError> {
+    // The whole text's parse error is the source when nothing in it parses (the sandbox's
+    // error keeps only its words).
+    let whole = match serde_json::from_str::<Value>(text.trim()) {
+        Ok(value) => return Ok(value),
+        Err(e) => e,
+    };
     trex_sandbox::json::extract(text).map_err(|e| match e {
         JsonError::Empty => AnswerError::Empty,
-        JsonError::NotJson { .. } => AnswerError::NotJson(e),
+        JsonError::NotJson { .. } => AnswerError::NotJson(whole),
     })
 }
 
