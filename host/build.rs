@@ -1,6 +1,7 @@
-//! Embeds the bundled tasks (`tasks/scenes/*.toml` and the plans they name in `tasks/plans/`)
-//! into the library, so that an installed `trex-host demo` needs no files beside it. A new
-//! task is a scene and a plan dropped into those folders: this script lists whatever is there.
+//! Embeds the bundled tasks (`tasks/scenes/*.toml` and the plans their `[task] plan` names,
+//! in `tasks/plans/`) into the library, so that an installed `trex-host demo` needs no files
+//! beside it. A new task is a scene and a plan dropped into those folders: this script lists
+//! whatever is there. Two scenes may name one plan (the same task in another start state).
 
 use std::fmt::Write;
 use std::path::Path;
@@ -10,8 +11,8 @@ fn main() {
     println!("cargo::rerun-if-changed={}", root.display());
     let mut table = String::from("&[\n");
     for (name, scene) in files(&root.join("scenes"), "toml") {
-        let plan = root.join("plans").join(format!("{name}.json"));
-        let plan = if plan.is_file() {
+        let plan = named_plan(&scene).map(|p| scene.parent().expect("a scene's folder").join(p));
+        let plan = if let Some(plan) = plan.filter(|p| p.is_file()) {
             format!("Some(include_str!({:?}))", plan.display().to_string())
         } else {
             "None".to_string()
@@ -26,6 +27,15 @@ fn main() {
     table.push(']');
     let out = Path::new(&std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("tasks.rs");
     std::fs::write(out, table).expect("cannot write the bundled-task table");
+}
+
+/// The plan a scene's `[task] plan` names, relative to the scene file.
+fn named_plan(scene: &Path) -> Option<String> {
+    let text =
+        std::fs::read_to_string(scene).unwrap_or_else(|e| panic!("{}: {e}", scene.display()));
+    let value: toml::Table =
+        toml::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", scene.display()));
+    Some(value.get("task")?.get("plan")?.as_str()?.to_string())
 }
 
 /// `(stem, path)` of every `*.ext` in `dir`, sorted by name.

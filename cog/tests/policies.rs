@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{catalogue, example_plan};
+use common::{catalogue, crate_dir, example_plan};
 use trex_cog::{Capabilities, Catalogue, CatalogueTool, Plan, validate};
 use trex_constraints::Engine;
 
@@ -41,7 +41,8 @@ fn toys() -> Plan {
 }
 
 fn drawer() -> Plan {
-    example_plan("open-drawer-if-closed.json")
+    trex_plan::Plan::from_file(&crate_dir().join("../host/tasks/plans/open-drawer-if-closed.json"))
+        .expect("the bundled plan")
 }
 
 #[test]

@@ -23,7 +23,8 @@ use crate::pipeline::Event;
 use crate::pipeline::{ExtractionRecord, Failure, Phase, StageRecord, perceive};
 use crate::registry::Registry;
 use crate::registry::track::Searched;
-use crate::solve::{SolveSetup, collision_world};
+use crate::solve::{SolveSetup, collision_world_without};
+
 use nalgebra::{Isometry3, Point3};
 use serde::Serialize;
 use serde_json::Value;
@@ -61,6 +62,16 @@ pub struct LoopOptions {
     pub retries: u32,
     /// A stage entered more often than this ends the run (a recovery or policy loop).
     pub max_stage_visits: usize,
+    /// Depth points this close to the held object's centre are the object itself, not an
+    /// obstacle (a self filter for what the hand carries; the bundled objects are at most
+    /// 30 cm long and held near their middle).
+    pub held_filter_m: f64,
+    /// Re-solves allowed in one visit of a stage; past them the stage goes on with its last
+    /// solution (a target whose perceived centre wanders must not keep the arm restarting).
+    pub max_resolves: usize,
+    /// Held object and perception must disagree this many ticks in a row to be a slip (one
+    /// frame in which the fingers hide most of it is not).
+    pub slip_ticks: usize,
 }
 
 impl Default for LoopOptions {
@@ -74,6 +85,9 @@ impl Default for LoopOptions {
             lost_ticks: 15,
             retries: 2,
             max_stage_visits: 8,
+            held_filter_m: 0.15,
+            max_resolves: 5,
+            slip_ticks: 3,
         }
     }
 }
@@ -148,6 +162,10 @@ enum StageEnd {
 struct Seen {
     anchor: BTreeMap<String, Point3<f64>>,
     missing_since: BTreeMap<String, (usize, f64)>,
+    /// Ticks in a row the held object was seen away from the hand.
+    away: usize,
+    /// Re-solves in this visit of the stage.
+    resolves: usize,
 }
 
 /// The executor: the registry that perceives, the solver, and how closely to watch.
@@ -188,6 +206,7 @@ impl<'a> ClosedLoop<'a> {
             state: RobotState::new(&robot.state().q, &Reps::default()),
             ticks: Ticks::default(),
             grasped_at: BTreeMap::new(),
+            made_by: BTreeMap::new(),
             executed: Vec::new(),
         };
         run.state.time = robot.state().time_s;
@@ -304,6 +323,8 @@ struct Run<'r, 'a> {
     ticks: Ticks,
     /// The stage that grasped each object last.
     grasped_at: BTreeMap<String, usize>,
+    /// The tool whose answer each object's representation is.
+    made_by: BTreeMap<String, String>,
     executed: Vec<StageTrajectory>,
 }
 
@@ -475,7 +496,10 @@ impl Run<'_, '_> {
     }
 
     /// The fresh frame and re-extraction at the start of `stage`; the representations merged
-    /// into the state (a held object's re-anchored at the hand as it is now).
+    /// into the state. Not extracted again: an object the plan says not to track, once known,
+    /// and the object in the hand (it travels with the hand; the ticks watch it for slips).
+    /// An object known from before that this frame does not show (the arm hides it) keeps
+    /// where it was last seen, saying so; one never seen fails the stage.
     fn boundary(&mut self, stage: &Stage, camera: &mut dyn Camera) -> Option<Frame> {
         let frame = match camera.observe() {
             Ok((frame, _)) => frame,
@@ -487,22 +511,71 @@ impl Run<'_, '_> {
                 return None;
             }
         };
+        let known = |state: &RobotState, object: &str| state.reps.get(object).is_some();
+        let held = self.state.held.as_ref().map(|h| h.object.clone());
+        let wanted: Vec<&trex_plan::ToolChoice> = stage
+            .tools
+            .iter()
+            .filter(|t| {
+                !known(&self.state, &t.object) || (t.track && held.as_ref() != Some(&t.object))
+            })
+            .collect();
         let started = Instant::now();
-        let (results, error) = perceive(
+        let made = self.out.extractions.len();
+        let (mut results, error) = perceive(
             self.lp.registry,
-            stage.tools.iter(),
+            wanted.iter().copied(),
             &self.plan.instruction,
             &frame,
             &mut self.out.extractions,
         );
-        self.out.extraction_s += started.elapsed().as_secs_f64();
-        if let Some(reason) = error {
-            self.fail(
-                Phase::Extraction,
-                format!("stage '{}': {reason}", stage.name),
-            );
-            return None;
+        if error.is_some() {
+            // One object unseen fails its whole call: ask again for each object alone.
+            let failed: Vec<trex_plan::ToolChoice> = self.out.extractions[made..]
+                .iter()
+                .filter(|r| r.error.is_some())
+                .flat_map(|r| {
+                    let tool = r.tool.clone();
+                    wanted
+                        .iter()
+                        .filter(move |t| t.tool == tool && r.objects.contains(&t.object))
+                        .map(|t| (*t).clone())
+                })
+                .collect();
+            for choice in failed {
+                let (alone, error) = perceive(
+                    self.lp.registry,
+                    std::iter::once(&choice),
+                    &self.plan.instruction,
+                    &frame,
+                    &mut self.out.extractions,
+                );
+                results.extend(alone);
+                match error {
+                    None => {}
+                    Some(_) if known(&self.state, &choice.object) => {
+                        let time = self.state.time;
+                        self.event(
+                            time,
+                            &stage.name,
+                            format!(
+                                "{} not seen at the stage's start (hidden?): as last seen",
+                                choice.object
+                            ),
+                        );
+                    }
+                    Some(reason) => {
+                        self.out.extraction_s += started.elapsed().as_secs_f64();
+                        self.fail(
+                            Phase::Extraction,
+                            format!("stage '{}': {reason}", stage.name),
+                        );
+                        return None;
+                    }
+                }
+            }
         }
+        self.out.extraction_s += started.elapsed().as_secs_f64();
         let fresh = match Reps::from_json(&Value::Array(results.clone())) {
             Ok(reps) => reps,
             Err(e) => {
@@ -513,17 +586,25 @@ impl Run<'_, '_> {
                 return None;
             }
         };
+        for result in &results {
+            if let (Some(tool), Some(objects)) =
+                (result["tool"].as_str(), result["objects"].as_object())
+            {
+                for object in objects.keys() {
+                    self.made_by.insert(object.clone(), tool.to_string());
+                }
+            }
+        }
         self.out.representations.extend(results);
         let ee = self.lp.robot.fk(&self.state.q);
         reanchor_held(&mut self.state, &ee);
-        // Seen in the hand now, a held object is where perception says (re-anchored above).
         self.state.reps.0.extend(fresh.0);
         Some(frame)
     }
 
     /// Solves `stage` from the state (synced to the robot), the collision world from `frame`.
     fn solve(&mut self, stage: &Stage, frame: &Frame) -> Option<StageTrajectory> {
-        let world = collision_world(Some(frame), &self.lp.setup);
+        let world = self.world_seen(frame);
         let mut views = ViewCache::new();
         let started = Instant::now();
         let solved = self
@@ -546,6 +627,21 @@ impl Run<'_, '_> {
             return None;
         }
         Some(solved)
+    }
+
+    /// The collision world in `frame`, without what the hand holds: the held object is in the
+    /// depth now, where the hand has it, and is not an obstacle to itself.
+    fn world_seen(&self, frame: &Frame) -> trex_solver::CollisionWorld {
+        let ee = self.lp.robot.fk(&self.state.q);
+        let carried: Vec<(Point3<f64>, f64)> = self
+            .state
+            .held
+            .as_ref()
+            .and_then(|h| held_anchor(&self.state, h, &ee))
+            .map(|at| (at, self.lp.options.held_filter_m))
+            .into_iter()
+            .collect();
+        collision_world_without(Some(frame), &self.lp.setup, &carried)
     }
 
     fn record(&mut self, solved: &StageTrajectory) {
@@ -682,6 +778,11 @@ impl Run<'_, '_> {
             .held
             .as_ref()
             .and_then(|h| Some((h.object.clone(), held_anchor(before, h, &ee)?)));
+        // In the final approach the hand hides what it goes for.
+        let approaching = self.state.last.as_ref().is_some_and(|goal| {
+            (isometry(&goal.pose).translation.vector - ee.translation.vector).norm()
+                < self.lp.options.approach_zone_m
+        });
         let extracting = Instant::now();
         let mut fresh: BTreeMap<String, Rep> = BTreeMap::new();
         for choice in stage.tools.iter().filter(|c| c.track) {
@@ -715,11 +816,18 @@ impl Run<'_, '_> {
                     }
                 }
                 Err(e) => {
+                    // Not lost: a target the hand is about to reach, what the gripper reports
+                    // it holds, or anything with something nearer the camera where it was
+                    // last seen — the hand, or what it carries, hides them.
+                    let hidden_by_hand =
+                        approaching || now.held.as_deref() == Some(object) || hidden(&frame, &near);
                     let entry = seen
                         .missing_since
                         .entry(object.to_string())
                         .or_insert((0, now.time_s));
-                    entry.0 += 1;
+                    if !hidden_by_hand {
+                        entry.0 += 1;
+                    }
                     if entry.0 >= self.lp.options.lost_ticks {
                         robot.stop();
                         return Err(StageEnd::Lost {
@@ -735,12 +843,19 @@ impl Run<'_, '_> {
             }
         }
         self.ticks.extract.push(extracting.elapsed().as_secs_f64());
-        // The grip, from perception: a held object far from where the hand holds it slipped.
-        if let Some((held, expected)) = &carried
-            && let Some(at) = fresh.get(held).and_then(centroid)
-        {
-            let offset_m = (at - expected).norm();
-            if offset_m > self.lp.options.slip_tolerance_m {
+        // The grip, from perception: a held object far from where the hand holds it, several
+        // ticks in a row, slipped — unless the gripper itself reports holding it (its own
+        // sensing beats a view the fingers half hide).
+        if let Some((held, expected)) = &carried {
+            let gripper_says = now.held.as_deref();
+            let seen_at = fresh.get(held).and_then(centroid);
+            let offset_m = seen_at.map_or(0.0, |at| (at - expected).norm());
+            if offset_m > self.lp.options.slip_tolerance_m && gripper_says != Some(held.as_str()) {
+                seen.away += 1;
+            } else {
+                seen.away = 0;
+            }
+            if seen.away >= self.lp.options.slip_ticks {
                 self.ticks.tick.push(started.elapsed().as_secs_f64());
                 return Err(StageEnd::Slipped {
                     object: held.clone(),
@@ -753,10 +868,6 @@ impl Run<'_, '_> {
         // Not in the final approach either: the hand (and what it holds) hides the target and
         // its perceived centre wanders, and the last few centimetres are a straight line.
         let pushes = stage.grasp.is_none() && before.held.is_none();
-        let approaching = self.state.last.as_ref().is_some_and(|goal| {
-            (isometry(&goal.pose).translation.vector - ee.translation.vector).norm()
-                < self.lp.options.approach_zone_m
-        });
         let moved: Vec<(String, f64)> = solved_for
             .iter()
             .filter_map(|(object, at)| {
@@ -767,7 +878,20 @@ impl Run<'_, '_> {
             })
             .collect();
         let mut again = None;
-        if !moved.is_empty() {
+        if !moved.is_empty() && seen.resolves >= self.lp.options.max_resolves {
+            if seen.resolves == self.lp.options.max_resolves {
+                self.event(
+                    now.time_s,
+                    &stage.name,
+                    format!(
+                        "{} re-solves in this stage: going on with the last solution",
+                        seen.resolves
+                    ),
+                );
+                seen.resolves += 1;
+            }
+        } else if !moved.is_empty() {
+            seen.resolves += 1;
             let what: Vec<String> = moved
                 .iter()
                 .map(|(o, d)| format!("{o} moved {:.0} mm", d * 1e3))
@@ -786,7 +910,7 @@ impl Run<'_, '_> {
             let from_reps = from.clone();
             let mut state = from;
             sync(&mut state, self.lp.robot, robot);
-            let world = collision_world(Some(&frame), &self.lp.setup);
+            let world = self.world_seen(&frame);
             let mut views = ViewCache::new();
             let solved = self.lp.solver.solve(stage, &world, &mut views, &mut state);
             let took = resolving.elapsed().as_secs_f64();
@@ -829,6 +953,36 @@ impl Run<'_, '_> {
             .filter_map(|o| Some((o.clone(), centroid(state.reps.get(o)?)?)))
             .collect()
     }
+}
+
+/// Nearer than this in front of where an object was, something hides it (a D435's depth
+/// noise at arm's length is 2–5 mm).
+const HIDDEN_MARGIN_M: f64 = 0.02;
+
+/// Whether `frame` sees something in front of the world point `at`: the median depth of the
+/// 5×5 pixels it projects to is nearer than `at` by [`HIDDEN_MARGIN_M`] (no reading there
+/// counts as not hidden).
+fn hidden(frame: &Frame, at: &Point3<f64>) -> bool {
+    let p = frame.world_from_camera.inverse_transform_point(at);
+    // Behind the camera (or NaN): nothing can be in front of it.
+    if p.z.is_nan() || p.z <= 0.0 {
+        return false;
+    }
+    let k = &frame.intrinsics;
+    let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+    let (w, h) = (i64::from(frame.width), i64::from(frame.height));
+    let (u, v) = (u.round() as i64, v.round() as i64);
+    let mut depths: Vec<f32> = (-2..=2)
+        .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
+        .filter(|&(x, y)| (0..w).contains(&x) && (0..h).contains(&y))
+        .filter_map(|(x, y)| frame.depth.get((y * w + x) as usize).copied())
+        .filter(|d| *d > 0.0)
+        .collect();
+    if depths.is_empty() {
+        return false;
+    }
+    depths.sort_by(f32::total_cmp);
+    f64::from(depths[depths.len() / 2]) < p.z - HIDDEN_MARGIN_M
 }
 
 /// The state's joints and clock from the robot, and a waypoint there as the safety check's

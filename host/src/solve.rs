@@ -109,6 +109,16 @@ fn read_reps(file: &Path) -> Result<Reps, SolveCommandError> {
 
 /// The table plane plus, with a frame, its depth back-projected into the world.
 pub fn collision_world(frame: Option<&Frame>, setup: &SolveSetup) -> CollisionWorld {
+    collision_world_without(frame, setup, &[])
+}
+
+/// [`collision_world`] with the depth points inside any of `filtered` (centre, radius) left
+/// out: a self filter, for what the robot carries (it is not an obstacle to itself).
+pub fn collision_world_without(
+    frame: Option<&Frame>,
+    setup: &SolveSetup,
+    filtered: &[(trex_robot::Point3<f64>, f64)],
+) -> CollisionWorld {
     let mut world = CollisionWorld::empty();
     if let Some(height) = setup.table_height {
         world = world.with_table(height);
@@ -126,7 +136,11 @@ pub fn collision_world(frame: Option<&Frame>, setup: &SolveSetup) -> CollisionWo
             &cloud_pose(&frame.world_from_camera),
             setup.cloud_stride.max(1),
         );
-        world = world.with_cloud(without_table(cloud, setup.table_height));
+        let cloud = without_table(cloud, setup.table_height)
+            .into_iter()
+            .filter(|p| filtered.iter().all(|(c, r)| (p - c).norm() > *r))
+            .collect();
+        world = world.with_cloud(cloud);
     }
     world
 }

@@ -347,6 +347,10 @@ pub struct Random {
     pub y: Option<[f64; 2]>,
     #[serde(default)]
     pub yaw_deg: Option<[f64; 2]>,
+    /// One of these joint travels at the start (the joint's units), each equally likely: a
+    /// drawer left shut or open. Only for an object on a joint; each within its limits.
+    #[serde(default)]
+    pub joint_start: Option<Vec<f64>>,
 }
 
 /// A joint from the object to its parent (another object, or the world).
@@ -366,6 +370,10 @@ pub struct JointSpec {
     pub anchor: [f64; 3],
     /// Travel from the scene pose: metres (prismatic) or degrees (revolute).
     pub limits: [f64; 2],
+    /// Where along its travel the joint starts (same units, within `limits`): a drawer left
+    /// open, a lid ajar. The scene pose is travel 0 either way.
+    #[serde(default)]
+    pub start: f64,
     /// A spring back to the scene pose (a push button). rapier's acceleration-based motor:
     /// per unit of the body's mass, 1/s² (a cap sags g/stiffness under its own weight).
     #[serde(default)]
@@ -417,6 +425,8 @@ pub struct Joint {
     pub anchor: Vector3<f64>,
     /// Metres or radians.
     pub limits: [f64; 2],
+    /// Travel at the start, metres or radians.
+    pub start: f64,
     pub stiffness: f64,
     pub damping: f64,
 }
@@ -613,6 +623,16 @@ impl Scene {
             };
             o.pose = m * o.pose;
             moves.push((o.name.clone(), m));
+            // Drawn last, and only when asked for: other scenes' streams stay as they were.
+            if let (Some(starts), Some(joint)) = (&o.random.joint_start, o.joint.as_mut())
+                && let Some(&pick) =
+                    starts.get((rng.next_u64() % starts.len().max(1) as u64) as usize)
+            {
+                joint.start = match joint.kind {
+                    JointKind::Prismatic => pick,
+                    JointKind::Revolute => pick.to_radians(),
+                };
+            }
         }
         scene
     }
@@ -699,6 +719,25 @@ fn object(o: &ObjectSpec, dir: &Path) -> Result<Object, FieldError> {
     if joint.is_some() && o.fixed {
         return Err(("joint".into(), "a fixed object cannot be on a joint".into()));
     }
+    if let Some(starts) = &o.random.joint_start {
+        let Some(spec) = &o.joint else {
+            return Err((
+                "random.joint_start".into(),
+                "the object is not on a joint".into(),
+            ));
+        };
+        if starts.is_empty() {
+            return Err(("random.joint_start".into(), "lists no travel".into()));
+        }
+        for start in starts {
+            if !(start.is_finite() && spec.limits[0] <= *start && *start <= spec.limits[1]) {
+                return Err((
+                    "random.joint_start".into(),
+                    format!("{start} is outside the joint's limits {:?}", spec.limits).into(),
+                ));
+            }
+        }
+    }
     Ok(Object {
         name: o.name.clone(),
         pose: pose(o.position, o.rpy_deg),
@@ -725,6 +764,7 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
     finite(&j.axis, "joint.axis")?;
     finite(&j.anchor, "joint.anchor")?;
     finite(&j.limits, "joint.limits")?;
+    finite(&[j.start], "joint.start")?;
     finite(&[j.stiffness, j.damping], "joint.stiffness/damping")?;
     let axis = Vector3::from(j.axis);
     if axis.norm() < 1e-9 {
@@ -732,6 +772,12 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
     }
     if j.limits[0] > j.limits[1] {
         return Err(("joint.limits".into(), "lower above upper".into()));
+    }
+    if j.start < j.limits[0] || j.start > j.limits[1] {
+        return Err((
+            "joint.start".into(),
+            format!("{} is outside the limits {:?}", j.start, j.limits).into(),
+        ));
     }
     let to_si = |x: f64| match kind {
         JointKind::Prismatic => x,
@@ -743,6 +789,7 @@ fn joint(j: &JointSpec) -> Result<Joint, FieldError> {
         axis: axis.normalize(),
         anchor: Vector3::from(j.anchor),
         limits: [to_si(j.limits[0]), to_si(j.limits[1])],
+        start: to_si(j.start),
         stiffness: j.stiffness,
         damping: j.damping,
     })

@@ -190,6 +190,21 @@ impl World {
                     .motor_max_force(free, j.damping)
             };
             joints.insert(parent_body, objects[i].body, builder.build(), true);
+            if j.start != 0.0 {
+                // Placed along its travel; the joint's frames stay at the scene pose, so that
+                // the travel reads `start` from the first step.
+                let moved = match j.kind {
+                    JointKind::Prismatic => Isometry3::from(Translation3::from(*axis * j.start)),
+                    JointKind::Revolute => {
+                        Translation3::from(j.anchor)
+                            * UnitQuaternion::from_axis_angle(&axis, j.start)
+                            * Translation3::from(-j.anchor)
+                    }
+                };
+                if let Some(body) = bodies.get_mut(objects[i].body) {
+                    body.set_position(o.pose * moved, true);
+                }
+            }
             objects[i].joint = Some(ObjectJoint {
                 kind: j.kind,
                 parent: parent_index.map(|k| objects[k].body),

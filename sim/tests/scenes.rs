@@ -234,3 +234,84 @@ fn scene_errors_keep_their_cause_and_say_whose_fault_they_are() {
     );
     assert!(err.is_bad_input());
 }
+
+/// The drawer of `open-drawer-if-closed`, with its `random` replaced by `random`.
+fn drawer_scene(random: &str) -> Result<Scene, trex_sim::SceneError> {
+    let file = scenes_dir().join("open-drawer-if-closed.toml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let line = "random = { joint_start = [0.0, 0.12] }";
+    assert!(text.contains(line), "the scene changed: update this test");
+    Scene::parse(&file, &text.replace(line, random))
+}
+
+#[test]
+fn a_joint_starts_where_its_scene_says_and_nowhere_outside_its_limits() {
+    use trex_geometry::XorShift64;
+    // One choice: every trial starts with the drawer 12 cm open, and the world reads it so.
+    let scene = drawer_scene("random = { joint_start = [0.12] }").unwrap();
+    let world = World::new(&scene.randomized(&mut XorShift64::new(7)), &far_tcp());
+    let (_, travel) = world
+        .snapshot()
+        .get("orange drawer")
+        .unwrap()
+        .joint
+        .unwrap();
+    assert!((travel - 0.12).abs() < 1e-9, "travel {travel}");
+    // Both choices come up over a few seeds, and nothing in between.
+    let scene = drawer_scene("random = { joint_start = [0.0, 0.12] }").unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    for seed in 0..16 {
+        let world = World::new(&scene.randomized(&mut XorShift64::new(seed)), &far_tcp());
+        let (_, travel) = world
+            .snapshot()
+            .get("orange drawer")
+            .unwrap()
+            .joint
+            .unwrap();
+        seen.insert((travel * 1000.0).round() as i64);
+    }
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), [0, 120]);
+    // Outside the limits, empty, or on an object without a joint: errors naming the field.
+    let err = drawer_scene("random = { joint_start = [0.2] }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("('orange drawer').random.joint_start") && err.contains("outside"),
+        "{err}"
+    );
+    let err = drawer_scene("random = { joint_start = [] }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("random.joint_start") && err.contains("no travel"),
+        "{err}"
+    );
+    let err = Scene::parse(
+        Path::new("/tmp/s.toml"),
+        "[[object]]\nname = \"a\"\nposition = [0.5, 0, 0.05]\nshape = \"sphere\"\nradius = 0.05\nrandom = { joint_start = [0.1] }\n",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("random.joint_start") && err.contains("not on a joint"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_disturbance_of_an_object_the_scene_does_not_have_is_refused_by_field() {
+    let file = scenes_dir().join("stack-blocks.toml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let err = Scene::parse(
+        &file,
+        &format!("{text}\n[[disturbance]]\ntime_s = 1.0\nobject = \"purple block\"\noffset = [0.05, 0, 0]\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("stack-blocks.toml")
+            && err.contains("disturbance[0]")
+            && err.contains("purple block"),
+        "{err}"
+    );
+}
