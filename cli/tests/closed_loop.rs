@@ -91,7 +91,11 @@ fn a_block_knocked_out_of_the_grip_is_detected_and_grasped_again() {
     let scene = scene_file(tmp.path(), "stack-blocks", |text| {
         text + "\n[[disturbance]]\nstage = \"place red block on green block\"\nknock = true\n"
     });
-    let (run, report) = demo(tmp.path(), &[scene.to_str().unwrap(), "--seed", "1"]);
+    // A scene's own disturbances happen with --disturb (one per trial, drawn by the seed).
+    let (run, report) = demo(
+        tmp.path(),
+        &[scene.to_str().unwrap(), "--seed", "1", "--disturb"],
+    );
     let seen = events(&report);
     assert!(run.status.success(), "{}\n{seen:#?}", stdout(&run));
     assert!(has(&seen, "knocked out of the grip"), "{seen:#?}");
@@ -115,7 +119,14 @@ fn a_block_knocked_out_of_the_grip_is_detected_and_grasped_again() {
     });
     let (run, report) = demo(
         tmp2.path(),
-        &[scene.to_str().unwrap(), "--seed", "1", "--retries", "0"],
+        &[
+            scene.to_str().unwrap(),
+            "--seed",
+            "1",
+            "--disturb",
+            "--retries",
+            "0",
+        ],
     );
     assert_eq!(run.status.code(), Some(1));
     assert_eq!(report["failure"]["phase"], "execution");
@@ -125,7 +136,7 @@ fn a_block_knocked_out_of_the_grip_is_detected_and_grasped_again() {
 
 #[test]
 fn the_drawer_policy_opens_a_shut_drawer_and_leaves_an_open_one() {
-    let start = |travels: &str| {
+    let start = |travels: &'static str| {
         move |text: String| {
             text.replace(
                 "random = { joint_start = [0.0, 0.12] }",
@@ -134,8 +145,9 @@ fn the_drawer_policy_opens_a_shut_drawer_and_leaves_an_open_one() {
         }
     };
     let tmp = tempfile::tempdir().unwrap();
+    // The start is drawn with the trial's randomisation: a seed makes one.
     let scene = scene_file(tmp.path(), "open-drawer-if-closed", start("0.0"));
-    let (run, shut) = demo(tmp.path(), &[scene.to_str().unwrap()]);
+    let (run, shut) = demo(tmp.path(), &[scene.to_str().unwrap(), "--seed", "1"]);
     let seen = events(&shut);
     assert!(run.status.success(), "{}\n{seen:#?}", stdout(&run));
     assert!(
@@ -149,7 +161,7 @@ fn the_drawer_policy_opens_a_shut_drawer_and_leaves_an_open_one() {
 
     let tmp = tempfile::tempdir().unwrap();
     let scene = scene_file(tmp.path(), "open-drawer-if-closed", start("0.12"));
-    let (run, open) = demo(tmp.path(), &[scene.to_str().unwrap()]);
+    let (run, open) = demo(tmp.path(), &[scene.to_str().unwrap(), "--seed", "1"]);
     let seen = events(&open);
     assert!(run.status.success(), "{}\n{seen:#?}", stdout(&run));
     assert!(
