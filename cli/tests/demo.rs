@@ -148,6 +148,12 @@ fn bench_runs_seeded_trials_and_prints_a_table_and_json() {
     assert_eq!(reports.len(), 2);
     assert_ne!(reports[0]["seed"], reports[1]["seed"]);
     assert_eq!(task["successes"], 2, "{table}");
+    // Closed loop by default: the tick figures are in the row.
+    assert!(
+        task["median_tick_p95_s"].as_f64().is_some_and(|t| t > 0.0),
+        "{task}"
+    );
+    assert!(table.contains("tick p95 (ms)"), "{table}");
 }
 
 #[test]

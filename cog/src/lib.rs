@@ -1,5 +1,5 @@
 //! Chain of Grounding (CoG) for trex: an instruction and one RGB-D frame become a validated
-//! `plan.json` (DESIGN.md, "CoG plan").
+//! `plan.json` (ARCHITECTURE.md, "Plan").
 //!
 //! * [`client`] — an OpenAI-compatible Chat Completions client: image parts, strict JSON
 //!   schemas, timeouts, retries, and an API key that never prints.

@@ -19,7 +19,14 @@ pub fn validate(
     engine: &Engine,
 ) -> Vec<PlanProblem> {
     let mut problems = plan.problems();
+    // Whether a stage at or before this one repeats: "{item}" can stand for something.
+    let mut covered = false;
     for (i, stage) in plan.stages.iter().enumerate() {
+        covered |= stage
+            .policy
+            .as_deref()
+            .and_then(|text| trex_policy::Policy::compile(&stage.name, text).ok())
+            .is_some_and(|p| p.repeats());
         let mut check = StageCheck {
             at: format!("stages[{i}]"),
             stage,
@@ -28,7 +35,9 @@ pub fn validate(
         };
         check.tools(capabilities);
         check.constraint_objects();
-        check.code(engine);
+        if let Some(script) = check.code(engine) {
+            check.trial(engine, &script, covered);
+        }
     }
     problems.extend(policy_problems(plan, catalogue));
     problems
@@ -118,7 +127,9 @@ impl StageCheck<'_> {
 
     /// The code compiles, defines every function the constraints name, reads only objects a
     /// tool of this stage extracts, and reads them as the kind that tool outputs.
-    fn code(&mut self, engine: &Engine) {
+    /// The code compiles, defines every constraint's function and reads only what the
+    /// stage's tools give; the compiled script, when it compiles.
+    fn code(&mut self, engine: &Engine) -> Option<trex_constraints::StageScript> {
         let stage = self.stage;
         if stage.code.trim().is_empty() {
             if !stage.constraints.is_empty() {
@@ -130,7 +141,7 @@ impl StageCheck<'_> {
                     ),
                 );
             }
-            return;
+            return None;
         }
         let script = match engine.compile(&stage.name, &stage.code) {
             Ok(script) => script,
@@ -144,7 +155,7 @@ impl StageCheck<'_> {
                     other => other.to_string(),
                 };
                 self.problem("code", format!("does not compile{line}: {message}"));
-                return;
+                return None;
             }
         };
         for (j, constraint) in stage.constraints.iter().enumerate() {
@@ -182,6 +193,57 @@ impl StageCheck<'_> {
             {
                 self.problem("code", message);
             }
+        }
+        Some(script)
+    }
+
+    /// Every constraint's function evaluated once, on placeholder representations of the
+    /// kinds the stage's tools output and a gripper pointing down over the table: an error
+    /// that no values could excuse — a type error, a read of something the tools do not give,
+    /// a non-numeric result, a limit — is a problem naming the constraint. What the values
+    /// may cause is not: an index past the end of a placeholder's arrays (their lengths are
+    /// arbitrary), a domain error (`normalize` of a zero vector), a NaN or infinite cost.
+    fn trial(&mut self, engine: &Engine, script: &trex_constraints::StageScript, covered: bool) {
+        use trex_constraints::{ConstraintError, RuntimeKind};
+        let reps = placeholder_reps(self.stage, self.catalogue, covered);
+        // Pointing down (a half turn about x) 30 cm over the table.
+        let ee = trex_constraints::Isometry3::new(
+            trex_constraints::Vector3::new(0.45, 0.0, 0.3),
+            trex_constraints::Vector3::x() * std::f64::consts::PI,
+        );
+        let mut eval = script.bind(engine, &reps);
+        for (j, constraint) in self.stage.constraints.iter().enumerate() {
+            if !script.has_function(&constraint.function) {
+                continue;
+            }
+            let error = match eval.cost(&constraint.function, &ee) {
+                Ok(_) => continue,
+                Err(ConstraintError::Runtime {
+                    kind: RuntimeKind::OutOfRange | RuntimeKind::Domain,
+                    ..
+                }) => continue,
+                Err(ConstraintError::BadResult { ref found, .. })
+                    if found.contains("NaN") || found.contains("inf") =>
+                {
+                    continue;
+                }
+                Err(e) => e,
+            };
+            let line = error
+                .line()
+                .map(|l| format!(" (line {l})"))
+                .unwrap_or_default();
+            let detail = match &error {
+                ConstraintError::Runtime { message, .. } => message.clone(),
+                other => other.to_string(),
+            };
+            self.problem(
+                &format!("constraints[{j}].fn"),
+                format!(
+                    "'{}' fails on placeholder representations of the kinds this stage's tools output{line}: {detail}",
+                    constraint.function
+                ),
+            );
         }
     }
 
@@ -398,9 +460,11 @@ fn placeholder_reps(stage: &Stage, catalogue: &Catalogue, covered: bool) -> trex
         let point = Point3::new(0.4 + offset, -0.1 + offset, 0.05);
         let rep = match kind_of(&choice.tool) {
             Some("points") => Rep::Points(vec![point]),
-            Some("vectors") => {
-                Rep::Vectors(vec![(point, point + trex_constraints::Vector3::z() * 0.1)])
-            }
+            // Neither level nor upright: a direction projected on a plane stays a direction.
+            Some("vectors") => Rep::Vectors(vec![(
+                point,
+                point + trex_constraints::Vector3::new(0.06, 0.03, 0.074),
+            )]),
             Some("pose") => Rep::Pose(Isometry3::translation(point.x, point.y, point.z)),
             Some("state_machine") => Rep::StateMachine {
                 states: vec!["state 1".into(), "state 2".into()],

@@ -138,8 +138,11 @@ pub enum ConstraintError {
 pub enum RuntimeKind {
     /// An index past the end of an array, string or bit field (or one an indexer refuses).
     OutOfRange,
+    /// An error the values caused: a prelude function's domain error (`normalize` of a zero
+    /// vector), or the script's own `throw`.
+    Domain,
     /// Anything else: a value of the wrong type, a function or property that does not exist
-    /// for it, a prelude function's domain error (`normalize` of a zero vector), `throw`.
+    /// for it, a read of something the representations do not have.
     Other,
 }
 
@@ -150,6 +153,9 @@ impl RuntimeKind {
             | EvalAltResult::ErrorStringBounds(..)
             | EvalAltResult::ErrorBitFieldBounds(..)
             | EvalAltResult::ErrorIndexNotFound(..) => RuntimeKind::OutOfRange,
+            EvalAltResult::ErrorRuntime(..) if !crate::values::is_access_error(err) => {
+                RuntimeKind::Domain
+            }
             _ => RuntimeKind::Other,
         }
     }

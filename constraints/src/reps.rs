@@ -1,6 +1,6 @@
 //! Representations in the world frame: what extraction produces and constraint scripts read.
 //!
-//! The JSON shapes are DESIGN.md's "Representations (JSON)": one tool result
+//! The JSON shapes are ARCHITECTURE.md's "Representations JSON": one tool result
 //! `{"tool": …, "objects": {name: {"kind": …}}}`, a bare `{"objects": …}` or `{name: {…}}` map,
 //! a map of tool results, or an array of tool results merged by object.
 

@@ -1,4 +1,4 @@
-//! DESIGN.md's constraint shapes: ~0 when satisfied, growing with the violation.
+//! The constraint shapes of ARCHITECTURE.md, "Constraint functions": ~0 when satisfied, growing with the violation.
 
 use std::f64::consts::PI;
 

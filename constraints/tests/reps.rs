@@ -1,11 +1,11 @@
-//! Representations: DESIGN.md's JSON in all its shapes, precise errors, rigid motion.
+//! Representations: ARCHITECTURE.md's JSON in all its shapes, precise errors, rigid motion.
 
 use std::f64::consts::FRAC_PI_2;
 
 use serde_json::{Value, json};
 use trex_constraints::{Isometry3, Point3, Rep, Reps, RepsError, Transition, Vector3};
 
-/// DESIGN.md's example extract output, with numbers filled in (a pose turned 90° about z).
+/// ARCHITECTURE.md's example extract output, with numbers filled in (a pose turned 90° about z).
 fn design_example() -> Value {
     json!({"tool": "CenterPointExtractor", "elapsed_s": 0.004,
      "objects": {

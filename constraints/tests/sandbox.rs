@@ -466,10 +466,16 @@ fn runtime_errors_say_whether_they_depend_on_how_long_the_data_is() {
         "fn f(ee, reps) { relu(ee.z.z > 0) }",
         "fn f(ee, reps) { ee.pos + 1 }",
         "fn f(ee, reps) { ee.elbow }",
+        "fn f(ee, reps) { reps[\"purple block\"].point.z }",
+    ] {
+        assert_eq!(kind(code), RuntimeKind::Other, "{code}");
+    }
+    // What the values caused: another trial's values might not.
+    for code in [
         "fn f(ee, reps) { normalize(vec3(0, 0, 0)).z }",
         "fn f(ee, reps) { throw \"no\" }",
     ] {
-        assert_eq!(kind(code), RuntimeKind::Other, "{code}");
+        assert_eq!(kind(code), RuntimeKind::Domain, "{code}");
     }
 }
 

@@ -1,5 +1,5 @@
 //! RGB-D frames and frame directories (`rgb.png`, 16-bit `depth.png`, `camera.json`, as
-//! DESIGN.md fixes): the reader the host uses and the writer renderers use, in one place so
+//! ARCHITECTURE.md, "Frames", fixes): the reader the host uses and the writer renderers use, in one place so
 //! the two cannot drift apart.
 
 use serde::Deserialize;

@@ -36,6 +36,11 @@ pub struct Row {
     pub planning_s: f64,
     /// Mean simulated execution time, seconds.
     pub execution_s: f64,
+    /// Recoveries (back to a grasp after a slip or a missed grasp) over the trials.
+    pub recoveries: usize,
+    /// The median over the trials of each closed-loop trial's 95th-percentile tick, seconds
+    /// (none open loop).
+    pub tick_p95_s: Option<f64>,
 }
 
 /// Every trial's report and the table over them.
@@ -92,13 +97,27 @@ impl Row {
             trials: reports.len(),
             planning_s: reports.iter().map(|r| r.times.planning_s).sum::<f64>() / n,
             execution_s: reports.iter().map(|r| r.times.execution_sim_s).sum::<f64>() / n,
+            recoveries: reports
+                .iter()
+                .filter_map(|r| r.closed_loop.as_ref())
+                .map(|l| l.recoveries)
+                .sum(),
+            tick_p95_s: trex_geometry::median(
+                &mut reports
+                    .iter()
+                    .filter_map(|r| r.closed_loop.as_ref())
+                    .filter(|l| l.ticks > 0)
+                    .map(|l| l.tick_p95_s)
+                    .collect::<Vec<_>>(),
+            ),
         }
     }
 
     /// The row as JSON (`bench --json`'s `tasks`).
     pub fn to_json(&self) -> Value {
         json!({"task": self.task, "successes": self.successes, "trials": self.trials,
-               "mean_planning_s": self.planning_s, "mean_execution_sim_s": self.execution_s})
+               "mean_planning_s": self.planning_s, "mean_execution_sim_s": self.execution_s,
+               "recoveries": self.recoveries, "median_tick_p95_s": self.tick_p95_s})
     }
 }
 
@@ -112,14 +131,17 @@ impl Results {
         }
         let _ = writeln!(
             s,
-            "{:<28} {:>9} {:>14} {:>16}",
-            "task", "success", "planning (s)", "execution (s)"
+            "{:<28} {:>9} {:>14} {:>16} {:>11} {:>14}",
+            "task", "success", "planning (s)", "execution (s)", "recoveries", "tick p95 (ms)"
         );
         for r in &self.rows {
+            let tick = r
+                .tick_p95_s
+                .map_or_else(|| "-".to_string(), |t| format!("{:.1}", t * 1e3));
             let _ = writeln!(
                 s,
-                "{:<28} {:>4}/{:<4} {:>14.2} {:>16.1}",
-                r.task, r.successes, r.trials, r.planning_s, r.execution_s
+                "{:<28} {:>4}/{:<4} {:>14.2} {:>16.1} {:>11} {:>14}",
+                r.task, r.successes, r.trials, r.planning_s, r.execution_s, r.recoveries, tick
             );
         }
         let successes: usize = self.rows.iter().map(|r| r.successes).sum();
@@ -127,24 +149,34 @@ impl Results {
         let n = self.rows.len().max(1) as f64;
         let _ = writeln!(
             s,
-            "{:<28} {:>4}/{:<4} {:>14.2} {:>16.1}",
+            "{:<28} {:>4}/{:<4} {:>14.2} {:>16.1} {:>11}",
             "total",
             successes,
             trials,
             self.rows.iter().map(|r| r.planning_s).sum::<f64>() / n,
-            self.rows.iter().map(|r| r.execution_s).sum::<f64>() / n
+            self.rows.iter().map(|r| r.execution_s).sum::<f64>() / n,
+            self.rows.iter().map(|r| r.recoveries).sum::<usize>()
         );
+        // Every failure, once per task and cause: a task that cannot run a way (a policy
+        // open loop) says so once, with the seeds it applies to.
+        let mut failures: Vec<(&str, String, Vec<u64>)> = Vec::new();
         for r in self.reports.iter().filter(|r| !r.success) {
             if let Some(f) = &r.failure {
-                let _ = writeln!(
-                    s,
-                    "  {} seed {}: {:?}: {}",
-                    r.task,
-                    r.seed.unwrap_or(0),
-                    f.phase,
-                    f.reason
-                );
+                let cause = format!("{:?}: {}", f.phase, f.reason);
+                let seed = r.seed.unwrap_or(0);
+                match failures
+                    .iter_mut()
+                    .find(|(task, c, _)| *task == r.task && *c == cause)
+                {
+                    Some((_, _, seeds)) => seeds.push(seed),
+                    None => failures.push((&r.task, cause, vec![seed])),
+                }
             }
+        }
+        for (task, cause, seeds) in failures {
+            let seeds: Vec<String> = seeds.iter().map(u64::to_string).collect();
+            let label = if seeds.len() == 1 { "seed" } else { "seeds" };
+            let _ = writeln!(s, "  {task} {label} {}: {cause}", seeds.join(", "));
         }
         s
     }

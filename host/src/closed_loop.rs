@@ -166,12 +166,16 @@ struct Seen {
     away: usize,
     /// Re-solves in this visit of the stage.
     resolves: usize,
+    /// Ticks in this visit of the stage.
+    tick: usize,
 }
 
 /// The executor: the registry that perceives, the solver, and how closely to watch.
 pub struct ClosedLoop<'a> {
     registry: &'a Registry,
     robot: &'a RobotModel,
+    /// The robot's collision spheres, for the self filter.
+    body: trex_solver::BodyModel,
     solver: StageSolver<'a>,
     options: LoopOptions,
     setup: SolveSetup,
@@ -188,6 +192,7 @@ impl<'a> ClosedLoop<'a> {
         Ok(ClosedLoop {
             registry,
             robot,
+            body: trex_solver::BodyModel::new(robot),
             solver: StageSolver::new(robot, &Isometry3::identity(), solver)?,
             options,
             setup: SolveSetup {
@@ -207,6 +212,7 @@ impl<'a> ClosedLoop<'a> {
             ticks: Ticks::default(),
             grasped_at: BTreeMap::new(),
             made_by: BTreeMap::new(),
+            placed: Default::default(),
             executed: Vec::new(),
         };
         run.state.time = robot.state().time_s;
@@ -235,15 +241,7 @@ struct Ticks {
 
 impl Ticks {
     fn stats(&self, resolves: usize, recoveries: usize) -> LoopStats {
-        let q = |xs: &[f64], p: f64| {
-            let mut v = xs.to_vec();
-            v.sort_by(f64::total_cmp);
-            if v.is_empty() {
-                0.0
-            } else {
-                v[((v.len() - 1) as f64 * p).round() as usize]
-            }
-        };
+        let q = |xs: &[f64], p: f64| trex_geometry::quantile(&mut xs.to_vec(), p).unwrap_or(0.0);
         LoopStats {
             ticks: self.tick.len(),
             tick_p50_s: q(&self.tick, 0.5),
@@ -325,6 +323,9 @@ struct Run<'r, 'a> {
     grasped_at: BTreeMap<String, usize>,
     /// The tool whose answer each object's representation is.
     made_by: BTreeMap<String, String>,
+    /// Objects the hand put down (and has not grasped since): their representation is where
+    /// the hand put them, which perception only overrules when it sees them elsewhere.
+    placed: std::collections::BTreeSet<String>,
     executed: Vec<StageTrajectory>,
 }
 
@@ -598,8 +599,58 @@ impl Run<'_, '_> {
         self.out.representations.extend(results);
         let ee = self.lp.robot.fk(&self.state.q);
         reanchor_held(&mut self.state, &ee);
+        let mut fresh = fresh;
+        self.keep_where_put(stage, &mut fresh);
         self.state.reps.0.extend(fresh.0);
         Some(frame)
+    }
+
+    /// Whether `object` is one the hand put down and `seen` is within the slip tolerance of
+    /// where it was put.
+    fn where_put(&self, object: &str, seen: &Rep) -> bool {
+        self.placed.contains(object)
+            && match (
+                centroid(seen),
+                self.state.reps.get(object).and_then(centroid),
+            ) {
+                (Some(seen), Some(put)) => (seen - put).norm() <= self.lp.options.slip_tolerance_m,
+                _ => false,
+            }
+    }
+
+    /// An object the hand put down is where the hand put it — the hand knew its pose; a view
+    /// of it in a box, half hidden, fits worse — unless perception sees it more than the slip
+    /// tolerance away (it fell, or something moved it): then it is where it is seen.
+    fn keep_where_put(&mut self, stage: &Stage, fresh: &mut Reps) {
+        let placed: Vec<String> = fresh
+            .0
+            .keys()
+            .filter(|o| self.placed.contains(*o))
+            .cloned()
+            .collect();
+        for object in placed {
+            let (Some(seen), Some(put)) = (
+                fresh.get(&object).and_then(centroid),
+                self.state.reps.get(&object).and_then(centroid),
+            ) else {
+                continue;
+            };
+            let off = (seen - put).norm();
+            if off <= self.lp.options.slip_tolerance_m {
+                fresh.0.remove(&object);
+            } else {
+                self.placed.remove(&object);
+                let time = self.state.time;
+                self.event(
+                    time,
+                    &stage.name,
+                    format!(
+                        "{object} is {:.0} mm from where it was put: as seen",
+                        off * 1e3
+                    ),
+                );
+            }
+        }
     }
 
     /// Solves `stage` from the state (synced to the robot), the collision world from `frame`.
@@ -629,19 +680,55 @@ impl Run<'_, '_> {
         Some(solved)
     }
 
-    /// The collision world in `frame`, without what the hand holds: the held object is in the
-    /// depth now, where the hand has it, and is not an obstacle to itself.
+    /// Every how many ticks `tool` tracks: 1 for a tool that takes under half a camera period
+    /// (by the registry's measured time), more for a slower one.
+    fn every(&self, tool: &str) -> usize {
+        let period = self.lp.options.camera_period_s;
+        let took = self
+            .lp
+            .registry
+            .get(tool)
+            .ok()
+            .and_then(|t| self.lp.registry.avg_exec_time_s(t))
+            .unwrap_or(0.0);
+        if took.is_finite() && took > 0.5 * period {
+            ((took / period).ceil() as usize).clamp(1, 30)
+        } else {
+            1
+        }
+    }
+
+    /// The collision world in `frame` with a self filter: without the robot's own body as
+    /// it stands (a real camera sees the arm; what the hand touches now it can only move away
+    /// from) and without what the hand holds (the held object is in the depth now, where the
+    /// hand has it, and is not an obstacle to itself).
     fn world_seen(&self, frame: &Frame) -> trex_solver::CollisionWorld {
         let ee = self.lp.robot.fk(&self.state.q);
-        let carried: Vec<(Point3<f64>, f64)> = self
-            .state
-            .held
-            .as_ref()
-            .and_then(|h| held_anchor(&self.state, h, &ee))
-            .map(|at| (at, self.lp.options.held_filter_m))
-            .into_iter()
+        let mut frames = Vec::new();
+        let mut centres = Vec::new();
+        self.lp.body.world_spheres(
+            self.lp.robot,
+            &Isometry3::identity(),
+            &self.state.q,
+            &mut frames,
+            &mut centres,
+        );
+        let mut filtered: Vec<(Point3<f64>, f64)> = self
+            .lp
+            .body
+            .spheres
+            .iter()
+            .zip(&centres)
+            .map(|(s, c)| (*c, s.radius + ROBOT_FILTER_PAD_M))
             .collect();
-        collision_world_without(Some(frame), &self.lp.setup, &carried)
+        filtered.extend(
+            self.state
+                .held
+                .as_ref()
+                .and_then(|h| held_anchor(&self.state, h, &ee))
+                .map(|at| (at, self.lp.options.held_filter_m)),
+        );
+        collision_world_without(Some(frame), &self.lp.setup, &filtered)
     }
 
     fn record(&mut self, solved: &StageTrajectory) {
@@ -708,6 +795,12 @@ impl Run<'_, '_> {
         }
         if let Some(object) = &stage.grasp {
             self.grasped_at.insert(object.clone(), index);
+            self.placed.remove(object);
+        }
+        if stage.release
+            && let Some(held) = &before.held
+        {
+            self.placed.insert(held.object.clone());
         }
         self.executed.push(solved);
         Ok(())
@@ -785,8 +878,14 @@ impl Run<'_, '_> {
         });
         let extracting = Instant::now();
         let mut fresh: BTreeMap<String, Rep> = BTreeMap::new();
+        seen.tick += 1;
         for choice in stage.tools.iter().filter(|c| c.track) {
             let object = choice.object.as_str();
+            // A tool slower than the camera tracks every few ticks, as often as its measured
+            // time allows (a pose fit of 0.3 s would otherwise hold every tick up).
+            if !seen.tick.is_multiple_of(self.every(&choice.tool)) {
+                continue;
+            }
             // A held object is looked for where the hand has taken it.
             let near = match &carried {
                 Some((held, at)) if held == object => Some(*at),
@@ -809,6 +908,10 @@ impl Run<'_, '_> {
                         && let Some(rep) = reps.get(object)
                     {
                         seen.missing_since.remove(object);
+                        if self.where_put(object, rep) {
+                            // Seen about where the hand put it: the hand's pose stands.
+                            continue;
+                        }
                         if let Some(at) = centroid(rep) {
                             seen.anchor.insert(object.to_string(), at);
                         }
@@ -954,6 +1057,10 @@ impl Run<'_, '_> {
             .collect()
     }
 }
+
+/// The robot self filter's padding round the arm's collision spheres: depth noise, and the
+/// arm's pose a period old.
+const ROBOT_FILTER_PAD_M: f64 = 0.01;
 
 /// Nearer than this in front of where an object was, something hides it (a D435's depth
 /// noise at arm's length is 2–5 mm).

@@ -338,8 +338,8 @@ impl Pipeline<'_> {
     }
 
     /// With `--disturb`: one of the scene's disturbances (picked by the trial's seed), or by
-    /// default the next target moved 5–10 cm in a seeded direction when the carrying stage
-    /// starts; said in the report's events.
+    /// default the next target moved 5–10 cm in a seeded direction (see
+    /// `default_disturbance`); said in the report's events.
     fn schedule_disturbance(
         &self,
         cell: &SimCell,
@@ -360,7 +360,7 @@ impl Pipeline<'_> {
         };
         let what = match &chosen {
             Some(d) => format!("disturbance scheduled: {}", describe_disturbance(d)),
-            None => "no disturbance: the plan has no carrying stage with a free target".into(),
+            None => "no disturbance: the plan grasps nothing free to move".into(),
         };
         report.events.push(Event {
             time: 0.0,
@@ -628,28 +628,40 @@ impl From<trex_cell::Happened> for Event {
     }
 }
 
-/// The default disturbance: the first target of the carrying stage (the one after the first
-/// grasp), if it is free to move, moved 5–10 cm in a random horizontal direction.
+/// The default disturbance: the first free target of the carrying stage (the one after the
+/// first grasp) moved 5–10 cm in a random horizontal direction when that stage starts; when
+/// that target is fixed, the object of the first grasp, when its grasp stage starts.
 fn default_disturbance(plan: &Plan, scene: &Scene, rng: &mut XorShift64) -> Option<Disturbance> {
+    let free = |o: &str| {
+        scene
+            .object(o)
+            .is_some_and(|obj| !obj.fixed && obj.joint.is_none())
+    };
     let grasp = plan.stages.iter().position(|s| s.grasp.is_some())?;
-    let carrying = plan.stages.get(grasp + 1)?;
     let held = plan.stages[grasp].grasp.as_deref();
-    let target = carrying
-        .constraints
-        .iter()
-        .flat_map(|c| c.objects.iter())
-        .find(|o| {
-            Some(o.as_str()) != held
-                && scene
-                    .object(o)
-                    .is_some_and(|obj| !obj.fixed && obj.joint.is_none())
-        })?;
+    let target = plan.stages.get(grasp + 1).and_then(|carrying| {
+        let object = carrying
+            .constraints
+            .iter()
+            .flat_map(|c| c.objects.iter())
+            .find(|o| Some(o.as_str()) != held && free(o))?;
+        Some((carrying.name.clone(), object.clone()))
+    });
+    // A carrying stage whose target is fixed (a box, a bin): the object to grasp moves
+    // instead, when its grasp stage starts.
+    let (stage, object) = match target {
+        Some(found) => found,
+        None => {
+            let object = held.filter(|o| free(o))?;
+            (plan.stages[grasp].name.clone(), object.to_string())
+        }
+    };
     let distance = rng.uniform(0.05, 0.10);
     let angle = rng.uniform(0.0, std::f64::consts::TAU);
     Some(Disturbance {
-        when: When::Stage(carrying.name.clone()),
+        when: When::Stage(stage),
         what: What::Move {
-            object: target.clone(),
+            object,
             offset: nalgebra::Vector3::new(distance * angle.cos(), distance * angle.sin(), 0.0),
             yaw: 0.0,
         },

@@ -12,7 +12,7 @@ use trex_trajectory::PlanTrajectory;
 
 /// What the solve command needs besides the files it reads.
 pub struct SolveSetup {
-    /// The robot; its base is the world frame (DESIGN.md).
+    /// The robot; its base is the world frame (ARCHITECTURE.md, "Frames").
     pub robot: Robot,
     /// Joint positions the first stage starts from; the robot's home pose when `None`.
     pub start: Option<Vec<f64>>,

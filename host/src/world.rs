@@ -1,4 +1,4 @@
-//! Representations in the world frame, and their JSON (DESIGN.md, "Representations").
+//! Representations in the world frame, and their JSON (ARCHITECTURE.md, "Representations JSON").
 //!
 //! Plugins answer in the camera frame; everything downstream of extraction is world.
 

@@ -1,4 +1,4 @@
-//! The Chain-of-Grounding plan (`plan.json`, DESIGN.md "CoG plan"): what every part after
+//! The Chain-of-Grounding plan (`plan.json`, ARCHITECTURE.md, "Plan"): what every part after
 //! planning reads. A VLM writes it (hints → constraints → a tool per object → constraint
 //! code) or a person does; bundled tasks' plans live in `host/tasks/plans/`.
 //!

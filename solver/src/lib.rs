@@ -1,4 +1,4 @@
-//! The shared solver (DESIGN.md "Action sequence"): per stage of a CoG plan, the subgoal
+//! The shared solver (ARCHITECTURE.md, "Crates" and "Motion"): per stage of a CoG plan, the subgoal
 //! end-effector pose that satisfies the stage's constraint functions while staying reachable
 //! and collision-free, then a smooth, collision-free joint trajectory to it, timed within the
 //! joint speed limits and gated by one safety check.

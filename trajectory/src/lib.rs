@@ -1,4 +1,4 @@
-//! `trajectory.json` (DESIGN.md "Action sequence"): per stage the waypoints — world pose
+//! `trajectory.json` (ARCHITECTURE.md, "Trajectory"): per stage the waypoints — world pose
 //! (4×4 row-major), gripper command, joint positions, time from the start of the plan — and
 //! the solver's report. Poses are FK of the joint positions (× the base pose), always.
 //!

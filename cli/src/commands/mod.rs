@@ -30,7 +30,8 @@ pub struct LoopArgs {
     #[arg(long, default_value_t = 2)]
     retries: u32,
     /// Disturb each run: one of the scene's [[disturbance]]s, picked by the seed, or else the
-    /// next target moved 5–10 cm when the carrying stage starts.
+    /// carrying stage's target (or, when that is fixed, the object to grasp) moved 5–10 cm
+    /// when its stage starts.
     #[arg(long)]
     disturb: bool,
 }
