@@ -33,9 +33,17 @@ pub fn validate(
             catalogue,
             problems: &mut problems,
         };
+        let before = check.problems.len();
         check.tools(capabilities);
         check.constraint_objects();
-        if let Some(script) = check.code(engine) {
+        // The trial only for a stage with no other problem: with a tool unknown or an object
+        // unextracted, it would only say again what is already said.
+        // Nor for "{item}" used where no repeat binds it (the policy checks say so).
+        let item_unbound = !covered && !item_fields(stage).is_empty();
+        if let Some(script) = check.code(engine)
+            && check.problems.len() == before
+            && !item_unbound
+        {
             check.trial(engine, &script, covered);
         }
     }

@@ -116,3 +116,45 @@ fn structural_problems_come_first_from_the_plan_itself() {
         ["stages[0].grasp: 'green block' is grasped but no tool in this stage extracts it"]
     );
 }
+
+#[test]
+fn a_function_that_fails_whatever_the_values_is_found_before_anything_runs() {
+    // Each of these compiles, and failed only in `solve` before validation tried them.
+    let cases = [
+        ("relu(ee.z.z > 0)", "relu"),
+        ("\"far\"", "returned"),
+        ("ee.pos + 1", "+"),
+    ];
+    for (body, says) in cases {
+        let mut plan = stacking_plan();
+        plan.stages[0].code = plan.stages[0]
+            .code
+            .replace("norm(ee.pos - reps[\"red block\"].point)", body);
+        assert_ne!(
+            plan.stages[0].code,
+            stacking_plan().stages[0].code,
+            "the example changed"
+        );
+        let found = problems(&plan);
+        assert_eq!(found.len(), 1, "{body}: {found:#?}");
+        assert!(
+            found[0].starts_with("stages[0].constraints[0].fn: 'reach_red' fails on placeholder")
+                && found[0].contains(says),
+            "{body}: {}",
+            found[0]
+        );
+    }
+    // What the values may cause is left to run time: a zero-length direction, a NaN cost,
+    // an index past a placeholder's one point.
+    for body in [
+        "norm(normalize(ee.pos - ee.pos))",
+        "sqrt(-1.0)",
+        "norm(ee.pos - reps[\"red block\"].points[3])",
+    ] {
+        let mut plan = stacking_plan();
+        plan.stages[0].code = plan.stages[0]
+            .code
+            .replace("norm(ee.pos - reps[\"red block\"].point)", body);
+        assert_eq!(problems(&plan), Vec::<String>::new(), "{body}");
+    }
+}
