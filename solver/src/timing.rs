@@ -20,7 +20,7 @@
 //! state-to-state Ruckig calls through waypoints with a heuristic and a refinement search —
 //! neither follows the planned joint path between waypoints, which the solver's collision and
 //! path-constraint checks are about, and the refinement costs a full solve per probe. See
-//! ARCHITECTURE.md, "Motion timing".
+//! ARCHITECTURE.md, "Motion".
 
 use trex_robot::Robot;
 use trex_trajectory::motion::{Kinematic, Quintic};
