@@ -2,8 +2,8 @@
 //! one physics step at a time, and a [`SimCamera`] that renders the world as it is now. Both
 //! share one [`World`], so what the camera sees is what the robot did.
 //!
-//! The cell keeps what the success checks need — the recorded snapshots and the events — and
-//! gives them back with [`SimCell::finish`].
+//! The cell keeps what the success checks need — the recorded snapshots — and gives them
+//! back with [`SimCell::trace`].
 
 use crate::check::Snapshot;
 use crate::disturb::{Disturbance, When};

@@ -4,7 +4,7 @@
 //! [`trex_trajectory::motion`], what the executor follows — within the joint position,
 //! velocity, acceleration and jerk limits everywhere (exact per segment), starting and ending
 //! at rest; and no scene or self collision anywhere along it, proven continuously (see
-//! [`crate::sweep`]): at every waypoint within the margins, between waypoints within the
+//! `solver/src/sweep.rs`): at every waypoint within the margins, between waypoints within the
 //! margins less [`SafetyLimits::sweep_tolerance`].
 
 use nalgebra::{Isometry3, Matrix4};
