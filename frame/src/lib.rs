@@ -129,6 +129,18 @@ impl Matrix4Json {
 }
 
 impl Frame {
+    /// Where the world point `world` is in the image: the pixel `(u, v)` (integer coordinates
+    /// at pixel centres, as the intrinsics assume) and its depth along the optical axis,
+    /// metres. `None` behind the camera (or for a point that is not finite).
+    pub fn project(&self, world: &Point3<f64>) -> Option<(f64, f64, f64)> {
+        let p = self.world_from_camera.inverse_transform_point(world);
+        if !(p.z.is_finite() && p.z > 0.0) {
+            return None;
+        }
+        let k = &self.intrinsics;
+        Some((k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, p.z))
+    }
+
     /// Loads and checks the frame directory `dir`.
     pub fn load(dir: &Path) -> Result<Frame, FrameError> {
         if !dir.is_dir() {

@@ -605,37 +605,33 @@ impl Run<'_, '_> {
         Some(frame)
     }
 
+    /// How far `seen` is from where the hand put `object`, if the hand put it down (and both
+    /// have a centre).
+    fn off_where_put(&self, object: &str, seen: &Rep) -> Option<f64> {
+        if !self.placed.contains(object) {
+            return None;
+        }
+        let put = self.state.reps.get(object).and_then(centroid)?;
+        Some((centroid(seen)? - put).norm())
+    }
+
     /// Whether `object` is one the hand put down and `seen` is within the slip tolerance of
     /// where it was put.
     fn where_put(&self, object: &str, seen: &Rep) -> bool {
-        self.placed.contains(object)
-            && match (
-                centroid(seen),
-                self.state.reps.get(object).and_then(centroid),
-            ) {
-                (Some(seen), Some(put)) => (seen - put).norm() <= self.lp.options.slip_tolerance_m,
-                _ => false,
-            }
+        self.off_where_put(object, seen)
+            .is_some_and(|off| off <= self.lp.options.slip_tolerance_m)
     }
 
     /// An object the hand put down is where the hand put it — the hand knew its pose; a view
     /// of it in a box, half hidden, fits worse — unless perception sees it more than the slip
     /// tolerance away (it fell, or something moved it): then it is where it is seen.
     fn keep_where_put(&mut self, stage: &Stage, fresh: &mut Reps) {
-        let placed: Vec<String> = fresh
+        let offs: Vec<(String, f64)> = fresh
             .0
-            .keys()
-            .filter(|o| self.placed.contains(*o))
-            .cloned()
+            .iter()
+            .filter_map(|(o, rep)| Some((o.clone(), self.off_where_put(o, rep)?)))
             .collect();
-        for object in placed {
-            let (Some(seen), Some(put)) = (
-                fresh.get(&object).and_then(centroid),
-                self.state.reps.get(&object).and_then(centroid),
-            ) else {
-                continue;
-            };
-            let off = (seen - put).norm();
+        for (object, off) in offs {
             if off <= self.lp.options.slip_tolerance_m {
                 fresh.0.remove(&object);
             } else {
@@ -1070,13 +1066,10 @@ const HIDDEN_MARGIN_M: f64 = 0.02;
 /// 5×5 pixels it projects to is nearer than `at` by [`HIDDEN_MARGIN_M`] (no reading there
 /// counts as not hidden).
 fn hidden(frame: &Frame, at: &Point3<f64>) -> bool {
-    let p = frame.world_from_camera.inverse_transform_point(at);
-    // Behind the camera (or NaN): nothing can be in front of it.
-    if p.z.is_nan() || p.z <= 0.0 {
+    // Behind the camera: nothing can be in front of it.
+    let Some((u, v, z)) = frame.project(at) else {
         return false;
-    }
-    let k = &frame.intrinsics;
-    let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+    };
     let (w, h) = (i64::from(frame.width), i64::from(frame.height));
     let (u, v) = (u.round() as i64, v.round() as i64);
     let mut depths: Vec<f32> = (-2..=2)
@@ -1089,7 +1082,7 @@ fn hidden(frame: &Frame, at: &Point3<f64>) -> bool {
         return false;
     }
     depths.sort_by(f32::total_cmp);
-    f64::from(depths[depths.len() / 2]) < p.z - HIDDEN_MARGIN_M
+    f64::from(depths[depths.len() / 2]) < z - HIDDEN_MARGIN_M
 }
 
 /// The state's joints and clock from the robot, and a waypoint there as the safety check's

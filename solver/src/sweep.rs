@@ -48,31 +48,25 @@ pub(crate) struct Probe {
     pub gaps: Vec<f64>,
 }
 
+/// The smallest of `values` and its index (infinity and 0 for none).
+fn smallest(values: &[f64]) -> (f64, usize) {
+    values.iter().enumerate().fold(
+        (f64::INFINITY, 0),
+        |best, (i, d)| {
+            if *d < best.0 { (*d, i) } else { best }
+        },
+    )
+}
+
 impl Probe {
     /// The smallest scene distance and the sphere attaining it.
     pub fn min_scene(&self) -> (f64, usize) {
-        self.scene
-            .iter()
-            .enumerate()
-            .fold(
-                (f64::INFINITY, 0),
-                |best, (i, d)| {
-                    if *d < best.0 { (*d, i) } else { best }
-                },
-            )
+        smallest(&self.scene)
     }
 
     /// The smallest self gap and the pair attaining it.
     pub fn min_self(&self) -> (f64, usize) {
-        self.gaps
-            .iter()
-            .enumerate()
-            .fold(
-                (f64::INFINITY, 0),
-                |best, (i, d)| {
-                    if *d < best.0 { (*d, i) } else { best }
-                },
-            )
+        smallest(&self.gaps)
     }
 }
 

@@ -68,15 +68,13 @@ fn mapped_back(result: ToolResult, cropped: &Frame, full: &Frame) -> ToolResult 
 /// projects onto, as a frame of its own; `None` if the point is behind the camera or the box
 /// misses the image.
 pub fn crop_around(frame: &Frame, near: &Point3<f64>, radius_m: f64) -> Option<Frame> {
-    let p = frame.world_from_camera.inverse_transform_point(near);
-    let z = p.z;
-    if !(z.is_finite() && z > radius_m.max(1e-3)) {
+    let (u, v, z) = frame.project(near)?;
+    if z <= radius_m.max(1e-3) {
         return None;
     }
     let k = &frame.intrinsics;
     // The box's nearest face is the largest in the image: project at z − radius.
     let near_z = z - radius_m;
-    let (u, v) = (k.fx * p.x / z + k.cx, k.fy * p.y / z + k.cy);
     let (half_u, half_v) = (k.fx * radius_m / near_z, k.fy * radius_m / near_z);
     let clamp = |x: f64, limit: u32| x.clamp(0.0, f64::from(limit)) as u32;
     let (x0, x1) = (
