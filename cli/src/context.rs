@@ -30,6 +30,13 @@ pub struct GlobalArgs {
     /// The VLM's model name [default: $TREX_VLM_MODEL].
     #[arg(long, global = true)]
     model: Option<String>,
+    /// The most pixels a frame's images may have; larger frames are refused from their
+    /// headers, before decoding [default: 4096×4096 = 16777216].
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    max_frame_pixels: Option<u64>,
+    /// Seconds the VLM requests one tool call makes may take in all [default: 120].
+    #[arg(long, global = true, value_name = "SECS", value_parser = clap::value_parser!(u64).range(1..))]
+    completion_timeout: Option<u64>,
 }
 
 /// Bad usage: flags that do not go together, a missing one (exit status 2).
@@ -79,6 +86,9 @@ impl Context {
             .clone()
             .unwrap_or_else(history::default_path);
         let mut registry = Registry::load(&dirs, &history)?;
+        if let Some(secs) = self.args.completion_timeout {
+            registry = registry.with_completion_deadline(Duration::from_secs(secs));
+        }
         if let Some(warning) = &registry.history_warning {
             eprintln!("warning: {warning}");
         }
@@ -88,6 +98,15 @@ impl Context {
             Err(e) => eprintln!("warning: plugins get no VLM: {e:#}"),
         }
         Ok(self.registry.get_or_init(|| registry))
+    }
+
+    /// What a frame directory may hold (`--max-frame-pixels`).
+    pub fn frame_limits(&self) -> trex_frame::FrameLimits {
+        let mut limits = trex_frame::FrameLimits::default();
+        if let Some(n) = self.args.max_frame_pixels {
+            limits.max_pixels = n;
+        }
+        limits
     }
 
     /// Whether a VLM is configured, by flag or environment.

@@ -7,6 +7,7 @@ use common::*;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::time::{Duration, Instant};
 use trex_cog::schema::SingleAnswer;
 use trex_cog::testing::{FakeVlm, Reply};
 use trex_plan::Plan;
@@ -398,4 +399,105 @@ fn the_output_directory_is_made_as_solve_and_run_make_theirs() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(output.is_file());
     assert!(setup.out("new/dir/plan.transcript.json").is_file());
+}
+
+#[test]
+fn a_server_that_never_answers_costs_the_plan_deadline_not_the_retries() {
+    let setup = Setup::new();
+    // Four hangs: the client's retries would take 4 × the per-request timeout without the
+    // plan's own deadline.
+    let server = FakeVlm::start(vec![Reply::Hang(Duration::from_secs(20)); 4]);
+    let output = setup.out("plan.json");
+    let url = server.url();
+    let started = Instant::now();
+    let out = setup.plan(&[
+        "--vlm",
+        &url,
+        "--model",
+        "m",
+        "--vlm-timeout",
+        "5",
+        "--plan-timeout",
+        "2",
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    let took = started.elapsed();
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("no answer before the deadline, 2 s after the call began"),
+        "{err}"
+    );
+    assert!(took < Duration::from_secs(15), "took {took:?}");
+    // Said once: the call's name, then the client's sentence, no part of it repeated.
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("error:"))
+        .expect("an error line");
+    assert_eq!(line.matches("deadline").count(), 1, "{line}");
+    assert_eq!(line.matches(&url[..url.len() - 3]).count(), 1, "{line}");
+    let transcript = read_json(&setup.out("plan.transcript.json"));
+    assert_eq!(transcript["accepted"], false);
+}
+
+#[test]
+fn a_key_in_the_urls_query_is_sent_but_never_shown_and_the_path_goes_before_it() {
+    let setup = Setup::new();
+    let secret = "sk-query-secret-123";
+    let server = FakeVlm::start(vec![Reply::error(
+        401,
+        &format!("bad key {secret} at /v1/chat/completions?api_key={secret}"),
+    )]);
+    let output = setup.out("plan.json");
+    let url = format!("{}?api_key={secret}", server.url());
+    let out = setup.plan(&[
+        "--vlm",
+        &url,
+        "--model",
+        "m",
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let received = server.received();
+    assert_eq!(
+        received[0].path,
+        format!("/v1/chat/completions?api_key={secret}"),
+        "the query follows the endpoint's path"
+    );
+    let err = stderr(&out);
+    assert!(err.contains("api_key=<redacted>"), "{err}");
+    let transcript_path = setup.out("plan.transcript.json");
+    for (what, text) in [
+        ("stderr", err.clone()),
+        ("stdout", stdout(&out)),
+        (
+            "transcript",
+            std::fs::read_to_string(&transcript_path).unwrap(),
+        ),
+    ] {
+        assert!(
+            !text.contains(secret),
+            "the query's key in {what}: {text:.400}"
+        );
+    }
+}
+
+#[test]
+fn repairs_are_capped() {
+    let setup = Setup::new();
+    let output = setup.out("plan.json");
+    let out = setup.plan(&[
+        "--vlm",
+        "http://127.0.0.1:9/v1",
+        "--model",
+        "m",
+        "--repairs",
+        "4294967295",
+        "-o",
+        output.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--repairs"), "{}", stderr(&out));
 }

@@ -39,6 +39,16 @@ fn registry(dir: &Path) -> PathBuf {
 }
 
 fn extract(registry: &Path, history: &Path, vlm: Option<&str>, objects: &str) -> Output {
+    extract_with(registry, history, vlm, objects, &[])
+}
+
+fn extract_with(
+    registry: &Path,
+    history: &Path,
+    vlm: Option<&str>,
+    objects: &str,
+    global: &[&str],
+) -> Output {
     let frame = workspace().join("tests/fixtures/frames/blocks");
     let mut command = Command::new(env!("CARGO_BIN_EXE_trex-host"));
     command
@@ -54,6 +64,7 @@ fn extract(registry: &Path, history: &Path, vlm: Option<&str>, objects: &str) ->
         command.args(["--vlm", url, "--model", "m"]);
     }
     command
+        .args(global)
         .args(["extract", "--tool", "VLMTaskPointExtractor", "--frame"])
         .arg(&frame)
         .args(["--objects", objects, "--instruction", INSTRUCTION, "--json"])
@@ -185,4 +196,28 @@ fn an_object_the_script_cannot_find_and_a_host_without_a_vlm_are_clear_errors() 
         "{err}"
     );
     assert!(err.contains("--vlm"), "says how to configure one: {err}");
+}
+
+#[test]
+fn a_vlm_that_never_answers_costs_a_tool_call_its_completion_deadline() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = registry(tmp.path());
+    let server = FakeVlm::start(vec![Reply::Hang(std::time::Duration::from_secs(30)); 4]);
+    let started = std::time::Instant::now();
+    let out = extract_with(
+        &registry,
+        &tmp.path().join("h.json"),
+        Some(&server.url()),
+        "red block",
+        &["--completion-timeout", "1"],
+    );
+    let took = started.elapsed();
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("VLMTaskPointExtractor") && err.contains("no answer before the deadline"),
+        "{err}"
+    );
+    // Without the deadline: 4 attempts of the client's 180 s.
+    assert!(took < std::time::Duration::from_secs(20), "took {took:?}");
 }

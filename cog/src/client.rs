@@ -85,6 +85,12 @@ pub struct VlmConfig {
     pub timeout: Duration,
     pub connect_timeout: Duration,
     pub retry: RetryPolicy,
+    /// For one call, every attempt and wait included: a server that never answers costs
+    /// this long, not `max_attempts × timeout` plus the backoff.
+    pub deadline: Duration,
+    /// The largest answer body read; a larger one is an error (a chat completion of a plan
+    /// is tens of kilobytes).
+    pub max_response_bytes: u64,
 }
 
 impl VlmConfig {
@@ -97,6 +103,8 @@ impl VlmConfig {
             timeout: Duration::from_secs(180),
             connect_timeout: Duration::from_secs(10),
             retry: RetryPolicy::default(),
+            deadline: Duration::from_secs(300),
+            max_response_bytes: 16 << 20,
         }
     }
 
@@ -239,6 +247,9 @@ pub struct ChatRequest {
     pub schema: Option<AnswerSchema>,
     pub max_tokens: Option<u32>,
     pub temperature: Option<f64>,
+    /// The caller's own deadline for this call (a plan's, an extraction's); the client's
+    /// [`VlmConfig::deadline`] applies as well, whichever comes first.
+    pub deadline: Option<Instant>,
 }
 
 /// Token counts, when the server reports them.
@@ -299,6 +310,25 @@ pub enum VlmError {
         timeout_s: f64,
         attempts: u32,
     },
+    /// The call's deadline (the client's, or the caller's: a plan's, an extraction's)
+    /// passed before an answer came; `last` is what the last attempt came to, when that was
+    /// more than the wait itself.
+    #[error(
+        "{endpoint}: no answer before the deadline, {waited_s} s after the call began{}{}",
+        attempts_note(*attempts),
+        last.as_ref().map(|l| format!(" (last attempt: {l})")).unwrap_or_default()
+    )]
+    Deadline {
+        endpoint: String,
+        waited_s: f64,
+        attempts: u32,
+        last: Option<String>,
+    },
+    /// The answer's body is larger than [`VlmConfig::max_response_bytes`].
+    #[error(
+        "{endpoint}: the answer is larger than {max_bytes} bytes, more than a chat completion needs"
+    )]
+    TooLarge { endpoint: String, max_bytes: u64 },
     #[error("the model refused: {0}")]
     Refused(String),
     #[error(
@@ -329,14 +359,14 @@ fn attempts_note(attempts: u32) -> String {
 /// The client. Cheap to share: one connection pool.
 pub struct VlmClient {
     http: reqwest::blocking::Client,
-    endpoint: String,
+    endpoint: Endpoint,
     config: VlmConfig,
 }
 
 impl fmt::Debug for VlmClient {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("VlmClient")
-            .field("endpoint", &self.endpoint)
+            .field("endpoint", &self.endpoint.shown)
             .field("model", &self.config.model)
             .finish_non_exhaustive()
     }
@@ -377,20 +407,32 @@ impl VlmClient {
         })
     }
 
+    /// The endpoint as messages and transcripts show it: query values replaced by
+    /// `<redacted>`.
     pub fn endpoint(&self) -> &str {
-        &self.endpoint
+        &self.endpoint.shown
     }
 
     pub fn config(&self) -> &VlmConfig {
         &self.config
     }
 
-    /// `text` with the API key cut out wherever it appears.
+    /// `text` with the API key and the URL's query values cut out wherever they appear.
     pub fn redact(&self, text: &str) -> String {
-        match &self.config.api_key {
-            Some(key) => text.replace(key.expose(), "<redacted>"),
-            None => text.to_string(),
+        let mut text = text.to_string();
+        let key = self.config.api_key.as_ref().map(ApiKey::expose);
+        for secret in key
+            .into_iter()
+            .chain(self.endpoint.secrets.iter().map(String::as_str))
+        {
+            text = text.replace(secret, "<redacted>");
         }
+        text
+    }
+
+    /// The endpoint's name in an error.
+    fn shown(&self) -> String {
+        self.endpoint.shown.clone()
     }
 
     fn body(&self, request: &ChatRequest, with_schema: bool) -> Value {
@@ -419,10 +461,17 @@ impl VlmClient {
         body
     }
 
-    fn attempt(&self, body: &Value, request: &ChatRequest, started: Instant) -> Attempt {
+    fn attempt(
+        &self,
+        body: &Value,
+        request: &ChatRequest,
+        started: Instant,
+        timeout: Duration,
+    ) -> Attempt {
         let mut http = self
             .http
-            .post(&self.endpoint)
+            .post(&self.endpoint.url)
+            .timeout(timeout)
             .header(reqwest::header::CONTENT_TYPE, "application/json")
             .body(body.to_string());
         if let Some(key) = &self.config.api_key {
@@ -432,18 +481,19 @@ impl VlmClient {
             Ok(response) => response,
             Err(e) => {
                 return Attempt::Transient {
-                    error: self.transport_error(&e),
+                    error: self.transport_error(e, timeout),
                     retry_after: None,
                 };
             }
         };
         let status = response.status().as_u16();
         let retry_after = retry_after(response.headers());
-        let text = match response.text() {
+        let text = match self.read_body(response, timeout) {
             Ok(text) => text,
-            Err(e) => {
+            Err(error @ VlmError::TooLarge { .. }) => return Attempt::Fatal(error),
+            Err(error) => {
                 return Attempt::Transient {
-                    error: self.transport_error(&e),
+                    error,
                     retry_after: None,
                 };
             }
@@ -458,7 +508,7 @@ impl VlmClient {
             };
         }
         let error = VlmError::Http {
-            endpoint: self.endpoint.clone(),
+            endpoint: self.shown(),
             status,
             message: self.status_message(status, &text),
             attempts: 1,
@@ -470,24 +520,58 @@ impl VlmClient {
         }
     }
 
-    fn transport_error(&self, e: &reqwest::Error) -> VlmError {
+    /// The body, at most `max_response_bytes` of it: a larger one is refused, not buffered.
+    fn read_body(
+        &self,
+        response: reqwest::blocking::Response,
+        timeout: Duration,
+    ) -> Result<String, VlmError> {
+        use std::io::Read as _;
+        let max = self.config.max_response_bytes;
+        let too_large = || VlmError::TooLarge {
+            endpoint: self.shown(),
+            max_bytes: max,
+        };
+        if response.content_length().is_some_and(|n| n > max) {
+            return Err(too_large());
+        }
+        let mut body = Vec::new();
+        response
+            .take(max.saturating_add(1))
+            .read_to_end(&mut body)
+            .map_err(
+                |e| match e.get_ref().and_then(|r| r.downcast_ref::<reqwest::Error>()) {
+                    Some(inner) if inner.is_timeout() => VlmError::Timeout {
+                        endpoint: self.shown(),
+                        timeout_s: timeout.as_secs_f64(),
+                        attempts: 1,
+                    },
+                    _ => VlmError::Transport {
+                        endpoint: self.shown(),
+                        message: self.redact(&chain_text(&e)),
+                        attempts: 1,
+                    },
+                },
+            )?;
+        if body.len() as u64 > max {
+            return Err(too_large());
+        }
+        Ok(String::from_utf8_lossy(&body).into_owned())
+    }
+
+    fn transport_error(&self, e: reqwest::Error, timeout: Duration) -> VlmError {
         if e.is_timeout() {
             return VlmError::Timeout {
-                endpoint: self.endpoint.clone(),
-                timeout_s: self.config.timeout.as_secs_f64(),
+                endpoint: self.shown(),
+                timeout_s: timeout.as_secs_f64(),
                 attempts: 1,
             };
         }
-        // reqwest's text names the URL, which we already name (without any query string).
-        let mut message = e.to_string();
-        let mut source = std::error::Error::source(e);
-        while let Some(inner) = source {
-            message = format!("{message}: {inner}");
-            source = inner.source();
-        }
+        // reqwest's text names the URL, which the error already names (query redacted).
+        let e = e.without_url();
         VlmError::Transport {
-            endpoint: self.endpoint.clone(),
-            message: self.redact(&message),
+            endpoint: self.shown(),
+            message: self.redact(&chain_text(&e)),
             attempts: 1,
         }
     }
@@ -519,7 +603,7 @@ impl VlmClient {
 
     fn parse_answer(&self, body: &str, max_tokens: Option<u32>) -> Result<ChatAnswer, VlmError> {
         let bad = |message: String| VlmError::BadResponse {
-            endpoint: self.endpoint.clone(),
+            endpoint: self.shown(),
             message: self.redact(&message),
         };
         let value: Value = serde_json::from_str(body)
@@ -594,9 +678,16 @@ impl Vlm for VlmClient {
         let mut with_schema = request.schema.is_some();
         let mut body = self.body(request, with_schema);
         let max_attempts = self.config.retry.max_attempts.max(1);
+        let own = started + self.config.deadline;
+        let deadline = request.deadline.map_or(own, |d| d.min(own));
         let mut attempt = 1;
+        let mut last: Option<VlmError> = None;
         loop {
-            let outcome = self.attempt(&body, request, started);
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(self.past_deadline(started, deadline, attempt - 1, last));
+            }
+            let outcome = self.attempt(&body, request, started, left.min(self.config.timeout));
             match outcome {
                 Attempt::Answer(mut answer) => {
                     answer.attempts = attempt;
@@ -616,6 +707,9 @@ impl Vlm for VlmClient {
                 }
                 Attempt::Fatal(error) => return Err(with_attempts(error, attempt)),
                 Attempt::Transient { error, retry_after } => {
+                    if Instant::now() >= deadline {
+                        return Err(self.past_deadline(started, deadline, attempt, Some(error)));
+                    }
                     if attempt >= max_attempts {
                         return Err(with_attempts(error, attempt));
                     }
@@ -623,7 +717,12 @@ impl Vlm for VlmClient {
                     if let Some(wait) = retry_after.filter(|w| *w > cap) {
                         return Err(with_attempts(wait_too_long(error, wait, cap), attempt));
                     }
-                    std::thread::sleep(self.delay(attempt, retry_after));
+                    let wait = self.delay(attempt, retry_after);
+                    if Instant::now() + wait >= deadline {
+                        return Err(self.past_deadline(started, deadline, attempt, Some(error)));
+                    }
+                    std::thread::sleep(wait);
+                    last = Some(error);
                 }
             }
             attempt += 1;
@@ -633,6 +732,50 @@ impl Vlm for VlmClient {
     fn model(&self) -> &str {
         &self.config.model
     }
+}
+
+impl VlmClient {
+    /// The error for a call whose deadline passed, with what its last attempt came to.
+    fn past_deadline(
+        &self,
+        started: Instant,
+        deadline: Instant,
+        attempts: u32,
+        last: Option<VlmError>,
+    ) -> VlmError {
+        // A timed-out attempt says no more than the deadline does.
+        let last = last
+            .filter(|e| !matches!(e, VlmError::Timeout { .. }))
+            .map(|e| {
+                e.to_string()
+                    .replacen(&format!("{}: ", self.endpoint.shown), "", 1)
+            });
+        VlmError::Deadline {
+            endpoint: self.shown(),
+            waited_s: round_tenth(deadline.saturating_duration_since(started)),
+            attempts,
+            last,
+        }
+    }
+}
+
+/// A duration in seconds, to a tenth (for messages).
+fn round_tenth(d: Duration) -> f64 {
+    (d.as_secs_f64() * 10.0).round() / 10.0
+}
+
+/// An error and its sources as one line, each said once.
+fn chain_text(error: &dyn std::error::Error) -> String {
+    let mut message = error.to_string();
+    let mut source = error.source();
+    while let Some(inner) = source {
+        let text = inner.to_string();
+        if !message.contains(&text) {
+            message = format!("{message}: {text}");
+        }
+        source = inner.source();
+    }
+    message
 }
 
 /// `error`, saying that the server asked to wait longer than this client does.
@@ -691,27 +834,82 @@ fn with_attempts(error: VlmError, n: u32) -> VlmError {
     }
 }
 
-/// The chat-completions endpoint for a configured URL: a base URL gets `/chat/completions`.
-fn endpoint(url: &str) -> Result<String, VlmError> {
-    let url = url.trim();
-    if !(url.starts_with("http://") || url.starts_with("https://")) {
+/// Where requests go, and how messages name it.
+#[derive(Clone, Debug)]
+struct Endpoint {
+    /// The URL requests are sent to, query included.
+    url: String,
+    /// The URL with every query value replaced by `<redacted>`: for errors and transcripts.
+    shown: String,
+    /// The query values, raw and decoded, cut out of any text the server sends back.
+    secrets: Vec<String>,
+}
+
+/// The chat-completions endpoint for a configured URL: a base URL gets `/chat/completions`
+/// appended to its path (before any query string).
+fn endpoint(url: &str) -> Result<Endpoint, VlmError> {
+    let text = url.trim();
+    // Until it parses, show only what comes before a query: the query may hold a key.
+    let unsure = text.split(['?', '#']).next().unwrap_or("");
+    let mut parsed = url::Url::parse(text)
+        .map_err(|e| VlmError::Config(format!("'{unsure}' is not a URL ({e})")))?;
+    if !matches!(parsed.scheme(), "http" | "https") || parsed.host_str().is_none() {
         return Err(VlmError::Config(format!(
-            "'{url}' is not an http:// or https:// URL"
+            "'{unsure}' is not an http:// or https:// URL"
         )));
     }
-    let rest = url.split_once("://").map_or("", |(_, rest)| rest);
-    if rest.split(['/', '?']).next().unwrap_or("").contains('@') {
+    if !parsed.username().is_empty() || parsed.password().is_some() {
         // Credentials in the URL would end up in every error message: refuse them.
         return Err(VlmError::Config(
             "the VLM URL carries credentials; pass the key in TREX_VLM_API_KEY instead".into(),
         ));
     }
-    let base = url.trim_end_matches('/');
-    if base.ends_with("/chat/completions") {
-        Ok(base.to_string())
-    } else {
-        Ok(format!("{base}/chat/completions"))
+    parsed.set_fragment(None);
+    let path = parsed.path().trim_end_matches('/').to_string();
+    if !path.ends_with("/chat/completions") {
+        parsed.set_path(&format!("{path}/chat/completions"));
     }
+    let raw_query = parsed.query().map(str::to_string);
+    parsed.set_query(None);
+    let base = parsed.to_string();
+    let Some(query) = raw_query.filter(|q| !q.is_empty()) else {
+        return Ok(Endpoint {
+            url: base.clone(),
+            shown: base,
+            secrets: Vec::new(),
+        });
+    };
+    let url = format!("{base}?{query}");
+    let pairs: Vec<(String, String)> = url::form_urlencoded::parse(query.as_bytes())
+        .map(|(k, v)| (k.into_owned(), v.into_owned()))
+        .collect();
+    let shown_query: Vec<String> = pairs
+        .iter()
+        .map(|(k, v)| {
+            if v.is_empty() {
+                k.clone()
+            } else {
+                format!("{k}=<redacted>")
+            }
+        })
+        .collect();
+    let raw_values = query
+        .split('&')
+        .filter_map(|p| p.split_once('=').map(|(_, v)| v));
+    let mut secrets: Vec<String> = raw_values
+        .map(str::to_string)
+        .chain(pairs.into_iter().map(|(_, v)| v))
+        // A one- to three-character value ("1", "v2") would redact half of every message.
+        .filter(|v| v.len() >= 4)
+        .collect();
+    // Longest first, so that a value containing another is cut out whole.
+    secrets.sort_by_key(|v| std::cmp::Reverse(v.len()));
+    secrets.dedup();
+    Ok(Endpoint {
+        url,
+        shown: format!("{base}?{}", shown_query.join("&")),
+        secrets,
+    })
 }
 
 fn is_retryable(status: u16) -> bool {
@@ -806,16 +1004,48 @@ mod tests {
     #[test]
     fn endpoints_accept_base_urls_and_full_paths_and_refuse_credentials() {
         assert_eq!(
-            endpoint("http://localhost:11434/v1/").unwrap(),
+            endpoint("http://localhost:11434/v1/").unwrap().url,
             "http://localhost:11434/v1/chat/completions"
         );
         assert_eq!(
-            endpoint("https://api.example/v1/chat/completions").unwrap(),
+            endpoint("https://api.example/v1/chat/completions")
+                .unwrap()
+                .url,
             "https://api.example/v1/chat/completions"
         );
         assert!(endpoint("localhost:8080").is_err());
         let err = endpoint("https://user:sk-secret@api.example/v1").unwrap_err();
         assert!(!err.to_string().contains("sk-secret"), "{err}");
+    }
+
+    #[test]
+    fn a_query_is_kept_after_the_path_and_its_values_are_never_shown() {
+        let e = endpoint("http://host:8000/v1?api_key=sk-in-query&api-version=2024-06-01").unwrap();
+        assert_eq!(
+            e.url,
+            "http://host:8000/v1/chat/completions?api_key=sk-in-query&api-version=2024-06-01"
+        );
+        assert_eq!(
+            e.shown,
+            "http://host:8000/v1/chat/completions?api_key=<redacted>&api-version=<redacted>"
+        );
+        assert!(
+            e.secrets.contains(&"sk-in-query".to_string()),
+            "{:?}",
+            e.secrets
+        );
+        // Percent-encoded values are cut out in both spellings.
+        let e = endpoint("http://host/v1?key=a%2Bb%2Fc%3D").unwrap();
+        assert!(e.secrets.contains(&"a%2Bb%2Fc%3D".to_string()));
+        assert!(e.secrets.contains(&"a+b/c=".to_string()));
+        // A URL that does not parse is shown up to its query only.
+        let err = endpoint("http://[::1?api_key=sk-leak").unwrap_err();
+        assert!(!err.to_string().contains("sk-leak"), "{err}");
+        let mut config = VlmConfig::new("http://127.0.0.1:9/v1?api_key=sk-in-query", "m");
+        config.api_key = None;
+        let client = VlmClient::new(config).unwrap();
+        assert_eq!(client.redact("echo: sk-in-query"), "echo: <redacted>");
+        assert!(!format!("{client:?}").contains("sk-in-query"));
     }
 
     #[test]

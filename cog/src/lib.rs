@@ -46,7 +46,7 @@ pub use client::{
     AnswerSchema, ApiKey, ChatAnswer, ChatRequest, Message, PngImage, RetryPolicy, Role, Usage,
     Vlm, VlmClient, VlmConfig, VlmError,
 };
-pub use phases::{Cog, CogError, Mode, Options, Task, check_plan};
+pub use phases::{Cog, CogError, MAX_REPAIRS, Mode, Options, Task, check_plan};
 pub use prompts::{PromptError, Prompts, Vars};
 pub use transcript::Transcript;
 pub use trex_plan::{Plan, PlanProblem};

@@ -8,7 +8,7 @@
 //! phase's answer fed to the next. `--no-cog` is the paper's ablation: one simple prompt for
 //! the plan. Whatever the mode, the plan is validated and repaired (see [`crate::repair`]).
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -48,8 +48,11 @@ pub struct Options {
     pub mode: Mode,
     /// The ablation: one simple prompt, no phases.
     pub no_cog: bool,
-    /// Repair calls allowed in all (`--repairs`).
+    /// Repair calls allowed in all (`--repairs`), at most [`MAX_REPAIRS`].
     pub repairs: u32,
+    /// Planning as a whole, every call, re-answer and repair included; each call is also
+    /// bounded by the client's own deadline (`--plan-timeout`).
+    pub deadline: Duration,
     /// The paper's λ, per second of measured extraction time (`--latency-weight`).
     pub latency_weight: f64,
     pub max_tokens: Option<u32>,
@@ -62,6 +65,7 @@ impl Default for Options {
             mode: Mode::Single,
             no_cog: false,
             repairs: 2,
+            deadline: Duration::from_secs(600),
             // A second of extraction weighs as much as a 10% lower chance of success: fast
             // tools win ties, but never over a tool whose output the task needs.
             latency_weight: 0.1,
@@ -70,6 +74,10 @@ impl Default for Options {
         }
     }
 }
+
+/// The most repairs a plan may take: each is a full call to the model, and past a few the
+/// answers stop improving.
+pub const MAX_REPAIRS: u32 = 16;
 
 /// What to plan for: the instruction, the frame's RGB image, and what the frame supplies.
 #[derive(Clone, Debug)]
@@ -175,10 +183,11 @@ impl Cog<'_> {
             cog: self,
             task,
             options,
+            deadline: Instant::now() + options.deadline,
             system: Message::system(self.prompts.render("system.md", &vars)?),
             vars,
         };
-        let mut budget = Budget::new(options.repairs);
+        let mut budget = Budget::new(options.repairs.min(MAX_REPAIRS));
         let mut candidate = match (options.no_cog, options.mode) {
             (true, _) => asker.plan_call(
                 "no-cog",
@@ -243,6 +252,8 @@ struct Asker<'a> {
     cog: &'a Cog<'a>,
     task: &'a Task,
     options: &'a Options,
+    /// When planning must be over (`Options::deadline` from the start).
+    deadline: Instant,
     system: Message,
     vars: Vars,
 }
@@ -359,6 +370,7 @@ impl Asker<'_> {
             schema: Some(schema),
             max_tokens: self.options.max_tokens,
             temperature: self.options.temperature,
+            deadline: Some(self.deadline),
         };
         let mut call_name = name.to_string();
         loop {

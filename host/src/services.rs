@@ -1,6 +1,7 @@
 //! The services the host offers plugins during a call (plugin ABI `HostServices`).
 
 use std::sync::Arc;
+use std::time::Instant;
 use trex_cog::{AnswerSchema, ChatRequest, Message, PngImage, Vlm};
 use trex_frame::Frame;
 use trex_plugin_api::{
@@ -14,12 +15,25 @@ pub struct CallServices<'a> {
     tool: &'a str,
     frame: &'a Frame,
     vlm: Option<Arc<dyn Vlm>>,
+    /// When the call's completions must be over.
+    deadline: Option<Instant>,
 }
 
 impl<'a> CallServices<'a> {
     /// Services for a call of `tool` on `frame`; completions go to `vlm`, if there is one.
     pub fn new(tool: &'a str, frame: &'a Frame, vlm: Option<Arc<dyn Vlm>>) -> Self {
-        CallServices { tool, frame, vlm }
+        CallServices {
+            tool,
+            frame,
+            vlm,
+            deadline: None,
+        }
+    }
+
+    /// Completion requests made during the call must be answered by `deadline`.
+    pub fn with_deadline(mut self, deadline: Instant) -> Self {
+        self.deadline = Some(deadline);
+        self
     }
 
     /// The ABI handle a plugin's `extract` receives.
@@ -54,6 +68,7 @@ impl<'a> CallServices<'a> {
             }),
             max_tokens: request.max_tokens,
             temperature: None,
+            deadline: self.deadline,
         })
     }
 

@@ -25,15 +25,19 @@ pub struct Args {
     /// The ablation: one simple prompt asking for the plan, no CoG phases.
     #[arg(long)]
     no_cog: bool,
-    /// Calls allowed to repair an unreadable answer or an invalid plan.
-    #[arg(long, default_value_t = 2)]
+    /// Calls allowed to repair an unreadable answer or an invalid plan (at most 16).
+    #[arg(long, default_value_t = 2,
+          value_parser = clap::value_parser!(u32).range(0..=i64::from(trex_cog::MAX_REPAIRS)))]
     repairs: u32,
     /// λ: how much one second of measured extraction time weighs against success.
     #[arg(long, default_value_t = 0.1, value_name = "λ", value_parser = super::finite)]
     latency_weight: f64,
     /// Seconds one VLM request may take.
-    #[arg(long, default_value_t = 180)]
+    #[arg(long, default_value_t = 180, value_parser = clap::value_parser!(u64).range(1..))]
     vlm_timeout: u64,
+    /// Seconds planning may take in all, every call and repair included.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..))]
+    plan_timeout: u64,
     /// A prompt directory to use instead of the built-in cog-v1 set.
     #[arg(long, value_name = "DIR")]
     prompts: Option<PathBuf>,
@@ -57,7 +61,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
             "--latency-weight must be a number ≥ 0, not {lambda}"
         ));
     }
-    let frame = Frame::load(&args.frame)?;
+    let frame = Frame::load_limited(&args.frame, &context.frame_limits())?;
     let transcript_path = trex_cog::transcript::path_for(&args.output);
     let write_transcript = |transcript: &TranscriptText| {
         super::write_atomically(
@@ -109,6 +113,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
             },
             no_cog: args.no_cog,
             repairs: args.repairs,
+            deadline: Duration::from_secs(args.plan_timeout),
             latency_weight: lambda,
             ..Options::default()
         },

@@ -18,7 +18,7 @@ pub use granularity::{Crop, Granularity, GranularityError};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
@@ -162,7 +162,14 @@ pub struct Registry {
     pub history_warning: Option<String>,
     /// Serves plugins' completion requests; without it they are told no VLM is configured.
     vlm: Option<Arc<dyn Vlm>>,
+    /// How long one call's completion requests may take in all, from the call's start.
+    completion_deadline: Duration,
 }
+
+/// How long the completion requests of one tool call may take in all, by default: a VLM
+/// tool asks once or twice, and a server that never answers must not hold a stage for the
+/// client's retries (ARCHITECTURE.md, "Registry files").
+pub const COMPLETION_DEADLINE: Duration = Duration::from_secs(120);
 
 /// One timed call (or, at fine granularity, one call per object on its crop): the result in
 /// the camera frame and in the world frame.
@@ -207,6 +214,7 @@ impl Registry {
             pending: Mutex::new(Vec::new()),
             history_warning: loaded.warning,
             vlm: None,
+            completion_deadline: COMPLETION_DEADLINE,
         };
         registry.problems.extend(unreadable);
         for file in files {
@@ -261,6 +269,13 @@ impl Registry {
     /// Plugins' completion requests are served by `vlm` from now on.
     pub fn with_vlm(mut self, vlm: Arc<dyn Vlm>) -> Registry {
         self.vlm = Some(vlm);
+        self
+    }
+
+    /// One call's completion requests must be answered within `deadline` of the call's
+    /// start (default [`COMPLETION_DEADLINE`]).
+    pub fn with_completion_deadline(mut self, deadline: Duration) -> Registry {
+        self.completion_deadline = deadline;
         self
     }
 
@@ -338,9 +353,10 @@ impl Registry {
         let tool = registered.tool().map_err(plugin_error)?;
         let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
         let request = frame.request(&names, instruction);
-        let services = CallServices::new(name, frame, self.vlm.clone());
-        let handle = services.handle();
         let start = Instant::now();
+        let services = CallServices::new(name, frame, self.vlm.clone())
+            .with_deadline(start + self.completion_deadline);
+        let handle = services.handle();
         let result = tool.extract(&request, &handle).into_result();
         let elapsed_s = start.elapsed().as_secs_f64();
         if result
