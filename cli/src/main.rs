@@ -61,7 +61,7 @@ fn main() -> ExitCode {
         Command::Extract(args) => commands::extract::run(&context, args),
         Command::Check(args) => commands::check::run(&context, args),
         Command::Plan(args) => commands::plan::run(&context, args),
-        Command::Solve(args) => commands::solve::run(args),
+        Command::Solve(args) => commands::solve::run(&context, args),
         Command::Demo(args) => commands::demo::run(&context, args),
         Command::Run(args) => commands::run::run(&context, args),
         Command::Bench(args) => commands::bench::run(&context, args),
@@ -82,7 +82,9 @@ fn main() -> ExitCode {
 fn sentence(error: &anyhow::Error) -> String {
     let mut parts: Vec<String> = Vec::new();
     for cause in error.chain() {
-        let text = cause.to_string();
+        // A cause may carry a parser's echo of its input in full; the messages before it
+        // repeat only its start (`trex_plan::shorten`), and so does this line.
+        let text = trex_plan::shorten(&cause.to_string());
         // Library errors keep their cause as `source()` and also show its text in their own
         // message (and a transparent wrapper repeats it): say it once.
         if parts.last().is_none_or(|last| !last.contains(&text)) {

@@ -459,3 +459,51 @@ fn registry_paths_are_relative_to_the_registry_file_not_the_working_directory() 
     let out = run(&["check", "SE3PoseEstimator"]);
     assert!(out.status.success(), "{}\n{}", stdout(&out), stderr(&out));
 }
+
+#[test]
+fn a_frame_over_the_pixel_limit_and_an_overlong_object_name_are_refused_briefly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.d");
+    register(
+        &registry,
+        "center-point.toml",
+        &plugin("trex_center_point"),
+        "",
+    );
+    let history = tmp.path().join("h.json");
+    let frame = tmp.path().join("frame");
+    blocks_frame(&frame);
+    let extract = |global: &[&str], objects: &str| {
+        let mut args: Vec<&str> = global.to_vec();
+        args.extend([
+            "extract",
+            "--tool",
+            "CenterPointExtractor",
+            "--frame",
+            frame.to_str().unwrap(),
+            "--objects",
+            objects,
+        ]);
+        trex_host(&registry, &history, &args)
+    };
+    // 640×480 is 307 200 pixels.
+    let out = extract(&["--max-frame-pixels", "300000"], "red block");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("rgb.png: is 640x480 (307200 pixels), more than the 300000"),
+        "{err}"
+    );
+    let out = extract(&["--max-frame-pixels", "307200"], "red block");
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    let long = "x".repeat(10_000);
+    let out = extract(&[], &long);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("--objects") && err.contains("10000 characters"),
+        "{err:.400}"
+    );
+    assert!(err.len() < 400, "a {}-byte message", err.len());
+}

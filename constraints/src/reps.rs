@@ -5,6 +5,7 @@
 //! a map of tool results, or an array of tool results merged by object.
 
 use std::collections::BTreeMap;
+use trex_plan::shorten;
 
 use nalgebra::{Isometry3, Matrix3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
@@ -116,20 +117,25 @@ impl Rep {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RepsError {
     /// The document as a whole has the wrong shape.
-    #[error("representations: {0}")]
+    #[error("representations: {}", shorten(.0))]
     Shape(String),
     /// An object's entry is wrong as a whole (not a JSON object, unknown kind, …).
-    #[error("object \"{object}\": {message}")]
+    #[error("object \"{}\": {}", shorten(object), shorten(message))]
     Object { object: String, message: String },
     /// One field of an object's entry is missing or malformed.
-    #[error("object \"{object}\", field \"{field}\": {message}")]
+    #[error(
+        "object \"{}\", field \"{}\": {}",
+        shorten(object),
+        shorten(field),
+        shorten(message)
+    )]
     Field {
         object: String,
         field: String,
         message: String,
     },
     /// An error inside one element of an array of tool results.
-    #[error("tool result {index}{}: {source}", tool.as_ref().map(|t| format!(" ({t})")).unwrap_or_default())]
+    #[error("tool result {index}{}: {source}", tool.as_ref().map(|t| format!(" ({})", shorten(t))).unwrap_or_default())]
     InResult {
         index: usize,
         tool: Option<String>,

@@ -33,6 +33,32 @@ pub struct Frame {
     pub depth_scale: f64,
 }
 
+/// What the reader accepts before it decodes anything, so that a huge or hostile frame is
+/// refused by its header instead of filling memory (ARCHITECTURE.md, "Frames").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameLimits {
+    /// The most pixels an image may have (width × height).
+    pub max_pixels: u64,
+}
+
+impl FrameLimits {
+    /// 4096 × 4096: above every RGB-D camera labs use (a RealSense D435i streams 1280 × 720,
+    /// an Azure Kinect's colour camera 4096 × 3072) and about 120 MB once decoded.
+    pub const DEFAULT_MAX_PIXELS: u64 = 4096 * 4096;
+}
+
+impl Default for FrameLimits {
+    fn default() -> Self {
+        FrameLimits {
+            max_pixels: Self::DEFAULT_MAX_PIXELS,
+        }
+    }
+}
+
+/// The widest focal length the reader accepts, pixels: a 4096-pixel image at this focal
+/// length sees 0.2°, narrower than any camera a robot cell uses.
+pub const MAX_FOCAL_PX: f64 = 1e6;
+
 /// Why a frame directory could not be loaded. Every variant names the path at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum FrameError {
@@ -57,7 +83,7 @@ pub enum FrameError {
         source: image::ImageError,
     },
     /// `camera.json` is not JSON, or not a camera description.
-    #[error("{path}: not a camera description: {source}")]
+    #[error("{path}: not a camera description: {}", trex_plan::shorten(&.source.to_string()))]
     Camera {
         path: PathBuf,
         #[source]
@@ -141,16 +167,22 @@ impl Frame {
         Some((k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, p.z))
     }
 
-    /// Loads and checks the frame directory `dir`.
+    /// Loads and checks the frame directory `dir`, within the default [`FrameLimits`].
     pub fn load(dir: &Path) -> Result<Frame, FrameError> {
+        Self::load_limited(dir, &FrameLimits::default())
+    }
+
+    /// Loads and checks the frame directory `dir`; images larger than `limits` allow are
+    /// refused from their headers, before they are decoded.
+    pub fn load_limited(dir: &Path, limits: &FrameLimits) -> Result<Frame, FrameError> {
         if !dir.is_dir() {
             return Err(FrameError::NoDir(dir.to_path_buf()));
         }
         let camera_path = dir.join("camera.json");
         let camera = read_camera(&camera_path)?;
-        let (width, height, rgb) = read_rgb(&dir.join("rgb.png"))?;
+        let (width, height, rgb) = read_rgb(&dir.join("rgb.png"), limits)?;
         let depth_path = dir.join("depth.png");
-        let (dw, dh, raw_depth) = read_depth(&depth_path)?;
+        let (dw, dh, raw_depth) = read_depth(&depth_path, limits)?;
         if (dw, dh) != (width, height) {
             return Err(FrameError::Invalid {
                 path: depth_path,
@@ -185,9 +217,27 @@ impl Frame {
                     format!("{value} is not a positive focal length"),
                 ));
             }
+            if !(1.0..=MAX_FOCAL_PX).contains(&value) {
+                return Err(field(
+                    name,
+                    format!("{value} pixels is not a camera's focal length (1 to {MAX_FOCAL_PX})"),
+                ));
+            }
         }
-        if !(camera.cx.is_finite() && camera.cy.is_finite()) {
-            return Err(field("cx/cy", "principal point is not finite".to_string()));
+        // The principal point lies near the image; one image size beyond its edges leaves
+        // room for off-centre crops and rules out values that would put points at 1e297 m.
+        for (name, value, size) in [("cx", camera.cx, width), ("cy", camera.cy, height)] {
+            let size = f64::from(size);
+            if !(value.is_finite() && (-size..=2.0 * size).contains(&value)) {
+                return Err(field(
+                    name,
+                    format!(
+                        "{value} is not a principal point for a {size}-pixel axis (between \
+                         -{size} and {})",
+                        2.0 * size
+                    ),
+                ));
+            }
         }
         if !(camera.depth_scale.is_finite() && camera.depth_scale > 0.0) {
             return Err(field(
@@ -334,31 +384,94 @@ fn read_camera(path: &Path) -> Result<CameraJson, FrameError> {
             source: e,
         },
     })?;
-    serde_json::from_str(&text).map_err(|source| FrameError::Camera {
-        path: path.to_path_buf(),
-        source,
+    serde_json::from_str(&text).map_err(|source| match non_json_number(&text, &source) {
+        Some((field, token)) => FrameError::Field {
+            path: path.to_path_buf(),
+            field,
+            reason: format!(
+                "{token} is not a number JSON can hold (JSON has no NaN or Infinity): \
+                     write a finite number"
+            ),
+        },
+        None => FrameError::Camera {
+            path: path.to_path_buf(),
+            source,
+        },
     })
 }
 
-fn open_png(path: &Path) -> Result<image::DynamicImage, FrameError> {
+/// Where serde_json stopped at `NaN`, `Infinity` or `-Infinity` (which other JSON writers
+/// emit for non-finite floats): the camera field whose value it is, and the token.
+fn non_json_number(text: &str, error: &serde_json::Error) -> Option<(&'static str, &'static str)> {
+    let line = text.lines().nth(error.line().checked_sub(1)?)?;
+    let offset = text
+        .lines()
+        .take(error.line() - 1)
+        .map(|l| l.len() + 1)
+        .sum::<usize>();
+    // serde_json's column is 1-based and points at (or just past) the offending character.
+    let at = offset + error.column().min(line.len() + 1).saturating_sub(1);
+    let start = text[..at.min(text.len())]
+        .rfind([':', ',', '['])
+        .map_or(0, |i| i + 1);
+    let rest = text[start..].trim_start();
+    let token = ["NaN", "-Infinity", "Infinity", "-NaN"]
+        .into_iter()
+        .find(|t| rest.starts_with(t))?;
+    let key_end = text[..start].rfind('"')?;
+    let key_start = text[..key_end].rfind('"')? + 1;
+    let key = &text[key_start..key_end];
+    let field = CAMERA_FIELDS.iter().copied().find(|f| *f == key)?;
+    Some((field, token))
+}
+
+/// The fields of `camera.json`, as error messages name them.
+const CAMERA_FIELDS: [&str; 8] = [
+    "width",
+    "height",
+    "fx",
+    "fy",
+    "cx",
+    "cy",
+    "depth_scale",
+    "world_from_camera",
+];
+
+/// Decodes the image at `path` if its header says it is within `limits`.
+fn open_png(path: &Path, limits: &FrameLimits) -> Result<image::DynamicImage, FrameError> {
     if !path.exists() {
         return Err(FrameError::Missing(path.to_path_buf()));
     }
-    image::ImageReader::open(path)
-        .and_then(|r| r.with_guessed_format())
-        .map_err(|source| FrameError::Read {
+    let read_error = |source| FrameError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let decode_error = |source| FrameError::Decode {
+        path: path.to_path_buf(),
+        source,
+    };
+    let reader = || {
+        image::ImageReader::open(path)
+            .and_then(|r| r.with_guessed_format())
+            .map_err(read_error)
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(decode_error)?;
+    let pixels = u64::from(w) * u64::from(h);
+    if pixels > limits.max_pixels {
+        return Err(FrameError::Invalid {
             path: path.to_path_buf(),
-            source,
-        })?
-        .decode()
-        .map_err(|source| FrameError::Decode {
-            path: path.to_path_buf(),
-            source,
-        })
+            reason: format!(
+                "is {w}x{h} ({pixels} pixels), more than the {} this reader accepts \
+                 (--max-frame-pixels raises the limit)",
+                limits.max_pixels
+            ),
+        });
+    }
+    reader()?.decode().map_err(decode_error)
 }
 
-fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), FrameError> {
-    let image = open_png(path)?;
+fn read_rgb(path: &Path, limits: &FrameLimits) -> Result<(u32, u32, Vec<u8>), FrameError> {
+    let image = open_png(path, limits)?;
     let (w, h) = (image.width(), image.height());
     let rgb = match image {
         image::DynamicImage::ImageRgb8(img) => img.into_raw(),
@@ -376,8 +489,8 @@ fn read_rgb(path: &Path) -> Result<(u32, u32, Vec<u8>), FrameError> {
     Ok((w, h, rgb))
 }
 
-fn read_depth(path: &Path) -> Result<(u32, u32, Vec<u16>), FrameError> {
-    match open_png(path)? {
+fn read_depth(path: &Path, limits: &FrameLimits) -> Result<(u32, u32, Vec<u16>), FrameError> {
+    match open_png(path, limits)? {
         image::DynamicImage::ImageLuma16(img) => Ok((img.width(), img.height(), img.into_raw())),
         other => Err(FrameError::Invalid {
             path: path.to_path_buf(),
@@ -495,6 +608,76 @@ mod tests {
         assert!(
             err.is_bad_input(),
             "a directory that does not exist is bad usage"
+        );
+    }
+
+    /// Rewrites `camera.json` of a written small frame with `edit` applied to its text.
+    fn with_camera_text(dir: &Path, edit: impl Fn(&str) -> String) {
+        small_frame().write_dir(dir).unwrap();
+        let camera = dir.join("camera.json");
+        let text = fs::read_to_string(&camera).unwrap();
+        fs::write(&camera, edit(&text)).unwrap();
+    }
+
+    fn field_error(err: FrameError) -> (&'static str, String) {
+        match err {
+            FrameError::Field { field, reason, .. } => (field, reason),
+            other => panic!("expected a field error, got {other}"),
+        }
+    }
+
+    #[test]
+    fn non_json_numbers_and_unphysical_intrinsics_are_refused_naming_the_field() {
+        let dir = std::env::temp_dir().join(format!("trex-frame-fields-{}", std::process::id()));
+        // Python's json.dump writes NaN and Infinity for non-finite floats.
+        with_camera_text(&dir, |t| t.replace("\"fx\": 100.0", "\"fx\": NaN"));
+        let text = fs::read_to_string(dir.join("camera.json")).unwrap();
+        assert!(text.contains("NaN"), "the edit applies: {text}");
+        let (field, reason) = field_error(Frame::load(&dir).unwrap_err());
+        assert_eq!(field, "fx");
+        assert!(
+            reason.contains("NaN") && reason.contains("JSON has no NaN"),
+            "{reason}"
+        );
+
+        with_camera_text(&dir, |t| t.replacen("0.3", "-Infinity", 1));
+        let (field, reason) = field_error(Frame::load(&dir).unwrap_err());
+        assert_eq!(field, "world_from_camera");
+        assert!(reason.starts_with("-Infinity"), "{reason}");
+
+        for (from, to, want) in [
+            ("\"cx\": 2.0", "\"cx\": 1e300", "cx"),
+            ("\"cy\": 1.5", "\"cy\": -7", "cy"),
+            ("\"fx\": 100.0", "\"fx\": 1e-300", "fx"),
+            ("\"fy\": 110.0", "\"fy\": 1e9", "fy"),
+        ] {
+            with_camera_text(&dir, |t| t.replace(from, to));
+            let text = fs::read_to_string(dir.join("camera.json")).unwrap();
+            assert!(text.contains(to), "the edit applies: {text}");
+            let (field, reason) = field_error(Frame::load(&dir).unwrap_err());
+            assert_eq!(field, want, "{to}: {reason}");
+        }
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_image_over_the_pixel_limit_is_refused_from_its_header() {
+        let dir = std::env::temp_dir().join(format!("trex-frame-limit-{}", std::process::id()));
+        small_frame().write_dir(&dir).unwrap();
+        let exact = FrameLimits { max_pixels: 12 };
+        assert!(
+            Frame::load_limited(&dir, &exact).is_ok(),
+            "4x3 is 12 pixels"
+        );
+        let err = Frame::load_limited(&dir, &FrameLimits { max_pixels: 11 }).unwrap_err();
+        let _ = fs::remove_dir_all(&dir);
+        assert!(err.is_bad_input());
+        let text = err.to_string();
+        assert!(
+            text.contains("rgb.png")
+                && text.contains("4x3 (12 pixels)")
+                && text.contains("--max-frame-pixels"),
+            "{text}"
         );
     }
 }

@@ -66,6 +66,10 @@ pub struct LoopOptions {
     /// obstacle (a self filter for what the hand carries; the bundled objects are at most
     /// 30 cm long and held near their middle).
     pub held_filter_m: f64,
+    /// Depth points this close to the held object's extent — every point along a vector
+    /// representation (a broom's axis, from handle to head), every point of a points one —
+    /// are the object itself too: a long object reaches past the sphere about its centre.
+    pub held_extent_filter_m: f64,
     /// Re-solves allowed in one visit of a stage; past them the stage goes on with its last
     /// solution (a target whose perceived centre wanders must not keep the arm restarting).
     pub max_resolves: usize,
@@ -86,6 +90,8 @@ impl Default for LoopOptions {
             retries: 2,
             max_stage_visits: 8,
             held_filter_m: 0.15,
+            // Half the widest bundled head across its axis (the broom's, 16 cm) and 2 cm.
+            held_extent_filter_m: 0.10,
             max_resolves: 5,
             slip_ticks: 3,
         }
@@ -717,13 +723,17 @@ impl Run<'_, '_> {
             .zip(&centres)
             .map(|(s, c)| (*c, s.radius + ROBOT_FILTER_PAD_M))
             .collect();
-        filtered.extend(
-            self.state
-                .held
-                .as_ref()
-                .and_then(|h| held_anchor(&self.state, h, &ee))
-                .map(|at| (at, self.lp.options.held_filter_m)),
-        );
+        if let Some(held) = &self.state.held {
+            filtered.extend(
+                held_anchor(&self.state, held, &ee).map(|at| (at, self.lp.options.held_filter_m)),
+            );
+            let radius = self.lp.options.held_extent_filter_m;
+            filtered.extend(
+                held_extent(&self.state, held, &ee)
+                    .into_iter()
+                    .map(|at| (at, radius)),
+            );
+        }
         collision_world_without(Some(frame), &self.lp.setup, &filtered)
     }
 
@@ -1126,6 +1136,31 @@ fn held_anchor(
 ) -> Option<Point3<f64>> {
     let rep = state.reps.get(&held.object)?;
     centroid(rep).map(|p| held.delta(ee) * p)
+}
+
+/// Where the held object's representation is now, as points no further apart than a few
+/// centimetres: its points, and every vector sampled from start to end.
+fn held_extent(
+    state: &RobotState,
+    held: &trex_solver::Held,
+    ee: &Isometry3<f64>,
+) -> Vec<Point3<f64>> {
+    const SPACING_M: f64 = 0.03;
+    let Some(rep) = state.reps.get(&held.object) else {
+        return Vec::new();
+    };
+    let delta = held.delta(ee);
+    let points: Vec<Point3<f64>> = match rep {
+        Rep::Vectors(vectors) => vectors
+            .iter()
+            .flat_map(|(start, end)| {
+                let steps = ((end - start).norm() / SPACING_M).ceil().clamp(1.0, 100.0) as usize;
+                (0..=steps).map(move |i| start + (end - start) * (i as f64 / steps as f64))
+            })
+            .collect(),
+        other => anchor_points(other),
+    };
+    points.into_iter().map(|p| delta * p).collect()
 }
 
 /// The first stage that grasps `object`.

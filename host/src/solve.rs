@@ -20,6 +20,8 @@ pub struct SolveSetup {
     pub table_height: Option<f64>,
     /// Every n-th depth pixel goes into the collision cloud.
     pub cloud_stride: usize,
+    /// What a frame directory read for the collision cloud may hold.
+    pub frame_limits: trex_frame::FrameLimits,
 }
 
 impl Default for SolveSetup {
@@ -29,6 +31,7 @@ impl Default for SolveSetup {
             start: None,
             table_height: Some(0.0),
             cloud_stride: 2,
+            frame_limits: trex_frame::FrameLimits::default(),
         }
     }
 }
@@ -51,7 +54,8 @@ pub enum SolveCommandError {
     Solve(#[from] trex_solver::SolveError),
 }
 
-/// Reads the plan, the representations and (optionally) the frame, and solves every stage.
+/// Reads the plan, the representations and (optionally) the frame directory, within
+/// `setup.frame_limits`, and solves every stage.
 pub fn solve_files(
     plan_file: &Path,
     reps_file: &Path,
@@ -67,7 +71,9 @@ pub fn solve_files(
         });
     }
     let reps = read_reps(reps_file)?;
-    let frame = frame_dir.map(Frame::load).transpose()?;
+    let frame = frame_dir
+        .map(|dir| Frame::load_limited(dir, &setup.frame_limits))
+        .transpose()?;
     let world = collision_world(frame.as_ref(), setup);
     let start = match &setup.start {
         Some(q) if q.len() != setup.robot.dof() => {

@@ -116,6 +116,41 @@ pub const MAX_CODE_BYTES: usize = 64 * 1024;
 /// Most characters of a name: a stage's, an object's, a tool's, a function's.
 pub const MAX_NAME_CHARS: usize = 200;
 
+/// The longest word a message repeats from its input (a name, a key, a value), in characters.
+pub const MAX_ECHOED_WORD_CHARS: usize = 120;
+/// The longest message text repeated from elsewhere (a parser's message), in characters.
+pub const MAX_ECHOED_CHARS: usize = 2000;
+
+/// `text` as a message may repeat it: every word longer than [`MAX_ECHOED_WORD_CHARS`] cut
+/// to its start and its length, the whole to [`MAX_ECHOED_CHARS`]. Parsers echo what they
+/// could not read (serde's "unknown field `…`"), and a 100 000-character key must not make a
+/// 100 kB error line; the start of it is enough to find it.
+pub fn shorten(text: &str) -> String {
+    let mut out = String::with_capacity(text.len().min(MAX_ECHOED_CHARS + 64));
+    let mut chars = 0;
+    for (i, word) in text.split(' ').enumerate() {
+        if i > 0 {
+            out.push(' ');
+            chars += 1;
+        }
+        let length = word.chars().count();
+        if length > MAX_ECHOED_WORD_CHARS {
+            let start: String = word.chars().take(40).collect();
+            out.push_str(&format!("{start}…({length} characters)"));
+            chars += 60;
+        } else {
+            out.push_str(word);
+            chars += length;
+        }
+        if chars > MAX_ECHOED_CHARS {
+            let total = text.chars().count();
+            let cut: String = out.chars().take(MAX_ECHOED_CHARS).collect();
+            return format!("{cut}…({total} characters in all)");
+        }
+    }
+    out
+}
+
 /// A structural problem, located by stage and field (e.g. `stages[1].constraints[0].fn`).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{at}: {message}")]
@@ -136,9 +171,10 @@ pub enum PlanError {
     },
     /// The text is not JSON, or not a plan (missing or unknown fields, wrong types).
     #[error(
-        "{source_name}:{}:{}: not a plan: {source}",
+        "{source_name}:{}:{}: not a plan: {}",
         .source.line(),
-        .source.column()
+        .source.column(),
+        shorten(&.source.to_string())
     )]
     Parse {
         /// What the text was named in the call: a file, "VLM answer", …
@@ -317,8 +353,9 @@ fn too_many(count: usize, max: usize, what: &str, per: &str) -> Option<String> {
     (count > max).then(|| format!("has {count} {what}; at most {max}{per}"))
 }
 
-/// Why `name` is too long to be a name, if it is (the name itself is not repeated).
-fn too_long_name(name: &str) -> Option<String> {
+/// Why `name` is too long to be a name, if it is (the name itself is not repeated): for
+/// plans, and for names given anywhere else (a command's `--objects`).
+pub fn too_long_name(name: &str) -> Option<String> {
     let chars = name.chars().count();
     (chars > MAX_NAME_CHARS)
         .then(|| format!("is {chars} characters long; a name is at most {MAX_NAME_CHARS}"))
@@ -345,6 +382,28 @@ fn is_identifier(name: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn shorten_cuts_long_words_and_long_texts_and_keeps_short_ones() {
+        let short = "unknown field `fx`, expected one of `width`, `height`";
+        assert_eq!(shorten(short), short);
+        let long = format!("unknown field `{}`, expected `a`", "x".repeat(100_000));
+        let cut = shorten(&long);
+        assert!(cut.starts_with("unknown field `xxxx"), "{cut}");
+        assert!(
+            cut.contains("…(100002 characters)") && cut.ends_with(", expected `a`"),
+            "{cut}"
+        );
+        assert!(cut.len() < 200, "{cut}");
+        let many = "word ".repeat(10_000);
+        let cut = shorten(&many);
+        assert!(cut.chars().count() < MAX_ECHOED_CHARS + 40, "{}", cut.len());
+        assert!(
+            cut.ends_with("(50000 characters in all)"),
+            "{}",
+            &cut[cut.len() - 40..]
+        );
+    }
     use super::*;
 
     const STACK: &str = r#"{

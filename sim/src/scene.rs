@@ -444,6 +444,14 @@ pub struct Object {
     pub joint: Option<Joint>,
 }
 
+/// The most objects a scene may hold: ten times the largest bundled task, and far below where
+/// simulation and rendering get slow (1000 objects took 21 s to `run`).
+pub const MAX_OBJECTS: usize = 64;
+
+/// The longest object name, in characters: the same limit plans have (`trex_plan`'s
+/// `MAX_NAME_CHARS`), so that every scene object can be named in a plan.
+pub const MAX_NAME_CHARS: usize = 200;
+
 /// A scene, validated and with its files resolved.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -492,8 +500,31 @@ impl Scene {
                 source,
             },
         };
+        if spec.objects.len() > MAX_OBJECTS {
+            return Err(invalid(
+                "object".into(),
+                format!(
+                    "{} objects; a scene holds at most {MAX_OBJECTS} (simulating and rendering \
+                     grow with every object: 1000 took 21 s)",
+                    spec.objects.len()
+                )
+                .into(),
+            ));
+        }
         let mut objects = Vec::with_capacity(spec.objects.len());
         for (i, o) in spec.objects.iter().enumerate() {
+            let chars = o.name.chars().count();
+            if chars > MAX_NAME_CHARS {
+                let start: String = o.name.chars().take(40).collect();
+                return Err(invalid(
+                    format!("object[{i}].name"),
+                    format!(
+                        "'{start}…' has {chars} characters; names have at most {MAX_NAME_CHARS}, \
+                         as in plans"
+                    )
+                    .into(),
+                ));
+            }
             let field = format!("object[{i}] ('{}')", o.name);
             if objects.iter().any(|x: &Object| x.name == o.name) {
                 return Err(invalid(field, "the name is used twice".into()));

@@ -315,3 +315,46 @@ fn a_disturbance_of_an_object_the_scene_does_not_have_is_refused_by_field() {
         "{err}"
     );
 }
+
+/// stack-blocks with `extra` small spheres added in a grid beside the blocks.
+fn stack_blocks_with(extra: usize) -> Result<Scene, trex_sim::SceneError> {
+    let file = scenes_dir().join("stack-blocks.toml");
+    let mut text = std::fs::read_to_string(&file).expect("stack-blocks scene");
+    for i in 0..extra {
+        let (x, y) = (0.3 + 0.03 * (i % 10) as f64, -0.3 + 0.03 * (i / 10) as f64);
+        text.push_str(&format!(
+            "\n[[object]]\nname = \"pebble {i}\"\ncolor = [90, 90, 90]\nposition = [{x}, {y}, 0.01]\nshape = \"sphere\"\nradius = 0.01\n"
+        ));
+    }
+    Scene::parse(&file, &text)
+}
+
+#[test]
+fn a_scene_holds_at_most_max_objects_and_names_of_at_most_max_name_chars() {
+    let own = stack_blocks_with(0).expect("stack-blocks").objects.len();
+    let full = stack_blocks_with(trex_sim::scene::MAX_OBJECTS - own).expect("at the limit");
+    assert_eq!(full.objects.len(), trex_sim::scene::MAX_OBJECTS);
+    let err = stack_blocks_with(trex_sim::scene::MAX_OBJECTS - own + 1)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("stack-blocks.toml")
+            && err.contains(&format!("{} objects", trex_sim::scene::MAX_OBJECTS + 1))
+            && err.contains("at most 64"),
+        "{err}"
+    );
+
+    let long = "x".repeat(10_000);
+    let err = Scene::parse(
+        Path::new("/tmp/long.toml"),
+        &format!("[[object]]\nname = \"{long}\"\nposition = [0, 0, 0]\nshape = \"sphere\"\nradius = 0.1\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("object[0].name") && err.contains("10000 characters") && err.len() < 300,
+        "{} bytes: {}",
+        err.len(),
+        &err[..err.len().min(300)]
+    );
+}

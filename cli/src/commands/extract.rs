@@ -1,6 +1,7 @@
 //! `trex-host extract`: one tool on one frame, its representations in the world frame.
 
 use crate::Context;
+use crate::context::UsageError;
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -46,13 +47,19 @@ impl From<GranularityArg> for Granularity {
 
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
-    let frame = Frame::load(&args.frame)?;
+    let frame = Frame::load_limited(&args.frame, &context.frame_limits())?;
     let objects: Vec<&str> = args
         .objects
         .iter()
         .map(|s| s.trim())
         .filter(|s| !s.is_empty())
         .collect();
+    for object in &objects {
+        if let Some(why) = trex_plan::too_long_name(object) {
+            let start: String = object.chars().take(40).collect();
+            return Err(UsageError(format!("--objects: '{start}…' {why}")).into());
+        }
+    }
     let result = registry.extract_at(
         &args.tool,
         &frame,

@@ -69,7 +69,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
                     "a real frame has no simulator to execute in: use --backend dry-run (a robot backend is not built yet)",
                 );
             }
-            let frame = Frame::load(dir)?;
+            let frame = Frame::load_limited(dir, &context.frame_limits())?;
             pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?
         }
         (None, None) => return usage("give --scene TASK|FILE or --frame DIR"),

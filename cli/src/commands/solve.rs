@@ -1,6 +1,7 @@
 //! `trex-host solve`: a plan and its representations (and optionally the frame, whose depth
 //! becomes obstacles) solved into trajectory.json.
 
+use crate::Context;
 use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -38,10 +39,11 @@ fn table_height(text: &str) -> Result<TableHeight, String> {
     }
 }
 
-pub fn run(args: Args) -> Result<ExitCode> {
+pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let setup = SolveSetup {
         start: args.start,
         table_height: args.table_height.0,
+        frame_limits: context.frame_limits(),
         ..SolveSetup::default()
     };
     let trajectory = solve_files(&args.plan_file, &args.reps, args.frame.as_deref(), &setup)?;

@@ -130,7 +130,7 @@ impl Entry {
             EntryError::Syntax {
                 file: file.to_path_buf(),
                 line,
-                reason: e.message().trim().to_string(),
+                reason: trex_plan::shorten(e.message().trim()),
             }
         })?;
         if parsed.library.trim().is_empty() {
