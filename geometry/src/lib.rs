@@ -10,8 +10,6 @@
 //! nalgebra is re-exported so that a crate naming these types needs no nalgebra dependency of
 //! its own (and cannot end up with a second, incompatible version).
 
-#![warn(missing_docs)]
-
 pub mod rigid;
 pub mod rng;
 pub mod stats;
