@@ -11,8 +11,6 @@
 //!
 //! Frames: OpenCV camera axes (x right, y down, z forward); world z up, metres, radians.
 
-#![warn(missing_docs)]
-
 use parry3d_f64::query::Ray;
 use parry3d_f64::shape::SharedShape;
 use trex_frame::Frame;
