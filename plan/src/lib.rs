@@ -8,16 +8,24 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// A whole plan: the instruction it was made for and its stages, run in order (unless a
+/// stage's policy says otherwise).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Plan {
+    /// The free-form instruction the plan carries out ("put the red block on the green block").
     pub instruction: String,
+    /// The stages, in the order they run.
     pub stages: Vec<Stage>,
 }
 
+/// One stage: what to perceive (a tool per object), what must hold at its end and along it
+/// (constraints scored by the functions in `code`), and what the gripper does at its end.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Stage {
+    /// The stage's name, unique in the plan; events, reports and policies (`go_to`) name the
+    /// stage by it.
     pub name: String,
     /// Representation-agnostic operational hints (CoG phase 1).
     #[serde(default)]
@@ -43,6 +51,7 @@ pub struct Stage {
     pub policy: Option<String>,
 }
 
+/// When a constraint must hold (plan.json's `type`: `subgoal` or `path`).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ConstraintKind {
@@ -52,37 +61,50 @@ pub enum ConstraintKind {
     Path,
 }
 
+/// A spatial constraint in words, with the function in the stage's `code` that scores it.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Constraint {
+    /// The constraint in natural language (CoG phase 2).
     pub text: String,
+    /// The objects it is about, by name.
     #[serde(default)]
     pub objects: Vec<String>,
+    /// Whether it must hold at the stage's end or all along it (plan.json's `type`).
     #[serde(rename = "type")]
     pub kind: ConstraintKind,
+    /// The name of the function in the stage's `code` that scores it (plan.json's `fn`): a
+    /// cost ≤ 0 (or ~0) when satisfied.
     #[serde(rename = "fn")]
     pub function: String,
 }
 
+/// How a tool looks for its object: on the whole frame, or on a crop around it.
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Granularity {
+    /// Extract on the whole frame (the default).
     #[default]
     Coarse,
     /// Crop around the object first and extract on the crop.
     Fine,
 }
 
+/// The tool a stage extracts one object's representation with (CoG phase 3).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ToolChoice {
+    /// The object, by name (the name constraint code reads it by: `reps["name"]`).
     pub object: String,
+    /// The registry's name of the tool (`CenterPointExtractor`).
     pub tool: String,
+    /// Whole frame or crop.
     #[serde(default)]
     pub granularity: Granularity,
     /// An optional pixel region `[x, y, width, height]` to search.
     #[serde(default)]
     pub region: Option<[u32; 4]>,
+    /// Why this tool for this object, in the planner's words.
     #[serde(default)]
     pub why: String,
     /// Whether the closed loop re-extracts the object while the arm moves (`false` for
@@ -120,7 +142,9 @@ pub const MAX_NAME_CHARS: usize = 200;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{at}: {message}")]
 pub struct PlanProblem {
+    /// Where: the path of the field at fault (`stages[1].constraints[0].fn`).
     pub at: String,
+    /// What is wrong with it.
     pub message: String,
 }
 
@@ -130,7 +154,9 @@ pub enum PlanError {
     /// The file could not be read.
     #[error("{path}: cannot read: {source}")]
     Read {
+        /// The file.
         path: String,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
@@ -143,6 +169,7 @@ pub enum PlanError {
     Parse {
         /// What the text was named in the call: a file, "VLM answer", …
         source_name: String,
+        /// The parser's error, with its line and column.
         #[source]
         source: serde_json::Error,
     },
@@ -157,6 +184,8 @@ impl PlanError {
 }
 
 impl Plan {
+    /// Reads and parses the plan in the file at `path`; nothing is checked beyond the JSON
+    /// and its fields (see [`Plan::problems`]).
     pub fn from_file(path: &Path) -> Result<Plan, PlanError> {
         let text = std::fs::read_to_string(path).map_err(|source| PlanError::Read {
             path: path.display().to_string(),
@@ -304,6 +333,7 @@ impl Plan {
 }
 
 impl Stage {
+    /// The names of the stage's constraint functions of one kind, in the constraints' order.
     pub fn functions(&self, kind: ConstraintKind) -> impl Iterator<Item = &str> {
         self.constraints
             .iter()
