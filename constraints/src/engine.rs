@@ -86,47 +86,69 @@ impl Limits {
 /// (for evaluation) the function called.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConstraintError {
+    /// The stage's code does not compile (syntax, an unknown call, a top-level statement).
     #[error("stage \"{stage}\": the constraint code does not compile{}: {message}", at_line(*line))]
     Compile {
+        /// The stage.
         stage: String,
+        /// The script line at fault, when known.
         line: Option<usize>,
+        /// What is wrong.
         message: String,
     },
+    /// Evaluation asked for a function the script does not define as `fn name(ee, reps)`.
     #[error(
         "stage \"{stage}\": the constraint code has no function {function}(ee, reps); it has {}",
         list(available)
     )]
     UnknownFunction {
+        /// The stage.
         stage: String,
+        /// The function asked for.
         function: String,
+        /// The script's cost functions (see [`StageScript::functions`]).
         available: Vec<String>,
     },
+    /// The call failed at run time (a type error, a missing object or field, a `throw`).
     #[error("stage \"{stage}\", function {function}{}: {message}", at_line(*line))]
     Runtime {
+        /// The stage.
         stage: String,
+        /// The function called.
         function: String,
+        /// The script line of the innermost failure, when known.
         line: Option<usize>,
+        /// Rhai's message, or the prelude's.
         message: String,
         /// Whether the error depends on how many elements the data has.
         kind: RuntimeKind,
     },
+    /// The call was stopped by one of the [`Limits`].
     #[error("stage \"{stage}\", function {function}: stopped at the limit on {what} ({limit}{}){}", unit(what), at_line(*line))]
     Limit {
+        /// The stage.
         stage: String,
+        /// The function called.
         function: String,
         /// `operations`, `call depth`, `string size`, `array size`, `map size`, `variables` or
         /// `time`.
         what: String,
         /// The limit's value; for `time`, in milliseconds.
         limit: u64,
+        /// The script line it was stopped at, when known.
         line: Option<usize>,
     },
+    /// The call returned something that is not a cost: not a number or a bool, or NaN or
+    /// infinite.
     #[error(
         "stage \"{stage}\", function {function}: returned {found}; a cost must be a finite number or a bool"
     )]
     BadResult {
+        /// The stage.
         stage: String,
+        /// The function called.
         function: String,
+        /// What it returned instead (`NaN`, `inf`, `a string`, `()`).
         found: String,
     },
 }
@@ -162,6 +184,7 @@ impl RuntimeKind {
 }
 
 impl ConstraintError {
+    /// The stage whose script failed.
     pub fn stage(&self) -> &str {
         match self {
             ConstraintError::Compile { stage, .. }
@@ -274,6 +297,7 @@ impl Engine {
         self
     }
 
+    /// The limits every cost call runs under.
     pub fn limits(&self) -> &Limits {
         &self.limits
     }
@@ -445,6 +469,7 @@ pub struct StageScript {
 }
 
 impl StageScript {
+    /// The stage the script was compiled for (errors name it).
     pub fn stage(&self) -> &str {
         &self.stage
     }
@@ -454,6 +479,7 @@ impl StageScript {
         self.functions.clone()
     }
 
+    /// Whether `name` is one of [`StageScript::functions`].
     pub fn has_function(&self, name: &str) -> bool {
         self.functions.iter().any(|f| f == name)
     }

@@ -13,23 +13,34 @@ use serde_json::{Map, Value, json};
 /// A transition of a state machine representation (e.g. a drawer: closed → open by "pull handle").
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Transition {
+    /// The state it leaves.
     pub from: String,
+    /// The state it reaches.
     pub to: String,
+    /// What causes it, in words ("pull handle").
     pub trigger: String,
 }
 
 /// One object's representation, in the world frame (metres, radians).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Rep {
+    /// Points on the object (a centre, keypoints), metres; scripts read `.point` (the first)
+    /// and `.points`.
     Points(Vec<Point3<f64>>),
     /// Each vector as (start, end).
     Vectors(Vec<(Point3<f64>, Point3<f64>)>),
+    /// The object's pose in the world; scripts read `.pose`.
     Pose(Isometry3<f64>),
+    /// The object's discrete states (a drawer: closed, open) and the one it is in.
     StateMachine {
+        /// Every state, by name.
         states: Vec<String>,
+        /// The state it is in now (script `.state`).
         current: String,
+        /// How it goes from one state to another.
         transitions: Vec<Transition>,
     },
+    /// An order of object names (a stack top to bottom, what to take first); script `.order`.
     Order(Vec<String>),
 }
 
@@ -120,19 +131,30 @@ pub enum RepsError {
     Shape(String),
     /// An object's entry is wrong as a whole (not a JSON object, unknown kind, …).
     #[error("object \"{object}\": {message}")]
-    Object { object: String, message: String },
+    Object {
+        /// The object's name.
+        object: String,
+        /// What is wrong.
+        message: String,
+    },
     /// One field of an object's entry is missing or malformed.
     #[error("object \"{object}\", field \"{field}\": {message}")]
     Field {
+        /// The object's name.
         object: String,
+        /// The field (`points`, `pose`, …).
         field: String,
+        /// What is wrong.
         message: String,
     },
     /// An error inside one element of an array of tool results.
     #[error("tool result {index}{}: {source}", tool.as_ref().map(|t| format!(" ({t})")).unwrap_or_default())]
     InResult {
+        /// The element's index in the array.
         index: usize,
+        /// The element's `tool`, when it names one.
         tool: Option<String>,
+        /// The error inside it.
         source: Box<RepsError>,
     },
 }
@@ -240,10 +262,12 @@ impl Reps {
         self.1.as_deref()
     }
 
+    /// The representation of `object`, if there is one.
     pub fn get(&self, object: &str) -> Option<&Rep> {
         self.0.get(object)
     }
 
+    /// Sets the representation of `object`, returning the one it replaces.
     pub fn insert(&mut self, object: impl Into<String>, rep: Rep) -> Option<Rep> {
         self.0.insert(object.into(), rep)
     }
