@@ -13,6 +13,7 @@ use trex_geometry::XorShift64;
 /// A joint vector reaching the target, with the residual it leaves.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkSolution {
+    /// The joint values, one per moving joint (radians or metres).
     pub q: Vec<f64>,
     /// Damped least-squares steps taken over all restarts; 0 for the closed form.
     pub iterations: usize,

@@ -13,20 +13,28 @@ use trex_geometry::{SeededRng, XorShift64};
 /// A collision primitive in its own frame (see [`LinkCollision::origin`]).
 #[derive(Debug, Clone, PartialEq)]
 pub enum CollisionShape {
+    /// A ball centred on the origin.
     Sphere {
+        /// Metres.
         radius: f64,
     },
+    /// A box centred on the origin, its edges along the local axes.
     Box {
+        /// Half the edge lengths along x, y, z, metres.
         half_extents: Vector3<f64>,
     },
     /// Axis along local z, centred on the origin.
     Cylinder {
+        /// Metres.
         radius: f64,
+        /// Half the length along z, metres.
         half_length: f64,
     },
     /// Axis along local z; `half_length` is half the straight part (URDF 1.2 `<capsule>`).
     Capsule {
+        /// Metres.
         radius: f64,
+        /// Half the straight part's length along z, metres.
         half_length: f64,
     },
 }
@@ -34,11 +42,13 @@ pub enum CollisionShape {
 /// One collision primitive of one link, placed relative to a chain frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkCollision {
+    /// The URDF link the shape belongs to.
     pub link: String,
     /// The frame of [`Robot::link_frames`] this shape rides on: 0 = base, i = after joint i.
     pub chain_index: usize,
     /// Shape frame in the chain frame.
     pub origin: Isometry3<f64>,
+    /// The primitive, in the shape frame.
     pub shape: CollisionShape,
 }
 
@@ -214,14 +224,17 @@ impl Robot {
         Ok(self)
     }
 
+    /// The robot's name in the URDF.
     pub fn name(&self) -> &str {
         &self.name
     }
 
+    /// The URDF link the chain starts at: the frame FK and IK poses are in.
     pub fn base_link(&self) -> &str {
         &self.base_link
     }
 
+    /// The URDF link the chain ends at (the TCP): the frame FK gives the pose of.
     pub fn tip_link(&self) -> &str {
         &self.tip_link
     }
@@ -231,6 +244,7 @@ impl Robot {
         self.joints.len()
     }
 
+    /// The moving joints' URDF names, base to tip.
     pub fn joint_names(&self) -> &[String] {
         &self.joint_names
     }

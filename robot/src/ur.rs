@@ -21,11 +21,17 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 /// The six non-zero DH lengths of a UR arm, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UrParams {
+    /// The shoulder's height above the base (along z₀).
     pub d1: f64,
+    /// Upper arm length (negative in UR's published table).
     pub a2: f64,
+    /// Forearm length (negative in UR's published table).
     pub a3: f64,
+    /// The wrist 1 offset (along z₃).
     pub d4: f64,
+    /// Wrist 1 to wrist 2 (along z₄).
     pub d5: f64,
+    /// Wrist 2 to the flange (along z₅).
     pub d6: f64,
 }
 
