@@ -45,32 +45,46 @@ pub enum FrameError {
     /// A file exists but could not be read.
     #[error("{path}: cannot read: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: io::Error,
     },
     /// An image could not be decoded.
     #[error("{path}: cannot read: {source}")]
     Decode {
+        /// The image file.
         path: PathBuf,
+        /// The decoder's error.
         #[source]
         source: image::ImageError,
     },
     /// `camera.json` is not JSON, or not a camera description.
     #[error("{path}: not a camera description: {source}")]
     Camera {
+        /// The `camera.json` file.
         path: PathBuf,
+        /// The parser's error (unknown and missing fields included).
         #[source]
         source: serde_json::Error,
     },
     /// The files disagree, or an image has the wrong pixel format.
     #[error("{path}: {reason}")]
-    Invalid { path: PathBuf, reason: String },
+    Invalid {
+        /// The file at fault.
+        path: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// A field of `camera.json` has a value no camera has.
     #[error("{path}: field '{field}': {reason}")]
     Field {
+        /// The `camera.json` file.
         path: PathBuf,
+        /// The field's name (`fx`, `depth_scale`, `world_from_camera`, …).
         field: &'static str,
+        /// What is wrong with its value.
         reason: String,
     },
 }
