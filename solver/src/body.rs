@@ -14,8 +14,11 @@ use crate::collision::SceneView;
 pub struct BodySphere {
     /// The frame of `Robot::link_frames` it rides on.
     pub chain_index: usize,
+    /// The URDF link whose collision shape it covers.
     pub link: String,
+    /// Centre, in its chain frame (metres).
     pub centre: Point3<f64>,
+    /// Metres.
     pub radius: f64,
 }
 
@@ -49,6 +52,8 @@ const CELL_FRACTION: f64 = 0.6;
 const MIN_CELL: f64 = 0.006;
 
 impl BodyModel {
+    /// Covers every collision primitive of `robot` with spheres and picks the link pairs the
+    /// self-collision check compares.
     pub fn new(robot: &Robot) -> BodyModel {
         let dof = robot.dof();
         let mut spheres = Vec::new();
@@ -275,6 +280,7 @@ impl BodyModel {
         d
     }
 
+    /// The robot's number of moving joints.
     pub fn dof(&self) -> usize {
         self.dof
     }

@@ -10,10 +10,30 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Shape {
-    Sphere { radius: f64 },
-    Box { half_extents: [f64; 3] },
-    Cylinder { radius: f64, half_length: f64 },
-    Capsule { radius: f64, half_length: f64 },
+    /// A ball centred on the origin.
+    Sphere {
+        /// Metres.
+        radius: f64,
+    },
+    /// A box centred on the origin, its edges along the local axes.
+    Box {
+        /// Half the edge lengths along x, y, z, metres.
+        half_extents: [f64; 3],
+    },
+    /// A cylinder centred on the origin.
+    Cylinder {
+        /// Metres.
+        radius: f64,
+        /// Half the length along z, metres.
+        half_length: f64,
+    },
+    /// A capsule centred on the origin: a cylinder with hemispherical ends.
+    Capsule {
+        /// Metres.
+        radius: f64,
+        /// Half the straight part's length along z, metres.
+        half_length: f64,
+    },
 }
 
 impl Shape {
@@ -67,12 +87,16 @@ impl Shape {
 /// out the object being grasped or held).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneShape {
+    /// The name of the object it is, if it is one.
     pub object: Option<String>,
+    /// The shape's pose in the world.
     pub world_from_shape: Isometry3<f64>,
+    /// The solid, in its own frame.
     pub shape: Shape,
 }
 
 impl SceneShape {
+    /// Signed distance from the world point `p`: negative inside.
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
         self.shape
             .signed_distance_local(&self.world_from_shape.inverse_transform_point(p))
@@ -83,8 +107,11 @@ impl SceneShape {
 /// Shapes named after the object are dropped; so are cloud points within `radius` of any centre.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Exclusion {
+    /// The object whose shapes are dropped.
     pub object: String,
+    /// World points around which cloud points are dropped (the object's representation).
     pub centres: Vec<Point3<f64>>,
+    /// Metres.
     pub radius: f64,
 }
 
@@ -101,6 +128,7 @@ impl Exclusion {
 pub struct CollisionWorld {
     /// Height of the table top; everything below it is solid.
     pub table_height: Option<f64>,
+    /// Known solids (what a simulator knows), world frame.
     pub shapes: Vec<SceneShape>,
     /// Observed points (e.g. a back-projected depth frame), world frame.
     pub cloud: Vec<Point3<f64>>,
@@ -109,6 +137,7 @@ pub struct CollisionWorld {
 }
 
 impl CollisionWorld {
+    /// No table, no shapes, no cloud (1 cm grid cells for a cloud added later).
     pub fn empty() -> CollisionWorld {
         CollisionWorld {
             cloud_cell: 0.01,
@@ -116,11 +145,13 @@ impl CollisionWorld {
         }
     }
 
+    /// The world with a table top at `height` (world z, metres): everything below is solid.
     pub fn with_table(mut self, height: f64) -> CollisionWorld {
         self.table_height = Some(height);
         self
     }
 
+    /// The world with one more solid, named after `object` if it is one.
     pub fn with_shape(
         mut self,
         object: Option<&str>,
@@ -240,10 +271,12 @@ pub struct SceneView {
 }
 
 impl SceneView {
+    /// The solids left in this stage's scene (excluded objects dropped).
     pub fn shapes(&self) -> &[SceneShape] {
         &self.shapes
     }
 
+    /// Height of the table top (world z, metres), if there is a table.
     pub fn table_height(&self) -> Option<f64> {
         self.table_height
     }
@@ -382,6 +415,8 @@ impl DistanceGrid {
         })
     }
 
+    /// Distance from the world point `p` to the nearest cloud point (metres; never shorter
+    /// than the truth, see the type's doc).
     pub fn distance(&self, p: &Point3<f64>) -> f64 {
         let rel = (p - self.origin) / self.cell;
         let [nx, ny, nz] = self.dims;

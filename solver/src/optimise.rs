@@ -7,11 +7,15 @@
 /// A minimiser's answer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Minimum {
+    /// The best point found.
     pub x: Vec<f64>,
+    /// The cost there.
     pub f: f64,
+    /// Cost evaluations spent.
     pub evaluations: usize,
 }
 
+/// Nelder–Mead's options: budget, tolerances, restarts and an early-stop target.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NelderMead {
     /// Hard budget of cost evaluations, restarts included.
@@ -196,6 +200,7 @@ impl NelderMead {
 /// (each n + 1 evaluations) reaches what Nelder–Mead approaches in hundreds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LevenbergMarquardt {
+    /// Hard budget of residual evaluations (each Jacobian costs n of them).
     pub max_evaluations: usize,
     /// Stop when an accepted step changes no variable by more than this.
     pub x_tolerance: f64,

@@ -30,18 +30,25 @@ const SEEDS_AFTER_SUCCESS: usize = 4;
 /// Largest joint step between samples of a joint-space route (rad).
 const JOINT_SAMPLE: f64 = 0.05;
 
+/// Whether [`solve_path`] found a path.
 #[derive(Clone, Debug, PartialEq)]
 pub enum PathStatus {
+    /// A path that meets every requirement.
     Solved,
     /// No path met every requirement; the reason says which failed.
     Failed {
+        /// What the best path tried fails on, in words.
         reason: String,
+        /// True when it fails only on a path constraint (the stage is `unsatisfied`); false
+        /// for IK, a joint jump, self-collision or clearance (`unreachable`).
         constraint: bool,
     },
 }
 
+/// The path [`solve_path`] found for one stage, or the best it tried, with what it measured.
 #[derive(Clone, Debug)]
 pub struct PathResult {
+    /// Solved or why not.
     pub status: PathStatus,
     /// Joint values from the start (first) to the subgoal (last), about `sample_step` apart.
     pub joints: Vec<Vec<f64>>,
@@ -53,8 +60,11 @@ pub struct PathResult {
     pub min_distance: f64,
     /// Free control points used (0: the straight line was clear).
     pub control_points: usize,
+    /// Whether the smoothing QP's result was kept (it passed the same checks).
     pub smoothed: bool,
+    /// Cost-function evaluations spent.
     pub evaluations: usize,
+    /// Wall-clock seconds spent.
     pub time_s: f64,
 }
 

@@ -41,6 +41,7 @@ pub struct SolverOptions {
     pub approach_distance: f64,
     /// Path sampling: at most this far (m) and this much turn (rad) between samples.
     pub sample_step: f64,
+    /// The turn part of the path sampling: at most this much rotation (rad) between samples.
     pub sample_turn: f64,
     /// Box trust region (rad per joint) of the smoothing QP about the collision-free path.
     pub smoothing_trust: f64,
@@ -125,7 +126,9 @@ impl fmt::Display for TimeLimit {
 /// When a stage must be done by, and which limit says so.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Deadline {
+    /// The instant it passes.
     pub at: Instant,
+    /// The limit it comes from, for the error that names it.
     pub limit: TimeLimit,
 }
 
@@ -147,6 +150,7 @@ impl Deadline {
         if plan.at < stage.at { plan } else { stage }
     }
 
+    /// Whether the deadline has passed, now.
     pub fn passed(&self) -> bool {
         Instant::now() >= self.at
     }
@@ -155,6 +159,7 @@ impl Deadline {
 /// A grasped object travelling with the hand.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Held {
+    /// The object's name.
     pub object: String,
     /// World TCP pose when the object was grasped (its representation in `reps` is as
     /// observed then): at TCP pose T it is at `T · ee_at_grasp⁻¹` applied to that.
@@ -221,9 +226,13 @@ pub fn exclusion_for(object: &str, reps: &Reps, radius: f64) -> Exclusion {
 
 /// One stage, ready for `solve_subgoal` and `solve_path`.
 pub struct StageProblem<'a> {
+    /// The stage's name in the plan (errors and reports name it).
     pub name: String,
+    /// The robot model: kinematics, limits, IK.
     pub robot: &'a Robot,
+    /// The robot's sphere covers, for collision.
     pub body: &'a BodyModel,
+    /// The robot base's pose in the world.
     pub world_from_base: Isometry3<f64>,
     /// The scene without the stage's grasped object and the held one (and, in a stage that
     /// neither grasps nor holds, without the objects its constraints name: it pushes them).
@@ -234,19 +243,25 @@ pub struct StageProblem<'a> {
     pub clear_of: &'a SceneView,
     /// Representations at the start of the stage (a held object as at its grasp).
     pub reps: &'a Reps,
+    /// The stage's subgoal constraint functions, by name: they must hold at the end.
     pub subgoal_functions: Vec<String>,
+    /// The stage's path constraint functions, by name: they must hold all along (and so at
+    /// the end too).
     pub path_functions: Vec<String>,
     /// Objects named by the stage's constraints: the global phase seeds near them.
     pub objects: Vec<String>,
     /// The object this stage grasps at its end: top-down preference and a straight approach.
     pub grasp: Option<String>,
+    /// True if the stage ends by opening the gripper.
     pub release: bool,
+    /// The object in the hand during the stage, if any: it moves with the TCP.
     pub held: Option<Held>,
     /// When the stage must be done by (none: no limit).
     pub deadline: Option<Deadline>,
 }
 
 impl StageProblem<'_> {
+    /// The world in the robot base's frame: the inverse of `world_from_base`.
     pub fn base_from_world(&self) -> Isometry3<f64> {
         self.world_from_base.inverse()
     }
@@ -358,9 +373,11 @@ pub enum SolveError {
         available.join(", ")
     )]
     UndefinedFunction {
+        /// The stage.
         stage: String,
         /// The constraint's text.
         constraint: String,
+        /// The function it names.
         function: String,
         /// The functions the code does define.
         available: Vec<String>,
@@ -375,8 +392,11 @@ pub enum SolveError {
         }
     )]
     OutOfTime {
+        /// The stage.
         stage: String,
+        /// Which limit ran out.
         limit: TimeLimit,
+        /// The function being evaluated when it did, if any.
         function: Option<String>,
     },
     /// The motion limits in the options do not fit the robot.

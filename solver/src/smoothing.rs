@@ -15,7 +15,12 @@ use clarabel::solver::{
 pub enum SmoothingError {
     /// The waypoints and the joint limits disagree on the number of joints.
     #[error("waypoints have {got} joints, the limits {expected}")]
-    Dimension { expected: usize, got: usize },
+    Dimension {
+        /// Joints in the limits.
+        expected: usize,
+        /// Joints in the waypoints.
+        got: usize,
+    },
     /// clarabel refused its settings.
     #[error("the smoothing QP did not solve: {0}")]
     Settings(#[source] DefaultSettingsBuilderError),

@@ -37,15 +37,22 @@ const W_ARM_MARGIN: f64 = 2.0;
 /// Weight of penetration in the local phase's feasibility residuals: as strong as a constraint.
 const W_HARD: f64 = 200.0;
 
+/// How [`solve_subgoal`]'s search ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SubgoalStatus {
+    /// Every constraint holds at a pose with an IK solution, no penetration and the clearance
+    /// required.
     Solved,
+    /// No pose found meets the constraints, even ignoring reachability and collision.
     Unsatisfied,
+    /// The constraints can be met, but not by a pose the robot reaches without collision.
     Unreachable,
 }
 
+/// The subgoal [`solve_subgoal`] found for one stage, or the best pose it tried.
 #[derive(Clone, Debug)]
 pub struct SubgoalResult {
+    /// Solved or why not.
     pub status: SubgoalStatus,
     /// World TCP pose.
     pub pose: Isometry3<f64>,
@@ -57,7 +64,9 @@ pub struct SubgoalResult {
     pub min_distance: f64,
     /// The optimiser's objective at `pose`.
     pub objective: f64,
+    /// Cost-function evaluations spent.
     pub evaluations: usize,
+    /// Wall-clock seconds spent.
     pub time_s: f64,
 }
 
