@@ -20,9 +20,11 @@ pub enum JointKind {
 /// One object at one moment.
 #[derive(Debug, Clone)]
 pub struct ObjectState {
+    /// The object's pose in the world.
     pub pose: Isometry3<f64>,
-    /// The world-axis-aligned box around all its parts.
+    /// The world-axis-aligned box around all its parts: its lower corner.
     pub aabb_min: Point3<f64>,
+    /// The box's upper corner.
     pub aabb_max: Point3<f64>,
     /// Travel along its joint from the scene pose, metres or radians.
     pub joint: Option<(JointKind, f64)>,
@@ -37,11 +39,14 @@ impl ObjectState {
 /// Every object at one moment of the run.
 #[derive(Debug, Clone)]
 pub struct Snapshot {
+    /// Simulated seconds since the start of the run.
     pub time: f64,
+    /// Every object by name, in the scene's order.
     pub objects: Vec<(String, ObjectState)>,
 }
 
 impl Snapshot {
+    /// The state of the object named `name`, if there is one.
     pub fn get(&self, name: &str) -> Option<&ObjectState> {
         self.objects.iter().find(|(n, _)| n == name).map(|(_, s)| s)
     }
@@ -63,58 +68,81 @@ fn default_tilt() -> f64 {
     60.0
 }
 
+/// One `[[check]]` of a scene: a predicate on the objects that decides whether the task
+/// succeeded. Lengths in metres, angles in degrees; objects by their scene names.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Check {
     /// `object` rests on top of `support`, its centre within `xy_tolerance` of the support's.
     OnTop {
+        /// The object on top.
         object: String,
+        /// The object under it.
         support: String,
+        /// Metres, horizontally (default 0.025).
         #[serde(default = "default_xy_tolerance")]
         xy_tolerance: f64,
     },
     /// `object`'s centre is inside `container`'s footprint (shrunk by `margin`) and below
     /// its rim.
     Inside {
+        /// The object contained.
         object: String,
+        /// The container.
         container: String,
+        /// Metres (default 0).
         #[serde(default)]
         margin: f64,
     },
     /// `object`'s joint travel (metres, or degrees for a hinge) is at least / at most the
     /// bounds at the end, or at some moment with `ever = true`.
     Joint {
+        /// The object with the joint.
         object: String,
+        /// The smallest travel that passes, if bounded below.
         #[serde(default)]
         at_least: Option<f64>,
+        /// The largest travel that passes, if bounded above.
         #[serde(default)]
         at_most: Option<f64>,
+        /// Pass if the bounds hold at any recorded moment, not only at the end.
         #[serde(default)]
         ever: bool,
     },
     /// The object's local `axis` points up within `tolerance_deg`.
     Upright {
+        /// The object.
         object: String,
+        /// In the object's frame (default +z).
         #[serde(default = "default_up")]
         axis: [f64; 3],
+        /// Degrees (default 15).
         #[serde(default = "default_upright_tolerance")]
         tolerance_deg: f64,
     },
     /// The objects' local `axis`, projected on the table, point the same way.
     SameHeading {
+        /// The objects compared.
         objects: Vec<String>,
+        /// In each object's frame.
         axis: [f64; 3],
+        /// Degrees (default 25).
         #[serde(default = "default_heading_tolerance")]
         tolerance_deg: f64,
     },
     /// At some moment `object` is tilted past `min_tilt_deg` from upright with its `mouth`
     /// (a point in its frame) above `into`'s footprint: cup A poured into cup B.
     Poured {
+        /// What is poured from.
         object: String,
+        /// What is poured into.
         into: String,
+        /// The pouring lip, a point in `object`'s frame (metres).
         mouth: [f64; 3],
+        /// Degrees from upright (default 60).
         #[serde(default = "default_tilt")]
         min_tilt_deg: f64,
+        /// The axis that is up when `object` is upright, in its frame (default +z).
         #[serde(default = "default_up")]
         axis: [f64; 3],
     },
@@ -123,8 +151,11 @@ pub enum Check {
 /// A check's verdict.
 #[derive(Debug, Clone, Serialize)]
 pub struct Verdict {
+    /// The check, in words ([`Check::describe`]).
     pub check: String,
+    /// Whether it passed.
     pub passed: bool,
+    /// What was measured (at which moment, for an `ever`-style check).
     pub detail: String,
 }
 
@@ -144,6 +175,7 @@ impl Check {
         }
     }
 
+    /// The check in words ("red block on top of green block").
     pub fn describe(&self) -> String {
         match self {
             Check::OnTop {

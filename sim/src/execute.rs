@@ -12,6 +12,7 @@ use serde::Serialize;
 use trex_robot::Robot;
 use trex_trajectory::{GripperCommand, PlanTrajectory, Waypoint, motion};
 
+/// How [`execute`] runs a trajectory: settling and recording.
 #[derive(Debug, Clone)]
 pub struct ExecOptions {
     /// Longest time to wait for released objects to come to rest, seconds.
@@ -32,14 +33,20 @@ impl Default for ExecOptions {
 /// Something that happened during the run.
 #[derive(Debug, Clone, Serialize)]
 pub struct Event {
+    /// Simulated seconds since the start of the run.
     pub time: f64,
+    /// The stage it happened in.
     pub stage: String,
+    /// What, in words ("grasped red block").
     pub what: String,
 }
 
+/// What [`execute`] recorded.
 #[derive(Debug, Clone)]
 pub struct Execution {
+    /// The recorded moments, the final (settled) state last: what checks judge.
     pub trace: Vec<Snapshot>,
+    /// What happened, in order.
     pub events: Vec<Event>,
     /// Simulated seconds, the settling included.
     pub sim_time_s: f64,

@@ -13,14 +13,18 @@ pub enum ObjError {
     /// The file could not be read.
     #[error("cannot read {}: {source}", .path.display())]
     Read {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
     /// The file was read but is not a mesh.
     #[error("{}: {source}", .path.display())]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// What is wrong with its text.
         #[source]
         source: ObjParseError,
     },
@@ -39,27 +43,43 @@ pub enum ObjParseError {
     /// A `v` line with a word that is not a number.
     #[error("line {line}: bad vertex: {source}")]
     BadVertex {
+        /// The line.
         line: usize,
+        /// Why the word is not a number.
         #[source]
         source: ParseFloatError,
     },
     /// A `v` line with fewer than three numbers, or a non-finite one.
     #[error("line {line}: a vertex needs three numbers")]
-    ShortVertex { line: usize },
+    ShortVertex {
+        /// The line.
+        line: usize,
+    },
     /// An `f` line with a corner that is not an index.
     #[error("line {line}: bad face index '{word}': {source}")]
     BadIndex {
+        /// The line.
         line: usize,
+        /// The corner as written (`3/1/2`: its first number is the index).
         word: String,
+        /// Why it is not an index.
         #[source]
         source: ParseIntError,
     },
     /// An `f` line naming a vertex not read (yet).
     #[error("line {line}: face index {index} out of range")]
-    IndexOutOfRange { line: usize, index: i64 },
+    IndexOutOfRange {
+        /// The line.
+        line: usize,
+        /// The index as written (1-based; negative counts back from the last vertex).
+        index: i64,
+    },
     /// An `f` line with fewer than three corners.
     #[error("line {line}: a face needs three corners")]
-    ShortFace { line: usize },
+    ShortFace {
+        /// The line.
+        line: usize,
+    },
     /// Nothing to draw or collide with.
     #[error("no faces")]
     NoFaces,

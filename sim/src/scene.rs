@@ -40,29 +40,39 @@ pub enum SceneError {
     /// The file could not be read.
     #[error("{file}: cannot read: {source}")]
     Read {
+        /// The scene file.
         file: String,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
     /// Not TOML, or not a scene (unknown keys, wrong types).
     #[error("{file}: {}", .source.to_string().trim_end())]
     Syntax {
+        /// The scene file.
         file: String,
+        /// The TOML parser's error, with its line and column.
         #[source]
         source: toml::de::Error,
     },
     /// A value the scene cannot be built with, named by its field.
     #[error("{file}: {field}: {reason}")]
     Invalid {
+        /// The scene file.
         file: String,
+        /// The field at fault (`object[2].size`).
         field: String,
+        /// What is wrong with its value.
         reason: String,
     },
     /// An object's `mesh` file could not be read or is not a mesh.
     #[error("{file}: {field}: {source}")]
     Mesh {
+        /// The scene file.
         file: String,
+        /// The `mesh` field that names the file.
         field: String,
+        /// Why the mesh could not be had.
         #[source]
         source: ObjError,
     },
@@ -80,23 +90,32 @@ impl SceneError {
     }
 }
 
+/// A scene file as written, before validation (see [`Scene`] for the validated form).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneFile {
+    /// `[task]`: the instruction and the plan, if the scene is a task.
     #[serde(default)]
     pub task: Option<TaskSpec>,
+    /// `[camera]`.
     #[serde(default)]
     pub camera: CameraSpec,
+    /// `[table]`.
     #[serde(default)]
     pub table: TableSpec,
+    /// `[robot]`.
     #[serde(default)]
     pub robot: RobotSpec,
+    /// The `[[object]]` tables.
     #[serde(default, rename = "object")]
     pub objects: Vec<ObjectSpec>,
+    /// The `[[check]]` tables: what success is.
     #[serde(default, rename = "check")]
     pub checks: Vec<Check>,
+    /// The `[[goal]]` tables.
     #[serde(default, rename = "goal")]
     pub goals: Vec<GoalSpec>,
+    /// The `[[disturbance]]` tables.
     #[serde(default, rename = "disturbance")]
     pub disturbances: Vec<crate::disturb::DisturbanceSpec>,
 }
@@ -106,8 +125,11 @@ pub struct SceneFile {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalSpec {
+    /// The object, by name.
     pub object: String,
+    /// Its position in the world, metres.
     pub position: [f64; 3],
+    /// Its orientation: roll, pitch, yaw about the world axes, degrees.
     #[serde(default)]
     pub rpy_deg: [f64; 3],
 }
@@ -116,6 +138,7 @@ pub struct GoalSpec {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
+    /// The instruction given to the planner.
     pub instruction: String,
     /// A plan file, relative to the scene file.
     #[serde(default)]
@@ -125,19 +148,26 @@ pub struct TaskSpec {
     pub simplifications: Option<String>,
 }
 
+/// `[camera]`: where the simulated RGB-D camera is and its pinhole intrinsics.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
+    /// The camera's position in the world, metres.
     #[serde(default = "default_eye")]
     pub eye: [f64; 3],
+    /// The world point it looks at, metres.
     #[serde(default = "default_target")]
     pub target: [f64; 3],
+    /// Image width, pixels (default 640).
     #[serde(default = "default_width")]
     pub width: u32,
+    /// Image height, pixels (default 480).
     #[serde(default = "default_height")]
     pub height: u32,
+    /// Horizontal focal length, pixels (default 615).
     #[serde(default = "default_focal")]
     pub fx: f64,
+    /// Vertical focal length, pixels (default 615).
     #[serde(default = "default_focal")]
     pub fy: f64,
     /// Standard deviation of the depth noise, metres (0: a perfect sensor).
@@ -190,16 +220,20 @@ impl Default for CameraSpec {
     }
 }
 
+/// `[table]`: the table top, a horizontal rectangle.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableSpec {
     /// Height of the top in the world (robot base) frame.
     #[serde(default)]
     pub height: f64,
+    /// Its extent along world x, `[min, max]` metres.
     #[serde(default = "default_table_x")]
     pub x: [f64; 2],
+    /// Its extent along world y, `[min, max]` metres.
     #[serde(default = "default_table_y")]
     pub y: [f64; 2],
+    /// RGB.
     #[serde(default = "default_table_color")]
     pub color: [u8; 3],
 }
@@ -225,6 +259,7 @@ impl Default for TableSpec {
     }
 }
 
+/// `[robot]`: which robot, and where its joints start.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotSpec {
@@ -240,12 +275,17 @@ pub struct RobotSpec {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectSpec {
+    /// The object's name: what instructions, plans and checks call it.
     pub name: String,
+    /// RGB; a part with a colour of its own overrides it.
     #[serde(default = "default_object_color")]
     pub color: [u8; 3],
+    /// Its position in the world, metres.
     pub position: [f64; 3],
+    /// Its orientation: roll, pitch, yaw about the world axes, degrees.
     #[serde(default)]
     pub rpy_deg: [f64; 3],
+    /// Kilograms (default 0.1).
     #[serde(default = "default_mass")]
     pub mass: f64,
     /// Does not move (a cabinet, a bin bolted down).
@@ -260,20 +300,28 @@ pub struct ObjectSpec {
     /// `box`, `cylinder` (axis = local z), `sphere` or `mesh` (a Wavefront OBJ file).
     #[serde(default)]
     pub shape: Option<String>,
+    /// A box's edge lengths, metres.
     #[serde(default)]
     pub size: Option<[f64; 3]>,
+    /// A cylinder's or sphere's radius, metres.
     #[serde(default)]
     pub radius: Option<f64>,
+    /// A cylinder's height, metres.
     #[serde(default)]
     pub height: Option<f64>,
+    /// A mesh's OBJ file, relative to the scene file.
     #[serde(default)]
     pub mesh: Option<PathBuf>,
+    /// A mesh's scale factor (default 1).
     #[serde(default)]
     pub scale: Option<f64>,
+    /// The `[[object.part]]` tables of an object made of several parts.
     #[serde(default, rename = "part")]
     pub parts: Vec<PartSpec>,
+    /// Per-trial randomisation of its pose.
     #[serde(default)]
     pub random: Random,
+    /// The joint that holds it to its parent, if it is on one.
     #[serde(default)]
     pub joint: Option<JointSpec>,
 }
@@ -311,25 +359,32 @@ macro_rules! shape_fields {
     };
 }
 
+/// One `[[object.part]]`: a primitive placed in its object's frame.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PartSpec {
     /// `box`, `cylinder` (axis = local z), `sphere` or `mesh` (a Wavefront OBJ file).
     #[serde(default)]
     pub shape: Option<String>,
+    /// A box's edge lengths, metres.
     #[serde(default)]
     pub size: Option<[f64; 3]>,
+    /// A cylinder's or sphere's radius, metres.
     #[serde(default)]
     pub radius: Option<f64>,
+    /// A cylinder's height, metres.
     #[serde(default)]
     pub height: Option<f64>,
+    /// A mesh's OBJ file, relative to the scene file.
     #[serde(default)]
     pub mesh: Option<PathBuf>,
+    /// A mesh's scale factor (default 1).
     #[serde(default)]
     pub scale: Option<f64>,
     /// Position of the part in the object's frame.
     #[serde(default)]
     pub offset: [f64; 3],
+    /// Its orientation in the object's frame: roll, pitch, yaw, degrees.
     #[serde(default)]
     pub rpy_deg: [f64; 3],
     /// The object's colour when absent.
@@ -341,10 +396,13 @@ pub struct PartSpec {
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Random {
+    /// The range `[lo, hi]` of the offset along world x, metres.
     #[serde(default)]
     pub x: Option<[f64; 2]>,
+    /// The range of the offset along world y, metres.
     #[serde(default)]
     pub y: Option<[f64; 2]>,
+    /// The range of the turn about world z, degrees.
     #[serde(default)]
     pub yaw_deg: Option<[f64; 2]>,
     /// One of these joint travels at the start (the joint's units), each equally likely: a
@@ -392,18 +450,28 @@ fn default_joint_damping() -> f64 {
 /// A primitive, validated.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
+    /// A box centred on the part's origin.
     Box {
+        /// Half the edge lengths, metres.
         half_extents: Vector3<f64>,
     },
+    /// A cylinder about the part's local z, centred on its origin.
     Cylinder {
+        /// Metres.
         radius: f64,
+        /// Half the height, metres.
         half_height: f64,
     },
+    /// A ball centred on the part's origin.
     Sphere {
+        /// Metres.
         radius: f64,
     },
+    /// A triangle mesh (scaled), in the part's frame.
     Mesh {
+        /// Vertex positions, metres.
         vertices: Vec<[f64; 3]>,
+        /// Triangles as indices into `vertices`.
         triangles: Vec<[u32; 3]>,
     },
 }
@@ -411,36 +479,53 @@ pub enum Shape {
 /// A validated part: shape, place in the object, colour.
 #[derive(Debug, Clone)]
 pub struct Part {
+    /// The primitive.
     pub shape: Shape,
+    /// The part's pose in its object's frame.
     pub local: Isometry3<f64>,
+    /// RGB.
     pub color: [u8; 3],
 }
 
 /// A validated joint.
 #[derive(Debug, Clone)]
 pub struct Joint {
+    /// Prismatic or revolute.
     pub kind: JointKind,
+    /// The parent object's name; the world when `None`.
     pub parent: Option<String>,
+    /// The joint axis, in the object's frame.
     pub axis: Vector3<f64>,
+    /// A point on the axis, in the object's frame.
     pub anchor: Vector3<f64>,
     /// Metres or radians.
     pub limits: [f64; 2],
     /// Travel at the start, metres or radians.
     pub start: f64,
+    /// The spring back to the scene pose (see [`JointSpec::stiffness`]).
     pub stiffness: f64,
+    /// Resistance to motion (see [`JointSpec::damping`]).
     pub damping: f64,
 }
 
 /// A validated object.
 #[derive(Debug, Clone)]
 pub struct Object {
+    /// The object's name.
     pub name: String,
+    /// Its pose in the world, at travel 0 of its joint (if any).
     pub pose: Isometry3<f64>,
+    /// Its parts, at least one.
     pub parts: Vec<Part>,
+    /// Kilograms.
     pub mass: f64,
+    /// Does not move.
     pub fixed: bool,
+    /// Friction coefficient of its surfaces.
     pub friction: f64,
+    /// Per-trial randomisation of its pose (applied by [`Scene::randomized`]).
     pub random: Random,
+    /// The joint that holds it to its parent, if any.
     pub joint: Option<Joint>,
 }
 
@@ -451,11 +536,17 @@ pub struct Scene {
     pub file: PathBuf,
     /// The scene's name: the file stem.
     pub name: String,
+    /// The instruction and plan, if the scene is a task.
     pub task: Option<TaskSpec>,
+    /// The camera.
     pub camera: CameraSpec,
+    /// The table.
     pub table: TableSpec,
+    /// The robot.
     pub robot: RobotSpec,
+    /// The objects, in the file's order.
     pub objects: Vec<Object>,
+    /// What success is.
     pub checks: Vec<Check>,
     /// Goal poses by object (see [`GoalSpec`]).
     pub goals: Vec<(String, Isometry3<f64>)>,
@@ -464,6 +555,7 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// Reads and validates the scene file `file`.
     pub fn load(file: &Path) -> Result<Scene, SceneError> {
         let text = std::fs::read_to_string(file).map_err(|source| SceneError::Read {
             file: file.display().to_string(),
@@ -588,6 +680,7 @@ impl Scene {
         })
     }
 
+    /// The object named `name`, if there is one.
     pub fn object(&self, name: &str) -> Option<&Object> {
         self.objects.iter().find(|o| o.name == name)
     }

@@ -22,13 +22,20 @@ const SLIP_ANGLE_RAD: f64 = 0.35;
 /// The gripper's geometry in the TCP frame (robot/assets/ur5e.urdf): z is the approach
 /// direction, y the closing direction; the 30 mm pads sit between z = −0.035 and 0.015.
 pub mod gripper {
+    /// The widest opening between the fingers, metres.
     pub const MAX_OPENING: f64 = 0.085;
+    /// Half the extents of one finger's box (x, y, z), metres.
     pub const FINGER_HALF: [f64; 3] = [0.01, 0.006, 0.025];
+    /// The fingers' centre along the approach axis, metres.
     pub const FINGER_Z: f64 = -0.01;
+    /// Half the extents of the palm's box (x, y, z), metres.
     pub const PALM_HALF: [f64; 3] = [0.035, 0.0625, 0.0425];
+    /// The palm's centre along the approach axis, metres.
     pub const PALM_Z: f64 = -0.0775;
-    /// The region the pads sweep when they close: what is in it can be held.
+    /// The region the pads sweep when they close: what is in it can be held. Its half width
+    /// along x, metres.
     pub const PAD_HALF_X: f64 = 0.01;
+    /// The pad region's extent along z, `[low, high]` metres.
     pub const PAD_Z: [f64; 2] = [-0.035, 0.015];
 }
 
@@ -69,11 +76,25 @@ struct Gripper {
 /// Why a close did or did not grasp.
 #[derive(Debug, Clone, PartialEq)]
 pub enum GraspOutcome {
-    Grasped { object: String, width: f64 },
+    /// The object between the pads is held, the fingers stopped at its width.
+    Grasped {
+        /// The object's name.
+        object: String,
+        /// The width it presents between the pads, metres.
+        width: f64,
+    },
+    /// Nothing movable between the pads (or the hand already held something).
     Nothing,
-    TooWide { object: String, width: f64 },
+    /// An object fills the whole opening: wider than the hand can close on.
+    TooWide {
+        /// The object's name.
+        object: String,
+        /// The width it presents between the pads, metres.
+        width: f64,
+    },
 }
 
+/// The scene in rapier: its objects, the table and the gripper, stepped [`DT`] at a time.
 pub struct World {
     bodies: RigidBodySet,
     colliders: ColliderSet,
@@ -236,6 +257,7 @@ impl World {
         }
     }
 
+    /// Simulated seconds since the world was made.
     pub fn time(&self) -> f64 {
         self.time
     }
@@ -402,6 +424,7 @@ impl World {
         released
     }
 
+    /// The name of the object the gripper holds, if any.
     pub fn held(&self) -> Option<&str> {
         self.gripper
             .held
