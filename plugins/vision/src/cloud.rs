@@ -9,16 +9,21 @@ use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 use trex_plugin_api::Point3;
 
+/// A point or direction as the cloud helpers compute with it (the frame is the caller's:
+/// the plugins' clouds are in the camera frame).
 pub type Vec3 = nalgebra::Vector3<f64>;
 
+/// The ABI's point as a [`Vec3`].
 pub fn vec3(p: Point3) -> Vec3 {
     Vec3::new(p.x, p.y, p.z)
 }
 
+/// A [`Vec3`] as the ABI's point.
 pub fn point3(v: Vec3) -> Point3 {
     Point3::new(v.x, v.y, v.z)
 }
 
+/// The centroid of `points`; `None` for no points.
 pub fn mean(points: &[Vec3]) -> Option<Vec3> {
     if points.is_empty() {
         return None;
@@ -30,6 +35,7 @@ pub fn mean(points: &[Vec3]) -> Option<Vec3> {
 /// Principal components of a point set.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Pca {
+    /// The centroid.
     pub mean: Vec3,
     /// Columns are the principal axes, by decreasing variance; a proper rotation (det +1).
     pub axes: Matrix3<f64>,
@@ -76,6 +82,7 @@ impl Pca {
         })
     }
 
+    /// Principal axis `i` (0: the largest variance), a unit vector.
     pub fn axis(&self, i: usize) -> Vec3 {
         self.axes.column(i).into_owned()
     }
@@ -239,14 +246,17 @@ pub struct KMeans {
     pub centers: Vec<f64>,
     /// The cluster of each input row.
     pub assignment: Vec<usize>,
+    /// The number of values per row.
     pub dim: usize,
 }
 
 impl KMeans {
+    /// The number of clusters.
     pub fn k(&self) -> usize {
         self.centers.len().checked_div(self.dim).unwrap_or(0)
     }
 
+    /// The centre of cluster `c` (`dim` values); panics if there is no cluster `c`.
     pub fn center(&self, c: usize) -> &[f64] {
         &self.centers[c * self.dim..(c + 1) * self.dim]
     }

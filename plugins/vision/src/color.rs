@@ -12,7 +12,9 @@ use trex_plugin_api::{Request, Roi};
 pub struct Hsv {
     /// Degrees in `[0, 360)`; 0 for greys, which have no hue.
     pub h: f32,
+    /// Saturation, in `[0, 1]`.
     pub s: f32,
+    /// Value (the largest channel / 255), in `[0, 1]`.
     pub v: f32,
 }
 
@@ -55,16 +57,22 @@ fn hue(r: u8, g: u8, b: u8, max: u8, chroma: u8) -> f32 {
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HsvRange {
+    /// Lowest hue, degrees (above `h_max`: the range wraps through 0°).
     #[serde(default)]
     pub h_min: f64,
+    /// Highest hue, degrees.
     #[serde(default = "full_hue")]
     pub h_max: f64,
+    /// Lowest saturation, 0..=1.
     #[serde(default)]
     pub s_min: f64,
+    /// Highest saturation, 0..=1.
     #[serde(default = "one")]
     pub s_max: f64,
+    /// Lowest value, 0..=1.
     #[serde(default)]
     pub v_min: f64,
+    /// Highest value, 0..=1.
     #[serde(default = "one")]
     pub v_max: f64,
 }
@@ -86,17 +94,25 @@ pub enum RangeError {
     /// A limit outside the range of its channel.
     #[error("{field} = {value} is outside {lo}..={hi}")]
     OutOfBounds {
+        /// The limit's name (`h_min`, …).
         field: &'static str,
+        /// Its value.
         value: f64,
+        /// The channel's lowest value.
         lo: f64,
+        /// The channel's highest value.
         hi: f64,
     },
     /// A minimum above its maximum (saturation or value; hue may wrap).
     #[error("{min_field} = {min} is greater than {max_field} = {max}")]
     Inverted {
+        /// The minimum's name (`s_min` or `v_min`).
         min_field: &'static str,
+        /// Its value.
         min: f64,
+        /// The maximum's name.
         max_field: &'static str,
+        /// Its value.
         max: f64,
     },
 }
@@ -166,6 +182,7 @@ impl HsvRange {
         self.h_min <= 0.0 && self.h_max >= 360.0
     }
 
+    /// Whether an HSV colour falls in the range (limits inclusive, hue wrapping).
     pub fn contains(&self, hsv: Hsv) -> bool {
         self.compiled().contains(hsv)
     }
@@ -311,6 +328,7 @@ impl PixelTest {
 pub struct ColorRange {
     /// The canonical colour word, e.g. `"grey"` for both "grey" and "gray".
     pub word: &'static str,
+    /// The colours the word covers.
     pub hsv: HsvRange,
 }
 

@@ -12,20 +12,44 @@ pub const HOST_KEYS: &[&str] = &[REGISTRY_DIR_KEY];
 /// Why a config is unusable. Every message names the key.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
+    /// The config is not a table; the value it is instead, as JSON.
     #[error("config must be a table of keys, got {0}")]
     NotATable(String),
+    /// A key the tool does not know (a typo must not fall back to a default).
     #[error("unknown config key '{key}' (known: {known})")]
-    UnknownKey { key: String, known: String },
+    UnknownKey {
+        /// The key.
+        key: String,
+        /// The keys the tool knows, comma-separated.
+        known: String,
+    },
+    /// A value of the wrong type or outside its range.
     #[error("config key '{key}' must be {expected}, got {got}")]
     BadValue {
+        /// The key.
         key: String,
+        /// What it must be ("an integer in 1..=64").
         expected: String,
+        /// The value written, as JSON.
         got: String,
     },
+    /// A key the tool cannot do without.
     #[error("config key '{key}' is required: {why}")]
-    Missing { key: String, why: String },
+    Missing {
+        /// The key.
+        key: String,
+        /// Why it is needed.
+        why: String,
+    },
+    /// A value that is still unusable once read (an HSV range that fails its checks, two
+    /// entries for one object).
     #[error("config key '{key}': {reason}")]
-    Invalid { key: String, reason: String },
+    Invalid {
+        /// The key.
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
 }
 
 impl From<ConfigError> for PluginError {
@@ -98,10 +122,12 @@ impl<'a> Config<'a> {
         }
     }
 
+    /// The raw value of `key`, if present.
     pub fn get(&self, key: &str) -> Option<&'a Value> {
         self.map.get(key)
     }
 
+    /// Whether `key` is present.
     pub fn contains(&self, key: &str) -> bool {
         self.map.contains_key(key)
     }

@@ -11,15 +11,18 @@ use crate::geometry;
 use crate::kdtree::KdTree;
 use nalgebra::{Isometry3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector6};
 
+/// A rigid transform; for registration, `scene_from_model`.
 pub type Pose = Isometry3<f64>;
 
 /// A model cloud ready for registration: surface points with normals, and a k-d tree.
 #[derive(Clone, Debug)]
 pub struct Model {
+    /// Surface points, in the model's own frame (metres).
     pub points: Vec<Vec3>,
     /// Unit normals, one per point (sign arbitrary).
     pub normals: Vec<Vec3>,
     tree: KdTree,
+    /// The points' principal components, for initial guesses.
     pub pca: Pca,
     /// The largest distance of a point from the centroid.
     pub radius: f64,
@@ -28,12 +31,21 @@ pub struct Model {
     pub spacing: f64,
 }
 
+/// Why points cannot make a [`Model`].
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ModelError {
+    /// Fewer than 10 points (how many there are).
     #[error("a model needs at least 10 points, this one has {0}")]
     TooFewPoints(usize),
+    /// Normals were given, but not one per point.
     #[error("{normals} normals for {points} points")]
-    NormalCount { points: usize, normals: usize },
+    NormalCount {
+        /// How many points.
+        points: usize,
+        /// How many normals.
+        normals: usize,
+    },
+    /// A point is NaN or infinite.
     #[error("the model has non-finite coordinates")]
     NotFinite,
 }
@@ -159,6 +171,7 @@ pub enum Metric {
 /// ICP settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IcpParams {
+    /// Most correspondence-and-alignment steps.
     pub max_iterations: usize,
     /// Correspondences longer than this are never used (metres).
     pub max_correspondence_m: f64,
@@ -167,6 +180,7 @@ pub struct IcpParams {
     pub reject_k: f64,
     /// …but the threshold never drops below this (metres), or sensor noise would be cut.
     pub reject_floor_m: f64,
+    /// What each step minimises.
     pub metric: Metric,
     /// Stop when a step moves less than this (metres, and radians).
     pub tolerance: f64,
@@ -190,6 +204,7 @@ impl Default for IcpParams {
 pub struct IcpResult {
     /// `scene_from_model` (camera_from_object when the scene is in the camera frame).
     pub pose: Pose,
+    /// Steps taken.
     pub iterations: usize,
     /// RMS length of the inlier correspondences of the last step (metres).
     pub rmse: f64,

@@ -9,6 +9,7 @@ use crate::cloud::Vec3;
 /// Ranges this small are scanned linearly: cheaper than descending further.
 const LEAF: usize = 8;
 
+/// A k-d tree over a fixed point set; queries answer with the points' input indices.
 #[derive(Clone, Debug)]
 pub struct KdTree {
     /// The points, reordered into tree order.
@@ -20,6 +21,7 @@ pub struct KdTree {
 }
 
 impl KdTree {
+    /// The tree over `points` (any number, none included).
     pub fn new(points: &[Vec3]) -> Self {
         let mut items: Vec<([f64; 3], usize)> = points
             .iter()
@@ -35,10 +37,12 @@ impl KdTree {
         }
     }
 
+    /// The number of points.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether the tree has no points.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

@@ -73,6 +73,7 @@ impl Mask {
         self.bits.iter().filter(|&&b| b).count()
     }
 
+    /// Whether no pixel is set.
     pub fn is_empty(&self) -> bool {
         !self.bits.iter().any(|&b| b)
     }

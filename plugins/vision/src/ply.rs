@@ -15,20 +15,30 @@ pub enum PlyError {
     /// The file could not be read.
     #[error("{path}: cannot read: {source}")]
     Read {
+        /// The file.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
     /// The header is not a PLY header this reader understands.
     #[error("{path}: header line {line}: {reason}")]
     Header {
+        /// The file.
         path: PathBuf,
+        /// The header line at fault, from 1.
         line: usize,
+        /// What is wrong with it.
         reason: String,
     },
     /// The body does not match the header.
     #[error("{path}: {reason}")]
-    Data { path: PathBuf, reason: String },
+    Data {
+        /// The file.
+        path: PathBuf,
+        /// What does not match.
+        reason: String,
+    },
 }
 
 /// A mesh that would need too many surface samples at the spacing asked for.
@@ -41,12 +51,14 @@ pub enum PlyError {
 pub struct TooManySamples {
     /// Metres.
     pub spacing: f64,
+    /// The samples it would take.
     pub samples: usize,
 }
 
 /// What a PLY file holds that registration can use.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PlyCloud {
+    /// The vertices, in the file's units and frame.
     pub points: Vec<Vec3>,
     /// Per-vertex normals, when the file has `nx ny nz`.
     pub normals: Option<Vec<Vec3>>,
@@ -148,7 +160,14 @@ pub fn read(path: &Path) -> Result<PlyCloud, PlyError> {
 /// A parse failure, before the path is attached.
 #[derive(Debug, PartialEq)]
 pub enum Failure {
-    Header { line: usize, reason: String },
+    /// A header line this reader does not understand ([`PlyError::Header`]).
+    Header {
+        /// The line, from 1.
+        line: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The body does not match the header; why ([`PlyError::Data`]).
     Data(String),
 }
 

@@ -32,8 +32,12 @@ pub const MIN_DEPTH_READINGS: usize = 10;
 pub struct Segmenter {
     /// Explicit ranges by object name (lower-cased, trimmed).
     colors: Vec<(String, HsvRange)>,
+    /// Smallest component that counts as the object, pixels (config `min_area_px`).
     pub min_area_px: usize,
+    /// Radius of the morphological opening applied to the colour mask, pixels (config
+    /// `open_radius_px`; 0: none).
     pub open_radius_px: u32,
+    /// Pixels taken off the mask's rim before back-projecting (config `erode_px`).
     pub erode_px: u32,
 }
 
@@ -51,7 +55,10 @@ impl Default for Segmenter {
 /// What an object looks like, and how to say so in a message.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Appearance {
+    /// The colours the object's pixels have.
     pub hsv: HsvRange,
+    /// What is looked for, in words, for messages: `red pixels`, or the configured range
+    /// (`pixels in the configured colors."cup" range`).
     pub described: String,
 }
 
@@ -61,20 +68,29 @@ pub enum SegmentError {
     /// The caller's mistake: nothing says what colour the object is.
     #[error("cannot tell what '{0}' looks like: name a colour or configure colors.\"{0}\"")]
     NoAppearance(String),
+    /// No pixel of the object's colour in the search region (what was looked for, described).
     #[error("no {0} in the search region")]
     Absent(String),
+    /// Pixels of the colour, but no component large enough.
     #[error(
         "no region of {described} of at least min_area_px = {min_area_px} px (the largest has {largest} px)"
     )]
     TooSmall {
+        /// What was looked for, described.
         described: String,
+        /// The smallest area that counts, pixels.
         min_area_px: usize,
+        /// The largest component's area, pixels.
         largest: usize,
     },
+    /// The segment has too few depth readings for any geometry.
     #[error("only {readings} of its {area} px have a depth reading (need {needed})")]
     NoDepth {
+        /// Pixels with a reading.
         readings: usize,
+        /// Pixels in the segment.
         area: usize,
+        /// Readings needed.
         needed: usize,
     },
 }
@@ -96,7 +112,9 @@ impl SegmentError {
 pub struct Segment {
     /// Over the component's bounding box; only the component's pixels are set.
     pub mask: Mask,
+    /// The component's bounding box in the image, pixels.
     pub bbox: Roi,
+    /// The component's pixel count.
     pub area: usize,
 }
 
@@ -230,15 +248,19 @@ impl Segmenter {
 /// Back-projected points and the pixels they came from, index for index.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SurfacePoints {
+    /// Camera-frame points, metres.
     pub points: Vec<Point3>,
+    /// The pixel `(u, v)` each point was seen at.
     pub pixels: Vec<(u32, u32)>,
 }
 
 impl SurfacePoints {
+    /// The number of points.
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether there are no points.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

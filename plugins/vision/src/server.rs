@@ -39,11 +39,15 @@ pub struct DetectorConfig {
 pub struct Detection {
     /// The prompt the box answers.
     pub class: String,
+    /// The server's score for the box, 0..=1.
     pub confidence: f64,
-    /// Box centre.
+    /// Box centre, x (pixels).
     pub x: f64,
+    /// Box centre, y (pixels).
     pub y: f64,
+    /// Box width, pixels.
     pub width: f64,
+    /// Box height, pixels.
     pub height: f64,
 }
 
@@ -71,38 +75,65 @@ impl Detection {
 /// What went wrong talking to the server. Every variant names the URL.
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
+    /// An `https://` URL: this build has no TLS.
     #[error(
         "detector URL {url} uses https, but this build has plain-http support only (no TLS is compiled in): use an http:// URL, e.g. through a local TLS-terminating proxy"
     )]
-    HttpsUnsupported { url: String },
+    HttpsUnsupported {
+        /// The URL configured.
+        url: String,
+    },
+    /// Not an `http://` URL at all.
     #[error("detector URL '{url}' is not an http:// URL")]
-    BadUrl { url: String },
+    BadUrl {
+        /// The URL configured.
+        url: String,
+    },
+    /// The request did not get through (connection refused, host not found, …).
     #[error(
         "cannot reach the detector server at {url}: {}",
         unreachable_reason(source)
     )]
     Unreachable {
+        /// The server URL.
         url: String,
+        /// The HTTP client's error.
         #[source]
         source: ureq::Error,
     },
+    /// No answer within the configured timeout.
     #[error("the detector server at {url} did not answer within {seconds} s")]
-    Timeout { url: String, seconds: f64 },
+    Timeout {
+        /// The server URL.
+        url: String,
+        /// The timeout, seconds.
+        seconds: f64,
+    },
+    /// The server answered with an HTTP error status.
     #[error("the detector server at {url} answered HTTP {status}: {body}")]
     Status {
+        /// The server URL.
         url: String,
+        /// The HTTP status.
         status: u16,
+        /// The start of the answer's body (the server's message).
         body: String,
     },
+    /// The answer is not the predictions expected.
     #[error("the detector server at {url} sent an answer that is not the expected JSON: {source}")]
     BadResponse {
+        /// The server URL.
         url: String,
+        /// What is wrong with it.
         #[source]
         source: ResponseError,
     },
+    /// The image could not be encoded to send.
     #[error("cannot encode the image for the detector server at {url} as PNG: {source}")]
     Encode {
+        /// The server URL.
         url: String,
+        /// The encoder's error.
         #[source]
         source: image::ImageError,
     },
@@ -114,13 +145,20 @@ pub enum ResponseError {
     /// Not JSON, or not `{"predictions": [...]}`; `body` is the start of what came.
     #[error("{source} (body: {body})")]
     Json {
+        /// The parser's error.
         #[source]
         source: serde_json::Error,
+        /// The start of the body.
         body: String,
     },
     /// A box with a NaN, infinite or negative number.
     #[error("prediction {index} ('{class}') has a non-finite or negative number")]
-    BadNumber { index: usize, class: String },
+    BadNumber {
+        /// The prediction's index in the answer.
+        index: usize,
+        /// Its class.
+        class: String,
+    },
 }
 
 /// What to say about a transport failure: the two a user can act on in plain words.
@@ -159,6 +197,7 @@ impl DetectorClient {
         Ok(DetectorClient { config, agent })
     }
 
+    /// The configuration the client was made with.
     pub fn config(&self) -> &DetectorConfig {
         &self.config
     }
