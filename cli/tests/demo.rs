@@ -299,3 +299,46 @@ fn run_validates_the_plan_against_the_registry_before_extracting() {
     assert!(!stdout(&run).contains("extract"), "{}", stdout(&run));
     assert!(!history.exists(), "no tool ran, so no time was measured");
 }
+
+/// The hand reaching over a standing lid stays out of it: a touched object is an obstacle
+/// until the stage's constraints make contact (`solver/src/contact.rs`), not only for the
+/// arm but for the fingers. The simulator measures how deep the gripper goes into each
+/// object from rapier's contacts (`report.json`'s `gripper_penetrations`). When the lid left
+/// the collision scene for the whole stage, a finger went 4–5 mm into it while reaching
+/// behind its upper edge, on every run; rapier's own contacts settle about 1 mm deep, so
+/// 1 mm is "touched, not cut into".
+#[test]
+fn reaching_behind_the_lid_does_not_cut_into_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let run = trex_host(
+        &registry(),
+        &tmp.path().join("h.json"),
+        &[
+            "demo",
+            "close-laptop",
+            "--seed",
+            "1",
+            "--open-loop",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+    );
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    let report = read_json(&out.join("report.json"));
+    assert_eq!(report["success"], true, "{}", stdout(&run));
+    let penetrations = report["gripper_penetrations"].as_array().unwrap();
+    let reach = "reach behind the lid's upper edge";
+    for p in penetrations {
+        let depth = p["depth_m"].as_f64().unwrap();
+        // Reaching touches nothing; no stage cuts into the table or the fixed laptop base.
+        let must_not_touch =
+            p["stage"] == reach || p["object"] == "table" || p["object"] == "blue laptop";
+        assert!(
+            !must_not_touch || depth <= 1e-3,
+            "the gripper went {:.1} mm into {}: {p}",
+            depth * 1e3,
+            p["object"]
+        );
+    }
+}

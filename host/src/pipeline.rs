@@ -21,7 +21,7 @@ use trex_frame::Frame;
 use trex_geometry::{SeededRng, XorShift64};
 use trex_plan::Plan;
 use trex_robot::{Isometry3, Robot};
-use trex_sim::cell::SimCell;
+use trex_sim::cell::{GripperPenetration, SimCell};
 use trex_sim::disturb::{Disturbance, What, When};
 use trex_sim::render::render;
 use trex_sim::{Scene, Verdict, World};
@@ -146,6 +146,9 @@ pub struct Report {
     /// The closed loop's tick figures (absent for an open-loop run).
     #[serde(rename = "loop", skip_serializing_if = "Option::is_none")]
     pub closed_loop: Option<LoopStats>,
+    /// Per stage, every object (or the table) the simulated gripper went into and how deep
+    /// at most: what the solver's scenes let it touch, measured by the physics.
+    pub gripper_penetrations: Vec<GripperPenetration>,
 }
 
 /// How a simulated run executes.
@@ -233,6 +236,7 @@ impl Pipeline<'_> {
             events: Vec::new(),
             checks: Vec::new(),
             closed_loop: None,
+            gripper_penetrations: Vec::new(),
         }
     }
 
@@ -322,6 +326,7 @@ impl Pipeline<'_> {
             report.times.execution_sim_s = cell.time_s();
             let trace = cell.trace();
             report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();
+            report.gripper_penetrations = cell.gripper_penetrations();
             let completed = report.failure.is_none();
             report.success = completed && report.checks.iter().all(|v| v.passed);
             if completed && !report.success {

@@ -9,7 +9,7 @@ use crate::check::Snapshot;
 use crate::disturb::{Disturbance, When};
 use crate::render::{Camera, render};
 use crate::scene::{Scene, TableSpec};
-use crate::world::{DT, GraspOutcome, World};
+use crate::world::{DT, GraspOutcome, Penetration, World};
 use nalgebra::Isometry3;
 use std::cell::RefCell;
 use std::rc::Rc;
@@ -32,6 +32,25 @@ struct Inner {
     noise: Option<(f64, trex_geometry::XorShift64)>,
     /// Disturbances still to happen.
     pending: Vec<Disturbance>,
+    /// The stage the robot was last told started (empty before the first).
+    stage: String,
+    /// The gripper's deepest penetration of each object, per stage.
+    penetrations: Vec<GripperPenetration>,
+}
+
+/// The deepest the gripper went into one object during one stage (rapier's contacts).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct GripperPenetration {
+    /// The stage (empty before the first one starts; the settling after the last stage
+    /// counts as the last stage).
+    pub stage: String,
+    pub object: String,
+    /// The gripper part: `palm`, `finger +y` or `finger -y`.
+    pub part: String,
+    /// How deep, metres.
+    pub depth_m: f64,
+    /// When it was deepest (simulated seconds).
+    pub time_s: f64,
 }
 
 /// The world, the robot and the camera of one simulated run.
@@ -78,6 +97,8 @@ impl SimCell {
             table: scene.table.clone(),
             noise,
             pending: Vec::new(),
+            stage: String::new(),
+            penetrations: Vec::new(),
         };
         inner.record();
         SimCell {
@@ -127,6 +148,12 @@ impl SimCell {
         self.inner.borrow().world.time()
     }
 
+    /// Per stage and object, the deepest the gripper went into it (objects it never entered
+    /// are not listed), in the order first entered.
+    pub fn gripper_penetrations(&self) -> Vec<GripperPenetration> {
+        self.inner.borrow().penetrations.clone()
+    }
+
     /// The recorded snapshots, for the success checks.
     pub fn trace(&self) -> Vec<Snapshot> {
         self.inner.borrow().trace.clone()
@@ -163,6 +190,10 @@ impl Inner {
         let mut notices = self.happen(|when| matches!(when, When::Time(t) if *t <= now));
         let tcp = self.tcp(q);
         let slipped = self.world.step(&tcp);
+        let now = self.world.time();
+        for p in self.world.gripper_penetrations() {
+            self.note_penetration(p, now);
+        }
         self.q = q.to_vec();
         self.steps += 1;
         if self.steps.is_multiple_of(RECORD_EVERY) {
@@ -173,6 +204,30 @@ impl Inner {
             what: format!("{object} slipped out of the grip"),
         }));
         notices
+    }
+
+    /// Keeps `p` if it is the deepest into its object in this stage so far.
+    fn note_penetration(&mut self, p: Penetration, time_s: f64) {
+        let stage = &self.stage;
+        let seen = self
+            .penetrations
+            .iter_mut()
+            .find(|k| k.stage == *stage && k.object == p.object);
+        match seen {
+            Some(k) if k.depth_m >= p.depth => {}
+            Some(k) => {
+                k.part = p.part;
+                k.depth_m = p.depth;
+                k.time_s = time_s;
+            }
+            None => self.penetrations.push(GripperPenetration {
+                stage: stage.clone(),
+                object: p.object,
+                part: p.part,
+                depth_m: p.depth,
+                time_s,
+            }),
+        }
     }
 
     /// Applies (once) the pending disturbances whose time has come.
@@ -236,9 +291,9 @@ impl trex_cell::Robot for SimRobot {
     fn stop(&mut self) {}
 
     fn stage_started(&mut self, name: &str) -> Vec<Notice> {
-        self.inner
-            .borrow_mut()
-            .happen(|when| matches!(when, When::Stage(s) if s == name))
+        let mut inner = self.inner.borrow_mut();
+        inner.stage = name.to_string();
+        inner.happen(|when| matches!(when, When::Stage(s) if s == name))
     }
 }
 

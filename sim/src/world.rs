@@ -32,6 +32,18 @@ pub mod gripper {
     pub const PAD_Z: [f64; 2] = [-0.035, 0.015];
 }
 
+/// What [`World::gripper_penetrations`] calls the table.
+pub const TABLE: &str = "table";
+
+/// The gripper inside an object: how deep (metres) and with which part.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Penetration {
+    pub object: String,
+    /// `palm`, `finger +y` or `finger -y` (the TCP frame's y, the closing direction).
+    pub part: String,
+    pub depth: f64,
+}
+
 /// One part as the renderer needs it.
 pub use trex_render::Drawable;
 
@@ -452,6 +464,69 @@ impl World {
             }
         }
         out
+    }
+
+    /// How deep the gripper is in each object it penetrates now, from rapier's contacts
+    /// (the narrow phase of the last step): per object its deepest point and the gripper part
+    /// it is in. The table counts as an object (named [`TABLE`]). A legitimate push presses a
+    /// little into what it pushes (rapier's contacts interpenetrate by a millimetre or so);
+    /// the point is to see the gripper cut into what it should not touch.
+    pub fn gripper_penetrations(&self) -> Vec<Penetration> {
+        let Some(gripper) = self.bodies.get(self.gripper.body) else {
+            return Vec::new();
+        };
+        let mut deepest: Vec<Penetration> = Vec::new();
+        for &part in gripper.colliders() {
+            for pair in self.narrow_phase.contact_pairs_with(part) {
+                let other = if pair.collider1 == part {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let Some((_, contact)) = pair.find_deepest_contact() else {
+                    continue;
+                };
+                if contact.dist >= 0.0 {
+                    continue;
+                }
+                let Some(object) = self.object_of(other) else {
+                    continue;
+                };
+                let found = Penetration {
+                    object,
+                    part: self.gripper_part_name(part),
+                    depth: -contact.dist,
+                };
+                match deepest.iter_mut().find(|p| p.object == found.object) {
+                    Some(p) if p.depth >= found.depth => {}
+                    Some(p) => *p = found,
+                    None => deepest.push(found),
+                }
+            }
+        }
+        deepest
+    }
+
+    /// The object (or the table) a collider belongs to; `None` for the gripper's own.
+    fn object_of(&self, collider: ColliderHandle) -> Option<String> {
+        let body = self.colliders.get(collider)?.parent()?;
+        if body == self.gripper.body {
+            return None;
+        }
+        Some(
+            self.objects
+                .iter()
+                .find(|o| o.body == body)
+                .map_or_else(|| TABLE.to_string(), |o| o.name.clone()),
+        )
+    }
+
+    fn gripper_part_name(&self, collider: ColliderHandle) -> String {
+        match self.gripper.fingers.iter().position(|&f| f == collider) {
+            Some(0) => "finger +y".into(),
+            Some(_) => "finger -y".into(),
+            None => "palm".into(),
+        }
     }
 
     /// Every object's pose, bounding box and joint travel now.
