@@ -11,6 +11,8 @@
 //!   a distance grid, and the table plane; everything that moves (arm links, gripper, a held
 //!   object) is a cover of spheres, so every query is a point distance. The grasped object (in
 //!   its grasp stage) and a held one are left out of the scene; a released one moves in it.
+//!   Objects a stage touches with the bare hand (a push, a press) are left out only from
+//!   where the hand comes into contact with them (`solver/src/contact.rs`).
 //! - **Subgoal** ([`subgoal`]): ReKep's cost with its weights (200 · Σ max(0, c) over subgoal
 //!   and path constraints, collision margin, small motion, rest pose, reachability, top-down
 //!   for grasps). The global phase scores ~200 candidates (the start, poses at and above the
@@ -39,6 +41,7 @@
 
 pub mod body;
 pub mod collision;
+mod contact;
 pub mod optimise;
 pub mod path;
 pub mod plan;

@@ -13,7 +13,8 @@ use trex_robot::Robot;
 
 use crate::body::BodyModel;
 use crate::collision::{CollisionWorld, Exclusion, SceneView};
-use crate::path::{PathStatus, solve_path};
+use crate::contact::{Touching, contact_time, first_contact};
+use crate::path::{PathResult, PathStatus, solve_path};
 use crate::pose::to_rows;
 use crate::problem::{Deadline, Held, SolveError, SolverOptions, StageProblem, exclusion_for};
 use crate::safety::{GateScenes, SafetyLimits, check_trajectory_in};
@@ -284,7 +285,8 @@ fn solve_stage(
     // A stage that neither grasps nor holds anything but names objects moves the bare hand
     // onto them — a push, a press, a lid swung shut: touching them is the point, so they leave
     // its collision scene as a grasped object does, as far round their representation as the
-    // hand is wide (a point stands for an object the hand spans).
+    // hand is wide (a point stands for an object the hand spans) — but only for the press:
+    // until contact they are obstacles like anything else (`crate::contact`).
     let pushed: Vec<String> = if stage.grasp.is_none() && state.held.is_none() {
         stage
             .constraints
@@ -310,6 +312,23 @@ fn solve_stage(
             })
             .collect()
     };
+    // The approach scene of a touching stage: the touched objects are obstacles until
+    // contact (`crate::contact`).
+    let mut approach_excluded: Vec<String> = state.ever_grasped.clone();
+    approach_excluded.extend(stage.grasp.iter().cloned());
+    approach_excluded.sort();
+    approach_excluded.dedup();
+    if !pushed.is_empty() {
+        views
+            .entry((true, approach_excluded.clone()))
+            .or_insert_with(|| {
+                let exclusions: Vec<Exclusion> = approach_excluded
+                    .iter()
+                    .map(|o| exclusion_for(o, &state.reps, options.exclusion_radius))
+                    .collect();
+                world.view(&exclusions)
+            });
+    }
     let mut bystanders_excluded = excluded.clone();
     bystanders_excluded.extend(
         stage
@@ -343,6 +362,20 @@ fn solve_stage(
         out.report.reason = Some("internal: scene views missing".into());
         return out;
     };
+    let touching = if pushed.is_empty() {
+        None
+    } else {
+        let Some(approach) = views.get(&(true, approach_excluded)) else {
+            out.report.reason = Some("internal: the approach scene is missing".into());
+            return out;
+        };
+        Some(Touching {
+            approach,
+            along_path: stage.constraints.iter().any(|c| {
+                c.kind == ConstraintKind::Path && c.objects.iter().any(|o| pushed.contains(o))
+            }),
+        })
+    };
     let problem = StageProblem {
         name: stage.name.clone(),
         robot,
@@ -370,21 +403,36 @@ fn solve_stage(
         deadline: Some(deadline),
     };
     let mut eval = script.bind(engine, &state.reps);
-    let outcome = plan_stage(&problem, &mut eval, state, options, &motion.timing);
+    let outcome = plan_stage(
+        &problem,
+        touching,
+        &mut eval,
+        state,
+        options,
+        &motion.timing,
+    );
     out.report.solve_time_s = started.elapsed().as_secs_f64();
     match outcome {
         Err(e) => {
             out.report.reason = Some(e.to_string());
             out
         }
-        Ok(mut planned) => {
+        Ok((mut planned, contact_from)) => {
             planned.report.solve_time_s = started.elapsed().as_secs_f64();
+            let scenes = match (touching, contact_from) {
+                (None, _) => GateScenes::one(scene),
+                (Some(t), None) => GateScenes::one(t.approach),
+                (Some(t), Some(from)) => GateScenes {
+                    approach: t.approach,
+                    contact: Some((from, scene)),
+                },
+            };
             if planned.status == StageStatus::Solved
                 && let Err(reason) = check_trajectory_in(
                     robot,
                     body,
                     world_from_base,
-                    GateScenes::one(scene),
+                    scenes,
                     state.held.as_ref(),
                     &planned.waypoints,
                     state.last.as_ref(),
@@ -427,14 +475,16 @@ fn compile(engine: &Engine, stage: &Stage) -> Result<StageScript, SolveError> {
     Ok(script)
 }
 
-/// The stage's subgoal, path and timed waypoints (before the safety check).
+/// The stage's subgoal, path and timed waypoints (before the safety check), and for a
+/// touching stage when contact begins (plan clock; none: it never touches).
 fn plan_stage(
     problem: &StageProblem<'_>,
+    touching: Option<Touching<'_>>,
     eval: &mut trex_constraints::Evaluator<'_>,
     state: &RobotState,
     options: &SolverOptions,
     limits: &MotionLimits,
-) -> Result<StageTrajectory, SolveError> {
+) -> Result<(StageTrajectory, Option<f64>), SolveError> {
     let mut out = StageTrajectory {
         name: problem.name.clone(),
         status: StageStatus::Solved,
@@ -460,10 +510,12 @@ fn plan_stage(
                 _ => StageStatus::Unreachable,
             };
             out.report.reason = Some(subgoal_reason(&sub, &roles, options));
-            return Ok(out);
+            return Ok((out, None));
         }
     };
-    let path = solve_path(problem, eval, &state.q, &sub.pose, &goal_q, options)?;
+    let (path, contact) = plan_path(
+        problem, touching, eval, &state.q, &sub.pose, &goal_q, options,
+    )?;
     out.report.path_time_s = path.time_s;
     out.report.evaluations += path.evaluations;
     out.report.costs = costs_report(&roles, &sub.costs, &path.path_costs, options);
@@ -475,19 +527,66 @@ fn plan_stage(
             StageStatus::Unreachable
         };
         out.report.reason = Some(format!("no path: {reason}"));
-        return Ok(out);
+        return Ok((out, None));
     }
     let timing = Instant::now();
     let timed = timed_waypoints(problem, &path.joints, state.time, options, limits);
     out.report.timing_time_s = timing.elapsed().as_secs_f64();
+    let mut contact_from = None;
     match timed {
-        Ok((waypoints, _)) => out.waypoints = waypoints,
+        Ok((waypoints, timed)) => {
+            out.waypoints = waypoints;
+            contact_from = contact.map(|c| contact_time(&timed, c, state.time));
+        }
         Err(e) => {
             out.status = StageStatus::Error;
             out.report.reason = Some(format!("timing: {e}"));
         }
     }
-    Ok(out)
+    Ok((out, contact_from))
+}
+
+/// The stage's path and, for a touching stage, the sample where contact begins: planned with
+/// the touched objects as obstacles unless the stage works them along its path or that
+/// finds no path, then without them (see [`crate::contact`]).
+fn plan_path(
+    problem: &StageProblem<'_>,
+    touching: Option<Touching<'_>>,
+    eval: &mut trex_constraints::Evaluator<'_>,
+    start_q: &[f64],
+    goal: &Isometry3<f64>,
+    goal_q: &[f64],
+    options: &SolverOptions,
+) -> Result<(PathResult, Option<usize>), SolveError> {
+    let Some(touching) = touching else {
+        return Ok((
+            solve_path(problem, eval, start_q, goal, goal_q, options)?,
+            None,
+        ));
+    };
+    let contact = |path: &PathResult| {
+        first_contact(
+            problem,
+            touching.approach,
+            &path.joints,
+            options.path_clearance,
+        )
+    };
+    let mut spent = (0, 0.0);
+    if !touching.along_path {
+        let approach = problem.in_scene(touching.approach);
+        let path = solve_path(&approach, eval, start_q, goal, goal_q, options)?;
+        if path.status == PathStatus::Solved {
+            let at = contact(&path);
+            return Ok((path, at));
+        }
+        spent = (path.evaluations, path.time_s);
+    }
+    let mut path = solve_path(problem, eval, start_q, goal, goal_q, options)?;
+    path.evaluations += spent.0;
+    path.time_s += spent.1;
+    let at = contact(&path);
+    Ok((path, at))
 }
 
 fn subgoal_reason(

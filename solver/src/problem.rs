@@ -226,7 +226,8 @@ pub struct StageProblem<'a> {
     pub body: &'a BodyModel,
     pub world_from_base: Isometry3<f64>,
     /// The scene without the stage's grasped object and the held one (and, in a stage that
-    /// neither grasps nor holds, without the objects its constraints name: it pushes them).
+    /// neither grasps nor holds, without the objects its constraints name: it pushes them —
+    /// its approach is planned and checked with them, see `crate::contact`).
     pub scene: &'a SceneView,
     /// The scene without those, without the objects the stage's constraints name and without
     /// the table: what the hand must keep `path_clearance` from at the subgoal (it may touch
@@ -246,7 +247,30 @@ pub struct StageProblem<'a> {
     pub deadline: Option<Deadline>,
 }
 
-impl StageProblem<'_> {
+impl<'a> StageProblem<'a> {
+    /// The same stage in another scene (a touching stage's approach, see `crate::contact`).
+    pub(crate) fn in_scene<'b>(&self, scene: &'b SceneView) -> StageProblem<'b>
+    where
+        'a: 'b,
+    {
+        StageProblem {
+            name: self.name.clone(),
+            robot: self.robot,
+            body: self.body,
+            world_from_base: self.world_from_base,
+            scene,
+            clear_of: self.clear_of,
+            reps: self.reps,
+            subgoal_functions: self.subgoal_functions.clone(),
+            path_functions: self.path_functions.clone(),
+            objects: self.objects.clone(),
+            grasp: self.grasp.clone(),
+            release: self.release,
+            held: self.held.clone(),
+            deadline: self.deadline,
+        }
+    }
+
     pub fn base_from_world(&self) -> Isometry3<f64> {
         self.world_from_base.inverse()
     }
