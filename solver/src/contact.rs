@@ -4,7 +4,9 @@
 //! (as far round their representations as the hand is wide). Only the press may use the
 //! contact scene: the hand reaching over a standing lid must not cut into it.
 //!
-//! How contact is determined, along the stage's path (its samples, about 2 cm apart):
+//! The subgoal is sought in the contact scene (the constraints may put the hand on the
+//! object). How contact is determined, along the stage's path (its samples, about 2 cm
+//! apart):
 //! - The path is planned in the approach scene when it can be, so that the hand keeps the
 //!   usual path clearance from the touched objects everywhere except where the path's ends
 //!   make that impossible (a subgoal on the object: the path may come in towards it no
@@ -20,6 +22,10 @@
 //!   stage's end (a push pushes until its subgoal).
 //! - The safety gate checks the motion up to the last sample before contact in the approach
 //!   scene and the rest in the contact scene ([`crate::safety::GateScenes`]).
+//!
+//! A depth cloud has no inside: the face of an object the camera does not see (a standing
+//! lid's back, 1 cm behind its screen) is in neither scene, and only the path clearance keeps
+//! the hand off it.
 
 use nalgebra::{Isometry3, Point3};
 
