@@ -7,6 +7,7 @@ use serde_json::Value;
 /// One registered tool.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CatalogueTool {
+    /// The tool's registered name, as a plan's `tool` names it.
     pub name: String,
     /// From the manifest's vocabulary: `rgb_image`, `depth_image`, `object_list`,
     /// `instruction`, `predefined_object_id`, `object`.
@@ -16,6 +17,7 @@ pub struct CatalogueTool {
 }
 
 impl CatalogueTool {
+    /// A tool from its name, inputs and output kind (vocabularies as for the fields).
     pub fn new(name: &str, inputs: &[&str], output_kind: &str) -> CatalogueTool {
         CatalogueTool {
             name: name.to_string(),
@@ -25,14 +27,19 @@ impl CatalogueTool {
     }
 }
 
+/// The registered tools: what plan validation checks a plan's tools against, and the registry
+/// JSON the prompt shows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Catalogue {
+    /// Every registered tool, in registry order; names are unique.
     pub tools: Vec<CatalogueTool>,
     /// `{"tool_registry": [...]}`, exactly as shown to the VLM.
     pub registry_json: Value,
 }
 
 impl Catalogue {
+    /// A catalogue of `tools`, shown to the VLM as `registry_json`; the caller builds both
+    /// from the same registry.
     pub fn new(tools: Vec<CatalogueTool>, registry_json: Value) -> Catalogue {
         Catalogue {
             tools,
@@ -40,10 +47,12 @@ impl Catalogue {
         }
     }
 
+    /// The tool registered as `name`, if any.
     pub fn get(&self, name: &str) -> Option<&CatalogueTool> {
         self.tools.iter().find(|t| t.name == name)
     }
 
+    /// The tools' names, in registry order.
     pub fn names(&self) -> Vec<&str> {
         self.tools.iter().map(|t| t.name.as_str()).collect()
     }
@@ -54,11 +63,14 @@ impl Catalogue {
 /// config, so that input counts as supplied too.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Capabilities {
+    /// The frame has an RGB image.
     pub rgb_image: bool,
+    /// The frame has a depth image.
     pub depth_image: bool,
     /// A non-empty instruction.
     pub instruction: bool,
-    /// The image's width and height, to check regions against.
+    /// The image's width and height in pixels, to check regions against; `None` skips those
+    /// checks.
     pub image_size: Option<(u32, u32)>,
 }
 
@@ -74,6 +86,10 @@ impl Capabilities {
     }
 
     /// Whether `input` can be supplied, and if not, why not.
+    ///
+    /// # Errors
+    /// [`Unsupplied::Missing`] for a known input this frame or task lacks,
+    /// [`Unsupplied::Unknown`] for an input outside the vocabulary.
     pub fn supplies(&self, input: &str) -> Result<(), Unsupplied> {
         let missing = |why: &'static str| {
             Err(Unsupplied::Missing {
@@ -103,10 +119,18 @@ impl Capabilities {
 pub enum Unsupplied {
     /// An input the host knows, which this frame or task lacks.
     #[error("needs {input}, but {why}")]
-    Missing { input: String, why: &'static str },
+    Missing {
+        /// The input's name (`depth_image`, …).
+        input: String,
+        /// Why it is missing ("the frame has no depth image").
+        why: &'static str,
+    },
     /// An input no host supplies.
     #[error("needs '{input}', an input this host does not know how to supply")]
-    Unknown { input: String },
+    Unknown {
+        /// The input's name, as the tool's manifest gives it.
+        input: String,
+    },
 }
 
 #[cfg(test)]

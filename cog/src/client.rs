@@ -15,9 +15,14 @@ use serde_json::{Value, json};
 use std::fmt;
 use std::time::{Duration, Instant};
 
-/// The environment variables the configuration reads, in order of preference.
+/// The environment variable [`VlmConfig::resolve`] reads the server's URL from when none is
+/// given.
 pub const URL_VAR: &str = "TREX_VLM_URL";
+/// The environment variable [`VlmConfig::resolve`] reads the model name from when none is
+/// given.
 pub const MODEL_VAR: &str = "TREX_VLM_MODEL";
+/// The environment variables the API key is read from ([`ApiKey::from_env`]), in order of
+/// preference.
 pub const KEY_VARS: [&str; 2] = ["TREX_VLM_API_KEY", "OPENAI_API_KEY"];
 
 /// An API key. It has no `Display`, and its `Debug` shows nothing of it.
@@ -74,16 +79,23 @@ impl Default for RetryPolicy {
     }
 }
 
+/// How to reach the server and how long to wait for it; [`VlmConfig::new`] gives the
+/// defaults, [`VlmConfig::resolve`] reads the environment too.
 #[derive(Clone, Debug)]
 pub struct VlmConfig {
     /// The server's base URL (`http://localhost:11434/v1`) or its full
     /// `…/chat/completions` endpoint.
     pub url: String,
+    /// The model name sent with every request (`qwen2.5vl`, `gpt-4o`); never empty once the
+    /// client is built.
     pub model: String,
+    /// Sent as a bearer token when set; `None` sends no `Authorization` header.
     pub api_key: Option<ApiKey>,
     /// For one attempt, from connecting to the last byte of the answer.
     pub timeout: Duration,
+    /// For opening the connection of one attempt (part of `timeout`).
     pub connect_timeout: Duration,
+    /// Retries on transient failures.
     pub retry: RetryPolicy,
     /// For one call, every attempt and wait included: a server that never answers costs
     /// this long, not `max_attempts × timeout` plus the backoff.
@@ -94,6 +106,8 @@ pub struct VlmConfig {
 }
 
 impl VlmConfig {
+    /// A configuration with no API key and the defaults: 180 s per attempt, 10 s to connect,
+    /// [`RetryPolicy::default`], a 300 s deadline per call and answers up to 16 MiB.
     pub fn new(url: impl Into<String>, model: impl Into<String>) -> VlmConfig {
         VlmConfig {
             url: url.into(),
@@ -133,12 +147,16 @@ impl VlmConfig {
 /// Who says a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Role {
+    /// Instructions that frame the conversation.
     System,
+    /// The caller: the task, the image, follow-up questions.
     User,
+    /// The model: an earlier answer, replayed in a multi-turn exchange.
     Assistant,
 }
 
 impl Role {
+    /// The role's name on the wire: `"system"`, `"user"` or `"assistant"`.
     pub fn as_str(self) -> &'static str {
         match self {
             Role::System => "system",
@@ -155,6 +173,7 @@ pub struct PngImage {
 }
 
 impl PngImage {
+    /// The image from a PNG file's bytes (not checked to be a PNG).
     pub fn from_png_bytes(png: &[u8]) -> PngImage {
         PngImage {
             base64: base64::engine::general_purpose::STANDARD.encode(png),
@@ -168,6 +187,7 @@ impl PngImage {
         }
     }
 
+    /// The image as a `data:image/png;base64,…` URL, as an `image_url` part carries it.
     pub fn data_url(&self) -> String {
         format!("data:image/png;base64,{}", self.base64)
     }
@@ -184,15 +204,19 @@ impl fmt::Debug for PngImage {
     }
 }
 
+/// One message of a chat request.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Message {
+    /// Who says it.
     pub role: Role,
+    /// What is said.
     pub text: String,
     /// Shown after the text; only user messages carry images.
     pub image: Option<PngImage>,
 }
 
 impl Message {
+    /// A system message, without an image.
     pub fn system(text: impl Into<String>) -> Message {
         Message {
             role: Role::System,
@@ -201,6 +225,7 @@ impl Message {
         }
     }
 
+    /// A user message, without an image (add one with [`Message::with_image`]).
     pub fn user(text: impl Into<String>) -> Message {
         Message {
             role: Role::User,
@@ -209,6 +234,7 @@ impl Message {
         }
     }
 
+    /// An assistant message: an earlier answer of the model's.
     pub fn assistant(text: impl Into<String>) -> Message {
         Message {
             role: Role::Assistant,
@@ -217,6 +243,7 @@ impl Message {
         }
     }
 
+    /// The message with `image` attached (replacing any it had).
     pub fn with_image(mut self, image: PngImage) -> Message {
         self.image = Some(image);
         self
@@ -238,14 +265,20 @@ impl Message {
 pub struct AnswerSchema {
     /// `^[a-zA-Z0-9_-]+$`, as the API requires.
     pub name: String,
+    /// The JSON schema itself (an object schema, in the strict subset the API accepts).
     pub schema: Value,
 }
 
+/// One chat completion request.
 #[derive(Clone, Debug, PartialEq, Default)]
 pub struct ChatRequest {
+    /// The conversation, in order.
     pub messages: Vec<Message>,
+    /// The schema the answer must follow; `None` for free text.
     pub schema: Option<AnswerSchema>,
+    /// The most tokens the answer may take (`max_tokens`); `None` leaves it to the server.
     pub max_tokens: Option<u32>,
+    /// The sampling temperature; `None` leaves it to the server.
     pub temperature: Option<f64>,
     /// The caller's own deadline for this call (a plan's, an extraction's); the client's
     /// [`VlmConfig::deadline`] applies as well, whichever comes first.
@@ -255,19 +288,26 @@ pub struct ChatRequest {
 /// Token counts, when the server reports them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
 pub struct Usage {
+    /// Tokens in the request (the image's included).
     pub prompt_tokens: u64,
+    /// Tokens in the answer.
     pub completion_tokens: u64,
+    /// The two together, as the server counts them.
     pub total_tokens: u64,
 }
 
 /// The model's answer and how it was obtained.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ChatAnswer {
+    /// The answer's content, redacted.
     pub text: String,
+    /// The server's `finish_reason` (`"stop"`, …), when it gave one.
     pub finish_reason: Option<String>,
+    /// Token counts, when the server reported them.
     pub usage: Option<Usage>,
     /// HTTP attempts made, retries included.
     pub attempts: u32,
+    /// Seconds from the first attempt to the answer, waits included.
     pub elapsed_s: f64,
     /// True when the server rejected `response_format` and the schema went into the prompt
     /// instead: the answer then needs extracting from free text.
@@ -276,11 +316,18 @@ pub struct ChatAnswer {
 
 /// Anything that answers chat requests: the HTTP client, or a stand-in.
 pub trait Vlm: Send + Sync {
+    /// Sends one request and waits for its answer, retrying as the implementation sees fit.
+    ///
+    /// # Errors
+    /// A [`VlmError`]: the server or the network failed, the model refused, or the answer
+    /// was cut off or is not a chat completion.
     fn chat(&self, request: &ChatRequest) -> Result<ChatAnswer, VlmError>;
     /// The model name, for transcripts.
     fn model(&self) -> &str;
 }
 
+/// Why a chat request failed. Every message has the API key and the URL's query values
+/// redacted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VlmError {
     /// The configuration cannot work: no model, a URL that is not http(s), credentials in it.
@@ -291,23 +338,38 @@ pub enum VlmError {
     /// API key cut out, so reqwest's errors are not kept raw.
     #[error("VLM configuration: cannot build the HTTP client: {0}")]
     HttpClient(String),
+    /// The server answered with an HTTP error status (after the retries, for a transient
+    /// one).
     #[error("{endpoint}: HTTP {status}{}: {message}", attempts_note(*attempts))]
     Http {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
         endpoint: String,
+        /// The HTTP status code.
         status: u16,
+        /// The server's error message, or what its body says.
         message: String,
+        /// HTTP attempts made, retries included.
         attempts: u32,
     },
+    /// The connection failed, or the answer's body could not be read.
     #[error("{endpoint}: {message}{}", attempts_note(*attempts))]
     Transport {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
         endpoint: String,
+        /// What went wrong, without the URL.
         message: String,
+        /// HTTP attempts made, retries included.
         attempts: u32,
     },
+    /// The last attempt got no answer within its timeout ([`VlmConfig::timeout`], or less
+    /// when the deadline was nearer).
     #[error("{endpoint}: no answer within {timeout_s} s{}", attempts_note(*attempts))]
     Timeout {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
         endpoint: String,
+        /// That attempt's timeout, in seconds.
         timeout_s: f64,
+        /// HTTP attempts made, retries included.
         attempts: u32,
     },
     /// The call's deadline (the client's, or the caller's: a plan's, an extraction's)
@@ -319,25 +381,47 @@ pub enum VlmError {
         last.as_ref().map(|l| format!(" (last attempt: {l})")).unwrap_or_default()
     )]
     Deadline {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
         endpoint: String,
+        /// Seconds from the start of the call to giving up.
         waited_s: f64,
+        /// HTTP attempts made, retries included.
         attempts: u32,
+        /// The last attempt's error, when there was one.
         last: Option<String>,
     },
     /// The answer's body is larger than [`VlmConfig::max_response_bytes`].
     #[error(
         "{endpoint}: the answer is larger than {max_bytes} bytes, more than a chat completion needs"
     )]
-    TooLarge { endpoint: String, max_bytes: u64 },
+    TooLarge {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
+        endpoint: String,
+        /// The limit, in bytes.
+        max_bytes: u64,
+    },
+    /// The model declined the request (the text is its refusal), or the server's content
+    /// filter stopped the answer.
     #[error("the model refused: {0}")]
     Refused(String),
+    /// The answer stopped at the token limit (`finish_reason` `"length"`): part of an answer
+    /// is never used.
     #[error(
         "the answer was cut off at the token limit (finish_reason \"length\"{}); raise the limit or shorten the task",
         max_tokens.map(|n| format!(", max_tokens {n}")).unwrap_or_default()
     )]
-    Truncated { max_tokens: Option<u32> },
+    Truncated {
+        /// The request's `max_tokens`, when it set one.
+        max_tokens: Option<u32>,
+    },
+    /// A 2xx answer that is not a chat completion (not JSON, no choices, no content).
     #[error("{endpoint}: not a chat completion: {message}")]
-    BadResponse { endpoint: String, message: String },
+    BadResponse {
+        /// The endpoint, as [`VlmClient::endpoint`] shows it.
+        endpoint: String,
+        /// What is wrong with it.
+        message: String,
+    },
 }
 
 impl VlmError {
@@ -384,6 +468,11 @@ enum Attempt {
 }
 
 impl VlmClient {
+    /// A client for `config`'s server. Nothing is sent yet.
+    ///
+    /// # Errors
+    /// [`VlmError::Config`] for an empty model name or a URL that is not http(s) or carries
+    /// credentials; [`VlmError::HttpClient`] when the HTTP client cannot be built.
     pub fn new(config: VlmConfig) -> Result<VlmClient, VlmError> {
         if config.model.trim().is_empty() {
             return Err(VlmError::Config("the model name is empty".into()));
@@ -413,6 +502,7 @@ impl VlmClient {
         &self.endpoint.shown
     }
 
+    /// The configuration the client was built with.
     pub fn config(&self) -> &VlmConfig {
         &self.config
     }

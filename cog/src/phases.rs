@@ -25,6 +25,7 @@ use crate::schema::{
 use crate::transcript::{Call, Transcript, Validation};
 use crate::validate::validate;
 
+/// How the four phases are asked for (`--mode`); ignored with [`Options::no_cog`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Mode {
     /// One call; the answer holds the four phases in order.
@@ -35,6 +36,8 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// The mode's name, as the command line and transcripts spell it: `"single"` or
+    /// `"staged"`.
     pub fn as_str(self) -> &'static str {
         match self {
             Mode::Single => "single",
@@ -43,19 +46,24 @@ impl Mode {
     }
 }
 
+/// How to plan; the default is one call, two repairs, a 600 s deadline and λ = 0.1.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Options {
+    /// One call or four.
     pub mode: Mode,
     /// The ablation: one simple prompt, no phases.
     pub no_cog: bool,
-    /// Repair calls allowed in all (`--repairs`), at most [`MAX_REPAIRS`].
+    /// Repair calls allowed in all (`--repairs`), at most [`MAX_REPAIRS`]; a re-answer of
+    /// an unreadable answer takes from the same budget.
     pub repairs: u32,
     /// Planning as a whole, every call, re-answer and repair included; each call is also
     /// bounded by the client's own deadline (`--plan-timeout`).
     pub deadline: Duration,
     /// The paper's λ, per second of measured extraction time (`--latency-weight`).
     pub latency_weight: f64,
+    /// Each call's `max_tokens`; `None` leaves it to the server.
     pub max_tokens: Option<u32>,
+    /// Each call's sampling temperature; `None` leaves it to the server.
     pub temperature: Option<f64>,
 }
 
@@ -82,8 +90,11 @@ pub const MAX_REPAIRS: u32 = 16;
 /// What to plan for: the instruction, the frame's RGB image, and what the frame supplies.
 #[derive(Clone, Debug)]
 pub struct Task {
+    /// The free-form instruction; the plan's `instruction` is set to it.
     pub instruction: String,
+    /// The frame's RGB image, sent with every call.
     pub image: PngImage,
+    /// What the frame and task can give a tool, for validation.
     pub capabilities: Capabilities,
 }
 
@@ -92,21 +103,30 @@ pub struct Task {
 pub enum CogError {
     /// A call to the model failed.
     #[error("{call}: {source}")]
-    Vlm { call: String, source: VlmError },
+    Vlm {
+        /// The call's name in the transcript (`single`, `repair`, …).
+        call: String,
+        /// How it failed.
+        source: VlmError,
+    },
     /// The prompt set could not be loaded or lacks a template or value.
     #[error(transparent)]
     Prompt(#[from] PromptError),
     /// The model's answer could not be read, after every re-answer allowed.
     #[error("{call}: the answer could not be read, and no repairs are left: {error}")]
     Unparseable {
+        /// The last call's name in the transcript.
         call: String,
+        /// Why its answer could not be read.
         #[source]
         error: AnswerError,
     },
     /// The plan still has problems after every repair allowed.
     #[error("the plan still has {} problem(s) after {repairs} repair(s): {}", problems.len(), join(problems))]
     Invalid {
+        /// The last candidate's problems.
         problems: Vec<PlanProblem>,
+        /// Repairs (and re-answers) spent.
         repairs: u32,
     },
 }
@@ -135,9 +155,13 @@ fn join(problems: &[PlanProblem]) -> String {
 
 /// The planner: a VLM, a prompt set, the live registry and the constraint engine.
 pub struct Cog<'a> {
+    /// The model every call goes to.
     pub vlm: &'a dyn Vlm,
+    /// The prompt templates.
     pub prompts: &'a Prompts,
+    /// The registered tools: shown in the prompt, and what plans are validated against.
     pub catalogue: &'a Catalogue,
+    /// Compiles the plan's constraint code, to check it.
     pub engine: &'a Engine,
 }
 
@@ -149,7 +173,12 @@ struct Candidate {
 }
 
 impl Cog<'_> {
-    /// Plans `task`, recording every call in `transcript` (also when planning fails).
+    /// Plans `task`, recording every call in `transcript` (also when planning fails);
+    /// `transcript` is replaced, not appended to.
+    ///
+    /// # Errors
+    /// A [`CogError`]: a call failed, the prompts lack a template or value, an answer stayed
+    /// unreadable or the plan stayed invalid once the repairs were spent.
     pub fn plan(
         &self,
         task: &Task,
@@ -414,7 +443,8 @@ impl Asker<'_> {
     }
 }
 
-/// Validates a plan written by hand (`plan --plan FILE`), recording the result.
+/// Validates a plan written by hand (`plan --plan FILE`), recording the result in
+/// `transcript` (replaced); the problems found, none for a valid plan.
 pub fn check_plan(
     plan: &Plan,
     catalogue: &Catalogue,

@@ -27,18 +27,28 @@ pub enum PromptError {
     /// The directory (or a file in it) could not be read.
     #[error("{dir}: cannot read the prompt directory: {source}")]
     Dir {
+        /// The directory, as given.
         dir: String,
+        /// Why reading it failed.
         #[source]
         source: std::io::Error,
     },
     /// A template the phases need is not in the set.
     #[error("prompt set {version}: {file} is missing")]
-    Missing { version: String, file: String },
+    Missing {
+        /// The prompt set's version.
+        version: String,
+        /// The template's file name (`repair.md`, …).
+        file: String,
+    },
     /// A template names a placeholder no value was given for.
     #[error("prompt set {version}: {file}: no value for placeholder {{{{{name}}}}}")]
     Unfilled {
+        /// The prompt set's version.
         version: String,
+        /// The template's file name.
         file: String,
+        /// The placeholder's name, without the braces.
         name: String,
     },
 }
@@ -85,6 +95,9 @@ pub struct Prompts {
 
 impl Prompts {
     /// Templates given as (file name, text), e.g. compiled in with `include_str!`.
+    ///
+    /// # Errors
+    /// [`PromptError::Missing`] when a template of [`REQUIRED`] is not among them.
     pub fn from_files(version: &str, files: &[(&str, &str)]) -> Result<Prompts, PromptError> {
         let prompts = Prompts {
             version: version.to_string(),
@@ -109,6 +122,10 @@ impl Prompts {
     }
 
     /// Every `*.md` of `dir`; the version is the directory's name.
+    ///
+    /// # Errors
+    /// [`PromptError::Dir`] when the directory or a file in it cannot be read,
+    /// [`PromptError::Missing`] when a template of [`REQUIRED`] is not in it.
     pub fn from_dir(dir: &Path) -> Result<Prompts, PromptError> {
         let unreadable = |source: std::io::Error| PromptError::Dir {
             dir: dir.display().to_string(),
@@ -145,6 +162,7 @@ impl Prompts {
         }
     }
 
+    /// The set's version (`cog-v1`), recorded in transcripts.
     pub fn version(&self) -> &str {
         &self.version
     }
@@ -156,6 +174,10 @@ impl Prompts {
 
     /// `file` with every `{{name}}` replaced by its value in `vars`. Values are inserted as
     /// they are: a value containing `{{…}}` is not expanded again.
+    ///
+    /// # Errors
+    /// [`PromptError::Missing`] when there is no template `file`,
+    /// [`PromptError::Unfilled`] when it names a placeholder `vars` has no value for.
     pub fn render(&self, file: &str, vars: &Vars) -> Result<String, PromptError> {
         let template = self.files.get(file).ok_or_else(|| PromptError::Missing {
             version: self.version.clone(),
@@ -185,21 +207,24 @@ impl Prompts {
     }
 }
 
-/// Placeholder values.
+/// Placeholder values, by name (without the braces).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Vars(BTreeMap<String, String>);
 
 impl Vars {
+    /// Sets `name` to `value`, replacing any value it had.
     pub fn set(&mut self, name: &str, value: impl Into<String>) -> &mut Vars {
         self.0.insert(name.to_string(), value.into());
         self
     }
 
+    /// These values with `name` set to `value` (builder style).
     pub fn with(mut self, name: &str, value: impl Into<String>) -> Vars {
         self.set(name, value);
         self
     }
 
+    /// The value of `name`, if one is set.
     pub fn get(&self, name: &str) -> Option<&str> {
         self.0.get(name).map(String::as_str)
     }

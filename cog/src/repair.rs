@@ -19,6 +19,7 @@ pub struct Budget {
 }
 
 impl Budget {
+    /// A budget of `repairs` calls, none used.
     pub fn new(repairs: u32) -> Budget {
         Budget {
             left: repairs,
@@ -36,6 +37,7 @@ impl Budget {
         true
     }
 
+    /// Repairs spent so far.
     pub fn used(&self) -> u32 {
         self.used
     }

@@ -19,15 +19,21 @@ use crate::client::AnswerSchema;
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Decomposition {
+    /// The stages, in execution order.
     pub stages: Vec<StageOutline>,
 }
 
+/// One stage of phase 1: the plan's `Stage` fields that phase fills.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StageOutline {
+    /// The stage's name, which the later phases repeat.
     pub name: String,
+    /// Representation-agnostic operational hints.
     pub hints: Vec<String>,
+    /// The object the stage grasps at its end, if any.
     pub grasp: Option<String>,
+    /// True if the stage ends by opening the gripper.
     pub release: bool,
 }
 
@@ -35,13 +41,17 @@ pub struct StageOutline {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Constraints {
+    /// One entry per stage of phase 1, in its order.
     pub stages: Vec<StageConstraints>,
 }
 
+/// One stage of phase 2.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StageConstraints {
+    /// The stage's name, as phase 1 gave it.
     pub stage: String,
+    /// The stage's constraints (text, objects, subgoal or path, function name).
     pub constraints: Vec<Constraint>,
 }
 
@@ -49,13 +59,17 @@ pub struct StageConstraints {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ToolSelection {
+    /// One entry per stage of phase 1, in its order.
     pub stages: Vec<StageTools>,
 }
 
+/// One stage of phase 3.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StageTools {
+    /// The stage's name, as phase 1 gave it.
     pub stage: String,
+    /// A tool (with its granularity and optional region) per object.
     pub tools: Vec<ToolChoice>,
 }
 
@@ -63,14 +77,19 @@ pub struct StageTools {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Code {
+    /// One entry per stage of phase 1, in its order.
     pub stages: Vec<StageCode>,
 }
 
+/// One stage of phase 4.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct StageCode {
+    /// The stage's name, as phase 1 gave it.
     pub stage: String,
+    /// The stage's constraint functions, one script.
     pub code: String,
+    /// A policy script, for a stage whose constraints depend on states or orders.
     pub policy: Option<String>,
 }
 
@@ -78,9 +97,13 @@ pub struct StageCode {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SingleAnswer {
+    /// Phase 1: stages and hints.
     pub phase1_decomposition: Decomposition,
+    /// Phase 2: constraints in words.
     pub phase2_constraints: Constraints,
+    /// Phase 3: tools per object.
     pub phase3_tools: ToolSelection,
+    /// Phase 4: constraint code and policies.
     pub phase4_code: Code,
 }
 
@@ -135,13 +158,18 @@ impl SingleAnswer {
 /// One CoG phase, for the staged mode and for naming things in transcripts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Phase {
+    /// Phase 1 (D): stages with their hints ([`Decomposition`]).
     Decomposition,
+    /// Phase 2 (C): natural-language constraints with their objects ([`Constraints`]).
     Constraints,
+    /// Phase 3 (S): a tool per object per stage ([`ToolSelection`]).
     Tools,
+    /// Phase 4 (E): constraint code and policies ([`Code`]).
     Code,
 }
 
 impl Phase {
+    /// The four phases, in the order they are asked for.
     pub const ALL: [Phase; 4] = [
         Phase::Decomposition,
         Phase::Constraints,
@@ -169,6 +197,7 @@ impl Phase {
         }
     }
 
+    /// The strict schema this phase's answer must follow (named `cog_<field>`).
     pub fn schema(self) -> AnswerSchema {
         let schema = match self {
             Phase::Decomposition => decomposition_schema(),
@@ -183,6 +212,8 @@ impl Phase {
     }
 }
 
+/// The schema of the single-call answer ([`SingleAnswer`]): the four phases' schemas, in
+/// order.
 pub fn single_schema() -> AnswerSchema {
     let phases: Vec<(&str, Value)> = Phase::ALL
         .iter()
@@ -194,6 +225,7 @@ pub fn single_schema() -> AnswerSchema {
     }
 }
 
+/// The schema of a whole `plan.json` ([`Plan`]), for `--no-cog` and repairs.
 pub fn plan_schema() -> AnswerSchema {
     let stage = object(&[
         ("name", string()),
@@ -321,6 +353,9 @@ pub enum AnswerError {
 
 /// The JSON value in a model's answer: the whole text, else a fenced ```json block, else the
 /// first balanced `{…}` in it (servers that ignore `response_format` wrap JSON in prose).
+///
+/// # Errors
+/// [`AnswerError::Empty`] for a blank answer, [`AnswerError::NotJson`] when no JSON is found.
 pub fn extract_json(text: &str) -> Result<Value, AnswerError> {
     // The whole text's parse error is the source when nothing in it parses (the sandbox's
     // error keeps only its words).
@@ -336,6 +371,9 @@ pub fn extract_json(text: &str) -> Result<Value, AnswerError> {
 
 /// Parses an answer into `T` (and the JSON it came as), with an error fit to show the model:
 /// where, and what is wrong.
+///
+/// # Errors
+/// As [`extract_json`], or [`AnswerError::Schema`] when the JSON is not a `T`.
 pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Value), AnswerError> {
     let value = extract_json(text)?;
     match serde_json::from_value(value.clone()) {
@@ -346,6 +384,9 @@ pub fn parse_answer<T: serde::de::DeserializeOwned>(text: &str) -> Result<(T, Va
 
 /// Builds the plan from the four phases. Later phases name their stages; each must list the
 /// stages of phase 1, in the same order, and nothing else.
+///
+/// # Errors
+/// One problem per stage name out of place (the plan is not validated here).
 pub fn assemble(
     instruction: &str,
     decomposition: &Decomposition,

@@ -17,8 +17,11 @@ use std::time::{Duration, Instant};
 pub enum Reply {
     /// A status, extra headers and a body.
     Raw {
+        /// The HTTP status code.
         status: u16,
+        /// Headers besides the ones the server always sends (name, value).
         headers: Vec<(String, String)>,
+        /// The body, as sent.
         body: String,
     },
     /// Read the request, then say nothing for this long and close.
@@ -59,6 +62,7 @@ impl Reply {
         )
     }
 
+    /// `body` as JSON, with `status` and `Content-Type: application/json`.
     pub fn json(status: u16, body: Value) -> Reply {
         Reply::Raw {
             status,
@@ -67,6 +71,7 @@ impl Reply {
         }
     }
 
+    /// The reply with one more header; a [`Reply::Hang`] is unchanged.
     pub fn with_header(self, name: &str, value: &str) -> Reply {
         match self {
             Reply::Raw {
@@ -89,16 +94,20 @@ impl Reply {
 /// What the server received.
 #[derive(Clone, Debug)]
 pub struct Received {
+    /// The request method (`POST`).
     pub method: String,
+    /// The request target: the path and any query.
     pub path: String,
     /// Header names lower-cased.
     pub headers: Vec<(String, String)>,
+    /// The body, as received.
     pub body: String,
     /// When it arrived, from the server's start.
     pub at: Duration,
 }
 
 impl Received {
+    /// The value of header `name` (any case), if it was sent.
     pub fn header(&self, name: &str) -> Option<&str> {
         let name = name.to_lowercase();
         self.headers
@@ -107,11 +116,13 @@ impl Received {
             .map(|(_, v)| v.as_str())
     }
 
+    /// The body as JSON; `Null` when it is not JSON.
     pub fn json(&self) -> Value {
         serde_json::from_str(&self.body).unwrap_or(Value::Null)
     }
 }
 
+/// The scripted server, listening on a loopback port; dropping it stops it.
 pub struct FakeVlm {
     port: u16,
     received: Arc<Mutex<Vec<Received>>>,
@@ -144,6 +155,7 @@ impl FakeVlm {
         format!("http://127.0.0.1:{}/v1", self.port)
     }
 
+    /// The requests received so far, in order.
     pub fn received(&self) -> Vec<Received> {
         self.received
             .lock()
