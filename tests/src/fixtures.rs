@@ -131,6 +131,9 @@ pub enum PlyEncoding {
 }
 
 /// Writes `samples` as a PLY point cloud with normals (`x y z nx ny nz`, float32 in binary).
+///
+/// # Errors
+/// The I/O error if the file cannot be written.
 pub fn write_ply(
     path: &std::path::Path,
     samples: &[SurfaceSample],
@@ -416,7 +419,8 @@ pub fn compound(
 
 /// `frame` with seeded depth noise of standard deviation about `sigma_m` on every reading (a
 /// sum of four uniforms: bell-shaped, bounded at ±3.5σ), requantised to the frame's depth
-/// unit as a sensor would report it. The same seed gives the same noise.
+/// unit as a sensor would report it. The same seed gives the same noise. Missing readings (0)
+/// stay missing; a reading the noise takes to zero or below becomes missing.
 pub fn with_depth_noise(mut frame: Frame, sigma_m: f64, seed: u64) -> Frame {
     let mut rng = XorShift64::new(seed);
     let mut uniform = || rng.uniform(-0.5, 0.5);

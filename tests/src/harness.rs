@@ -47,7 +47,10 @@ pub fn assert_conformant_as_registered<P: Plugin>(package: &str, toml_text: &str
 }
 
 /// A registry file's `[config]` as JSON, with its `[conformance]` table under
-/// [`crate::OPTIONS_KEY`].
+/// [`crate::OPTIONS_KEY`]; `{}` when the file has no `[config]`.
+///
+/// # Errors
+/// A message when the text is not TOML or a table cannot be written as JSON.
 pub fn registry_file_config(toml_text: &str) -> Result<Value, String> {
     let table: toml::Table =
         toml::from_str(toml_text).map_err(|e| format!("the registry file is not TOML: {e}"))?;
@@ -66,7 +69,10 @@ pub fn registry_file_config(toml_text: &str) -> Result<Value, String> {
 }
 
 /// The median seconds of `calls` calls of `tool` on `frame` asking for `objects` (no VLM);
-/// the first error ends the timing.
+/// the first error ends the timing. At least one call is made, whatever `calls` says.
+///
+/// # Errors
+/// The tool's first error.
 pub fn median_call_s<P: Plugin>(
     tool: &P,
     frame: &Frame,

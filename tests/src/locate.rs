@@ -3,22 +3,35 @@
 use std::io;
 use std::path::{Path, PathBuf};
 
+/// Why [`built_library`] found no library.
 #[derive(Debug, thiserror::Error)]
 pub enum LocateError {
+    /// `std::env::current_exe` failed.
     #[error("cannot tell where the running binary is: {0}")]
     CurrentExe(#[source] io::Error),
+    /// The running binary (the path given) has no parent directory to look in.
     #[error("the running binary {0} is not inside a cargo target directory")]
     NoProfileDir(PathBuf),
+    /// The library is in neither place: it has not been built with this profile.
     #[error(
         "{path} does not exist: `cargo test` does not build other packages' cdylibs, \
          run `cargo build --workspace` (with the same profile) first"
     )]
-    NotBuilt { path: PathBuf },
+    NotBuilt {
+        /// Where it was expected, in the profile directory.
+        path: PathBuf,
+    },
 }
 
 /// The cdylib of package `package` (e.g. `trex-test-misbehaving`) in the target profile
 /// directory the running binary was built into (`target/<profile>/`, the parent of `deps/`),
 /// or in `deps/` itself, where `cargo test` leaves the cdylib of the crate under test.
+///
+/// `cargo test` does not build other packages' cdylibs: build them first
+/// (`cargo build --workspace`, same profile).
+///
+/// # Errors
+/// A [`LocateError`] when the running binary cannot be placed or the library is not there.
 pub fn built_library(package: &str) -> Result<PathBuf, LocateError> {
     let exe = std::env::current_exe().map_err(LocateError::CurrentExe)?;
     let dir = profile_dir(&exe).ok_or_else(|| LocateError::NoProfileDir(exe.clone()))?;
@@ -39,7 +52,9 @@ fn profile_dir(exe: &Path) -> Option<PathBuf> {
     }
 }
 
-/// `libtrex_test_misbehaving.so` for `trex-test-misbehaving` (on Linux).
+/// The platform's file name for package `package`'s cdylib: `-` becomes `_`, with the
+/// platform's prefix and suffix — `libtrex_test_misbehaving.so` for
+/// `trex-test-misbehaving` on Linux.
 pub fn library_file_name(package: &str) -> String {
     format!(
         "{}{}{}",

@@ -9,10 +9,13 @@ use std::path::{Path, PathBuf};
 /// the plugin process was running.
 pub const PROCESS_CHECK: &str = "process";
 
+/// A check's outcome; serialised in lower case (`"pass"`), displayed in upper case (`PASS`).
 #[derive(Serialize, Deserialize, Clone, Copy, Debug, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
 pub enum Status {
+    /// The tool keeps this part of the contract.
     Pass,
+    /// The tool breaks it; the reason says how. Any failure fails the report.
     Fail,
     /// The check does not apply to this tool, or could not run here (e.g. it needs a VLM).
     Skip,
@@ -28,15 +31,20 @@ impl fmt::Display for Status {
     }
 }
 
+/// The result of one check.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct CheckResult {
+    /// The check's name: one of [`CHECK_NAMES`](crate::CHECK_NAMES), or
+    /// [`PROCESS_CHECK`] when the checker process failed.
     pub name: String,
+    /// Pass, fail or skip.
     pub status: Status,
     /// What was checked and, when it failed, exactly what was wrong.
     pub reason: String,
 }
 
 impl CheckResult {
+    /// A result of check `name`.
     pub fn new(name: &str, status: Status, reason: impl Into<String>) -> Self {
         CheckResult {
             name: name.to_string(),
@@ -46,11 +54,15 @@ impl CheckResult {
     }
 }
 
-/// Wall-clock time of the fixture request, measured by the kit.
+/// Wall-clock time of the fixture request, measured by the kit over repeated calls (the
+/// `timing` check).
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct Timing {
+    /// Calls timed.
     pub calls: usize,
+    /// The median call, in seconds (nearest rank).
     pub p50_s: f64,
+    /// The 95th-percentile call, in seconds (nearest rank).
     pub p95_s: f64,
 }
 
@@ -59,8 +71,12 @@ pub struct Timing {
 pub struct Report {
     /// The manifest's name, or the library path if it did not load (or had no manifest).
     pub tool: String,
+    /// The library file checked, as given.
     pub library: PathBuf,
+    /// One result per check, in [`CHECK_NAMES`](crate::CHECK_NAMES) order, with a failed
+    /// [`PROCESS_CHECK`] added when the checker process failed outside a check.
     pub checks: Vec<CheckResult>,
+    /// The fixture request's timing; `None` when the `timing` check did not run or failed.
     pub timing: Option<Timing>,
 }
 
@@ -82,6 +98,9 @@ impl Report {
 
     /// One line per check (`PASS loads — …`), then the timings if there are any. Reasons
     /// that span lines (a crashed plugin's stderr) are folded onto one.
+    ///
+    /// # Errors
+    /// The writer's error.
     pub fn write_text(&self, w: &mut impl Write) -> io::Result<()> {
         let verdict = if self.passed() { "passed" } else { "FAILED" };
         writeln!(w, "{} ({}): {verdict}", self.tool, self.library.display())?;
