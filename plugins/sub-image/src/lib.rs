@@ -49,6 +49,8 @@ const MAX_UPSAMPLE: u64 = 8;
 /// Beyond this an enlarged crop costs more than it shows.
 const DEFAULT_MAX_UPSAMPLED_PX: u64 = 512;
 
+/// The tool, opened with its config: the colour segmentation and how the crop is padded,
+/// sized and upsampled.
 #[derive(Debug)]
 pub struct SubImageTool {
     segmenter: Segmenter,
