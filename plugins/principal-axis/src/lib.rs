@@ -72,11 +72,18 @@ const MIN_ALIGNMENT: f64 = 0.1;
 /// How to choose which way an axis points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Rule {
+    /// `thicker_end`: towards the end whose cross-section spreads more (a hammer's head), by
+    /// at least `min_thickness_ratio`.
     ThickerEnd,
+    /// `thinner_end`: towards the end whose cross-section spreads less.
     ThinnerEnd,
+    /// `up`: along world +z (from `world_from_camera`).
     Up,
+    /// `down`: along world −z.
     Down,
+    /// `away_from_camera`: along the line of sight from the camera to the object's centroid.
     AwayFromCamera,
+    /// `towards_camera`: back along that line of sight, towards the camera.
     TowardsCamera,
 }
 
@@ -93,6 +100,8 @@ impl Rule {
     }
 }
 
+/// The tool, opened with its config: the colour segmentation, the orientation rule and its
+/// fallback, and the thresholds an axis must pass.
 #[derive(Debug)]
 pub struct PrincipalAxis {
     segmenter: Segmenter,
@@ -107,7 +116,11 @@ pub struct PrincipalAxis {
 /// An object's axis, before it becomes a representation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Axis {
+    /// The axis's tail: where the visible extent along it begins (2nd percentile), camera
+    /// frame, metres.
     pub start: Vec3,
+    /// The axis's head, the end the orientation rule points to (98th percentile), camera
+    /// frame, metres.
     pub end: Vec3,
     /// `1 − √(λ₂/λ₁)`.
     pub elongation: f64,
@@ -273,7 +286,9 @@ pub enum NoAxis {
         "it has no dominant direction (elongation {elongation:.2} < min_elongation {min_elongation:.2})"
     )]
     NotElongated {
+        /// The points' elongation, `1 − √(λ₂/λ₁)`.
         elongation: f64,
+        /// The configured least elongation.
         min_elongation: f64,
     },
 }
