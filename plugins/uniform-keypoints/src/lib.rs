@@ -32,6 +32,8 @@ const DEFAULT_MAX_POINTS: u64 = 64;
 /// Each widening of the spacing, when an object needs too many points.
 const WIDEN: f64 = 1.15;
 
+/// The tool, opened with its config: the colour segmentation, the point spacing and the
+/// most points per object.
 #[derive(Debug)]
 pub struct UniformKeypoints {
     segmenter: Segmenter,
