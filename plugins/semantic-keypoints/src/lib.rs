@@ -59,6 +59,8 @@ const NORMAL_MAX_JUMP_M: f64 = 0.01;
 /// Feature dimensions: position (3), normal (3), colour (3).
 const DIM: usize = 9;
 
+/// The tool, opened with its config: the colour segmentation, the clustering's sizes and
+/// feature weights, and the merge distance.
 #[derive(Debug)]
 pub struct SemanticKeypoints {
     segmenter: Segmenter,
