@@ -90,6 +90,8 @@ struct ObjectModel {
     model: Model,
 }
 
+/// The tool, opened with its config: the colour segmentation, the models (read and prepared
+/// at `open`), and the search's and verification's settings.
 #[derive(Debug)]
 pub struct Se3Pose {
     segmenter: Segmenter,
