@@ -11,10 +11,13 @@ use trex_plugin_api::{Intrinsics, PluginError, Point3, Request, Roi};
 /// borrow the request; one copy per call (2 MB for 640×480) costs a fraction of a millisecond.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScriptFrame {
+    /// The image's width, pixels.
     pub width: u32,
+    /// The image's height, pixels.
     pub height: u32,
     rgb: Vec<u8>,
     depth: Vec<f32>,
+    /// The camera's pinhole intrinsics, pixels.
     pub intrinsics: Intrinsics,
     /// The camera's pose in the world, converted from the request's matrix once.
     pub world_from_camera: Isometry3<f64>,
@@ -22,6 +25,7 @@ pub struct ScriptFrame {
     pub search_region: Roi,
     /// The objects asked for, each once, in order.
     pub objects: Vec<String>,
+    /// The task's instruction, as the request gave it (may be empty).
     pub instruction: String,
 }
 
@@ -73,10 +77,12 @@ impl ScriptFrame {
         }
     }
 
+    /// The image's pixel count, width × height.
     pub fn pixels(&self) -> u64 {
         u64::from(self.width) * u64::from(self.height)
     }
 
+    /// Whether pixel `(u, v)` is inside the image.
     pub fn contains(&self, u: i64, v: i64) -> bool {
         u >= 0 && v >= 0 && u < i64::from(self.width) && v < i64::from(self.height)
     }

@@ -12,18 +12,31 @@ pub const DEFAULT_DEPTH_WINDOW_PX: u32 = 2;
 /// Why a pixel has no 3D point.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum PixelError {
+    /// The pixel, rounded, is not in the image (or is not finite).
     #[error("pixel [{u:.1}, {v:.1}] is outside the {width}x{height} image")]
     Outside {
+        /// The pixel's column, as the script gave it.
         u: f64,
+        /// The pixel's row, as the script gave it.
         v: f64,
+        /// The image's width, pixels.
         width: u32,
+        /// The image's height, pixels.
         height: u32,
     },
+    /// No pixel of the window around it has a depth reading.
     #[error(
         "pixel [{u:.1}, {v:.1}] has no depth reading within {half_px} px (the sensor saw nothing \
          there: a hole, or the background)"
     )]
-    NoDepth { u: f64, v: f64, half_px: u32 },
+    NoDepth {
+        /// The pixel's column, as the script gave it.
+        u: f64,
+        /// The pixel's row, as the script gave it.
+        v: f64,
+        /// The window's half-width, pixels.
+        half_px: u32,
+    },
 }
 
 /// The camera-frame point at sub-pixel `[u, v]`, at the median of the depth readings in the

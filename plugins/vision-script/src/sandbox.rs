@@ -78,16 +78,24 @@ impl Limits {
 /// be sent back to the VLM as is.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScriptError {
+    /// A syntax error, or a call to a function that does not exist (found before the run).
     #[error("the script does not compile{}: {message}", at_line(*line))]
     Compile {
+        /// The script line at fault (1-based), when known.
         line: Option<usize>,
+        /// What is wrong, for the VLM.
         message: String,
     },
+    /// An error while the script ran: a wrong argument, an undefined variable, a thrown
+    /// error.
     #[error("the script failed{}: {message}", at_line(*line))]
     Runtime {
+        /// The script line at fault (1-based), when known.
         line: Option<usize>,
+        /// What is wrong, for the VLM.
         message: String,
     },
+    /// A [`Limits`] bound stopped the run.
     #[error(
         "the script was stopped at the limit on {what} ({limit}){}: {hint}",
         at_line(*line)
@@ -96,13 +104,20 @@ pub enum ScriptError {
         /// `operations`, `pixel work`, `call depth`, `string size`, `array size`, `map size`,
         /// `variables` or `expression depth`.
         what: String,
+        /// The bound that was reached.
         limit: u64,
+        /// The script line running when it stopped (1-based), when known.
         line: Option<usize>,
+        /// How a script can stay within the limit.
         hint: String,
     },
+    /// The script ran, but its last expression cannot be a result: it holds a value that is
+    /// not JSON (a mask, a blob), a number that is not finite, or is nested too deep.
     #[error("the script's result{} {message}", at_line(*line))]
     BadResult {
+        /// The line of the last expression (1-based), when known.
         line: Option<usize>,
+        /// What is wrong with it, for the VLM.
         message: String,
     },
     /// The engine itself failed (a bug, not the script's fault).
@@ -163,10 +178,12 @@ pub struct Sandbox {
 type Log = Arc<Mutex<Vec<String>>>;
 
 impl Sandbox {
+    /// A sandbox whose runs are bounded by `limits`.
     pub fn new(limits: Limits) -> Sandbox {
         Sandbox { limits }
     }
 
+    /// The limits every run has.
     pub fn limits(&self) -> &Limits {
         &self.limits
     }

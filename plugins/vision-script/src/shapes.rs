@@ -19,6 +19,7 @@ pub const MAX_PIXELS_PER_OBJECT: usize = 1000;
 /// What the script says about one object.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Located<T> {
+    /// The script placed it: its pixels.
     Found(T),
     /// The script returned `()` for it.
     NotVisible,
@@ -30,15 +31,19 @@ pub type PerObject<T> = Vec<(String, Located<T>)>;
 /// Why a result does not have the shape asked for. The text is written for the VLM.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum ShapeError {
+    /// The result, or an object's entry, is not of the shape asked for; the text says how.
     #[error("{0}")]
     Shape(String),
+    /// The result map has no entry for some asked objects.
     #[error(
         "has no entry for {} (give () for an object that is not visible); its keys are: {}",
         quoted(missing),
         if keys.is_empty() { "none".to_string() } else { quoted(keys) }
     )]
     Missing {
+        /// The asked objects without an entry.
         missing: Vec<String>,
+        /// The keys the map does have.
         keys: Vec<String>,
     },
 }

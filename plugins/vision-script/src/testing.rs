@@ -20,6 +20,7 @@ pub struct ScriptedVlm {
 }
 
 impl ScriptedVlm {
+    /// Answers with `answers` in turn; a completion past the last is an error.
     pub fn new<S: Into<String>>(answers: impl IntoIterator<Item = S>) -> ScriptedVlm {
         ScriptedVlm {
             answers: answers.into_iter().map(Into::into).collect(),

@@ -50,9 +50,14 @@ pub trait ScriptKind {
 pub struct ScriptTool {
     /// The registry name, for messages.
     pub name: &'static str,
+    /// Runs the scripts, with the configured operation and pixel-work limits.
     pub sandbox: Sandbox,
+    /// Repair requests after the first answer (`max_repairs`, 0–5).
     pub max_repairs: u32,
+    /// Half the side of the depth window a pixel is back-projected with, in pixels
+    /// (`depth_window_px`, 0–10; 2 is the 5×5 window).
     pub depth_window_px: u32,
+    /// Each completion's token limit (`max_tokens`).
     pub max_tokens: u32,
 }
 

@@ -15,16 +15,20 @@ pub struct MaskVal(pub Arc<Mask>);
 #[derive(Clone)]
 pub struct Blob(pub Arc<BlobData>);
 
+/// A blob's pixels and statistics, computed once when the blob is made.
 pub struct BlobData {
     /// Over `bbox`; only the blob's pixels are set.
     pub mask: Mask,
+    /// Pixels in the blob.
     pub area: usize,
     /// Mean pixel position `(u, v)`.
     pub centroid: (f64, f64),
+    /// The bounding box, in full-image pixels.
     pub bbox: Roi,
 }
 
 impl MaskVal {
+    /// Wraps `mask` for a script.
     pub fn new(mask: Mask) -> Self {
         MaskVal(Arc::new(mask))
     }

@@ -14,6 +14,7 @@ pub struct Problem {
     /// The error kind if no repair is left: `NotFound` when the answer could not place an
     /// object, `Internal` when it was unusable.
     pub kind: ErrorKind,
+    /// The object the problem is about, if one (the final error names it).
     pub object: Option<String>,
     /// What to quote back as the previous answer (e.g. the script alone, readable), instead
     /// of the raw answer.
@@ -41,6 +42,7 @@ impl Problem {
         }
     }
 
+    /// The problem, quoting `text` back as the previous answer instead of the raw answer.
     pub fn showing(mut self, text: &str) -> Problem {
         self.shown = Some(text.to_string());
         self
@@ -69,9 +71,11 @@ impl Problem {
 pub struct Dialogue<'a> {
     /// The tool's registry name, for messages.
     pub tool: &'a str,
+    /// The system prompt of every request.
     pub system: String,
     /// A strict JSON schema for the answer.
     pub schema: Value,
+    /// Each completion's token limit.
     pub max_tokens: u32,
     /// Repair requests after the first answer (0: none).
     pub max_repairs: u32,
@@ -80,7 +84,9 @@ pub struct Dialogue<'a> {
 /// A successful dialogue's value and how many repairs it took.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Answered<T> {
+    /// What the check made of the answer that passed.
     pub value: T,
+    /// Repair requests it took (0: the first answer passed).
     pub repairs: u32,
 }
 
