@@ -36,6 +36,8 @@ use trex_vision_script::tool::{self, ScriptKind, ScriptTool};
 /// The registry name.
 pub const NAME: &str = "VLMTaskPointExtractor";
 
+/// The tool, opened with its config: the shared vision-script tool (sandbox limits, repairs,
+/// depth window, token limit) with [`Points`] as its result kind.
 #[derive(Debug)]
 pub struct VlmTaskPoint {
     tool: ScriptTool,
