@@ -36,6 +36,8 @@ use trex_vision_script::tool::{self, ScriptKind, ScriptTool};
 /// The registry name.
 pub const NAME: &str = "VLMTaskVectorExtractor";
 
+/// The tool, opened with its config: the shared vision-script tool (sandbox limits, repairs,
+/// depth window, token limit) with [`Vectors`] as its result kind.
 #[derive(Debug)]
 pub struct VlmTaskVector {
     tool: ScriptTool,
