@@ -35,10 +35,13 @@ pub const NAME: &str = "VLMTaskStateMachineExtractor";
 const KEYS: &[&str] = &["max_repairs", "max_tokens"];
 const DEFAULT_MAX_REPAIRS: u64 = 1;
 const DEFAULT_MAX_TOKENS: u64 = 2000;
-/// More states or transitions than this is not a task model.
+/// More states than this in one machine is not a task model: a problem in the answer.
 pub const MAX_STATES: usize = 32;
+/// More transitions than this in one machine is not a task model: a problem in the answer.
 pub const MAX_TRANSITIONS: usize = 256;
 
+/// The tool, opened with its config: how many repairs it asks for and the token limit of
+/// each completion.
 #[derive(Debug)]
 pub struct VlmStateMachine {
     max_repairs: u32,
