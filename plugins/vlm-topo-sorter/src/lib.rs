@@ -36,6 +36,8 @@ const KEYS: &[&str] = &["max_repairs", "max_tokens"];
 const DEFAULT_MAX_REPAIRS: u64 = 1;
 const DEFAULT_MAX_TOKENS: u64 = 1000;
 
+/// The tool, opened with its config: how many repairs it asks for and the token limit of
+/// each completion.
 #[derive(Debug)]
 pub struct VlmTopoSorter {
     max_repairs: u32,
@@ -45,7 +47,9 @@ pub struct VlmTopoSorter {
 /// A valid answer: the asked objects in order, and those the VLM cannot see.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Sorted {
+    /// The visible objects, most exposed first, spelled as the request names them.
     pub order: Vec<String>,
+    /// The objects the VLM says it cannot see, spelled as the request names them.
     pub not_visible: Vec<String>,
 }
 
