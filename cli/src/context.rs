@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::Duration;
 use trex_cog::{VlmClient, VlmConfig};
 use trex_host::Registry;
-use trex_host::registry::{discover, history};
+use trex_host::registry::{RegistryOptions, discover, history};
 
 /// Options every command takes.
 #[derive(clap::Args)]
@@ -30,6 +30,10 @@ pub struct GlobalArgs {
     /// The VLM's model name [default: $TREX_VLM_MODEL].
     #[arg(long, global = true)]
     model: Option<String>,
+    /// Run every plugin in a worker process of its own, as if each registry file said
+    /// `isolation = "process"`: a plugin that aborts, segfaults or hangs fails its call only.
+    #[arg(long, global = true)]
+    isolate_all: bool,
 }
 
 /// Bad usage: flags that do not go together, a missing one (exit status 2).
@@ -78,7 +82,8 @@ impl Context {
             .history
             .clone()
             .unwrap_or_else(history::default_path);
-        let mut registry = Registry::load(&dirs, &history)?;
+        let options = RegistryOptions::default().isolate_all(self.args.isolate_all);
+        let mut registry = Registry::load_with(&dirs, &history, options)?;
         if let Some(warning) = &registry.history_warning {
             eprintln!("warning: {warning}");
         }

@@ -51,6 +51,10 @@ enum Command {
     /// The child side of `check` (one plugin, isolated); not for people.
     #[command(name = "__check-one", hide = true)]
     CheckOne(commands::check::ChildArgs),
+    /// A worker process serving one isolated plugin (`isolation = "process"`) to its host on
+    /// inherited descriptors; not for people.
+    #[command(name = "__plugin-worker", hide = true)]
+    PluginWorker,
 }
 
 fn main() -> ExitCode {
@@ -66,6 +70,8 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::run::run(&context, args),
         Command::Bench(args) => commands::bench::run(&context, args),
         Command::CheckOne(args) => commands::check::run_child(args),
+        // A worker has no registry or history of its own: nothing else of main applies.
+        Command::PluginWorker => return trex_host::isolation::serve(),
     };
     // Measured calls count whether or not the command went on to succeed.
     let saved = context.save_history();

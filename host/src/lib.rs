@@ -4,6 +4,8 @@
 //! * [`registry`] — `registry.d/*.toml`, plugin loading, the history of execution times,
 //!   coarse and fine (crop-first) extraction; [`registry::discover`] finds the registry the
 //!   way the command line does.
+//! * [`isolation`] — tools run in worker processes (`isolation = "process"`), so that a
+//!   plugin that crashes or hangs fails its call, not the host.
 //! * [`planner`] — a plan in hand, or the Chain of Grounding with a VLM; plans validated
 //!   against the live registry.
 //! * [`pipeline`] — observe → perceive → plan → solve → execute → judge, on a simulated scene
@@ -36,6 +38,7 @@ pub mod closed_loop;
 pub mod crop;
 pub mod error;
 pub mod fsutil;
+pub mod isolation;
 pub mod overlay;
 pub mod pipeline;
 pub mod planner;

@@ -15,7 +15,40 @@ pub struct Entry {
     /// The `[conformance]` table: what `check` should ask this tool for (objects, instruction)
     /// when the block fixture's defaults do not fit it. Never passed to the plugin.
     pub conformance: Option<serde_json::Value>,
+    /// Where the plugin runs: `isolation = "none"` (the default) or `"process"`.
+    pub isolation: Isolation,
+    /// `call_timeout_s`: how long an isolated call may take before its worker is killed.
+    pub call_timeout_s: Option<f64>,
 }
+
+/// Where a plugin runs (a registry file's `isolation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Isolation {
+    /// Loaded into the host process: the fastest, but a crash in the plugin is the host's.
+    #[default]
+    None,
+    /// In a worker process of its own: an abort, segfault or hang fails the call only.
+    Process,
+}
+
+impl Isolation {
+    /// The name in a registry file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Isolation::None => "none",
+            Isolation::Process => "process",
+        }
+    }
+
+    fn parse(name: &str) -> Option<Isolation> {
+        [Isolation::None, Isolation::Process]
+            .into_iter()
+            .find(|i| i.as_str() == name)
+    }
+}
+
+/// How long an isolated call may take when the registry file does not say (`call_timeout_s`).
+pub const DEFAULT_CALL_TIMEOUT_S: f64 = 120.0;
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -25,6 +58,10 @@ struct EntryToml {
     config: Option<toml::Table>,
     #[serde(default)]
     conformance: Option<toml::Table>,
+    #[serde(default)]
+    isolation: Option<String>,
+    #[serde(default)]
+    call_timeout_s: Option<f64>,
 }
 
 /// Why a registry file is unusable. Every message starts with the file (and line) at fault.
@@ -97,6 +134,15 @@ pub enum EntryError {
         /// What is wrong with it.
         problems: Vec<String>,
     },
+    /// The plugin's worker process (`isolation = "process"`) could not start the plugin: it
+    /// died or hung loading the library or in `manifest()`, or the loader refused the library.
+    #[error("{file}: {reason}")]
+    Worker {
+        /// The registry file.
+        file: PathBuf,
+        /// What happened, e.g. "the plugin's worker process was killed by SIGSEGV …".
+        reason: String,
+    },
     /// Another registry file already registered this tool name.
     #[error(
         "{file}: tool name '{name}' is already registered by {}; tool names must be unique",
@@ -164,11 +210,28 @@ impl Entry {
             .conformance
             .map(|t| as_json(t, "conformance"))
             .transpose()?;
+        let isolation = match parsed.isolation.as_deref() {
+            None => Isolation::None,
+            Some(name) => Isolation::parse(name).ok_or_else(|| EntryError::Invalid {
+                file: file.to_path_buf(),
+                reason: format!("`isolation` must be \"none\" or \"process\", not {name:?}"),
+            })?,
+        };
+        if let Some(timeout) = parsed.call_timeout_s
+            && !(timeout.is_finite() && timeout > 0.0)
+        {
+            return Err(EntryError::Invalid {
+                file: file.to_path_buf(),
+                reason: format!("`call_timeout_s` must be a positive number of seconds, not {timeout}"),
+            });
+        }
         Ok(Entry {
             file: file.to_path_buf(),
             library: parsed.library,
             config,
             conformance,
+            isolation,
+            call_timeout_s: parsed.call_timeout_s,
         })
     }
 
@@ -292,6 +355,41 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("library"), "{err}");
+    }
+
+    #[test]
+    fn isolation_and_call_timeout_are_read_and_checked() {
+        let entry = Entry::parse(
+            Path::new("x.toml"),
+            "library = \"a.so\"\nisolation = \"process\"\ncall_timeout_s = 5\n",
+        )
+        .unwrap();
+        assert_eq!(entry.isolation, Isolation::Process);
+        assert_eq!(entry.call_timeout_s, Some(5.0));
+        let plain = Entry::parse(Path::new("x.toml"), "library = \"a.so\"\n").unwrap();
+        assert_eq!((plain.isolation, plain.call_timeout_s), (Isolation::None, None));
+        let err = Entry::parse(
+            Path::new("r/x.toml"),
+            "library = \"a.so\"\nisolation = \"thread\"\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.starts_with("r/x.toml: ") && err.contains("`isolation`") && err.contains("thread"),
+            "{err}"
+        );
+        for bad in ["0", "-1.5", "nan", "inf"] {
+            let err = Entry::parse(
+                Path::new("r/x.toml"),
+                &format!("library = \"a.so\"\ncall_timeout_s = {bad}\n"),
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(
+                err.starts_with("r/x.toml: ") && err.contains("`call_timeout_s`"),
+                "{bad}: {err}"
+            );
+        }
     }
 
     #[test]

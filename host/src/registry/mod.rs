@@ -11,14 +11,16 @@ pub mod granularity;
 pub mod history;
 pub mod track;
 
+use crate::isolation::WorkerCommand;
+use crate::isolation::process::{IsolatedTool, StartError};
 use crate::services::CallServices;
 use crate::world::WorldExtraction;
-pub use entry::{Entry, EntryError};
+pub use entry::{Entry, EntryError, Isolation};
 pub use granularity::{Crop, Granularity, GranularityError};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
@@ -38,8 +40,45 @@ pub struct RegisteredTool {
     pub config: Value,
     /// The registry file's `[conformance]` options for `check`.
     pub conformance: Option<Value>,
-    module: PluginModRef,
-    opened: OnceLock<Result<ToolBox, PluginError>>,
+    /// Where the tool runs: in this process, or in a worker process of its own.
+    pub isolation: Isolation,
+    backend: Backend,
+}
+
+/// How a tool's calls are made.
+enum Backend {
+    /// The library is loaded here; the tool is opened on first use and the result kept.
+    InProcess {
+        module: PluginModRef,
+        opened: OnceLock<Result<ToolBox, PluginError>>,
+    },
+    /// The library lives in a worker process (which opens the tool on its first call).
+    Process(IsolatedTool),
+}
+
+/// How a registry is loaded: options that hold for every registry file.
+#[derive(Clone, Debug, Default)]
+pub struct RegistryOptions {
+    /// Run every tool in a worker process, whatever its file's `isolation` says (the
+    /// command line's `--isolate-all`).
+    pub isolate_all: bool,
+    /// What runs a worker process; `None` is [`WorkerCommand::current_exe`], right for the
+    /// `trex-host` binary (see [`crate::isolation::serve`] for a program of your own).
+    pub worker: Option<WorkerCommand>,
+}
+
+impl RegistryOptions {
+    /// Sets [`RegistryOptions::isolate_all`].
+    pub fn isolate_all(mut self, isolate_all: bool) -> RegistryOptions {
+        self.isolate_all = isolate_all;
+        self
+    }
+
+    /// Sets [`RegistryOptions::worker`].
+    pub fn worker(mut self, command: WorkerCommand) -> RegistryOptions {
+        self.worker = Some(command);
+        self
+    }
 }
 
 impl RegisteredTool {
@@ -64,15 +103,38 @@ impl RegisteredTool {
         config
     }
 
-    /// Opens the tool with its config on first use; the result (or error) is kept.
-    fn tool(&self) -> Result<&ToolBox, PluginError> {
-        self.opened
-            .get_or_init(|| {
-                let config = self.plugin_config().to_string();
-                (self.module.open())(RStr::from_str(&config)).into_result()
-            })
-            .as_ref()
-            .map_err(Clone::clone)
+    /// One call of the tool on `frame` and its duration, the time the caller waited for the
+    /// answer (for an isolated tool, the round trip to its worker). The outer error is the
+    /// in-process tool's failure to open, before any call is timed.
+    fn call(
+        &self,
+        frame: &Frame,
+        objects: &[&str],
+        instruction: &str,
+        services: &CallServices<'_>,
+    ) -> Result<(Result<Extraction, PluginError>, f64), PluginError> {
+        match &self.backend {
+            Backend::InProcess { module, opened } => {
+                let tool = opened
+                    .get_or_init(|| {
+                        let config = self.plugin_config().to_string();
+                        (module.open())(RStr::from_str(&config)).into_result()
+                    })
+                    .as_ref()
+                    .map_err(Clone::clone)?;
+                let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
+                let request = frame.request(&names, instruction);
+                let handle = services.handle();
+                let start = Instant::now();
+                let result = tool.extract(&request, &handle).into_result();
+                Ok((result, start.elapsed().as_secs_f64()))
+            }
+            Backend::Process(isolated) => {
+                let start = Instant::now();
+                let result = isolated.extract(frame, objects, instruction, services);
+                Ok((result, start.elapsed().as_secs_f64()))
+            }
+        }
     }
 }
 
@@ -162,6 +224,7 @@ pub struct Registry {
     pub history_warning: Option<String>,
     /// Serves plugins' completion requests; without it they are told no VLM is configured.
     vlm: Option<Arc<dyn Vlm>>,
+    options: RegistryOptions,
 }
 
 /// One timed call (or, at fine granularity, one call per object on its crop): the result in
@@ -190,6 +253,15 @@ impl Registry {
         dirs: &[P],
         history_path: &Path,
     ) -> Result<Registry, RegistryError> {
+        Self::load_with(dirs, history_path, RegistryOptions::default())
+    }
+
+    /// [`Registry::load`] with `options` (isolation of every tool, the worker command).
+    pub fn load_with<P: AsRef<Path>>(
+        dirs: &[P],
+        history_path: &Path,
+        options: RegistryOptions,
+    ) -> Result<Registry, RegistryError> {
         let mut files = Vec::new();
         let mut unreadable = Vec::new();
         for dir in dirs {
@@ -207,6 +279,7 @@ impl Registry {
             pending: Mutex::new(Vec::new()),
             history_warning: loaded.warning,
             vlm: None,
+            options,
         };
         registry.problems.extend(unreadable);
         for file in files {
@@ -221,17 +294,15 @@ impl Registry {
     fn load_entry(&self, file: &Path) -> Result<RegisteredTool, EntryError> {
         let entry = Entry::read(file)?;
         let library = entry.resolve_library()?;
-        let module = trex_plugin_api::load(&library).map_err(|source| EntryError::Load {
-            file: file.to_path_buf(),
-            source,
-        })?;
-        let manifest =
-            (module.manifest())()
-                .into_result()
-                .map_err(|reason| EntryError::Manifest {
-                    file: file.to_path_buf(),
-                    reason,
-                })?;
+        let isolation = if self.options.isolate_all {
+            Isolation::Process
+        } else {
+            entry.isolation
+        };
+        let (manifest, backend) = match isolation {
+            Isolation::None => load_in_process(file, &library)?,
+            Isolation::Process => self.start_isolated(&entry, &library)?,
+        };
         let problems = manifest.problems();
         if !problems.is_empty() {
             return Err(EntryError::InvalidManifest {
@@ -247,15 +318,56 @@ impl Registry {
                 first: other.file.clone(),
             });
         }
-        Ok(RegisteredTool {
+        let mut tool = RegisteredTool {
             manifest,
             file: file.to_path_buf(),
             library,
             config: entry.config,
             conformance: entry.conformance,
-            module,
-            opened: OnceLock::new(),
-        })
+            isolation,
+            backend,
+        };
+        // The worker opens the tool with the same config an in-process open would get.
+        let config = tool.plugin_config().to_string();
+        if let Backend::Process(isolated) = &mut tool.backend {
+            isolated.set_config(config);
+        }
+        Ok(tool)
+    }
+
+    /// Starts a worker process for the library and reads the manifest there: the host never
+    /// maps an isolated library, so even a crash in `manifest()` only fails this file.
+    fn start_isolated(
+        &self,
+        entry: &Entry,
+        library: &Path,
+    ) -> Result<(Manifest, Backend), EntryError> {
+        let file = || entry.file.clone();
+        let command = match &self.options.worker {
+            Some(command) => command.clone(),
+            None => WorkerCommand::current_exe().map_err(|e| EntryError::Worker {
+                file: file(),
+                reason: format!("cannot find this executable to run the plugin's worker: {e}"),
+            })?,
+        };
+        let timeout = Duration::from_secs_f64(
+            entry
+                .call_timeout_s
+                .unwrap_or(entry::DEFAULT_CALL_TIMEOUT_S),
+        );
+        match IsolatedTool::start(library, &command, timeout) {
+            Ok((manifest, tool)) => Ok((manifest, Backend::Process(tool))),
+            Err(StartError::Manifest(reason)) => Err(EntryError::Manifest {
+                file: file(),
+                reason,
+            }),
+            Err(StartError::Refused(reason) | StartError::Worker(reason)) => {
+                Err(EntryError::Worker {
+                    file: file(),
+                    reason,
+                })
+            }
+        }
     }
 
     /// Plugins' completion requests are served by `vlm` from now on.
@@ -335,14 +447,10 @@ impl Registry {
             tool: name.to_string(),
             error,
         };
-        let tool = registered.tool().map_err(plugin_error)?;
-        let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from_str(o)).collect();
-        let request = frame.request(&names, instruction);
         let services = CallServices::new(name, frame, self.vlm.clone());
-        let handle = services.handle();
-        let start = Instant::now();
-        let result = tool.extract(&request, &handle).into_result();
-        let elapsed_s = start.elapsed().as_secs_f64();
+        let (result, elapsed_s) = registered
+            .call(frame, objects, instruction, &services)
+            .map_err(plugin_error)?;
         if result
             .as_ref()
             .map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true)
@@ -417,6 +525,25 @@ impl Registry {
     pub fn unsaved_samples(&self) -> usize {
         self.pending.lock().unwrap_or_else(|e| e.into_inner()).len()
     }
+}
+
+/// Loads the library into this process and reads its manifest.
+fn load_in_process(file: &Path, library: &Path) -> Result<(Manifest, Backend), EntryError> {
+    let module = trex_plugin_api::load(library).map_err(|source| EntryError::Load {
+        file: file.to_path_buf(),
+        source,
+    })?;
+    let manifest = (module.manifest())()
+        .into_result()
+        .map_err(|reason| EntryError::Manifest {
+            file: file.to_path_buf(),
+            reason,
+        })?;
+    let backend = Backend::InProcess {
+        module,
+        opened: OnceLock::new(),
+    };
+    Ok((manifest, backend))
 }
 
 /// The `*.toml` regular files of `dir`, sorted, and a problem for each `*.toml` that is not

@@ -6,9 +6,11 @@
 //! makes exactly the check it is about fail.
 //!
 //! * Extraction faults come from the `[config]` field `"fault"`: `panic`, `abort`,
-//!   `segfault`, `wrong_kind`, `nan`, `guess`, `nondeterministic`, `panic_open`.
+//!   `segfault`, `hang` (never returns), `wrong_kind`, `nan`, `guess`, `nondeterministic`,
+//!   `panic_open`.
 //! * Manifest faults come from the environment variable `TREX_MISBEHAVE_MANIFEST`, because
-//!   `manifest()` sees no config: `unknown_input`, `bad_format`, `empty_summary`, `panic`.
+//!   `manifest()` sees no config: `unknown_input`, `bad_format`, `empty_summary`, `panic`,
+//!   `abort`, `segfault`.
 //!   Any other value (or none) gives the good manifest.
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -29,6 +31,7 @@ enum Fault {
     Panic,
     Abort,
     Segfault,
+    Hang,
     WrongKind,
     Nan,
     Guess,
@@ -52,6 +55,7 @@ impl Fault {
             "panic" => Fault::Panic,
             "abort" => Fault::Abort,
             "segfault" => Fault::Segfault,
+            "hang" => Fault::Hang,
             "wrong_kind" => Fault::WrongKind,
             "nan" => Fault::Nan,
             "guess" => Fault::Guess,
@@ -135,6 +139,7 @@ impl Plugin for Misbehaving {
             Fault::Panic => panic!("misbehaving plugin: fault 'panic'"),
             Fault::Abort => std::process::abort(),
             Fault::Segfault => segfault(),
+            Fault::Hang => hang(),
             _ => {}
         }
         let mut result = Extraction::new();
@@ -184,6 +189,8 @@ fn manifest_fault(good: Manifest) -> Manifest {
         }
         Ok("empty_summary") => good.summary(""),
         Ok("panic") => panic!("misbehaving plugin: manifest fault 'panic'"),
+        Ok("abort") => std::process::abort(),
+        Ok("segfault") => segfault(),
         _ => good,
     }
 }
@@ -195,6 +202,13 @@ fn segfault() -> ! {
     // SAFETY: none — crashing the process with SIGSEGV is this fault's purpose.
     unsafe { std::ptr::write_volatile(near_null, 0xdead) };
     unreachable!("a write into the null page returned")
+}
+
+/// Never returns, like a plugin stuck on a dead model server.
+fn hang() -> ! {
+    loop {
+        std::thread::sleep(std::time::Duration::from_secs(3600));
+    }
 }
 
 /// The mean camera-frame point of the object's coloured pixels that have depth.
