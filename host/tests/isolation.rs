@@ -84,7 +84,7 @@ fn internal_error(result: Result<ToolResult, RegistryError>) -> String {
 }
 
 /// Children of this process that have died and not been reaped.
-fn zombie_children() -> Vec<u32> {
+fn zombie_children() -> Vec<String> {
     let me = std::process::id().to_string();
     let mut zombies = Vec::new();
     for entry in std::fs::read_dir("/proc").unwrap().flatten() {
@@ -100,7 +100,7 @@ fn zombie_children() -> Vec<u32> {
         };
         let fields: Vec<&str> = rest.split_whitespace().collect();
         if fields.first() == Some(&"Z") && fields.get(1) == Some(&me.as_str()) {
-            zombies.push(pid);
+            zombies.push(stat);
         }
     }
     zombies
@@ -112,7 +112,7 @@ fn assert_no_zombies() {
     while !zombie_children().is_empty() && Instant::now() < until {
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert_eq!(zombie_children(), Vec::<u32>::new(), "unreaped workers");
+    assert_eq!(zombie_children(), Vec::<String>::new(), "unreaped workers");
 }
 
 #[test]
