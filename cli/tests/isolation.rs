@@ -88,7 +88,10 @@ fn isolate_all_on_the_bundled_registry_answers_as_in_process() {
         let flags = ["--granularity", granularity];
         let in_process = bundled_extract(tmp.path(), &flags);
         let isolated = bundled_extract(tmp.path(), &[&flags[..], &["--isolate-all"]].concat());
-        assert!(in_process.as_object().is_some_and(|o| o.len() == 3), "{in_process}");
+        assert!(
+            in_process.as_object().is_some_and(|o| o.len() == 3),
+            "{in_process}"
+        );
         assert_eq!(isolated, in_process, "{granularity}");
     }
 }
@@ -106,9 +109,14 @@ fn an_isolated_plugins_completions_are_served_by_the_hosts_vlm() {
     use trex_cog::testing::{FakeVlm, Reply};
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    let library = trex_conformance::built_library("trex-vlm-task-point")
-        .unwrap_or_else(|e| panic!("{e}"));
-    register_isolated(&registry, "vlm-task-point.toml", &library, "max_repairs = 0");
+    let library =
+        trex_conformance::built_library("trex-vlm-task-point").unwrap_or_else(|e| panic!("{e}"));
+    register_isolated(
+        &registry,
+        "vlm-task-point.toml",
+        &library,
+        "max_repairs = 0",
+    );
     let script = serde_json::json!({"reasoning": "top faces", "script": TOP_CENTRES});
     let server = FakeVlm::start(vec![Reply::content(&script.to_string())]);
     let frame = workspace().join("tests/fixtures/frames/blocks");
@@ -123,12 +131,21 @@ fn an_isolated_plugins_completions_are_served_by_the_hosts_vlm() {
         .args(["--vlm", &server.url(), "--model", "m"])
         .args(["extract", "--tool", "VLMTaskPointExtractor", "--frame"])
         .arg(&frame)
-        .args(["--objects", "red block", "--instruction", "pick up the red block", "--json"])
+        .args([
+            "--objects",
+            "red block",
+            "--instruction",
+            "pick up the red block",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
-    assert!(json["objects"]["red block"]["points"][0].is_array(), "{json}");
+    assert!(
+        json["objects"]["red block"]["points"][0].is_array(),
+        "{json}"
+    );
     // The host's client asked the server, with the host's frame as the image.
     let received = server.received();
     assert_eq!(received.len(), 1);

@@ -53,11 +53,10 @@ fn registry(dir: &Path, isolation: &str) -> Registry {
         ),
     )
     .expect("write registry");
-    let options = RegistryOptions::default().worker(WorkerCommand::new(env!(
-        "CARGO_BIN_EXE_trex-plugin-worker"
-    )));
-    let registry = Registry::load_with(&[dir], &dir.join("history.json"), options)
-        .expect("registry");
+    let options = RegistryOptions::default()
+        .worker(WorkerCommand::new(env!("CARGO_BIN_EXE_trex-plugin-worker")));
+    let registry =
+        Registry::load_with(&[dir], &dir.join("history.json"), options).expect("registry");
     assert!(registry.problems.is_empty(), "{:?}", registry.problems);
     registry
 }

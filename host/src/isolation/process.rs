@@ -15,9 +15,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 use trex_frame::Frame;
-use trex_plugin_api::{
-    Extraction, HostServices, LogLevel, Manifest, PluginError, std_types::RStr,
-};
+use trex_plugin_api::{Extraction, HostServices, LogLevel, Manifest, PluginError, std_types::RStr};
 
 /// The hidden command of the `trex-host` binary that runs [`super::serve`].
 pub const WORKER_COMMAND: &str = "__plugin-worker";
@@ -106,9 +104,9 @@ impl Worker {
         unsafe {
             process.pre_exec(move || place_descriptors(socket_fd, memory_fd));
         }
-        let child = process.spawn().map_err(|e| {
-            cannot(&command.program.display().to_string(), e)
-        })?;
+        let child = process
+            .spawn()
+            .map_err(|e| cannot(&command.program.display().to_string(), e))?;
         // The worker has its own copy; ours would keep the socket open after it dies.
         drop(worker_end);
         Ok(Worker {
@@ -130,7 +128,11 @@ impl Worker {
         let load = ToWorker::Load {
             library: library.to_path_buf(),
         };
-        match self.ask(&load, &deadline, "while loading the library and reading its manifest") {
+        match self.ask(
+            &load,
+            &deadline,
+            "while loading the library and reading its manifest",
+        ) {
             Ok(FromWorker::Loaded(manifest)) => {
                 Ok(manifest.map(Manifest::from).map_err(PluginError::from))
             }
@@ -271,7 +273,12 @@ impl Worker {
         }
         match protocol::receive(&self.socket) {
             Ok(message) => Ok(message),
-            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                ) =>
+            {
                 Err(self.timed_out(deadline, during))
             }
             Err(e) if e.kind() == io::ErrorKind::InvalidData => Err(self.fail(WorkerFailure(
@@ -305,9 +312,7 @@ impl Worker {
             FromWorker::Refused(why) => format!("refused the request: {why}"),
             other => format!("answered out of turn: {other:?}"),
         };
-        self.fail(WorkerFailure(format!(
-            "the plugin's worker process {what}"
-        )))
+        self.fail(WorkerFailure(format!("the plugin's worker process {what}")))
     }
 
     /// Kills the worker (it is unusable) and passes `failure` on.
@@ -491,7 +496,14 @@ impl IsolatedTool {
             Some(worker) => worker,
             None => self.restart().map_err(|f| PluginError::internal(f.0))?,
         };
-        match worker.call(&self.config, frame, objects, instruction, services, self.timeout) {
+        match worker.call(
+            &self.config,
+            frame,
+            objects,
+            instruction,
+            services,
+            self.timeout,
+        ) {
             Ok(answer) => {
                 *slot = Some(worker);
                 answer

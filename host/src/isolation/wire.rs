@@ -370,7 +370,10 @@ mod tests {
                     .into(),
                 }),
             )
-            .with("f", Representation::Order(vec!["x".into(), "y".into()].into()));
+            .with(
+                "f",
+                Representation::Order(vec!["x".into(), "y".into()].into()),
+            );
         let mut scored = extraction.clone();
         scored.objects[0].score = ROption::RSome(0.1 + 0.7);
         assert_eq!(round_trip(&scored), scored);

@@ -180,7 +180,8 @@ impl Worker {
         let relay = Relay {
             socket: Mutex::new(&self.socket),
         };
-        let handle = HostServices_TO::from_ptr(&relay, trex_plugin_api::__abi::sabi_trait::TD_Opaque);
+        let handle =
+            HostServices_TO::from_ptr(&relay, trex_plugin_api::__abi::sabi_trait::TD_Opaque);
         let answer = tool.extract(&request, &handle).into_result();
         FromWorker::Answer(
             answer

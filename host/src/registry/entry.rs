@@ -222,7 +222,9 @@ impl Entry {
         {
             return Err(EntryError::Invalid {
                 file: file.to_path_buf(),
-                reason: format!("`call_timeout_s` must be a positive number of seconds, not {timeout}"),
+                reason: format!(
+                    "`call_timeout_s` must be a positive number of seconds, not {timeout}"
+                ),
             });
         }
         Ok(Entry {
@@ -367,7 +369,10 @@ mod tests {
         assert_eq!(entry.isolation, Isolation::Process);
         assert_eq!(entry.call_timeout_s, Some(5.0));
         let plain = Entry::parse(Path::new("x.toml"), "library = \"a.so\"\n").unwrap();
-        assert_eq!((plain.isolation, plain.call_timeout_s), (Isolation::None, None));
+        assert_eq!(
+            (plain.isolation, plain.call_timeout_s),
+            (Isolation::None, None)
+        );
         let err = Entry::parse(
             Path::new("r/x.toml"),
             "library = \"a.so\"\nisolation = \"thread\"\n",
