@@ -178,7 +178,7 @@ impl Worker {
             return Ok(Err(e));
         }
         let call = self.place_frame(frame, objects, instruction)?;
-        self.send(&ToWorker::Call(call), "during the call")?;
+        self.send(&ToWorker::Call(Box::new(call)), "during the call")?;
         loop {
             match self.receive(&deadline, "during the call")? {
                 FromWorker::Answer(answer) => {

@@ -32,7 +32,7 @@ pub enum ToWorker {
     },
     /// Run the opened tool on the frame in the shared memory ([`FromWorker::Answer`], after
     /// any number of [`FromWorker::Complete`] and [`FromWorker::Log`]).
-    Call(Call),
+    Call(Box<Call>),
     /// The host's answer to a [`FromWorker::Complete`].
     Completed(Result<String, WireError>),
 }

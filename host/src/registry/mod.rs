@@ -53,7 +53,7 @@ enum Backend {
         opened: OnceLock<Result<ToolBox, PluginError>>,
     },
     /// The library lives in a worker process (which opens the tool on its first call).
-    Process(IsolatedTool),
+    Process(Box<IsolatedTool>),
 }
 
 /// How a registry is loaded: options that hold for every registry file.
@@ -356,7 +356,7 @@ impl Registry {
                 .unwrap_or(entry::DEFAULT_CALL_TIMEOUT_S),
         );
         match IsolatedTool::start(library, &command, timeout) {
-            Ok((manifest, tool)) => Ok((manifest, Backend::Process(tool))),
+            Ok((manifest, tool)) => Ok((manifest, Backend::Process(Box::new(tool)))),
             Err(StartError::Manifest(reason)) => Err(EntryError::Manifest {
                 file: file(),
                 reason,
