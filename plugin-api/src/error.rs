@@ -22,6 +22,7 @@ pub enum ErrorKind {
 }
 
 impl ErrorKind {
+    /// The kind's name as it appears in error messages: `bad input`, `not found`, `internal`.
     pub fn as_str(self) -> &'static str {
         match self {
             ErrorKind::BadInput => "bad input",
@@ -35,13 +36,16 @@ impl ErrorKind {
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq)]
 pub struct PluginError {
+    /// What kind of failure this is; decides how the host reacts.
     pub kind: ErrorKind,
+    /// What went wrong, in words, for a person to read.
     pub message: RString,
     /// The object the error is about, when there is one.
     pub object: ROption<RString>,
 }
 
 impl PluginError {
+    /// An error of `kind` with `message`, about no particular object.
     pub fn new(kind: ErrorKind, message: impl Into<String>) -> Self {
         PluginError {
             kind,
@@ -50,6 +54,7 @@ impl PluginError {
         }
     }
 
+    /// A [`ErrorKind::BadInput`] error: the request cannot be served as given.
     pub fn bad_input(message: impl Into<String>) -> Self {
         Self::new(ErrorKind::BadInput, message)
     }
@@ -59,15 +64,18 @@ impl PluginError {
         Self::new(ErrorKind::NotFound, message).for_object(object)
     }
 
+    /// An [`ErrorKind::Internal`] error: the plugin itself failed.
     pub fn internal(message: impl Into<String>) -> Self {
         Self::new(ErrorKind::Internal, message)
     }
 
+    /// Attaches the object the error is about (builder style); replaces any earlier one.
     pub fn for_object(mut self, object: &str) -> Self {
         self.object = ROption::RSome(RString::from(object));
         self
     }
 
+    /// The object the error is about, if one was attached.
     pub fn object(&self) -> Option<&str> {
         self.object.as_ref().map(|s| s.as_str()).into_option()
     }

@@ -11,9 +11,13 @@ use abi_stable::{
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
 pub struct Intrinsics {
+    /// Focal length along x, pixels.
     pub fx: f64,
+    /// Focal length along y, pixels.
     pub fy: f64,
+    /// Principal point x, pixels.
     pub cx: f64,
+    /// Principal point y, pixels.
     pub cy: f64,
 }
 
@@ -54,9 +58,13 @@ impl Intrinsics {
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Roi {
+    /// Left edge, pixels from the image's left.
     pub x: u32,
+    /// Top edge, pixels from the image's top.
     pub y: u32,
+    /// Width, pixels.
     pub width: u32,
+    /// Height, pixels.
     pub height: u32,
 }
 
@@ -72,14 +80,25 @@ pub struct Roi {
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug)]
 pub struct Request<'a> {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
+    /// Row-major 8-bit RGB, `width * height * 3` bytes.
     pub rgb: RSlice<'a, u8>,
+    /// Row-major depth in metres, `width * height` values; `0.0` or non-finite means no reading.
     pub depth: RSlice<'a, f32>,
+    /// Pinhole intrinsics of `rgb` and `depth` (they are registered: one camera).
     pub intrinsics: Intrinsics,
+    /// The camera pose in the world frame, row-major 4×4 (checked only to be finite).
     pub world_from_camera: [f64; 16],
+    /// Where the caller expects the objects to be, if it says; may extend past the image
+    /// (see [`Request::search_region`]).
     pub roi: ROption<Roi>,
+    /// The names of the objects to look for (see [`Request::objects`]); may be empty.
     pub objects: RSlice<'a, RStr<'a>>,
+    /// The free-text task instruction; empty or blank when there is none (see
+    /// [`Request::instruction`]).
     pub instruction: RStr<'a>,
 }
 

@@ -10,10 +10,15 @@ use serde::{Deserialize, Serialize};
 
 #[repr(u8)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq, Eq)]
+/// The severity of a message a plugin logs through [`Host::log`].
 pub enum LogLevel {
+    /// Detail for debugging a plugin.
     Debug,
+    /// Ordinary progress.
     Info,
+    /// Something looks wrong but the call goes on.
     Warn,
+    /// A failure worth the user's attention.
     Error,
 }
 
@@ -25,6 +30,7 @@ pub trait HostServices: Sync {
     fn complete(&self, request: RStr<'_>) -> RResult<RString, PluginError>;
 
     #[sabi(last_prefix_field)]
+    /// Logs `message` at `level` through the host's log.
     fn log(&self, level: LogLevel, message: RStr<'_>);
 }
 
@@ -35,25 +41,33 @@ pub type HostRef<'a> = HostServices_TO<'a, abi_stable::sabi_types::RRef<'a, ()>>
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ImageInput {
+    /// No image: a text-only completion (the default).
     #[default]
     None,
     /// The RGB image of the request being served.
     Frame,
     /// A PNG the plugin made (e.g. a crop), base64-encoded.
-    Png { base64: String },
+    Png {
+        /// The PNG file's bytes, base64-encoded.
+        base64: String,
+    },
 }
 
 /// A VLM completion asked for by a plugin. The host adds its endpoint, model and key.
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq, Default)]
 pub struct CompletionRequest {
+    /// The system prompt, if any.
     #[serde(default)]
     pub system: Option<String>,
+    /// The user prompt.
     pub prompt: String,
+    /// The image shown with the prompt; none by default.
     #[serde(default)]
     pub image: ImageInput,
     /// A JSON schema the answer must follow (structured output), if any.
     #[serde(default)]
     pub json_schema: Option<serde_json::Value>,
+    /// The most tokens the answer may take; `None` leaves it to the model server.
     #[serde(default)]
     pub max_tokens: Option<u32>,
 }
@@ -81,6 +95,7 @@ pub struct Host<'a> {
 }
 
 impl<'a> Host<'a> {
+    /// Wraps the services object the host passed to the plugin's entry point.
     pub fn new(services: &'a HostRef<'_>) -> Self {
         Host { services }
     }
@@ -95,14 +110,17 @@ impl<'a> Host<'a> {
             .map(String::from)
     }
 
+    /// Logs `message` at `level` through the host's log.
     pub fn log(&self, level: LogLevel, message: &str) {
         self.services.log(level, RStr::from_str(message));
     }
 
+    /// Logs `message` at [`LogLevel::Info`].
     pub fn info(&self, message: &str) {
         self.log(LogLevel::Info, message);
     }
 
+    /// Logs `message` at [`LogLevel::Warn`].
     pub fn warn(&self, message: &str) {
         self.log(LogLevel::Warn, message);
     }

@@ -7,27 +7,64 @@ use std::path::{Path, PathBuf};
 /// Why a library could not be loaded as a trex plugin.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
+    /// Nothing can be read at `path` (no such file, or its metadata is unreadable).
     #[error("{path}: no such file")]
-    Missing { path: PathBuf },
+    Missing {
+        /// The path asked for.
+        path: PathBuf,
+    },
     /// A FIFO, device or directory: `dlopen` would block on a FIFO or fail obscurely.
     #[error("{path} is not a regular file ({kind}); a plugin library must be one")]
-    NotRegular { path: PathBuf, kind: &'static str },
+    NotRegular {
+        /// The path asked for.
+        path: PathBuf,
+        /// What the file is instead, e.g. `a FIFO`.
+        kind: &'static str,
+    },
     /// The file's headers say it cannot be mapped (truncated, not ELF, not a library).
     #[error("{path}: cannot be opened as a shared library: {reason}")]
-    Malformed { path: PathBuf, reason: String },
+    Malformed {
+        /// The path asked for.
+        path: PathBuf,
+        /// Why it cannot be mapped.
+        reason: String,
+    },
+    /// The dynamic loader refused the library (`dlopen` failed, e.g. a missing dependency).
     #[error("{path}: cannot be opened as a shared library: {reason}")]
-    Open { path: PathBuf, reason: String },
+    Open {
+        /// The path asked for.
+        path: PathBuf,
+        /// The loader's message, on one line.
+        reason: String,
+    },
+    /// The library loads but exports no abi_stable root module: not a trex plugin.
     #[error(
         "{path} is not a trex plugin: it exports no abi_stable root module \
          (a plugin calls trex_plugin_api::export_plugin!)"
     )]
-    NotAPlugin { path: PathBuf },
+    NotAPlugin {
+        /// The path asked for.
+        path: PathBuf,
+    },
+    /// The library is a trex plugin built against another plugin ABI version or layout, or
+    /// by an incompatible abi_stable or compiler.
     #[error(
         "{path} is incompatible with this host's plugin ABI ({detail}); rebuild it against this trex-plugin-api"
     )]
-    Incompatible { path: PathBuf, detail: String },
+    Incompatible {
+        /// The path asked for.
+        path: PathBuf,
+        /// What differs, on one line.
+        detail: String,
+    },
+    /// The root module loaded but failed to initialise.
     #[error("{path}: the plugin failed to initialise: {detail}")]
-    Init { path: PathBuf, detail: String },
+    Init {
+        /// The path asked for.
+        path: PathBuf,
+        /// abi_stable's report, on one line.
+        detail: String,
+    },
 }
 
 /// Loads the plugin library at `path`. Each path gets its own library handle (abi_stable's

@@ -11,7 +11,9 @@ use std::fmt;
 /// The inputs a tool may ask for. The names are the paper's registry vocabulary.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum InputKind {
+    /// The RGB image of the frame ([`crate::Request::rgb`]).
     RgbImage,
+    /// The depth image of the frame ([`crate::Request::depth`]).
     DepthImage,
     /// The names of the objects to look for, e.g. `["red block", "green block"]`.
     ObjectList,
@@ -24,6 +26,7 @@ pub enum InputKind {
 }
 
 impl InputKind {
+    /// Every input kind, in declaration order.
     pub const ALL: [InputKind; 6] = [
         InputKind::RgbImage,
         InputKind::DepthImage,
@@ -33,6 +36,7 @@ impl InputKind {
         InputKind::Object,
     ];
 
+    /// The kind's registry name, e.g. `rgb_image`.
     pub fn as_str(self) -> &'static str {
         match self {
             InputKind::RgbImage => "rgb_image",
@@ -44,6 +48,7 @@ impl InputKind {
         }
     }
 
+    /// The kind named `name` (exact, as [`InputKind::as_str`] spells it), or `None` if unknown.
     pub fn parse(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.as_str() == name)
     }
@@ -73,6 +78,7 @@ impl fmt::Display for InputKind {
 pub struct Manifest {
     /// Unique in a registry, e.g. `CenterPointExtractor`.
     pub name: RString,
+    /// The tool's version, free text (must not be blank).
     pub version: RString,
     /// Names from [`InputKind`].
     pub inputs: RVec<RString>,
@@ -103,27 +109,33 @@ impl Manifest {
         }
     }
 
+    /// Declares the inputs the tool uses (replaces any declared before).
     pub fn inputs(mut self, inputs: &[InputKind]) -> Self {
         self.inputs = inputs.iter().map(|i| RString::from(i.as_str())).collect();
         self
     }
 
+    /// Declares the output kind and its description (the paper's `output` field).
     pub fn output(mut self, kind: RepresentationKind, description: &str) -> Self {
         self.output_kind = kind.as_str().into();
         self.output_description = description.into();
         self
     }
 
+    /// Declares the output format template (the paper's `output_format`), e.g.
+    /// `[{"x": "float", "y": "float", "z": "float"}]`.
     pub fn format(mut self, format: Value) -> Self {
         self.output_format = format.to_string().into();
         self
     }
 
+    /// Sets the one-line implementation summary.
     pub fn summary(mut self, summary: &str) -> Self {
         self.summary = summary.into();
         self
     }
 
+    /// Sets the expected seconds per call, shown until the host has measured one.
     pub fn prior_s(mut self, seconds: f64) -> Self {
         self.exec_time_prior_s = ROption::RSome(seconds);
         self
@@ -137,10 +149,12 @@ impl Manifest {
             .collect()
     }
 
+    /// True if the manifest declares `input`.
     pub fn needs(&self, input: InputKind) -> bool {
         self.inputs.iter().any(|i| i == input.as_str())
     }
 
+    /// The declared output kind, or `None` if it is not in the vocabulary.
     pub fn kind(&self) -> Option<RepresentationKind> {
         RepresentationKind::parse(&self.output_kind)
     }

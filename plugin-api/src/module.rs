@@ -38,6 +38,9 @@ impl RootModule for PluginModRef {
 #[sabi_trait]
 pub trait Tool: Send + Sync {
     #[sabi(last_prefix_field)]
+    /// Answers one request. The wrapper [`crate::export_plugin!`] writes checks the frame
+    /// ([`Request::check_frame`]) before the plugin's own code runs and turns its panics into
+    /// errors; the host checks the answer with [`Extraction::problems`].
     fn extract(
         &self,
         request: &Request<'_>,

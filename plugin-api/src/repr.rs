@@ -12,20 +12,26 @@ use std::fmt;
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
 pub struct Point3 {
+    /// Coordinate, metres.
     pub x: f64,
+    /// Coordinate, metres.
     pub y: f64,
+    /// Coordinate, metres.
     pub z: f64,
 }
 
 impl Point3 {
+    /// The point `(x, y, z)`, metres.
     pub fn new(x: f64, y: f64, z: f64) -> Self {
         Point3 { x, y, z }
     }
 
+    /// The coordinates as `[x, y, z]`.
     pub fn to_array(self) -> [f64; 3] {
         [self.x, self.y, self.z]
     }
 
+    /// True if no coordinate is NaN or infinite.
     pub fn is_finite(self) -> bool {
         self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
     }
@@ -35,7 +41,9 @@ impl Point3 {
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
 pub struct Vector3 {
+    /// Where the segment starts (e.g. the handle), metres.
     pub start: Point3,
+    /// Where it ends (e.g. the head), metres; must differ from `start`.
     pub end: Point3,
 }
 
@@ -43,10 +51,12 @@ pub struct Vector3 {
 #[repr(C)]
 #[derive(StableAbi, Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
+    /// Row-major: `matrix[4 * row + col]`; the last row is `[0, 0, 0, 1]`.
     pub matrix: [f64; 16],
 }
 
 impl Pose {
+    /// The matrix as four rows.
     pub fn rows(&self) -> [[f64; 4]; 4] {
         let m = &self.matrix;
         [
@@ -64,7 +74,9 @@ impl Pose {
 pub struct SubImage {
     /// Top-left corner of the crop in the full image, pixels.
     pub offset: [u32; 2],
+    /// Crop width, pixels.
     pub width: u32,
+    /// Crop height, pixels.
     pub height: u32,
     /// Row-major RGB8, `width * height * 3` bytes.
     pub rgb: RVec<u8>,
@@ -75,9 +87,13 @@ pub struct SubImage {
 
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq)]
+/// One edge of a [`StateMachine`]: `trigger` moves the object from state `from` to state `to`.
 pub struct Transition {
+    /// The state the transition leaves; one of [`StateMachine::states`].
     pub from: RString,
+    /// The state it enters; one of [`StateMachine::states`].
     pub to: RString,
+    /// What causes it, in words (e.g. `pull the handle`).
     pub trigger: RString,
 }
 
@@ -86,23 +102,33 @@ pub struct Transition {
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq)]
 pub struct StateMachine {
+    /// The object's possible states, by name.
     pub states: RVec<RString>,
+    /// The state the object is in now; one of `states`.
     pub current: RString,
+    /// The moves between states.
     pub transitions: RVec<Transition>,
 }
 
 /// The kinds of representation, by the names used in the registry, plans and JSON.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum RepresentationKind {
+    /// [`Representation::Points`].
     Points,
+    /// [`Representation::Vectors`].
     Vectors,
+    /// [`Representation::Pose`].
     Pose,
+    /// [`Representation::SubImage`].
     SubImage,
+    /// [`Representation::StateMachine`].
     StateMachine,
+    /// [`Representation::Order`].
     Order,
 }
 
 impl RepresentationKind {
+    /// Every kind, in declaration order.
     pub const ALL: [RepresentationKind; 6] = [
         RepresentationKind::Points,
         RepresentationKind::Vectors,
@@ -112,6 +138,7 @@ impl RepresentationKind {
         RepresentationKind::Order,
     ];
 
+    /// The kind's registry name, e.g. `sub_image`.
     pub fn as_str(self) -> &'static str {
         match self {
             RepresentationKind::Points => "points",
@@ -123,6 +150,7 @@ impl RepresentationKind {
         }
     }
 
+    /// The kind named `name` (exact, as [`RepresentationKind::as_str`] spells it), or `None`.
     pub fn parse(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.as_str() == name)
     }
@@ -138,15 +166,22 @@ impl fmt::Display for RepresentationKind {
 #[repr(u8)]
 #[derive(StableAbi, Clone, Debug, PartialEq)]
 pub enum Representation {
+    /// Points on the object, camera frame, metres; at least one.
     Points(RVec<Point3>),
+    /// Directed segments, camera frame, metres; at least one, none of zero length.
     Vectors(RVec<Vector3>),
+    /// The object's pose `camera_from_object`; a rigid transform.
     Pose(Pose),
+    /// A crop of the RGB image around the object.
     SubImage(SubImage),
+    /// The object's discrete states and the one it is in.
     StateMachine(StateMachine),
+    /// Object names in an order (e.g. the order to stack them); not empty.
     Order(RVec<RString>),
 }
 
 impl Representation {
+    /// Which kind of representation this is.
     pub fn kind(&self) -> RepresentationKind {
         match self {
             Representation::Points(_) => RepresentationKind::Points,
@@ -283,7 +318,9 @@ pub fn rigid_transform_problem(m: &[f64; 16]) -> Option<String> {
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq)]
 pub struct ObjectRepresentation {
+    /// The object's name, as asked for (or as the tool names it).
     pub object: RString,
+    /// The object's representation; its kind is the tool's declared output kind.
     pub representation: Representation,
     /// How much the tool trusts this result, in [0, 1], if it can say (e.g. an ICP fitness).
     pub score: ROption<f64>,
@@ -293,10 +330,12 @@ pub struct ObjectRepresentation {
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq, Default)]
 pub struct Extraction {
+    /// One entry per object, each name at most once.
     pub objects: RVec<ObjectRepresentation>,
 }
 
 impl Extraction {
+    /// An empty extraction.
     pub fn new() -> Self {
         Self::default()
     }
@@ -307,6 +346,7 @@ impl Extraction {
         self
     }
 
+    /// Adds `object`'s representation with an optional `score` in [0, 1].
     pub fn push(&mut self, object: &str, representation: Representation, score: Option<f64>) {
         self.objects.push(ObjectRepresentation {
             object: RString::from(object),
@@ -315,6 +355,7 @@ impl Extraction {
         });
     }
 
+    /// The representation of `object`, if the extraction has one.
     pub fn get(&self, object: &str) -> Option<&Representation> {
         self.objects
             .iter()
