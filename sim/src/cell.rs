@@ -44,6 +44,7 @@ pub struct GripperPenetration {
     /// The stage (empty before the first one starts; the settling after the last stage
     /// counts as the last stage).
     pub stage: String,
+    /// The object's name in the scene, or `table` ([`crate::world::TABLE`]).
     pub object: String,
     /// The gripper part: `palm`, `finger +y` or `finger -y`.
     pub part: String,

@@ -45,9 +45,11 @@ pub const TABLE: &str = "table";
 /// The gripper inside an object: how deep (metres) and with which part.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Penetration {
+    /// The object's name in the scene, or [`TABLE`].
     pub object: String,
     /// `palm`, `finger +y` or `finger -y` (the TCP frame's y, the closing direction).
     pub part: String,
+    /// How far the part is inside the object, metres (positive: penetrating).
     pub depth: f64,
 }
 
