@@ -18,36 +18,64 @@ pub const MAX_CROP_PIXELS_PER_FRAME_PIXEL: u64 = 16;
 /// Why a sub-image cannot stand for part of a frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CropError {
+    /// The sub-image has no pixels.
     #[error("the sub-image is empty ({width}x{height})")]
-    Empty { width: u32, height: u32 },
-    #[error("the sub-image has {got} bytes, {width}x{height} RGB8 needs {needed}")]
-    Bytes {
-        got: usize,
-        needed: u64,
+    Empty {
+        /// The sub-image's width, pixels.
         width: u32,
+        /// The sub-image's height, pixels.
         height: u32,
     },
+    /// The RGB buffer's length does not match the declared size.
+    #[error("the sub-image has {got} bytes, {width}x{height} RGB8 needs {needed}")]
+    Bytes {
+        /// The bytes the sub-image holds.
+        got: usize,
+        /// The bytes `width * height * 3` RGB8 needs.
+        needed: u64,
+        /// The sub-image's width, pixels.
+        width: u32,
+        /// The sub-image's height, pixels.
+        height: u32,
+    },
+    /// The sub-image has more than [`MAX_CROP_PIXELS_PER_FRAME_PIXEL`] times the frame's pixels.
     #[error(
         "the sub-image is {width}x{height}, more than {MAX_CROP_PIXELS_PER_FRAME_PIXEL} times the {frame_width}x{frame_height} frame"
     )]
     TooLarge {
+        /// The sub-image's width, pixels.
         width: u32,
+        /// The sub-image's height, pixels.
         height: u32,
+        /// The full frame's width, pixels.
         frame_width: u32,
+        /// The full frame's height, pixels.
         frame_height: u32,
     },
+    /// The sub-image's intrinsics are not finite or have a focal length that is not positive.
     #[error("the sub-image's intrinsics {0:?} are not a camera (focal lengths must be positive)")]
     Intrinsics(Intrinsics),
+    /// The sub-image's top-left corner is not a pixel of the frame.
     #[error("the sub-image's offset {offset:?} is outside the {width}x{height} frame")]
     Offset {
+        /// The sub-image's top-left corner in the frame, pixels.
         offset: [u32; 2],
+        /// The full frame's width, pixels.
         width: u32,
+        /// The full frame's height, pixels.
         height: u32,
     },
+    /// No crop pixel's ray meets the full image (its columns or its rows all miss).
     #[error("the sub-image shows nothing of the frame (its pixels map outside the image)")]
     Outside,
+    /// [`write_frame`] could not write the frame directory.
     #[error("{path}: cannot write: {reason}")]
-    Write { path: PathBuf, reason: String },
+    Write {
+        /// The frame directory.
+        path: PathBuf,
+        /// The underlying error, as text.
+        reason: String,
+    },
 }
 
 /// The frame `sub` (cut from `full` by a sub-image tool) stands for: its RGB as given, depth

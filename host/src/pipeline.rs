@@ -80,37 +80,54 @@ impl PipelineError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Phase {
+    /// Getting the plan and checking it against the registry.
     Planning,
+    /// The tool calls of the perception phase.
     Extraction,
+    /// Solving the stages' constraints into a trajectory.
     Solver,
+    /// Running the trajectory in the simulator, and the task's checks.
     Execution,
 }
 
+/// Why a task failed (`report.json`'s `failure`).
 #[derive(Debug, Clone, Serialize)]
 pub struct Failure {
+    /// The phase that failed.
     pub phase: Phase,
+    /// What went wrong, in words.
     pub reason: String,
 }
 
 /// One tool call of the perception phase.
 #[derive(Debug, Clone, Serialize)]
 pub struct ExtractionRecord {
+    /// The tool's registry name.
     pub tool: String,
+    /// The objects the tool was asked for.
     pub objects: Vec<String>,
+    /// `"coarse"` (the full frame) or `"fine"` (a crop from a sub-image tool).
     pub granularity: &'static str,
+    /// Seconds the call took (as the registry measured it when the call succeeded).
     pub elapsed_s: f64,
+    /// The tool's error, when the call failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
 }
 
+/// One stage of the solved plan (`report.json`'s `stages`).
 #[derive(Debug, Clone, Serialize)]
 pub struct StageRecord {
+    /// The stage's name in the plan.
     pub name: String,
+    /// The solver's verdict, e.g. `solved`, `unreachable`, `unsafe`.
     pub status: String,
+    /// Why the stage is not solved, when the solver says.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
 }
 
+/// Where a run's time went (`report.json`'s `times`), seconds.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Times {
     /// Tool calls, summed.
@@ -129,19 +146,31 @@ pub struct Times {
 /// What `report.json` holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
+    /// The scene's name, or `frame` for a run on a recorded frame.
     pub task: String,
+    /// The task instruction: the scene's, or the plan's when the scene gives none.
     pub instruction: String,
+    /// The seed that randomised the scene, if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// True if the run planned, solved and executed every stage and every check passed (a run
+    /// on a frame, which does not execute, succeeds when it plans and solves).
     pub success: bool,
+    /// Why the run failed, if it did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failure: Option<Failure>,
+    /// The tool that replaced every tool choice ([`Pipeline::fixed_tool`]), if any.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fixed_tool: Option<String>,
+    /// Where the time went.
     pub times: Times,
+    /// Every tool call, in order.
     pub extractions: Vec<ExtractionRecord>,
+    /// Every stage of the solved plan.
     pub stages: Vec<StageRecord>,
+    /// What happened during the run, in time order.
     pub events: Vec<Event>,
+    /// The scene's success checks, judged on the run's trace.
     pub checks: Vec<Verdict>,
     /// The closed loop's tick figures (absent for an open-loop run).
     #[serde(rename = "loop", skip_serializing_if = "Option::is_none")]
@@ -163,6 +192,7 @@ pub enum Execution {
 
 /// Everything a run needs besides its scene or frame.
 pub struct Pipeline<'a> {
+    /// The tools to extract with.
     pub registry: &'a Registry,
     /// Closed or open loop.
     pub execution: Execution,
@@ -172,6 +202,7 @@ pub struct Pipeline<'a> {
     pub settle_s: f64,
     /// Schedule a disturbance per run (`--disturb`; see [`Pipeline::run_scene`]).
     pub disturb: bool,
+    /// Options of the trajectory solver.
     pub solver: SolverOptions,
 }
 

@@ -36,20 +36,48 @@ impl Default for SolveSetup {
     }
 }
 
+/// Why [`solve_files`] failed.
 #[derive(Debug, thiserror::Error)]
 pub enum SolveCommandError {
+    /// The plan file cannot be read or parsed.
     #[error(transparent)]
     Plan(#[from] trex_plan::PlanError),
+    /// The plan parses but is not valid.
     #[error("{file}: {}", problems.join("; "))]
-    PlanProblems { file: String, problems: Vec<String> },
+    PlanProblems {
+        /// The plan file, as displayed.
+        file: String,
+        /// What is wrong with the plan, one sentence each.
+        problems: Vec<String>,
+    },
+    /// The representations file cannot be read.
     #[error("{file}: cannot read: {reason}")]
-    Read { file: String, reason: String },
+    Read {
+        /// The representations file, as displayed.
+        file: String,
+        /// The I/O error, as text.
+        reason: String,
+    },
+    /// The representations file is not JSON, or not representations.
     #[error("{file}: not representations: {reason}")]
-    Reps { file: String, reason: String },
+    Reps {
+        /// The representations file, as displayed.
+        file: String,
+        /// The parse error, as text.
+        reason: String,
+    },
+    /// [`SolveSetup::start`] has the wrong number of joint values for the robot.
     #[error("--start has {got} joint values, the robot has {want}")]
-    StartLength { got: usize, want: usize },
+    StartLength {
+        /// The joint values given.
+        got: usize,
+        /// The robot's degrees of freedom.
+        want: usize,
+    },
+    /// The frame directory cannot be loaded within [`SolveSetup::frame_limits`].
     #[error(transparent)]
     Frame(#[from] trex_frame::FrameError),
+    /// Solving a stage failed.
     #[error(transparent)]
     Solve(#[from] trex_solver::SolveError),
 }

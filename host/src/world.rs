@@ -21,10 +21,14 @@ fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
 /// tool answered.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldExtraction {
+    /// Each object's name and its representation as world-frame JSON (`{"kind": …, …}`, with
+    /// the tool's `score` when it gave one).
     pub objects: Vec<(String, Value)>,
 }
 
 impl WorldExtraction {
+    /// Moves `extraction` (camera frame) into the world frame with the camera pose
+    /// `world_from_camera`.
     pub fn from_camera(extraction: &Extraction, world_from_camera: &Isometry3<f64>) -> Self {
         // As a matrix: a plugin's pose is rigid only within the ABI's tolerance, and is moved
         // to the world as the plugin gave it (reading the representations projects it).
