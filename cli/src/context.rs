@@ -56,6 +56,7 @@ pub struct Context {
 }
 
 impl Context {
+    /// The context of one invocation; nothing is loaded until a command asks for it.
     pub fn new(args: GlobalArgs) -> Context {
         Context {
             args,
