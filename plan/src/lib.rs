@@ -421,7 +421,8 @@ mod tests {
         let cut = shorten(&long);
         assert!(cut.starts_with("unknown field `xxxx"), "{cut}");
         assert!(
-            cut.contains("…(100002 characters)") && cut.ends_with(", expected `a`"),
+            // The cut word is "`xxx…x`," with its quotes and comma: 100 003 characters.
+            cut.contains("…(100003 characters)") && cut.ends_with(" expected `a`"),
             "{cut}"
         );
         assert!(cut.len() < 200, "{cut}");
