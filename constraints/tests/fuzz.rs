@@ -36,11 +36,7 @@ fn mutated_representations_are_read_or_refused_never_a_panic() {
             }
             Err(e) => {
                 let text = e.to_string();
-                assert!(
-                    text.len() < 2000,
-                    "a {}-byte message: {text:.300}",
-                    text.len()
-                );
+                mutate::assert_short(&text, 2000);
                 refused.set(refused.get() + 1);
             }
         }

@@ -86,11 +86,7 @@ fn mutated_frame_directories_are_read_or_refused_never_a_panic() {
             }
             Err(e) => {
                 let text = e.to_string();
-                assert!(
-                    text.len() < 1000,
-                    "a {}-byte message: {text:.300}",
-                    text.len()
-                );
+                mutate::assert_short(&text, 1000);
                 assert!(text.contains(&case.display().to_string()), "{text}");
                 refused.set(refused.get() + 1);
             }

@@ -11,17 +11,10 @@ use std::path::Path;
 use trex_host::registry::{Entry, history};
 
 fn registry_files() -> Vec<Vec<u8>> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../registry.d");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .expect("the bundled registry")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
-    files.sort();
-    files
-        .iter()
-        .map(|f| std::fs::read(f).expect("read"))
-        .collect()
+    mutate::files_in(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../registry.d"),
+        "toml",
+    )
 }
 
 #[test]
@@ -41,11 +34,7 @@ fn mutated_registry_files_are_parsed_or_refused_naming_the_file() {
             Err(e) => {
                 let text = e.to_string();
                 assert!(text.starts_with(&file.display().to_string()), "{text:.300}");
-                assert!(
-                    text.len() < 2000,
-                    "a {}-byte message: {text:.300}",
-                    text.len()
-                );
+                mutate::assert_short(&text, 2000);
                 refused.set(refused.get() + 1);
             }
         }

@@ -10,17 +10,10 @@ use std::path::Path;
 use trex_plan::Plan;
 
 fn bundled_plans() -> Vec<Vec<u8>> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/tasks/plans");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .expect("the bundled plans")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
-    files
-        .iter()
-        .map(|f| std::fs::read(f).expect("read"))
-        .collect()
+    mutate::files_in(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../host/tasks/plans"),
+        "json",
+    )
 }
 
 #[test]
@@ -44,11 +37,7 @@ fn mutated_plans_are_read_and_checked_or_refused_never_a_panic() {
             Err(e) => {
                 let text = e.to_string();
                 assert!(text.starts_with("fuzzed.json"), "{text:.300}");
-                assert!(
-                    text.len() < 2000,
-                    "a {}-byte message: {text:.300}",
-                    text.len()
-                );
+                mutate::assert_short(&text, 2000);
                 refused.set(refused.get() + 1);
             }
         }

@@ -122,6 +122,30 @@ pub fn mutate(input: &[u8], rng: &mut Rng) -> Vec<u8> {
     out
 }
 
+/// The files of `dir` whose names end in `.ext`, sorted by name and read whole: the valid
+/// inputs a fuzz run mutates.
+pub fn files_in(dir: &std::path::Path, ext: &str) -> Vec<Vec<u8>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == ext))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|f| std::fs::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display())))
+        .collect()
+}
+
+/// A refusal's message stays under `max_bytes` whatever the input held (parsers echo it).
+pub fn assert_short(message: &str, max_bytes: usize) {
+    assert!(
+        message.len() < max_bytes,
+        "a {}-byte message: {message:.300}",
+        message.len()
+    );
+}
+
 /// Runs `check` on `iterations` mutations of `inputs` (round robin), turning a panic into a
 /// failure that names the seed, the iteration and the start of the input that caused it.
 pub fn run(seed: u64, iterations: usize, inputs: &[Vec<u8>], check: impl Fn(&[u8])) {
