@@ -20,7 +20,12 @@ fn read_json(path: &Path) -> Value {
 }
 
 /// The yellow of the overlay's point markers within `radius` pixels of `(u, v)`.
-fn marker_near(img: &image::RgbImage, (u, v): (f64, f64), radius: i64) -> bool {
+fn marker_near(img: &image::RgbImage, at: (f64, f64), radius: i64) -> bool {
+    colour_near(img, at, radius, [255, 230, 0])
+}
+
+/// A pixel of exactly `colour` within `radius` pixels of `(u, v)`.
+fn colour_near(img: &image::RgbImage, (u, v): (f64, f64), radius: i64, colour: [u8; 3]) -> bool {
     (-radius..=radius).any(|dy| {
         (-radius..=radius).any(|dx| {
             let (x, y) = (u.round() as i64 + dx, v.round() as i64 + dy);
@@ -28,9 +33,39 @@ fn marker_near(img: &image::RgbImage, (u, v): (f64, f64), radius: i64) -> bool {
                 && y >= 0
                 && img
                     .get_pixel_checked(x as u32, y as u32)
-                    .is_some_and(|p| p.0 == [255, 230, 0])
+                    .is_some_and(|p| p.0 == colour)
         })
     })
+}
+
+/// What a GIF holds: its screen size, its frames, and how many of them change a pixel.
+struct Film {
+    width: u16,
+    height: u16,
+    frames: usize,
+    changed_frames: usize,
+}
+
+fn read_gif(path: &Path) -> Film {
+    let mut options = gif::DecodeOptions::new();
+    options.set_color_output(gif::ColorOutput::Indexed);
+    let file = fs::File::open(path).unwrap();
+    let mut decoder = options.read_info(file).unwrap();
+    let (width, height) = (decoder.width(), decoder.height());
+    let (mut frames, mut changed_frames) = (0, 0);
+    while let Some(frame) = decoder.read_next_frame().unwrap() {
+        frames += 1;
+        let transparent = frame.transparent;
+        if frame.buffer.iter().any(|&i| Some(i) != transparent) {
+            changed_frames += 1;
+        }
+    }
+    Film {
+        width,
+        height,
+        frames,
+        changed_frames,
+    }
 }
 
 #[test]
@@ -54,17 +89,56 @@ fn the_demo_stacks_the_blocks_and_draws_what_it_extracted_where_the_blocks_are()
         "overlay.png",
         "final/rgb.png",
         "report.json",
+        "animation.gif",
     ] {
         assert!(out.join(file).is_file(), "{file} missing");
     }
+    assert!(
+        stdout(&run).contains("animation.gif"),
+        "the summary says where the film is: {}",
+        stdout(&run)
+    );
     let report = read_json(&out.join("report.json"));
     assert_eq!(report["success"], true);
     assert!(report["checks"].as_array().is_some_and(|c| !c.is_empty()));
+
+    // The film: half the camera's size, ten stills a simulated second from the start of the
+    // execution to the end of the settling, and most of them show something move.
+    let film = read_gif(&out.join("animation.gif"));
+    assert_eq!((film.width, film.height), (320, 240));
+    let sim_s = report["times"]["execution_sim_s"].as_f64().unwrap();
+    // (The simulated clock also counts the quarter second the scene settles before the
+    // first picture, which is not filmed.)
+    let frames = film.frames as f64;
+    assert!(
+        (sim_s * 10.0 - 5.0..=sim_s * 10.0 + 1.0).contains(&frames),
+        "{frames} frames for {sim_s:.2} s simulated"
+    );
+    assert!(
+        film.changed_frames * 2 > film.frames,
+        "most frames change something: {} of {}",
+        film.changed_frames,
+        film.frames
+    );
 
     // The overlay's markers sit on the blocks' top faces, as the camera sees them.
     let scene = Scene::load(&workspace().join("host/tasks/scenes/stack-blocks.toml")).unwrap();
     let camera = scene.camera.camera();
     let overlay = image::open(out.join("overlay.png")).unwrap().to_rgb8();
+    // The planned TCP path is drawn in cyan, ending over the green block, where the red one
+    // is put down.
+    let cyan = overlay.pixels().filter(|p| p.0 == [0, 220, 255]).count();
+    assert!(cyan > 200, "{cyan} pixels of the TCP path");
+    let green = scene.object("green block").unwrap().pose.translation.vector;
+    let above_green = camera
+        .project(&Point3::from(
+            green + nalgebra::Vector3::new(0.0, 0.0, 0.05),
+        ))
+        .unwrap();
+    assert!(
+        colour_near(&overlay, above_green, 25, [0, 220, 255]),
+        "the path passes above the green block at {above_green:?}"
+    );
     for name in ["red block", "green block"] {
         let o = scene.object(name).unwrap();
         let top = o.pose.translation.vector + nalgebra::Vector3::new(0.0, 0.0, 0.025);
@@ -248,12 +322,17 @@ fn run_plans_with_the_vlm_and_executes_in_the_simulator() {
             "run",
             "--scene",
             "stack-blocks",
+            "--no-anim",
             "-o",
             out.to_str().unwrap(),
         ])
         .output()
         .unwrap();
     assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    assert!(
+        !out.join("animation.gif").exists(),
+        "--no-anim films nothing"
+    );
     let received = server.received();
     assert_eq!(received.len(), 1, "one CoG call in single mode");
     // The VLM saw the rendered frame and the scene's instruction.

@@ -35,6 +35,7 @@ use trex_constraints::{Rep, Reps};
 use trex_frame::Frame;
 use trex_plan::{Plan, Stage};
 use trex_policy::{Applied, Cursor, Policy};
+use trex_render::arm::RobotMask;
 use trex_robot::Robot as RobotModel;
 use trex_solver::problem::anchor_points;
 use trex_solver::{
@@ -131,6 +132,9 @@ pub struct LoopOutcome {
     pub trajectory: Option<PlanTrajectory>,
     /// Every extraction result, in `extract --json` form, in the order made.
     pub representations: Vec<Value>,
+    /// When each of `representations` was made, on the robot's clock (the run's animation
+    /// draws what the robot believed at each moment).
+    pub representation_times: Vec<f64>,
     /// Every tool call made.
     pub extractions: Vec<ExtractionRecord>,
     /// Every stage solved.
@@ -401,7 +405,7 @@ impl Run<'_, '_> {
                 cursor.advance();
                 continue;
             }
-            let Some(frame) = self.boundary(&stage, camera) else {
+            let Some(frame) = self.boundary(&stage, robot, camera) else {
                 return;
             };
             let before = self.state.clone();
@@ -456,7 +460,7 @@ impl Run<'_, '_> {
         inputs
             .tools
             .retain(|t| !t.object.contains(trex_policy::ITEM));
-        if self.boundary(&inputs, camera).is_none() {
+        if self.boundary(&inputs, robot, camera).is_none() {
             return Decided::Ended;
         }
         let time = robot.state().time_s;
@@ -502,13 +506,40 @@ impl Run<'_, '_> {
         self.event(time, stage, format!("recovering: back to stage '{to}'"));
     }
 
+    /// The newest frame with the arm's own body cut out of its depth at the joints measured
+    /// now (`trex_render::arm::self_filter`): the camera sees the arm, and neither a tool nor
+    /// the collision world may take it for an object. The loop's world is the robot's base
+    /// frame (see [`ClosedLoop::run`]).
+    fn observe(
+        &self,
+        robot: &dyn Robot,
+        camera: &mut dyn Camera,
+    ) -> Result<(Frame, RobotMask), trex_cell::CameraError> {
+        let (mut frame, _) = camera.observe()?;
+        let q = robot.state().q;
+        let mask = if q.len() == self.lp.robot.dof() {
+            trex_render::arm::self_filter(&mut frame, self.lp.robot, &Isometry3::identity(), &q)
+        } else {
+            RobotMask {
+                mask: Vec::new(),
+                removed: 0,
+            }
+        };
+        Ok((frame, mask))
+    }
+
     /// The fresh frame and re-extraction at the start of `stage`; the representations merged
     /// into the state. Not extracted again: an object the plan says not to track, once known,
     /// and the object in the hand (it travels with the hand; the ticks watch it for slips).
     /// An object known from before that this frame does not show (the arm hides it) keeps
     /// where it was last seen, saying so; one never seen fails the stage.
-    fn boundary(&mut self, stage: &Stage, camera: &mut dyn Camera) -> Option<Frame> {
-        let frame = match camera.observe() {
+    fn boundary(
+        &mut self,
+        stage: &Stage,
+        robot: &dyn Robot,
+        camera: &mut dyn Camera,
+    ) -> Option<Frame> {
+        let frame = match self.observe(robot, camera) {
             Ok((frame, _)) => frame,
             Err(e) => {
                 self.fail(
@@ -602,6 +633,10 @@ impl Run<'_, '_> {
                 }
             }
         }
+        let now = robot.state().time_s;
+        self.out
+            .representation_times
+            .extend(std::iter::repeat_n(now, results.len()));
         self.out.representations.extend(results);
         let ee = self.lp.robot.fk(&self.state.q);
         reanchor_held(&mut self.state, &ee);
@@ -866,8 +901,8 @@ impl Run<'_, '_> {
         camera: &mut dyn Camera,
     ) -> Result<Option<StageTrajectory>, StageEnd> {
         let started = Instant::now();
-        let (frame, _) = camera
-            .observe()
+        let (frame, arm) = self
+            .observe(robot, camera)
             .map_err(|e| StageEnd::Perception(format!("no frame: {e}")))?;
         self.ticks.observe.push(started.elapsed().as_secs_f64());
         let now = robot.state();
@@ -928,8 +963,9 @@ impl Run<'_, '_> {
                     // Not lost: a target the hand is about to reach, what the gripper reports
                     // it holds, or anything with something nearer the camera where it was
                     // last seen — the hand, or what it carries, hides them.
-                    let hidden_by_hand =
-                        approaching || now.held.as_deref() == Some(object) || hidden(&frame, &near);
+                    let hidden_by_hand = approaching
+                        || now.held.as_deref() == Some(object)
+                        || hidden(&frame, &arm, &near);
                     let entry = seen
                         .missing_since
                         .entry(object.to_string())
@@ -1072,16 +1108,24 @@ const ROBOT_FILTER_PAD_M: f64 = 0.01;
 /// noise at arm's length is 2–5 mm).
 const HIDDEN_MARGIN_M: f64 = 0.02;
 
-/// Whether `frame` sees something in front of the world point `at`: the median depth of the
-/// 5×5 pixels it projects to is nearer than `at` by [`HIDDEN_MARGIN_M`] (no reading there
-/// counts as not hidden).
-fn hidden(frame: &Frame, at: &Point3<f64>) -> bool {
+/// Whether `frame` sees something in front of the world point `at`: most of the 5×5 pixels
+/// it projects to saw the robot (`arm`, the self filter's mask: the arm or the hand is in
+/// front of it), or their median depth is nearer than `at` by [`HIDDEN_MARGIN_M`] (no
+/// reading there counts as not hidden).
+fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
     // Behind the camera: nothing can be in front of it.
     let Some((u, v, z)) = frame.project(at) else {
         return false;
     };
     let (w, h) = (i64::from(frame.width), i64::from(frame.height));
     let (u, v) = (u.round() as i64, v.round() as i64);
+    let robot_pixels = (-2..=2)
+        .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
+        .filter(|&(x, y)| arm.at(x, y, frame.width))
+        .count();
+    if robot_pixels > 12 {
+        return true;
+    }
     let mut depths: Vec<f32> = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
         .filter(|&(x, y)| (0..w).contains(&x) && (0..h).contains(&y))

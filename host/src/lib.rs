@@ -37,6 +37,7 @@ pub mod bench;
 pub mod closed_loop;
 pub mod crop;
 pub mod error;
+pub mod film;
 pub mod fsutil;
 pub mod isolation;
 pub mod overlay;

@@ -1,26 +1,38 @@
 //! The overlay picture: every extracted representation drawn on the frame's RGB — points as
 //! dots, vectors as arrows, poses as their x/y/z axes (red/green/blue), each labelled with
-//! its object — so a person sees at once whether the tools found the right things.
+//! its object — and the planned TCP path as a line, so a person sees at once whether the
+//! tools found the right things and where the hand will go. The run's animation
+//! ([`crate::film`]) draws with the same pen.
 
 use image::{Rgb, RgbImage};
 use serde_json::Value;
 use trex_frame::Frame;
-use trex_geometry::{Point3, Vector3};
+use trex_geometry::{Isometry3, Point3, Vector3};
 use trex_render::Camera;
 
 const LABEL: Rgb<u8> = Rgb([255, 255, 255]);
 const SHADOW: Rgb<u8> = Rgb([0, 0, 0]);
 const POINT: Rgb<u8> = Rgb([255, 230, 0]);
 const VECTOR: Rgb<u8> = Rgb([255, 0, 255]);
+/// The planned TCP path: cyan, a colour no representation is drawn in.
+pub(crate) const PATH: Rgb<u8> = Rgb([0, 220, 255]);
 const AXES: [Rgb<u8>; 3] = [Rgb([255, 40, 40]), Rgb([40, 230, 40]), Rgb([60, 120, 255])];
 /// Length of a pose's drawn axes, metres.
 const AXIS_M: f64 = 0.05;
 
-/// Draws `results` (`extract --json` objects, world frame) on `frame`'s RGB.
-pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
+/// Draws `results` (`extract --json` objects, world frame) and the planned TCP path
+/// (`tcp_path`, world points in order; empty for none) on `frame`'s RGB.
+pub fn draw(frame: &Frame, results: &[Value], tcp_path: &[Point3<f64>]) -> RgbImage {
     let mut img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
         .unwrap_or_else(|| RgbImage::new(frame.width, frame.height));
     let camera = camera(frame);
+    draw_path(&mut img, &camera, tcp_path, PATH);
+    draw_results(&mut img, &camera, results);
+    img
+}
+
+/// Draws the representations of `results` on `img` as seen by `camera`.
+pub(crate) fn draw_results(img: &mut RgbImage, camera: &Camera, results: &[Value]) {
     for result in results {
         let Some(objects) = result.get("objects").and_then(Value::as_object) else {
             continue;
@@ -31,8 +43,8 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
                 Some("points") => {
                     for p in rep["points"].as_array().into_iter().flatten() {
                         if let Some(px) = point(p).and_then(|p| camera.project(&p)) {
-                            disc(&mut img, px, 4, SHADOW);
-                            disc(&mut img, px, 3, POINT);
+                            disc(img, px, 4, SHADOW);
+                            disc(img, px, 3, POINT);
                             anchor.get_or_insert(px);
                         }
                     }
@@ -45,34 +57,63 @@ pub fn draw(frame: &Frame, results: &[Value]) -> RgbImage {
                         ) else {
                             continue;
                         };
-                        arrow(&mut img, a, b, VECTOR);
+                        arrow(img, a, b, VECTOR);
                         anchor.get_or_insert(a);
                     }
                 }
                 Some("pose") => {
-                    let Some(m) = pose(&rep["pose"]) else {
-                        continue;
-                    };
-                    let origin = Point3::new(m[0][3], m[1][3], m[2][3]);
-                    let Some(o) = camera.project(&origin) else {
-                        continue;
-                    };
-                    for (axis, color) in AXES.iter().enumerate() {
-                        let direction = Vector3::new(m[0][axis], m[1][axis], m[2][axis]);
-                        if let Some(t) = camera.project(&(origin + direction * AXIS_M)) {
-                            thick_line(&mut img, o, t, *color);
-                        }
+                    if let Some(m) = pose(&rep["pose"]) {
+                        anchor = draw_axes(img, camera, &m);
                     }
-                    anchor = Some(o);
                 }
                 _ => {}
             }
             if let Some((x, y)) = anchor {
-                text(&mut img, x + 7.0, y - 10.0, name);
+                text(img, x + 7.0, y - 10.0, name);
             }
         }
     }
-    img
+}
+
+/// A pose's x/y/z axes (red/green/blue) from its origin; where the origin appears, if it does.
+fn draw_axes(img: &mut RgbImage, camera: &Camera, m: &[[f64; 4]; 3]) -> Option<(f64, f64)> {
+    let origin = Point3::new(m[0][3], m[1][3], m[2][3]);
+    let o = camera.project(&origin)?;
+    for (axis, color) in AXES.iter().enumerate() {
+        let direction = Vector3::new(m[0][axis], m[1][axis], m[2][axis]);
+        if let Some(t) = camera.project(&(origin + direction * AXIS_M)) {
+            thick_line(img, o, t, *color);
+        }
+    }
+    Some(o)
+}
+
+/// A pose's axes with a label beside them (the stage's target in the animation).
+pub(crate) fn draw_pose(img: &mut RgbImage, camera: &Camera, pose: &Isometry3<f64>, label: &str) {
+    let h = pose.to_homogeneous();
+    let m = [0, 1, 2].map(|i| [0, 1, 2, 3].map(|j| h[(i, j)]));
+    if let Some((x, y)) = draw_axes(img, camera, &m) {
+        text(img, x + 7.0, y + 4.0, label);
+    }
+}
+
+/// World points joined in order by a line in `color` (segments behind the camera skipped).
+pub(crate) fn draw_path(
+    img: &mut RgbImage,
+    camera: &Camera,
+    points: &[Point3<f64>],
+    color: Rgb<u8>,
+) {
+    for pair in points.windows(2) {
+        if let (Some(a), Some(b)) = (camera.project(&pair[0]), camera.project(&pair[1])) {
+            thick_line(img, a, b, color);
+        }
+    }
+}
+
+/// A caption in the image's top-left corner.
+pub(crate) fn caption(img: &mut RgbImage, s: &str) {
+    text(img, 4.0, 4.0, s);
 }
 
 /// The frame's camera: where a world point appears in the image.

@@ -63,13 +63,16 @@ pub enum PipelineError {
         /// The underlying failure.
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// The run's animation could not be made (a runtime failure).
+    #[error("the animation: {0}")]
+    Film(#[source] crate::film::FilmError),
 }
 
 impl PipelineError {
     /// True when the scene was at fault; false for a failure to write the products.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            PipelineError::Write { .. } => false,
+            PipelineError::Write { .. } | PipelineError::Film(_) => false,
             PipelineError::Plan(e) => e.is_bad_input(),
             _ => true,
         }
@@ -204,6 +207,9 @@ pub struct Pipeline<'a> {
     pub disturb: bool,
     /// Options of the trajectory solver.
     pub solver: SolverOptions,
+    /// Film a simulated run into `animation.gif` (`demo` and `run` do unless `--no-anim`;
+    /// the bench does not).
+    pub animate: bool,
 }
 
 /// The intermediate products of a run, kept to write them out.
@@ -215,6 +221,10 @@ struct Products {
     representations: Vec<Value>,
     trajectory: Option<PlanTrajectory>,
     final_frame: Option<Frame>,
+    /// The TCP's path along `trajectory`, in the world (drawn on the overlay).
+    tcp_path: Vec<trex_geometry::Point3<f64>>,
+    /// `animation.gif`, when the run was filmed.
+    animation: Option<Vec<u8>>,
 }
 
 impl Products {
@@ -226,6 +236,8 @@ impl Products {
             representations: Vec::new(),
             trajectory: None,
             final_frame: None,
+            tcp_path: Vec::new(),
+            animation: None,
         }
     }
 }
@@ -247,6 +259,7 @@ impl<'a> Pipeline<'a> {
             settle_s: 2.0,
             disturb: false,
             solver: SolverOptions::default(),
+            animate: false,
         })
     }
 }
@@ -303,6 +316,10 @@ impl Pipeline<'_> {
             start.clone(),
             seed.unwrap_or(0) ^ 0x5eed_c10c,
         );
+        if self.animate {
+            cell.film(crate::film::FPS, crate::film::SCALE);
+        }
+        let mut representation_times = Vec::new();
         let executed = match &self.execution {
             Execution::OpenLoop => {
                 let planned =
@@ -340,6 +357,7 @@ impl Pipeline<'_> {
                         report.closed_loop = Some(outcome.stats);
                         report.failure = outcome.failure;
                         products.representations = outcome.representations;
+                        representation_times = outcome.representation_times;
                         products.trajectory = outcome.trajectory;
                         true
                     }
@@ -365,6 +383,20 @@ impl Pipeline<'_> {
             }
             // The hand would hide what it did: the final frame shows the objects alone.
             products.final_frame = Some(cell.render_objects());
+        }
+        if let Some(t) = &products.trajectory {
+            products.tcp_path = crate::film::tcp_path(&robot, t);
+        }
+        let stills = cell.take_stills();
+        if self.animate && !stills.is_empty() {
+            let knowledge = crate::film::Knowledge {
+                results: &products.representations,
+                result_times: &representation_times,
+                trajectory: products.trajectory.as_ref(),
+                robot: &robot,
+            };
+            products.animation =
+                Some(crate::film::animate(&stills, &knowledge).map_err(PipelineError::Film)?);
         }
         report.times.wall_s = wall.elapsed().as_secs_f64();
         if let Some(out) = out {
@@ -421,6 +453,9 @@ impl Pipeline<'_> {
         // With no execution there is nothing to check: a dry run succeeds when it plans.
         report.success =
             self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
+        if let Some(t) = &products.trajectory {
+            products.tcp_path = crate::film::tcp_path(&robot, t);
+        }
         report.times.wall_s = wall.elapsed().as_secs_f64();
         if let Some(out) = out {
             write_products(out, &report, &products)?;
@@ -778,7 +813,17 @@ impl SimSetup {
             scene.camera.depth_noise_m,
             &mut noise_rng as &mut dyn SeededRng,
         ));
-        let frame = render(&camera, &scene.table, &world.drawables(false), noise);
+        // The camera sees the arm at its start, as a real camera would; the self filter cuts
+        // it out of the depth before anything perceives.
+        let mut parts = world.drawables(true);
+        parts.extend(trex_sim::render::arm(
+            &robot,
+            &Isometry3::identity(),
+            &start,
+        ));
+        let mut frame = render(&camera, &scene.table, &parts, noise);
+        let _arm =
+            trex_render::arm::self_filter(&mut frame, &robot, &Isometry3::identity(), &start);
         Ok(SimSetup {
             scene,
             robot,
@@ -822,6 +867,7 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
         ("plan.json", p.plan.is_none()),
         ("trajectory.json", p.trajectory.is_none()),
         ("final", p.final_frame.is_none()),
+        ("animation.gif", p.animation.is_none()),
     ];
     for (name, absent) in stale {
         let path = out.join(name);
@@ -855,9 +901,13 @@ fn write_products(out: &Path, report: &Report, p: &Products) -> Result<(), Pipel
         write_text("trajectory.json", t.to_json())?;
     }
     let overlay = out.join("overlay.png");
-    crate::overlay::draw(&p.frame, &first_sightings(&p.representations))
+    crate::overlay::draw(&p.frame, &first_sightings(&p.representations), &p.tcp_path)
         .save(&overlay)
         .map_err(fail(&overlay))?;
+    if let Some(gif) = &p.animation {
+        let path = out.join("animation.gif");
+        crate::fsutil::write_atomically(&path, gif).map_err(fail(&path))?;
+    }
     if let Some(f) = &p.final_frame {
         let dir = out.join("final");
         f.write_dir(&dir).map_err(fail(&dir))?;

@@ -23,6 +23,9 @@ use trex_plugin_api::Intrinsics;
 /// parry, re-exported: the shapes a [`Drawable`] is made of.
 pub use parry3d_f64;
 
+#[cfg(feature = "arm")]
+pub mod arm;
+
 /// Depth images hold millimetres in 16 bits, as a RealSense writes them.
 pub const DEPTH_SCALE: f64 = 0.001;
 

@@ -50,6 +50,10 @@ pub struct LinkCollision {
     pub origin: Isometry3<f64>,
     /// The primitive, in the shape frame.
     pub shape: CollisionShape,
+    /// The off-chain joint that moves this shape, frozen here at the position nearest 0 (a
+    /// gripper finger at full opening): where the shape really is depends on a joint the
+    /// chain does not know. `None` for shapes the chain alone places.
+    pub frozen_joint: Option<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -605,10 +609,11 @@ impl<'a> Tree<'a> {
     ) -> (Vec<LinkCollision>, Vec<String>) {
         let mut out = Vec::new();
         let mut meshes = Vec::new();
-        // (link, chain index, link frame in that chain frame), depth-first; `new` checked that
-        // the links form a tree, so this terminates.
-        let mut stack = vec![(base, 0usize, Isometry3::identity())];
-        while let Some((link, ci, frame)) = stack.pop() {
+        // (link, chain index, link frame in that chain frame, the frozen joint above it),
+        // depth-first; `new` checked that the links form a tree, so this terminates.
+        let mut stack: Vec<(&str, usize, Isometry3<f64>, Option<&str>)> =
+            vec![(base, 0usize, Isometry3::identity(), None)];
+        while let Some((link, ci, frame, frozen_joint)) = stack.pop() {
             let urdf_link = &self.urdf.links[self.links[link]];
             for c in &urdf_link.collision {
                 match shape(&c.geometry) {
@@ -617,6 +622,7 @@ impl<'a> Tree<'a> {
                         chain_index: ci,
                         origin: frame * pose(&c.origin),
                         shape: s,
+                        frozen_joint: frozen_joint.map(str::to_string),
                     }),
                     None => meshes.push(link.to_string()),
                 }
@@ -625,8 +631,21 @@ impl<'a> Tree<'a> {
                 let joint = &self.urdf.joints[j];
                 let child = joint.child.link.as_str();
                 match chain_index_of.get(&j) {
-                    Some(&k) => stack.push((child, k, Isometry3::identity())),
-                    None => stack.push((child, ci, frame * pose(&joint.origin) * frozen(joint))),
+                    Some(&k) => stack.push((child, k, Isometry3::identity(), None)),
+                    None => {
+                        let moves = !matches!(joint.joint_type, urdf_rs::JointType::Fixed);
+                        let above = if moves {
+                            Some(joint.name.as_str())
+                        } else {
+                            frozen_joint
+                        };
+                        stack.push((
+                            child,
+                            ci,
+                            frame * pose(&joint.origin) * frozen(joint),
+                            above,
+                        ));
+                    }
                 }
             }
         }

@@ -36,6 +36,32 @@ struct Inner {
     stage: String,
     /// The gripper's deepest penetration of each object, per stage.
     penetrations: Vec<GripperPenetration>,
+    /// Stills for the run's animation, when asked for ([`SimCell::film`]).
+    film: Option<Film>,
+}
+
+/// What [`SimCell::film`] records: a still every `every` physics steps.
+struct Film {
+    every: usize,
+    camera: Camera,
+    stills: Vec<Still>,
+}
+
+/// One picture of the run as the scene's camera saw it (arm and hand included, no depth
+/// noise), for an animation.
+#[derive(Debug, Clone)]
+pub struct Still {
+    /// When, simulated seconds.
+    pub time_s: f64,
+    /// The stage running then (empty before the first; the settling counts as the last).
+    pub stage: String,
+    /// The joints then.
+    pub q: Vec<f64>,
+    /// The camera it was taken with (the scene's, scaled).
+    pub camera: Camera,
+    /// 8-bit RGB, row-major, `camera.width × camera.height` (no depth: a film is for people,
+    /// and a 320×240 still is 0.23 MB without it).
+    pub rgb: Vec<u8>,
 }
 
 /// The deepest the gripper went into one object during one stage (rapier's contacts).
@@ -100,6 +126,7 @@ impl SimCell {
             pending: Vec::new(),
             stage: String::new(),
             penetrations: Vec::new(),
+            film: None,
         };
         inner.record();
         SimCell {
@@ -144,6 +171,31 @@ impl SimCell {
         notices
     }
 
+    /// From now on, keeps a still of the scene every `1 / fps` simulated seconds, from the
+    /// scene's camera with its image scaled by `scale` (0.5: half the width and height, a
+    /// quarter of the rendering time). Without depth noise: a film is for people.
+    pub fn film(&self, fps: f64, scale: f64) {
+        let mut inner = self.inner.borrow_mut();
+        let every = ((1.0 / (fps * DT)).round() as usize).max(1);
+        let camera = scaled(&inner.camera, scale);
+        inner.film = Some(Film {
+            every,
+            camera,
+            stills: Vec::new(),
+        });
+        inner.still();
+    }
+
+    /// The stills recorded since [`SimCell::film`], in time order (and the recording stops).
+    pub fn take_stills(&self) -> Vec<Still> {
+        self.inner
+            .borrow_mut()
+            .film
+            .take()
+            .map(|f| f.stills)
+            .unwrap_or_default()
+    }
+
     /// The simulated seconds so far.
     pub fn time_s(&self) -> f64 {
         self.inner.borrow().world.time()
@@ -186,6 +238,32 @@ impl Inner {
         self.trace.push(self.world.snapshot());
     }
 
+    /// What the camera sees now: the objects, the hand and the arm.
+    fn seen(&self) -> Vec<crate::world::Drawable> {
+        let mut parts = self.world.drawables(true);
+        parts.extend(crate::render::arm(
+            &self.robot,
+            &self.world_from_base,
+            &self.q,
+        ));
+        parts
+    }
+
+    fn still(&mut self) {
+        let parts = self.seen();
+        let Some(film) = self.film.as_mut() else {
+            return;
+        };
+        let frame = render(&film.camera, &self.table, &parts, None);
+        film.stills.push(Still {
+            time_s: self.world.time(),
+            stage: self.stage.clone(),
+            q: self.q.clone(),
+            camera: film.camera,
+            rgb: frame.rgb,
+        });
+    }
+
     fn step(&mut self, q: &[f64]) -> Vec<Notice> {
         let now = self.world.time();
         let mut notices = self.happen(|when| matches!(when, When::Time(t) if *t <= now));
@@ -199,6 +277,13 @@ impl Inner {
         self.steps += 1;
         if self.steps.is_multiple_of(RECORD_EVERY) {
             self.record();
+        }
+        if self
+            .film
+            .as_ref()
+            .is_some_and(|f| self.steps.is_multiple_of(f.every))
+        {
+            self.still();
         }
         notices.extend(slipped.map(|object| Notice {
             time_s: self.world.time(),
@@ -302,12 +387,42 @@ impl trex_cell::Camera for SimCamera {
     fn observe(&mut self) -> Result<(Frame, f64), CameraError> {
         let mut inner = self.inner.borrow_mut();
         let inner = &mut *inner;
-        let drawables = inner.world.drawables(false);
+        // The camera sees the arm and the hand as they are, as a real camera would.
+        let drawables = inner.seen();
         let noise = inner
             .noise
             .as_mut()
             .map(|(sigma, rng)| (*sigma, rng as &mut dyn trex_geometry::SeededRng));
         let frame = render(&inner.camera, &inner.table, &drawables, noise);
         Ok((frame, inner.world.time()))
+    }
+}
+
+/// `camera` with its image scaled by `scale` (intrinsics with it): the same view, fewer pixels.
+fn scaled(camera: &Camera, scale: f64) -> Camera {
+    let scale = if scale.is_finite() && scale > 0.0 {
+        scale
+    } else {
+        1.0
+    };
+    let width = ((f64::from(camera.width) * scale).round() as u32).max(1);
+    let height = ((f64::from(camera.height) * scale).round() as u32).max(1);
+    let (sx, sy) = (
+        f64::from(width) / f64::from(camera.width),
+        f64::from(height) / f64::from(camera.height),
+    );
+    let k = camera.intrinsics;
+    Camera {
+        width,
+        height,
+        intrinsics: trex_plugin_api::Intrinsics {
+            fx: k.fx * sx,
+            fy: k.fy * sy,
+            // Pixel centres at integers: the centre of the scaled image's pixel u is the
+            // original's (u + 0.5) / s - 0.5.
+            cx: (k.cx + 0.5) * sx - 0.5,
+            cy: (k.cy + 0.5) * sy - 0.5,
+        },
+        world_from_camera: camera.world_from_camera,
     }
 }

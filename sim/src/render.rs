@@ -5,7 +5,7 @@
 use crate::scene::TableSpec;
 use crate::world::Drawable;
 use trex_frame::Frame;
-use trex_geometry::{SeededRng, Vector3};
+use trex_geometry::{Isometry3, SeededRng, Vector3};
 use trex_render::{Extent, Look, Plane};
 
 pub use trex_render::{Camera, DEPTH_SCALE};
@@ -25,6 +25,24 @@ fn look() -> Look {
         two_sided: true,
         max_range_m: 6.0,
     }
+}
+
+/// The arm at joints `q` as the camera sees it: its links from the URDF's collision geometry.
+/// The gripper's fingers are left out here: the world draws them at their real opening
+/// ([`crate::World::drawables`] with the gripper).
+pub fn arm(
+    robot: &trex_robot::Robot,
+    world_from_base: &Isometry3<f64>,
+    q: &[f64],
+) -> Vec<Drawable> {
+    trex_render::arm::parts(
+        robot,
+        world_from_base,
+        q,
+        trex_render::arm::Shapes::ChainOnly,
+        0.0,
+        trex_render::arm::LINK_COLOR,
+    )
 }
 
 /// Renders `parts` on the table from `camera`; with `noise`, depth gets Gaussian noise of
