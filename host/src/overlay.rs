@@ -305,8 +305,43 @@ mod tests {
         let results = [
             json!({"tool": "T", "objects": {"a": {"kind": "points", "points": [[0.1, 0.0, 1.0]]}}}),
         ];
-        let img = draw(&frame, &results);
+        let img = draw(&frame, &results, &[]);
         assert_eq!(img.get_pixel(37, 24), &POINT);
         assert_eq!(img.get_pixel(10, 40), &Rgb([0, 0, 0]));
+    }
+
+    #[test]
+    fn the_tcp_path_is_a_line_through_where_its_points_appear() {
+        let frame = Frame {
+            width: 64,
+            height: 48,
+            rgb: vec![0; 64 * 48 * 3],
+            depth: vec![1.0; 64 * 48],
+            intrinsics: trex_plugin_api::Intrinsics {
+                fx: 50.0,
+                fy: 50.0,
+                cx: 32.0,
+                cy: 24.0,
+            },
+            world_from_camera: trex_geometry::Isometry3::identity(),
+            depth_scale: 0.001,
+        };
+        // From 10 px left of the centre to 10 px right, at 1 m; a point behind the camera
+        // ends nothing.
+        let path = [
+            Point3::new(-0.2, 0.0, 1.0),
+            Point3::new(0.2, 0.0, 1.0),
+            Point3::new(0.2, 0.0, -1.0),
+        ];
+        let img = draw(&frame, &[], &path);
+        for u in 22..=42 {
+            assert_eq!(img.get_pixel(u, 24), &PATH, "pixel {u}");
+        }
+        assert_eq!(img.get_pixel(32, 40), &Rgb([0, 0, 0]));
+        let drawn = img.pixels().filter(|p| **p == PATH).count();
+        assert!(
+            drawn < 21 * 3 + 10,
+            "{drawn} pixels: only the line in front of the camera"
+        );
     }
 }

@@ -260,16 +260,12 @@ pub fn render(
             for u in u0..u1 {
                 let i = v * w + u;
                 let ray = rays.at(u, v);
-                if let Some(hit) = part.shape.cast_ray_and_get_normal(
-                    &part.pose,
-                    &ray,
-                    z_buf[i].min(look.max_range_m),
-                    true,
-                ) && hit.time_of_impact < z_buf[i]
+                if let Some((toi, normal)) = cast(part, &ray, z_buf[i].min(look.max_range_m))
+                    && toi < z_buf[i]
                 {
-                    z_buf[i] = hit.time_of_impact;
+                    z_buf[i] = toi;
                     color[i] = part.color;
-                    normals[i] = hit.normal;
+                    normals[i] = normal;
                 }
             }
         }
@@ -303,6 +299,65 @@ pub fn render(
     }
 }
 
+/// The first hit of `ray` on `part` within `max_toi`: time of impact and world normal.
+/// Cylinders (every link of a robot arm, cups, cans) are intersected analytically: parry
+/// casts rays on them through its general support-map (GJK) path, an order of magnitude
+/// slower per pixel; everything else goes to parry.
+#[inline]
+fn cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
+    match part.shape.as_cylinder() {
+        Some(c) => cylinder_hit(c.half_height, c.radius, &part.pose, ray, max_toi),
+        None => part
+            .shape
+            .cast_ray_and_get_normal(&part.pose, ray, max_toi, true)
+            .map(|hit| (hit.time_of_impact, hit.normal)),
+    }
+}
+
+/// A ray against a solid cylinder along its local y (parry's convention), centred at the
+/// origin of `pose`: the side, then both caps; the nearest hit in `[0, max_toi]`.
+fn cylinder_hit(
+    half_height: f64,
+    radius: f64,
+    pose: &Isometry3<f64>,
+    ray: &Ray,
+    max_toi: f64,
+) -> Option<(f64, Vector3<f64>)> {
+    let o = pose.inverse_transform_point(&ray.origin);
+    let d = pose.inverse_transform_vector(&ray.dir);
+    let mut best: Option<(f64, Vector3<f64>)> = None;
+    let mut keep = |t: f64, n: Vector3<f64>| {
+        if (0.0..=max_toi).contains(&t) && best.is_none_or(|(b, _)| t < b) {
+            best = Some((t, n));
+        }
+    };
+    // Side: (o + t d) in the xz plane on the circle of `radius`; the entry is the smaller root.
+    let a = d.x * d.x + d.z * d.z;
+    if a > 1e-18 {
+        let b = o.x * d.x + o.z * d.z;
+        let c = o.x * o.x + o.z * o.z - radius * radius;
+        let disc = b * b - a * c;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / a;
+            let y = o.y + t * d.y;
+            if y.abs() <= half_height {
+                keep(t, Vector3::new(o.x + t * d.x, 0.0, o.z + t * d.z) / radius);
+            }
+        }
+    }
+    // Caps: the planes y = ±half_height within the radius.
+    if d.y.abs() > 1e-18 {
+        for sign in [-1.0, 1.0] {
+            let t = (sign * half_height - o.y) / d.y;
+            let (x, z) = (o.x + t * d.x, o.z + t * d.z);
+            if x * x + z * z <= radius * radius {
+                keep(t, Vector3::new(0.0, sign, 0.0));
+            }
+        }
+    }
+    best.map(|(t, n)| (t, pose.rotation * n))
+}
+
 /// Rounds a depth to what a 16-bit depth image in [`DEPTH_SCALE`] units holds (0, no reading,
 /// outside its range), so that writing and reading the frame is lossless.
 pub fn quantise_depth(z: f64) -> f32 {
@@ -313,27 +368,55 @@ pub fn quantise_depth(z: f64) -> f32 {
     (steps * DEPTH_SCALE) as f32
 }
 
-/// The pixel rectangle `[u0, u1) × [v0, v1)` a part's bounding box covers.
+/// The pixel rectangle `[u0, u1) × [v0, v1)` a part's bounding box covers: its box in its
+/// own frame, placed (an oriented box), not the world-axis box round that — a long link at an
+/// angle, an arm's upper arm, would otherwise cover several times its pixels.
 fn screen_rect(camera: &Camera, part: &Drawable) -> Option<(usize, usize, usize, usize)> {
-    let aabb = part.shape.compute_aabb(&part.pose);
+    let local = part.shape.compute_local_aabb();
     let (w, h) = (camera.width as f64, camera.height as f64);
+    let k = &camera.intrinsics;
+    // The box's corners in the camera frame; corner i takes max along axis j when bit j is set.
+    let camera_from_part = camera.world_from_camera.inverse() * part.pose;
+    let corners: Vec<Point3<f64>> = (0..8)
+        .map(|i| {
+            let pick = |bit: usize, lo: f64, hi: f64| if i & bit == 0 { lo } else { hi };
+            camera_from_part
+                * Point3::new(
+                    pick(1, local.mins.x, local.maxs.x),
+                    pick(2, local.mins.y, local.maxs.y),
+                    pick(4, local.mins.z, local.maxs.z),
+                )
+        })
+        .collect();
+    // The part of the box in front of the near plane: the corners there and where the edges
+    // cross it. A box reaching behind the camera (an arm's link beside it) then still covers
+    // only what it can show, not the whole image.
+    let mut front: Vec<Point3<f64>> = corners.iter().copied().filter(|c| c.z >= NEAR_M).collect();
+    for i in 0..8 {
+        for bit in [1, 2, 4] {
+            let j = i | bit;
+            if i & bit != 0 || (corners[i].z >= NEAR_M) == (corners[j].z >= NEAR_M) {
+                continue;
+            }
+            let (a, b) = (corners[i], corners[j]);
+            front.push(a + (b - a) * ((NEAR_M - a.z) / (b.z - a.z)));
+        }
+    }
+    if front.is_empty() {
+        return None;
+    }
     let (mut u0, mut u1, mut v0, mut v1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for corner in aabb.vertices() {
-        match camera.project(&corner) {
-            Some((u, v)) => {
-                u0 = u0.min(u);
-                u1 = u1.max(u);
-                v0 = v0.min(v);
-                v1 = v1.max(v);
-            }
-            // A corner behind the camera: the box may cover anything.
-            None => return Some((0, camera.width as usize, 0, camera.height as usize)),
-        }
+    for p in &front {
+        let (u, v) = (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy);
+        u0 = u0.min(u);
+        u1 = u1.max(u);
+        v0 = v0.min(v);
+        v1 = v1.max(v);
     }
     let clamp = |x: f64, hi: f64| x.clamp(0.0, hi) as usize;
     let rect = (
@@ -344,6 +427,9 @@ fn screen_rect(camera: &Camera, part: &Drawable) -> Option<(usize, usize, usize,
     );
     (rect.0 < rect.1 && rect.2 < rect.3).then_some(rect)
 }
+
+/// Nothing nearer the camera than this is looked for (a D435's depth starts at ~0.1 m).
+const NEAR_M: f64 = 0.01;
 
 #[cfg(test)]
 mod tests {
@@ -368,6 +454,70 @@ mod tests {
             pose: Isometry3::translation(centre[0], centre[1], centre[2]),
             color,
         }
+    }
+
+    /// The analytic cylinder cast agrees with parry's (the renderer used parry's until the
+    /// arm's dozen cylinders made it the bottleneck): same hit or miss, time of impact and
+    /// normal, on rays from all around at every angle, cap and side.
+    #[test]
+    fn the_analytic_cylinder_cast_agrees_with_parrys() {
+        let mut rng = XorShift64::new(7);
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..20_000 {
+            let (half, radius) = (rng.uniform(0.02, 0.3), rng.uniform(0.02, 0.1));
+            let pose = Isometry3::from_parts(
+                Translation3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0),
+                UnitQuaternion::from_euler_angles(
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            let origin = Point3::new(rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0), 1.5);
+            let aim = pose.translation.vector
+                + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.12;
+            let ray = Ray::new(origin, (Point3::from(aim) - origin) * rng.uniform(0.5, 2.0));
+            let part = Drawable {
+                shape: SharedShape::cylinder(half, radius),
+                pose,
+                color: [0, 0, 0],
+            };
+            let parry = part
+                .shape
+                .cast_ray_and_get_normal(&pose, &ray, 10.0, true)
+                .map(|h| (h.time_of_impact, h.normal));
+            let ours = cast(&part, &ray, 10.0);
+            match (parry, ours) {
+                (Some((t0, _)), Some((t1, n1))) => {
+                    hits += 1;
+                    assert!((t0 - t1).abs() < 1e-6 * t0.max(1.0), "toi {t0} vs {t1}");
+                    // Our normal is the surface's own where the ray lands (parry's support-map
+                    // cast only converges to ~1e-4 on it): the side's radial direction, or a
+                    // cap's axis.
+                    let p = pose.inverse_transform_point(&ray.point_at(t1));
+                    let n = pose.inverse_transform_vector(&n1);
+                    let radial = Vector3::new(p.x, 0.0, p.z) / radius;
+                    let on_side = ((p.x * p.x + p.z * p.z).sqrt() - radius).abs() < 1e-9
+                        && (n - radial).norm() < 1e-9;
+                    let on_cap = (p.y.abs() - half).abs() < 1e-9
+                        && (n - Vector3::new(0.0, p.y.signum(), 0.0)).norm() < 1e-12;
+                    assert!(on_side || on_cap, "normal {n} at {p}");
+                }
+                (None, None) => misses += 1,
+                (a, b) => {
+                    // Grazing rays may fall either side of parry's tolerance.
+                    let t = a.or(b).map(|(t, _)| t).unwrap_or(0.0);
+                    let p = pose.inverse_transform_point(&ray.point_at(t));
+                    let off_side = ((p.x * p.x + p.z * p.z).sqrt() - radius).abs();
+                    let off_cap = (p.y.abs() - half).abs();
+                    assert!(off_side.min(off_cap) < 1e-6, "hit {a:?} vs {b:?}");
+                }
+            }
+        }
+        assert!(
+            hits > 5_000 && misses > 2_000,
+            "{hits} hits, {misses} misses"
+        );
     }
 
     fn pixel(frame: &Frame, u: u32, v: u32) -> ([u8; 3], f32) {
