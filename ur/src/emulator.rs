@@ -53,12 +53,18 @@ pub struct EmulatorConfig {
     pub inputs_in_use: Vec<String>,
     /// The gripper's stroke, metres.
     pub gripper_stroke_m: f64,
+    /// Microseconds before each tick that the controller thread stops sleeping and yields
+    /// until the tick instead (a steadier clock for benches, at the cost of CPU); 0: sleep.
+    pub spin_us: u64,
 }
 
 impl Default for EmulatorConfig {
     fn default() -> Self {
         EmulatorConfig {
-            initial_q: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0],
+            initial_q: {
+                use std::f64::consts::FRAC_PI_2 as H;
+                [0.0, -H, H, -H, -H, 0.0]
+            },
             max_joint_speed: std::f64::consts::PI,
             version: ControllerVersion {
                 major: 5,
@@ -71,6 +77,7 @@ impl Default for EmulatorConfig {
             object_width_m: None,
             inputs_in_use: Vec::new(),
             gripper_stroke_m: 0.085,
+            spin_us: 0,
         }
     }
 }
@@ -343,12 +350,18 @@ fn accept_loop(shared: &Arc<Shared>, listener: TcpListener, serve: fn(Arc<Shared
 /// The controller's clock: one step every [`PERIOD_S`], then the data packages.
 fn control_loop(shared: &Arc<Shared>) {
     let period = Duration::from_secs_f64(PERIOD_S);
+    let spin = Duration::from_micros(shared.lock().config.spin_us);
     let mut next = Instant::now();
     while !shared.stop.load(Ordering::SeqCst) {
         next += period;
         let now = Instant::now();
         if next > now {
-            std::thread::sleep(next - now);
+            if next - now > spin {
+                std::thread::sleep(next - now - spin);
+            }
+            while Instant::now() < next {
+                std::thread::yield_now();
+            }
         } else if now - next > period * 5 {
             // Far behind (the machine was busy): resume from now rather than burst.
             next = now;
@@ -517,7 +530,7 @@ fn packages(s: &mut State) -> Vec<(usize, Arc<Mutex<TcpStream>>, Vec<u8>)> {
         let Some(o) = c.output.as_ref().filter(|_| c.started) else {
             continue;
         };
-        if s.tick % o.every != 0 {
+        if !s.tick.is_multiple_of(o.every) {
             continue;
         }
         let values: Vec<Value> = o

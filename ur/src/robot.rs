@@ -429,7 +429,7 @@ impl UrRobot {
         loop {
             self.hold()?;
             k += 1;
-            if k % 5 == 0 {
+            if k.is_multiple_of(5) {
                 let m = self
                     .gripper
                     .motion()
@@ -500,19 +500,19 @@ impl Robot for UrRobot {
                 "a UR target is six finite joint angles, given {q:?}"
             )));
         }
-        for i in 0..6 {
-            let off = (q[i] - self.status.q[i]).abs();
+        for (i, ((&to, &measured), &last)) in
+            q.iter().zip(&self.status.q).zip(&self.target).enumerate()
+        {
+            let off = (to - measured).abs();
             if off > self.config.max_jump_rad {
                 return Err(RobotError::Refused(format!(
-                    "joint {} target {:.4} rad is {off:.4} rad from the measured {:.4} rad \
+                    "joint {} target {to:.4} rad is {off:.4} rad from the measured {measured:.4} rad \
                      (a jump: more than {} rad)",
                     i + 1,
-                    q[i],
-                    self.status.q[i],
                     self.config.max_jump_rad
                 )));
             }
-            let speed = (q[i] - self.target[i]).abs() / self.period_s;
+            let speed = (to - last).abs() / self.period_s;
             if speed > self.config.max_speed_rad_s * (1.0 + 1e-6) + 1e-9 {
                 return Err(RobotError::Refused(format!(
                     "joint {} would move at {speed:.3} rad/s, more than --max-speed {} rad/s",
