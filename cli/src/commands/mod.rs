@@ -5,6 +5,7 @@ pub mod check;
 pub mod demo;
 pub mod extract;
 pub mod plan;
+pub mod robot;
 pub mod run;
 pub mod solve;
 pub mod tools;

@@ -17,7 +17,8 @@ pub struct Args {
     /// A bundled task or a scene file.
     #[arg(long)]
     scene: Option<String>,
-    /// A real frame directory (rgb.png, depth.png, camera.json); needs --backend dry-run.
+    /// A real frame directory (rgb.png, depth.png, camera.json); needs --backend dry-run or
+    /// --robot.
     #[arg(long)]
     frame: Option<PathBuf>,
     /// A plan file instead of asking the VLM [default with --scene: the task's plan].
@@ -37,6 +38,8 @@ pub struct Args {
     fixed_tool: Option<String>,
     #[command(flatten)]
     execution: super::LoopArgs,
+    #[command(flatten)]
+    robot: super::robot::RobotArgs,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -56,6 +59,9 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let dry_run = args.backend == Backend::DryRun;
     let report = match (task, &args.frame) {
         (Some(_), Some(_)) => return usage("give --scene or --frame, not both"),
+        (Some(_), None) if args.robot.robot.is_some() => {
+            return usage("--robot executes a plan on a real frame: give --frame DIR, not --scene");
+        }
         (Some(task), None) if !dry_run => {
             pipeline.run_scene(&task.scene, args.seed, planner.as_ref(), Some(&args.out))?
         }
@@ -64,13 +70,19 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
             pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?
         }
         (None, Some(dir)) => {
-            if !dry_run {
+            if !dry_run && args.robot.robot.is_none() {
                 return usage(
-                    "a real frame has no simulator to execute in: use --backend dry-run (a robot backend is not built yet)",
+                    "a real frame has no simulator to execute in: use --backend dry-run, or --robot ur://HOST",
                 );
             }
             let frame = Frame::load_limited(dir, &context.frame_limits())?;
-            pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?
+            let report = pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?;
+            if let Some(url) = args.robot.robot.as_deref().filter(|_| report.success) {
+                // The plan's summary first; the robot's outcome decides the status.
+                let _ = finish(&report, &args.out);
+                return super::robot::execute(&args.robot, url, &args.out);
+            }
+            report
         }
         (None, None) => return usage("give --scene TASK|FILE or --frame DIR"),
     };

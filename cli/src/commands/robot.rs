@@ -1,0 +1,207 @@
+//! `run --frame DIR --robot ur://HOST`: the solved trajectory on a real UR arm. Without
+//! `--confirm` a dry run: the control program and the trajectory's summary are printed and
+//! nothing moves. With it, the arm (which must stand at the trajectory's first waypoint) follows
+//! the trajectory open loop (`trex_cell::move_to` per segment, as `trex_cell::follow` does, with
+//! the gripper's time added to the rest), every joint target under `--max-speed`.
+
+use crate::context::usage;
+use anyhow::{Context as _, Result, bail};
+use std::path::Path;
+use std::process::ExitCode;
+use trex_cell::Robot as _;
+use trex_trajectory::PlanTrajectory;
+use trex_ur::{UrAddress, UrConfig, UrRobot};
+
+/// The flags of a run on a real robot.
+#[derive(clap::Args)]
+pub struct RobotArgs {
+    /// Execute on a real robot: `ur://HOST[?rtde=PORT&script=PORT&gripper=PORT]` (with
+    /// --frame; a dry run unless --confirm).
+    #[arg(long, value_name = "URL")]
+    pub robot: Option<String>,
+    /// Move the real robot. Without it --robot prints the control program and the trajectory
+    /// and moves nothing.
+    #[arg(long)]
+    pub confirm: bool,
+    /// The fastest any joint may move on the real robot, rad/s; a faster trajectory is refused
+    /// before anything moves.
+    #[arg(long, default_value_t = 1.0, value_parser = super::finite)]
+    pub max_speed: f64,
+}
+
+/// How far the arm may stand from the trajectory's start, radians per joint.
+const START_TOLERANCE_RAD: f64 = 0.05;
+
+/// Follows `out/trajectory.json` (just solved) on the robot `url` names.
+pub fn execute(args: &RobotArgs, url: &str, out: &Path) -> Result<ExitCode> {
+    let address = match UrAddress::parse(url) {
+        Ok(a) => a,
+        Err(e) => return usage(e.to_string()),
+    };
+    if args.max_speed <= 0.0 {
+        return usage("--max-speed must be positive");
+    }
+    let path = out.join("trajectory.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut trajectory = PlanTrajectory::from_json(&text)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let (duration, peak, joint) = summary(&trajectory);
+    println!(
+        "robot    {address}: {} stages, {} waypoints, {duration:.2} s, fastest joint {joint} at {peak:.3} rad/s",
+        trajectory.stages.len(),
+        trajectory
+            .stages
+            .iter()
+            .map(|s| s.waypoints.len())
+            .sum::<usize>()
+    );
+    if !trajectory.complete {
+        println!("  the trajectory is not complete (a stage was not solved): nothing moves");
+        return Ok(super::status(false));
+    }
+    if peak > args.max_speed {
+        bail!(
+            "the trajectory moves joint {joint} at {peak:.3} rad/s, faster than --max-speed {} rad/s: nothing moved",
+            args.max_speed
+        );
+    }
+    let period = 0.002;
+    if !args.confirm {
+        println!(
+            "--- the control program sent to {}:{} ---",
+            address.host, address.script_port
+        );
+        print!("{}", trex_ur::script::control_program(period));
+        println!("---");
+        println!("  dry run: nothing moved (add --confirm to move the robot)");
+        return Ok(super::status(true));
+    }
+    let config = UrConfig {
+        max_speed_rad_s: args.max_speed,
+        ..UrConfig::default()
+    };
+    let mut robot = UrRobot::connect(&address, config)?;
+    let now = robot.state();
+    let Some(first) = trajectory.stages.iter().flat_map(|s| &s.waypoints).next() else {
+        println!("  nothing to follow");
+        return Ok(super::status(true));
+    };
+    let off = now
+        .q
+        .iter()
+        .zip(&first.joints)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    if off > START_TOLERANCE_RAD {
+        bail!(
+            "the arm stands at {:?}, the trajectory starts at {:?} ({off:.3} rad away): move it to the start first; nothing moved",
+            now.q,
+            first.joints
+        );
+    }
+    // The trajectory's clock onto the controller's, starting a moment from now.
+    let shift = now.time_s + 0.2 - first.time;
+    for w in trajectory.stages.iter_mut().flat_map(|s| &mut s.waypoints) {
+        w.time += shift;
+    }
+    let completed = follow(&mut robot, &trajectory);
+    println!(
+        "  {}",
+        if completed {
+            "followed every stage"
+        } else {
+            "stopped before the end"
+        }
+    );
+    Ok(super::status(completed))
+}
+
+/// `trex_cell::follow` for a robot on the wall clock: the time a gripper takes to close or
+/// open (the simulator's trajectory clock does not count it) delays the rest of the
+/// trajectory instead of being skipped over. Prints what happens; whether every stage ran.
+fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> bool {
+    use trex_trajectory::GripperCommand;
+    let mut delay = 0.0;
+    let mut previous: Option<trex_trajectory::Waypoint> = None;
+    for stage in &trajectory.stages {
+        for w in &stage.waypoints {
+            let mut to = w.clone();
+            to.time += delay;
+            let from = previous
+                .take()
+                .unwrap_or_else(|| trex_cell::at_rest_here(robot, &to));
+            let mut notices = Vec::new();
+            let moved = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |_| false);
+            for n in notices {
+                println!("  {:>8.3} s  {}: {}", n.time_s, stage.name, n.what);
+            }
+            let before = robot.state().time_s;
+            let gripped = moved.and_then(|_| match w.gripper {
+                GripperCommand::Close => robot.close_gripper().map(|g| Some(g.to_string())),
+                GripperCommand::Open => robot.open_gripper().map(|_| Some("opened".to_string())),
+                GripperCommand::Hold => Ok(None),
+            });
+            match gripped {
+                Ok(Some(what)) => println!("  {before:>8.3} s  {}: {what}", stage.name),
+                Ok(None) => {}
+                Err(e) => {
+                    robot.stop();
+                    println!("  {before:>8.3} s  {}: {e}", stage.name);
+                    return false;
+                }
+            }
+            if w.gripper != GripperCommand::Hold {
+                // The gripper's time: the rest starts that much later, from here.
+                let after = robot.state().time_s;
+                delay += after - before;
+                to.time = after;
+            }
+            previous = Some(to);
+        }
+    }
+    true
+}
+
+/// The trajectory's duration, its fastest joint speed along the quintic segments, and the
+/// joint (1-based).
+fn summary(trajectory: &PlanTrajectory) -> (f64, f64, usize) {
+    let waypoints: Vec<_> = trajectory
+        .stages
+        .iter()
+        .flat_map(|s| &s.waypoints)
+        .collect();
+    let mut peak = (0.0, 1);
+    for pair in waypoints.windows(2) {
+        let (a, b) = (pair[0], pair[1]);
+        let span = b.time - a.time;
+        let segment = trex_trajectory::motion::segment(a, b);
+        let steps = ((span / 0.002).ceil() as usize).clamp(1, 100_000);
+        for k in 0..=steps {
+            let t = span * k as f64 / steps as f64;
+            for (j, s) in segment.iter().enumerate() {
+                let v = s.at(t).qd.abs();
+                if v > peak.0 {
+                    peak = (v, j + 1);
+                }
+            }
+        }
+        // A step between waypoints with no time between them is a jump.
+        if span <= 0.0 {
+            let jump = a
+                .joints
+                .iter()
+                .zip(&b.joints)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max);
+            if jump > 1e-9 {
+                peak = (f64::INFINITY, 1);
+            }
+        }
+    }
+    let duration = match (waypoints.first(), waypoints.last()) {
+        (Some(a), Some(b)) => b.time - a.time,
+        _ => 0.0,
+    };
+    (duration, peak.0, peak.1)
+}

@@ -1,0 +1,153 @@
+//! `run --frame DIR --robot ur://…` against the loopback controller emulator (`trex_ur::emulator`,
+//! on threads of this test process; the binary connects to its ports): a dry run moves
+//! nothing, `--confirm` follows the solved trajectory, an arm away from the trajectory's start
+//! is refused before anything moves.
+
+mod common;
+
+use common::*;
+use std::path::PathBuf;
+use trex_ur::emulator::{Emulator, EmulatorConfig};
+
+fn run(out: &std::path::Path, robot: &str, extra: &[&str]) -> std::process::Output {
+    let frame = workspace().join("tests/fixtures/frames/blocks");
+    let plan = workspace().join("host/tasks/plans/stack-blocks.json");
+    let mut args = vec![
+        "run".to_string(),
+        "--frame".into(),
+        frame.display().to_string(),
+        "--plan".into(),
+        plan.display().to_string(),
+        "--robot".into(),
+        robot.into(),
+        "-o".into(),
+        out.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    trex_host(&registry(), &out.with_extension("history.json"), &args)
+}
+
+fn registry() -> PathBuf {
+    workspace().join("registry.d")
+}
+
+fn url(emu: &Emulator) -> String {
+    let a = emu.address();
+    format!(
+        "ur://127.0.0.1?rtde={}&script={}&gripper={}",
+        a.rtde_port, a.script_port, a.gripper_port
+    )
+}
+
+fn home() -> [f64; 6] {
+    let home = trex_robot::Robot::ur5e().home();
+    std::array::from_fn(|i| home[i])
+}
+
+#[test]
+fn without_confirm_nothing_moves() {
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: home(),
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let out = tmp.path().join("out");
+    let run = run(&out, &url(&emu), &["--max-speed", "3.2"]);
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    let text = stdout(&run);
+    assert!(text.contains("def trex_servo():"), "{text}");
+    assert!(text.contains("dry run: nothing moved"), "{text}");
+    assert!(
+        emu.commands().is_empty(),
+        "a dry run connected to the robot"
+    );
+    assert!(emu.scripts().is_empty());
+    assert_eq!(emu.joints(), home());
+}
+
+#[test]
+fn with_confirm_the_arm_follows_the_trajectory() {
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: home(),
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let out = tmp.path().join("out");
+    let run = run(&out, &url(&emu), &["--confirm", "--max-speed", "3.2"]);
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    assert!(
+        stdout(&run).contains("followed every stage"),
+        "{}",
+        stdout(&run)
+    );
+    assert_eq!(emu.scripts().len(), 1);
+    let trajectory: trex_trajectory::PlanTrajectory =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trajectory.json")).unwrap())
+            .unwrap();
+    let last = trajectory
+        .stages
+        .iter()
+        .flat_map(|s| &s.waypoints)
+        .next_back()
+        .unwrap();
+    let end = emu.joints();
+    for (a, b) in end.iter().zip(&last.joints) {
+        assert!(
+            (a - b).abs() < 1e-3,
+            "the arm ended at {end:?}, the trajectory at {:?}",
+            last.joints
+        );
+    }
+    assert!(
+        emu.gripper_commands().iter().any(|l| l == "SET POS 255"),
+        "the gripper never closed"
+    );
+}
+
+#[test]
+fn an_arm_away_from_the_start_is_refused_before_moving() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut away = home();
+    away[0] += 0.3;
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: away,
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let out = tmp.path().join("out");
+    let run = run(&out, &url(&emu), &["--confirm", "--max-speed", "3.2"]);
+    assert_eq!(
+        run.status.code(),
+        Some(1),
+        "{}\n{}",
+        stdout(&run),
+        stderr(&run)
+    );
+    assert!(
+        stderr(&run).contains("move it to the start first"),
+        "{}",
+        stderr(&run)
+    );
+    assert_eq!(emu.joints(), away);
+}
+
+#[test]
+fn a_refused_robot_connection_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().port()
+    };
+    let out = tmp.path().join("out");
+    let robot = format!("ur://127.0.0.1?rtde={port}");
+    let run = run(&out, &robot, &["--confirm", "--max-speed", "3.2"]);
+    assert_eq!(run.status.code(), Some(1));
+    assert!(
+        stderr(&run).contains(&format!("127.0.0.1:{port}")),
+        "{}",
+        stderr(&run)
+    );
+}
