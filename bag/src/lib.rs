@@ -21,6 +21,7 @@
 pub mod msg;
 pub mod pixels;
 pub mod tf;
+pub mod write;
 
 use mcap::MessageStream;
 use nalgebra::Isometry3;
@@ -116,7 +117,11 @@ fn list(topics: &[TopicInfo]) -> String {
 }
 
 fn seconds(ns: i64) -> String {
-    format!("{}.{:09}", ns.div_euclid(1_000_000_000), ns.rem_euclid(1_000_000_000))
+    format!(
+        "{}.{:09}",
+        ns.div_euclid(1_000_000_000),
+        ns.rem_euclid(1_000_000_000)
+    )
 }
 
 /// Why a bag (or a frame path) gave no frame. Every variant names the file; those about a
@@ -394,8 +399,20 @@ impl Bag {
         let bytes = map(path)?;
         let scan = scan(path, bytes.get())?;
         let topics: Vec<TopicInfo> = scan.topics.values().cloned().collect();
-        let color = choose(path, &topics, "colour", options.color_topic.as_deref(), Content::Color)?;
-        let depth = choose(path, &topics, "depth", options.depth_topic.as_deref(), Content::Depth)?;
+        let color = choose(
+            path,
+            &topics,
+            "colour",
+            options.color_topic.as_deref(),
+            Content::Color,
+        )?;
+        let depth = choose(
+            path,
+            &topics,
+            "depth",
+            options.depth_topic.as_deref(),
+            Content::Depth,
+        )?;
         let info_topic = choose_info(path, &topics, options.info_topic.as_deref(), &color.name)?;
         let (color, depth) = collect(path, bytes.get(), color, depth)?;
         let infos = scan
@@ -596,10 +613,8 @@ impl Bag {
 
     fn intrinsics(&self, stamp_ns: i64, width: u32, height: u32) -> Result<Intrinsics, BagError> {
         let topic = &self.info_topic;
-        let Some(&(info_ns, w, h, k)) = self
-            .infos
-            .iter()
-            .min_by_key(|(s, ..)| s.abs_diff(stamp_ns))
+        let Some(&(info_ns, w, h, k)) =
+            self.infos.iter().min_by_key(|(s, ..)| s.abs_diff(stamp_ns))
         else {
             return Err(BagError::Topics {
                 path: self.path.clone(),
@@ -817,9 +832,17 @@ fn choose(
                     stamp_ns: None,
                     reason: format!(
                         "{} '{}' is not a {role} {} this reader decodes ({})",
-                        if topic.type_name == IMAGE { "encoding" } else { "format" },
+                        if topic.type_name == IMAGE {
+                            "encoding"
+                        } else {
+                            "format"
+                        },
                         topic.encoding.as_deref().unwrap_or(""),
-                        if topic.type_name == IMAGE { "encoding" } else { "format" },
+                        if topic.type_name == IMAGE {
+                            "encoding"
+                        } else {
+                            "format"
+                        },
                         if content == Content::Color {
                             "rgb8, bgr8, rgba8, bgra8; png, jpeg"
                         } else {
@@ -875,7 +898,10 @@ fn choose_info(
         problem,
         topics: topics.to_vec(),
     };
-    let infos: Vec<&TopicInfo> = topics.iter().filter(|t| t.type_name == CAMERA_INFO).collect();
+    let infos: Vec<&TopicInfo> = topics
+        .iter()
+        .filter(|t| t.type_name == CAMERA_INFO)
+        .collect();
     if let Some(name) = wanted {
         return match topics.iter().find(|t| t.name == name) {
             Some(t) if t.type_name == CAMERA_INFO => Ok(name.to_string()),
@@ -883,7 +909,9 @@ fn choose_info(
                 "CameraInfo topic '{name}' (--info-topic) is a {}",
                 t.type_name
             ))),
-            None => Err(problem(format!("no CameraInfo topic '{name}' (--info-topic)"))),
+            None => Err(problem(format!(
+                "no CameraInfo topic '{name}' (--info-topic)"
+            ))),
         };
     }
     let base = color.strip_suffix("/compressed").unwrap_or(color);
@@ -926,14 +954,13 @@ fn collect(
             if message.channel.topic != topic.name {
                 continue;
             }
-            let head: msg::Headed = msg::decode(&message.data).map_err(|reason| {
-                BagError::Message {
+            let head: msg::Headed =
+                msg::decode(&message.data).map_err(|reason| BagError::Message {
                     path: path.to_path_buf(),
                     topic: topic.name.clone(),
                     stamp_ns: None,
                     reason,
-                }
-            })?;
+                })?;
             let stamp_ns = stamp_or(&head.header, message.log_time);
             topic.messages.push(Stamped {
                 stamp_ns,
@@ -954,11 +981,7 @@ fn nearest(messages: &[Stamped], stamp_ns: i64) -> Option<(usize, u64)> {
     [at.checked_sub(1), Some(at)]
         .into_iter()
         .flatten()
-        .filter_map(|i| {
-            messages
-                .get(i)
-                .map(|m| (i, m.stamp_ns.abs_diff(stamp_ns)))
-        })
+        .filter_map(|i| messages.get(i).map(|m| (i, m.stamp_ns.abs_diff(stamp_ns))))
         .min_by_key(|&(_, gap)| gap)
 }
 
@@ -1014,7 +1037,10 @@ pub fn split_pick(path: &Path) -> (PathBuf, Pick) {
 /// optional `#N`/`@T`), or a file that starts with MCAP's magic.
 pub fn is_bag(path: &Path) -> bool {
     let (file, _) = split_pick(path);
-    if file.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) {
+    if file
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    {
         return true;
     }
     file.is_file()

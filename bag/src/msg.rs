@@ -9,10 +9,10 @@
 //! message (CameraInfo stops at `k`) reads a prefix, which CDR allows: fields are in order.
 
 use byteorder::{BigEndian, LittleEndian};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// `builtin_interfaces/msg/Time`.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 pub struct Time {
     /// Seconds.
     pub sec: i32,
@@ -28,7 +28,7 @@ impl Time {
 }
 
 /// `std_msgs/msg/Header`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct Header {
     /// When the data was taken.
     pub stamp: Time,
@@ -94,7 +94,7 @@ pub struct CameraInfo {
 }
 
 /// `geometry_msgs/msg/Vector3`.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 pub struct Vector3 {
     /// x.
     pub x: f64,
@@ -105,7 +105,7 @@ pub struct Vector3 {
 }
 
 /// `geometry_msgs/msg/Quaternion`.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 pub struct Quaternion {
     /// x.
     pub x: f64,
@@ -118,7 +118,7 @@ pub struct Quaternion {
 }
 
 /// `geometry_msgs/msg/Transform`.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, Serialize)]
 pub struct Transform {
     /// Translation, metres.
     pub translation: Vector3,
@@ -127,7 +127,7 @@ pub struct Transform {
 }
 
 /// `geometry_msgs/msg/TransformStamped`: `header.frame_id` (parent) from `child_frame_id`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct TransformStamped {
     /// Stamp and parent frame.
     pub header: Header,
@@ -149,7 +149,12 @@ pub struct TfMessage {
 pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, String> {
     let (head, body) = match bytes {
         [a, b, _, _, body @ ..] => ([*a, *b], body),
-        _ => return Err(format!("{} bytes is too short for a CDR message", bytes.len())),
+        _ => {
+            return Err(format!(
+                "{} bytes is too short for a CDR message",
+                bytes.len()
+            ));
+        }
     };
     let decoded = match head {
         [0, 1] => cdr_encoding::from_bytes::<T, LittleEndian>(body),

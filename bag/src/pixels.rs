@@ -166,10 +166,7 @@ pub fn depth_raw(image: &Image, limits: &FrameLimits) -> Result<Vec<f32>, String
 
 const PNG_MAGIC: &[u8] = b"\x89PNG\r\n\x1a\n";
 
-fn reader<'a>(
-    data: &'a [u8],
-    format: image::ImageFormat,
-) -> image::ImageReader<Cursor<&'a [u8]>> {
+fn reader<'a>(data: &'a [u8], format: image::ImageFormat) -> image::ImageReader<Cursor<&'a [u8]>> {
     image::ImageReader::with_format(Cursor::new(data), format)
 }
 
@@ -206,7 +203,11 @@ pub fn color_compressed(
         ));
     };
     let decoded = decode_checked(image.data, format, limits)?;
-    Ok((decoded.width(), decoded.height(), decoded.to_rgb8().into_raw()))
+    Ok((
+        decoded.width(),
+        decoded.height(),
+        decoded.to_rgb8().into_raw(),
+    ))
 }
 
 /// Width, height and metres of a compressed depth image: a 16-bit PNG of millimetres, bare
@@ -225,7 +226,11 @@ pub fn depth_compressed(
     }
     let data = if image.data.starts_with(PNG_MAGIC) {
         image.data
-    } else if image.data.get(12..).is_some_and(|d| d.starts_with(PNG_MAGIC)) {
+    } else if image
+        .data
+        .get(12..)
+        .is_some_and(|d| d.starts_with(PNG_MAGIC))
+    {
         &image.data[12..]
     } else {
         return Err(format!(

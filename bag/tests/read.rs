@@ -77,9 +77,15 @@ fn check_frame(frame: &Frame, exact_color: bool) {
     let at = pose * Point3::origin();
     assert!((at - Point3::new(0.5, 0.015, 1.0)).norm() < 1e-9, "{at}");
     let forward = pose * Vector3::z();
-    assert!((forward - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9, "{forward}");
+    assert!(
+        (forward - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-9,
+        "{forward}"
+    );
     let right = pose * Vector3::x();
-    assert!((right - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-9, "{right}");
+    assert!(
+        (right - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-9,
+        "{right}"
+    );
 }
 
 fn check_raw_bag(path: &Path) {
@@ -159,7 +165,9 @@ fn an_ambiguous_or_missing_topic_lists_the_topics_the_bag_has() {
         color_topic: Some("/camera/colour".into()),
         ..BagOptions::default()
     };
-    let text = open(&fixture("raw.mcap"), &options).unwrap_err().to_string();
+    let text = open(&fixture("raw.mcap"), &options)
+        .unwrap_err()
+        .to_string();
     assert!(
         text.contains("no colour topic '/camera/colour' (--color-topic)")
             && text.contains("/camera/color/image_raw (sensor_msgs/msg/Image 'rgb8', 4 messages)")
@@ -170,7 +178,9 @@ fn an_ambiguous_or_missing_topic_lists_the_topics_the_bag_has() {
         depth_topic: Some("/camera/color/camera_info".into()),
         ..BagOptions::default()
     };
-    let text = open(&fixture("raw.mcap"), &options).unwrap_err().to_string();
+    let text = open(&fixture("raw.mcap"), &options)
+        .unwrap_err()
+        .to_string();
     assert!(
         text.contains("depth topic '/camera/color/camera_info' (--depth-topic) is a sensor_msgs/msg/CameraInfo"),
         "{text}"
@@ -188,8 +198,9 @@ fn no_tf_path_names_the_frames_and_the_way_out() {
     let text = err.to_string();
     assert!(matches!(err, BagError::NoTransform { .. }), "{text}");
     assert!(
-        text.contains("no transform from 'base_link' to the colour image's frame 'camera_color_optical_frame'")
-            && text.contains("frames there: base_link, camera_link")
+        text.contains(
+            "no transform from 'base_link' to the colour image's frame 'camera_color_optical_frame'"
+        ) && text.contains("frames there: base_link, camera_link")
             && text.contains("--base-frame"),
         "{text}"
     );
@@ -207,7 +218,9 @@ fn no_tf_path_names_the_frames_and_the_way_out() {
 
 #[test]
 fn depth_of_another_size_is_named_with_topics_encodings_and_sizes() {
-    let err = open_default(&fixture("bad_sizes.mcap")).frame(0).unwrap_err();
+    let err = open_default(&fixture("bad_sizes.mcap"))
+        .frame(0)
+        .unwrap_err();
     let text = err.to_string();
     assert!(err.is_bad_input());
     assert!(
@@ -227,7 +240,9 @@ fn a_depth_topic_of_a_wrong_encoding_is_named() {
         .to_string();
     assert!(
         text.contains("no depth topic")
-            && text.contains("/camera/aligned_depth_to_color/image_raw (sensor_msgs/msg/Image '8UC3', 1 message)"),
+            && text.contains(
+                "/camera/aligned_depth_to_color/image_raw (sensor_msgs/msg/Image '8UC3', 1 message)"
+            ),
         "{text}"
     );
     // Named, it is refused for its encoding.
@@ -239,7 +254,9 @@ fn a_depth_topic_of_a_wrong_encoding_is_named() {
         .unwrap_err()
         .to_string();
     assert!(
-        text.contains("/camera/aligned_depth_to_color/image_raw: encoding '8UC3' is not a depth encoding"),
+        text.contains(
+            "/camera/aligned_depth_to_color/image_raw: encoding '8UC3' is not a depth encoding"
+        ),
         "{text}"
     );
 }
@@ -251,7 +268,10 @@ fn truncated_corrupt_and_empty_files_are_errors_not_panics() {
     let mut cases: Vec<(&str, Vec<u8>)> = vec![
         ("empty.mcap", Vec::new()),
         ("magic-only.mcap", whole[..8].to_vec()),
-        ("not-mcap.mcap", b"just some text, not a bag at all".to_vec()),
+        (
+            "not-mcap.mcap",
+            b"just some text, not a bag at all".to_vec(),
+        ),
     ];
     for cut in [9, 100, whole.len() / 3, whole.len() / 2, whole.len() - 30] {
         cases.push(("truncated.mcap", whole[..cut].to_vec()));
@@ -292,7 +312,10 @@ fn truncated_corrupt_and_empty_files_are_errors_not_panics() {
     );
     let missing = dir.path().join("missing.mcap");
     let err = open(&missing, &BagOptions::default()).unwrap_err();
-    assert_eq!(err.to_string(), format!("{}: no such file", missing.display()));
+    assert_eq!(
+        err.to_string(),
+        format!("{}: no such file", missing.display())
+    );
 }
 
 #[test]

@@ -41,6 +41,37 @@ pub struct GlobalArgs {
     /// `isolation = "process"`: a plugin that aborts, segfaults or hangs fails its call only.
     #[arg(long, global = true)]
     isolate_all: bool,
+    /// How a ROS 2 bag given as a frame (`--frame FILE.mcap`) is read.
+    #[command(flatten)]
+    bag: BagArgs,
+}
+
+/// Where a bag's frames are: topics, the base frame, the pairing tolerance (the library's
+/// [`trex_bag::BagOptions`]; its defaults choose topics by message type).
+#[derive(clap::Args)]
+pub struct BagArgs {
+    /// A bag's colour topic (Image or CompressedImage) [default: the one with a colour encoding].
+    #[arg(long, global = true, value_name = "TOPIC")]
+    color_topic: Option<String>,
+    /// A bag's depth topic, aligned to colour [default: the one with a depth encoding].
+    #[arg(long, global = true, value_name = "TOPIC")]
+    depth_topic: Option<String>,
+    /// A bag's CameraInfo topic [default: the only one, else the colour topic's sibling camera_info].
+    #[arg(long, global = true, value_name = "TOPIC")]
+    info_topic: Option<String>,
+    /// The tf frame a bag's camera pose is given in: the robot base, the world [default: base_link].
+    #[arg(long, global = true, value_name = "FRAME")]
+    base_frame: Option<String>,
+    /// How far apart a bag's colour and depth stamps may be to pair, milliseconds [default: 20].
+    #[arg(long, global = true, value_name = "MS", value_parser = pair_tolerance)]
+    pair_tolerance_ms: Option<f64>,
+}
+
+fn pair_tolerance(text: &str) -> Result<f64, String> {
+    match crate::commands::finite(text)? {
+        ms if ms >= 0.0 => Ok(ms),
+        ms => Err(format!("{ms} ms is not a tolerance (≥ 0)")),
+    }
 }
 
 /// Bad usage: flags that do not go together, a missing one (exit status 2).
@@ -113,6 +144,32 @@ impl Context {
             limits.max_pixels = n;
         }
         limits
+    }
+
+    /// How a bag is read (`--color-topic`, `--depth-topic`, `--info-topic`, `--base-frame`,
+    /// `--pair-tolerance-ms`).
+    pub fn bag_options(&self) -> trex_bag::BagOptions {
+        let bag = &self.args.bag;
+        let defaults = trex_bag::BagOptions::default();
+        trex_bag::BagOptions {
+            color_topic: bag.color_topic.clone(),
+            depth_topic: bag.depth_topic.clone(),
+            info_topic: bag.info_topic.clone(),
+            base_frame: bag.base_frame.clone().unwrap_or(defaults.base_frame),
+            pair_tolerance_s: bag
+                .pair_tolerance_ms
+                .map_or(defaults.pair_tolerance_s, |ms| ms / 1e3),
+        }
+    }
+
+    /// The frame `--frame` names: a frame directory, or a bag `FILE.mcap` (its first paired
+    /// frame), `FILE.mcap#N` or `FILE.mcap@T` ([`trex_bag::load_frame`]).
+    pub fn load_frame(&self, path: &std::path::Path) -> Result<trex_frame::Frame> {
+        Ok(trex_bag::load_frame(
+            path,
+            &self.bag_options(),
+            &self.frame_limits(),
+        )?)
     }
 
     /// Whether a VLM is configured, by flag or environment.

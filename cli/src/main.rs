@@ -48,6 +48,8 @@ enum Command {
     Run(commands::run::Args),
     /// Seeded randomised trials of the bundled tasks and a table like the paper's Table 1.
     Bench(commands::bench::Args),
+    /// Frames out of ROS 2 bags (MCAP): `frames export FILE.mcap -o DIR`.
+    Frames(commands::frames::Args),
     /// The child side of `check` (one plugin, isolated); not for people.
     #[command(name = "__check-one", hide = true)]
     CheckOne(commands::check::ChildArgs),
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => commands::demo::run(&context, args),
         Command::Run(args) => commands::run::run(&context, args),
         Command::Bench(args) => commands::bench::run(&context, args),
+        Command::Frames(args) => commands::frames::run(&context, args),
         Command::CheckOne(args) => commands::check::run_child(args),
         // A worker has no registry or history of its own: nothing else of main applies.
         Command::PluginWorker => return trex_host::isolation::serve(),

@@ -57,6 +57,9 @@ fn own_kind(e: &(dyn Error + 'static)) -> Option<ErrorKind> {
     if let Some(e) = e.downcast_ref::<crate::planner::PlanningError>() {
         return bad_input_if(e.is_bad_input());
     }
+    if let Some(e) = e.downcast_ref::<trex_bag::BagError>() {
+        return bad_input_if(e.is_bad_input());
+    }
     if let Some(e) = e.downcast_ref::<trex_cog::VlmError>() {
         return bad_input_if(matches!(e, trex_cog::VlmError::Config(_)));
     }

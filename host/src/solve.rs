@@ -22,6 +22,8 @@ pub struct SolveSetup {
     pub cloud_stride: usize,
     /// What a frame directory read for the collision cloud may hold.
     pub frame_limits: trex_frame::FrameLimits,
+    /// How a bag given as the frame (`FILE.mcap`) is read.
+    pub bag: trex_bag::BagOptions,
 }
 
 impl Default for SolveSetup {
@@ -32,6 +34,7 @@ impl Default for SolveSetup {
             table_height: Some(0.0),
             cloud_stride: 2,
             frame_limits: trex_frame::FrameLimits::default(),
+            bag: trex_bag::BagOptions::default(),
         }
     }
 }
@@ -74,16 +77,16 @@ pub enum SolveCommandError {
         /// The robot's degrees of freedom.
         want: usize,
     },
-    /// The frame directory cannot be loaded within [`SolveSetup::frame_limits`].
+    /// The frame (a directory or a bag) cannot be loaded within [`SolveSetup::frame_limits`].
     #[error(transparent)]
-    Frame(#[from] trex_frame::FrameError),
+    Frame(#[from] trex_bag::BagError),
     /// Solving a stage failed.
     #[error(transparent)]
     Solve(#[from] trex_solver::SolveError),
 }
 
-/// Reads the plan, the representations and (optionally) the frame directory, within
-/// `setup.frame_limits`, and solves every stage.
+/// Reads the plan, the representations and (optionally) the frame — a directory or a bag,
+/// [`trex_bag::load_frame`] — within `setup.frame_limits`, and solves every stage.
 pub fn solve_files(
     plan_file: &Path,
     reps_file: &Path,
@@ -100,7 +103,7 @@ pub fn solve_files(
     }
     let reps = read_reps(reps_file)?;
     let frame = frame_dir
-        .map(|dir| Frame::load_limited(dir, &setup.frame_limits))
+        .map(|path| trex_bag::load_frame(path, &setup.bag, &setup.frame_limits))
         .transpose()?;
     let world = collision_world(frame.as_ref(), setup);
     let start = match &setup.start {

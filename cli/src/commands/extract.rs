@@ -5,12 +5,14 @@ use crate::context::UsageError;
 use anyhow::{Context as _, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use trex_host::{Frame, Granularity, ToolResult};
+use trex_host::{Granularity, ToolResult};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[arg(long)]
     tool: String,
+    /// A frame directory, or a ROS 2 bag: FILE.mcap (its first paired frame), FILE.mcap#N or
+    /// FILE.mcap@T (seconds after the first).
     #[arg(long)]
     frame: PathBuf,
     /// Comma-separated object names, e.g. "red block,green block".
@@ -47,7 +49,7 @@ impl From<GranularityArg> for Granularity {
 
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
-    let frame = Frame::load_limited(&args.frame, &context.frame_limits())?;
+    let frame = context.load_frame(&args.frame)?;
     let objects: Vec<&str> = args
         .objects
         .iter()

@@ -4,6 +4,7 @@ pub mod bench;
 pub mod check;
 pub mod demo;
 pub mod extract;
+pub mod frames;
 pub mod plan;
 pub mod run;
 pub mod solve;

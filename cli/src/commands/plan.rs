@@ -8,13 +8,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 use trex_cog::{Mode, Options, Prompts};
+use trex_host::Plan;
 use trex_host::planner::{self, CogPlanner, TranscriptText};
-use trex_host::{Frame, Plan};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[arg(long)]
     instruction: String,
+    /// A frame directory, or a ROS 2 bag: FILE.mcap (its first paired frame), FILE.mcap#N or
+    /// FILE.mcap@T (seconds after the first).
     #[arg(long)]
     frame: PathBuf,
     /// Validate this plan against the registry instead of asking the VLM.
@@ -61,7 +63,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
             "--latency-weight must be a number ≥ 0, not {lambda}"
         ));
     }
-    let frame = Frame::load_limited(&args.frame, &context.frame_limits())?;
+    let frame = context.load_frame(&args.frame)?;
     let transcript_path = trex_cog::transcript::path_for(&args.output);
     let write_transcript = |transcript: &TranscriptText| {
         super::write_atomically(

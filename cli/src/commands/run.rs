@@ -7,7 +7,6 @@ use anyhow::Result;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use trex_cog::{Options, Prompts};
-use trex_host::Frame;
 use trex_host::pipeline::{Pipeline, Report, render_scene, summary};
 use trex_host::planner::{CogPlanner, Planner};
 use trex_host::tasks::{self, Task};
@@ -17,7 +16,8 @@ pub struct Args {
     /// A bundled task or a scene file.
     #[arg(long)]
     scene: Option<String>,
-    /// A real frame directory (rgb.png, depth.png, camera.json); needs --backend dry-run.
+    /// A real frame: a directory (rgb.png, depth.png, camera.json) or a ROS 2 bag FILE.mcap
+    /// [#N | @T]; needs --backend dry-run.
     #[arg(long)]
     frame: Option<PathBuf>,
     /// A plan file instead of asking the VLM [default with --scene: the task's plan].
@@ -69,7 +69,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
                     "a real frame has no simulator to execute in: use --backend dry-run (a robot backend is not built yet)",
                 );
             }
-            let frame = Frame::load_limited(dir, &context.frame_limits())?;
+            let frame = context.load_frame(dir)?;
             pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?
         }
         (None, None) => return usage("give --scene TASK|FILE or --frame DIR"),

@@ -14,6 +14,8 @@ pub struct Args {
     /// Representations: `extract --json` output, or an array of such results.
     #[arg(long)]
     reps: PathBuf,
+    /// A frame directory, or a ROS 2 bag: FILE.mcap (its first paired frame), FILE.mcap#N or
+    /// FILE.mcap@T (seconds after the first).
     #[arg(long)]
     frame: Option<PathBuf>,
     /// Joint positions to start from (radians, comma-separated) [default: the home pose].
@@ -44,6 +46,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
         start: args.start,
         table_height: args.table_height.0,
         frame_limits: context.frame_limits(),
+        bag: context.bag_options(),
         ..SolveSetup::default()
     };
     let trajectory = solve_files(&args.plan_file, &args.reps, args.frame.as_deref(), &setup)?;
