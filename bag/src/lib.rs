@@ -48,11 +48,11 @@ pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
 /// Which topics and frames make a bag's frames. The defaults choose by message type.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BagOptions {
-    /// The colour topic (Image or CompressedImage) [default: the one with a colour encoding].
+    /// The colour topic (Image or CompressedImage); by default the one with a colour encoding.
     pub color_topic: Option<String>,
-    /// The depth topic, aligned to colour [default: the one with a depth encoding].
+    /// The depth topic, aligned to colour; by default the one with a depth encoding.
     pub depth_topic: Option<String>,
-    /// The CameraInfo topic [default: the only one, else `<colour namespace>/camera_info`].
+    /// The CameraInfo topic; by default the only one, else `<colour namespace>/camera_info`.
     pub info_topic: Option<String>,
     /// The tf frame that is the world (the robot base).
     pub base_frame: String,
@@ -124,6 +124,19 @@ fn seconds(ns: i64) -> String {
     )
 }
 
+/// An image message, as an error describes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageDesc {
+    /// Its topic.
+    pub topic: String,
+    /// Its encoding (Image) or format (CompressedImage).
+    pub encoding: String,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+}
+
 /// Why a bag (or a frame path) gave no frame. Every variant names the file; those about a
 /// message name its topic.
 #[derive(Debug, thiserror::Error)]
@@ -176,26 +189,19 @@ pub enum BagError {
     },
     /// Depth is not the colour image's size (not aligned to colour).
     #[error(
-        "{path}: depth {depth_topic} ('{depth_encoding}') is {}x{} but colour {color_topic} \
-         ('{color_encoding}') is {}x{}: depth must be aligned to colour (realsense-ros: \
-         align_depth.enable:=true, /camera/aligned_depth_to_color/image_raw)",
-        .depth_size.0, .depth_size.1, .color_size.0, .color_size.1
+        "{path}: depth {} ('{}') is {}x{} but colour {} ('{}') is {}x{}: depth must be aligned \
+         to colour (realsense-ros: align_depth.enable:=true, \
+         /camera/aligned_depth_to_color/image_raw)",
+        .depth.topic, .depth.encoding, .depth.width, .depth.height,
+        .color.topic, .color.encoding, .color.width, .color.height
     )]
     SizeMismatch {
         /// The bag.
         path: PathBuf,
-        /// The colour topic.
-        color_topic: String,
-        /// Its encoding or format.
-        color_encoding: String,
-        /// Its width and height.
-        color_size: (u32, u32),
-        /// The depth topic.
-        depth_topic: String,
-        /// Its encoding or format.
-        depth_encoding: String,
-        /// Its width and height.
-        depth_size: (u32, u32),
+        /// The colour image.
+        color: Box<ImageDesc>,
+        /// The depth image.
+        depth: Box<ImageDesc>,
     },
     /// No tf chain from the base frame to the colour image's frame.
     #[error(
@@ -368,11 +374,14 @@ impl fmt::Debug for Bag {
     }
 }
 
+/// One CameraInfo: stamp, width, height, `K`.
+type InfoSample = (i64, u32, u32, [f64; 9]);
+
 /// What the first pass over a bag collects.
 struct Scan {
     /// Per channel id.
     topics: BTreeMap<u16, TopicInfo>,
-    infos: BTreeMap<String, Vec<(i64, u32, u32, [f64; 9])>>,
+    infos: BTreeMap<String, Vec<InfoSample>>,
     tf: TfTree,
 }
 
@@ -590,12 +599,18 @@ impl Bag {
         if (dw, dh) != (width, height) {
             return Err(BagError::SizeMismatch {
                 path: self.path.clone(),
-                color_topic: self.color.name.clone(),
-                color_encoding,
-                color_size: (width, height),
-                depth_topic: self.depth.name.clone(),
-                depth_encoding,
-                depth_size: (dw, dh),
+                color: Box::new(ImageDesc {
+                    topic: self.color.name.clone(),
+                    encoding: color_encoding,
+                    width,
+                    height,
+                }),
+                depth: Box::new(ImageDesc {
+                    topic: self.depth.name.clone(),
+                    encoding: depth_encoding,
+                    width: dw,
+                    height: dh,
+                }),
             });
         }
         let intrinsics = self.intrinsics(c.stamp_ns, width, height)?;

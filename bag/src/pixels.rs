@@ -166,7 +166,7 @@ pub fn depth_raw(image: &Image, limits: &FrameLimits) -> Result<Vec<f32>, String
 
 const PNG_MAGIC: &[u8] = b"\x89PNG\r\n\x1a\n";
 
-fn reader<'a>(data: &'a [u8], format: image::ImageFormat) -> image::ImageReader<Cursor<&'a [u8]>> {
+fn reader(data: &[u8], format: image::ImageFormat) -> image::ImageReader<Cursor<&[u8]>> {
     image::ImageReader::with_format(Cursor::new(data), format)
 }
 

@@ -36,7 +36,7 @@ impl TfTree {
         let (v, q) = (t.transform.translation, t.transform.rotation);
         let values = [v.x, v.y, v.z, q.x, q.y, q.z, q.w];
         let q = Quaternion::new(q.w, q.x, q.y, q.z);
-        if values.iter().any(|x| !x.is_finite()) || !(q.norm() > 1e-6) {
+        if values.iter().any(|x| !x.is_finite()) || q.norm() <= 1e-6 {
             return Err(format!(
                 "the transform '{parent}' → '{child}' is not a rigid transform: {values:?}"
             ));
