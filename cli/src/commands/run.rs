@@ -7,7 +7,6 @@ use anyhow::Result;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use trex_cog::{Options, Prompts};
-use trex_host::Frame;
 use trex_host::pipeline::{Pipeline, Report, render_scene, summary};
 use trex_host::planner::{CogPlanner, Planner};
 use trex_host::tasks::{self, Task};
@@ -17,8 +16,8 @@ pub struct Args {
     /// A bundled task or a scene file.
     #[arg(long)]
     scene: Option<String>,
-    /// A real frame directory (rgb.png, depth.png, camera.json); needs --backend dry-run or
-    /// --robot.
+    /// A real frame: a directory (rgb.png, depth.png, camera.json) or a ROS 2 bag FILE.mcap
+    /// [#N | @T]; needs --backend dry-run or --robot.
     #[arg(long)]
     frame: Option<PathBuf>,
     /// A plan file instead of asking the VLM [default with --scene: the task's plan].
@@ -79,7 +78,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
                     "a real frame has no simulator to execute in: use --backend dry-run, or --robot ur://HOST",
                 );
             }
-            let frame = Frame::load_limited(dir, &context.frame_limits())?;
+            let frame = context.load_frame(dir)?;
             let report = pipeline.run_frame(frame, planner.as_ref(), Some(&args.out))?;
             if let Some(url) = args.robot.robot.as_deref().filter(|_| report.success) {
                 // The plan's summary first; the robot's outcome decides the status.
