@@ -80,20 +80,30 @@ pub fn animate(stills: &[Still], knowledge: &Knowledge<'_>) -> Result<Vec<u8>, F
     encode(&pictures, w, h)
 }
 
+/// One executed stage as the film draws it.
+struct StagePath {
+    /// When it starts and ends (its first and last waypoints' times).
+    span: (f64, f64),
+    /// Its TCP path, in the world.
+    tcp: Vec<Point3<f64>>,
+    /// Its target: the TCP pose at its last waypoint.
+    target: Isometry3<f64>,
+}
+
 /// One still with the representations, the stage's path and target, and the caption.
 fn annotate(
     mut img: RgbImage,
     still: &Still,
     knowledge: &Knowledge<'_>,
-    paths: &[(f64, f64, Vec<Point3<f64>>, Isometry3<f64>)],
+    paths: &[StagePath],
 ) -> RgbImage {
     let camera = &still.camera;
-    if let Some((_, _, path, target)) = paths
+    if let Some(stage) = paths
         .iter()
-        .find(|(start, end, _, _)| (*start..=*end).contains(&still.time_s))
+        .find(|p| (p.span.0..=p.span.1).contains(&still.time_s))
     {
-        overlay::draw_path(&mut img, camera, path, overlay::PATH);
-        overlay::draw_pose(&mut img, camera, target, "target");
+        overlay::draw_path(&mut img, camera, &stage.tcp, overlay::PATH);
+        overlay::draw_pose(&mut img, camera, &stage.target, "target");
     }
     let believed = believed_at(knowledge, still.time_s);
     overlay::draw_results(&mut img, camera, &believed);
@@ -130,7 +140,7 @@ fn believed_at(knowledge: &Knowledge<'_>, time: f64) -> Vec<Value> {
 }
 
 /// Per executed stage: its time span, its TCP path and its target (the last waypoint's pose).
-fn stage_paths(knowledge: &Knowledge<'_>) -> Vec<(f64, f64, Vec<Point3<f64>>, Isometry3<f64>)> {
+fn stage_paths(knowledge: &Knowledge<'_>) -> Vec<StagePath> {
     let Some(trajectory) = knowledge.trajectory else {
         return Vec::new();
     };
@@ -140,13 +150,15 @@ fn stage_paths(knowledge: &Knowledge<'_>) -> Vec<(f64, f64, Vec<Point3<f64>>, Is
         .iter()
         .filter_map(|stage| {
             let (first, last) = (stage.waypoints.first()?, stage.waypoints.last()?);
-            let path = stage_tcp_path(knowledge.robot, &base, stage);
-            Some((
-                first.time,
-                last.time,
-                path,
-                base * knowledge.robot.fk(&last.joints),
-            ))
+            // A trajectory file for another arm has nothing this one can draw.
+            if last.joints.len() != knowledge.robot.dof() {
+                return None;
+            }
+            Some(StagePath {
+                span: (first.time, last.time),
+                tcp: stage_tcp_path(knowledge.robot, &base, stage),
+                target: base * knowledge.robot.fk(&last.joints),
+            })
         })
         .collect()
 }

@@ -36,7 +36,7 @@ fn block() -> Drawable {
 }
 
 /// The arm reaching forward and down over the table, the hand 20 cm above it.
-const REACHING: [f64; 6] = [0.3, -1.1, 1.6, -2.07, -1.5708, 0.0];
+const REACHING: [f64; 6] = [0.3, -1.1, 1.6, -2.07, -std::f64::consts::FRAC_PI_2, 0.0];
 
 #[test]
 fn the_self_filter_removes_the_arm_and_nothing_the_scene_shows_without_it() {
