@@ -16,6 +16,79 @@ struct Bundled {
 
 const BUNDLED: &[Bundled] = include!(concat!(env!("OUT_DIR"), "/tasks.rs"));
 
+/// A bundled plan variant as compiled in: `plans/<task>.<variant>.json`.
+struct BundledVariant {
+    task: &'static str,
+    variant: &'static str,
+    text: &'static str,
+}
+
+const VARIANTS: &[BundledVariant] = include!(concat!(env!("OUT_DIR"), "/variants.rs"));
+
+/// Who planned a task: the adaptive planner with the whole registry (the task's own plan), or
+/// a VLM restricted to one toolkit, the paper's baselines written as plans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// The task's own plan (`plans/<task>.json`): any tool of the registry.
+    Adaptive,
+    /// "w/o Toolkit (SP)": the simplest point extractor, `CenterPointExtractor`, only;
+    /// constraints over centre points (`plans/<task>.points-only.json`).
+    PointsOnly,
+    /// ReKep: `SemanticKeypointExtractor` only; constraints over keypoints, selected by
+    /// where they lie (`plans/<task>.rekep.json`).
+    Rekep,
+}
+
+impl Variant {
+    /// Every variant, in the table's order.
+    pub const ALL: [Variant; 3] = [Variant::Adaptive, Variant::PointsOnly, Variant::Rekep];
+
+    /// The name `bench --variant` takes and the file suffix.
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Adaptive => "adaptive",
+            Variant::PointsOnly => "points-only",
+            Variant::Rekep => "rekep",
+        }
+    }
+
+    /// The variant named `name`, or an error listing the known ones.
+    pub fn parse(name: &str) -> Result<Variant, TaskError> {
+        Variant::ALL
+            .into_iter()
+            .find(|v| v.name() == name)
+            .ok_or_else(|| TaskError::UnknownVariant {
+                name: name.to_string(),
+                known: Variant::ALL.map(Variant::name).join(", "),
+            })
+    }
+
+    /// The tools a plan of this variant may choose (none: any registered tool).
+    pub fn toolkit(self) -> Option<&'static [&'static str]> {
+        match self {
+            Variant::Adaptive => None,
+            Variant::PointsOnly => Some(&["CenterPointExtractor"]),
+            Variant::Rekep => Some(&["SemanticKeypointExtractor"]),
+        }
+    }
+}
+
+/// A variant's plan for a task, or why its toolkit cannot express the task.
+#[derive(Debug, Clone)]
+pub enum VariantPlan {
+    /// The plan, checked for structural problems and for tools outside the toolkit.
+    Plan(Plan),
+    /// The toolkit cannot express the task: the reason, in words.
+    CannotExpress(String),
+}
+
+/// A variant file that says the toolkit cannot express the task.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Inexpressible {
+    cannot_express: String,
+}
+
 /// Where a task's plan comes from.
 #[derive(Debug, Clone)]
 enum PlanSource {
@@ -57,6 +130,56 @@ pub enum TaskError {
     /// The plan is unreadable.
     #[error(transparent)]
     PlanFile(#[from] trex_plan::PlanError),
+    /// `bench --variant` names no known variant.
+    #[error("no plan variant '{name}'; the variants are: {known}")]
+    UnknownVariant {
+        /// What was asked for.
+        name: String,
+        /// The known variants.
+        known: String,
+    },
+    /// The task has no plan of this variant.
+    #[error("{task} has no {variant} plan ({looked})")]
+    NoVariant {
+        /// The task.
+        task: String,
+        /// The variant.
+        variant: &'static str,
+        /// Where it was looked for.
+        looked: String,
+    },
+    /// A variant plan chooses a tool outside its variant's toolkit.
+    #[error(
+        "{file}: stage '{stage}' chooses {tool} for '{object}', outside the {variant} toolkit ({toolkit})"
+    )]
+    OutsideToolkit {
+        /// The variant file.
+        file: String,
+        /// The variant.
+        variant: &'static str,
+        /// The stage that chooses it.
+        stage: String,
+        /// The object it is chosen for.
+        object: String,
+        /// The tool.
+        tool: String,
+        /// The tools the variant allows.
+        toolkit: String,
+    },
+    /// A variant file's `cannot_express` reason is empty.
+    #[error("{file}: cannot_express needs a reason")]
+    EmptyReason {
+        /// The variant file.
+        file: String,
+    },
+    /// A variant file cannot be read.
+    #[error("{file}: {source}")]
+    VariantFile {
+        /// The variant file.
+        file: String,
+        /// Why it cannot be read.
+        source: std::io::Error,
+    },
     /// The plan is structurally wrong.
     #[error("{file}: {}", problems.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     PlanProblems {
@@ -123,6 +246,85 @@ impl Task {
                 file: self.scene.file.display().to_string(),
             }),
         }
+    }
+}
+
+impl Task {
+    /// The plan of `variant`: the task's own for [`Variant::Adaptive`]; otherwise the bundled
+    /// `plans/<task>.<variant>.json`, or for a task read from a scene file, the file
+    /// `<plan stem>.<variant>.json` beside its plan. A variant file holds a plan (checked for
+    /// structural problems and for tools outside the toolkit) or `{"cannot_express":
+    /// "reason"}`.
+    pub fn variant(&self, variant: Variant) -> Result<VariantPlan, TaskError> {
+        let Some(toolkit) = variant.toolkit() else {
+            return self.plan().map(VariantPlan::Plan);
+        };
+        let (file, text) = match &self.plan {
+            PlanSource::Bundled(_) => {
+                let found = VARIANTS
+                    .iter()
+                    .find(|v| v.task == self.scene.name && v.variant == variant.name());
+                match found {
+                    Some(v) => (
+                        format!("the bundled {} plan of {}", variant.name(), self.scene.name),
+                        v.text.to_string(),
+                    ),
+                    None => {
+                        return Err(TaskError::NoVariant {
+                            task: self.scene.name.clone(),
+                            variant: variant.name(),
+                            looked: "none is bundled".into(),
+                        });
+                    }
+                }
+            }
+            PlanSource::File(plan) => {
+                let stem = plan.file_stem().map_or_else(
+                    || self.scene.name.clone(),
+                    |s| s.to_string_lossy().into_owned(),
+                );
+                let path = plan.with_file_name(format!("{stem}.{}.json", variant.name()));
+                let file = path.display().to_string();
+                match std::fs::read_to_string(&path) {
+                    Ok(text) => (file, text),
+                    Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                        return Err(TaskError::NoVariant {
+                            task: self.scene.name.clone(),
+                            variant: variant.name(),
+                            looked: format!("{file} does not exist"),
+                        });
+                    }
+                    Err(source) => return Err(TaskError::VariantFile { file, source }),
+                }
+            }
+            PlanSource::None => {
+                return Err(TaskError::NoPlan {
+                    file: self.scene.file.display().to_string(),
+                });
+            }
+        };
+        if let Ok(Inexpressible { cannot_express }) = serde_json::from_str(&text) {
+            if cannot_express.trim().is_empty() {
+                return Err(TaskError::EmptyReason { file });
+            }
+            return Ok(VariantPlan::CannotExpress(cannot_express));
+        }
+        let plan = checked(&file, Plan::from_json_str(&file, &text))?;
+        for stage in &plan.stages {
+            for choice in &stage.tools {
+                if !toolkit.contains(&choice.tool.as_str()) {
+                    return Err(TaskError::OutsideToolkit {
+                        file,
+                        variant: variant.name(),
+                        stage: stage.name.clone(),
+                        object: choice.object.clone(),
+                        tool: choice.tool.clone(),
+                        toolkit: toolkit.join(", "),
+                    });
+                }
+            }
+        }
+        Ok(VariantPlan::Plan(plan))
     }
 }
 

@@ -46,7 +46,7 @@ pub struct Args {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum ModeArg {
+pub(crate) enum ModeArg {
     /// One call whose answer holds the four phases in order.
     Single,
     /// Four calls, each phase's answer fed to the next.
