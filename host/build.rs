@@ -2,8 +2,6 @@
 //! in `tasks/plans/`) into the library, so that an installed `trex-host demo` needs no files
 //! beside it. A new task is a scene and a plan dropped into those folders: this script lists
 //! whatever is there. Two scenes may name one plan (the same task in another start state).
-//! Plan variants (`tasks/plans/<task>.<variant>.json`: the task as a VLM restricted to one
-//! toolkit would plan it) are compiled in as a second table.
 
 use std::fmt::Write;
 use std::path::Path;
@@ -27,23 +25,8 @@ fn main() {
         .expect("writing to a String");
     }
     table.push(']');
-    let out = std::path::PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
-    std::fs::write(out.join("tasks.rs"), table).expect("cannot write the bundled-task table");
-    // Plan variants: `plans/<task>.<variant>.json`, a plan or a `{"cannot_express": …}`.
-    let mut variants = String::from("&[\n");
-    for (stem, file) in files(&root.join("plans"), "json") {
-        let Some((task, variant)) = stem.split_once('.') else {
-            continue;
-        };
-        let text = format!("include_str!({:?})", file.display().to_string());
-        writeln!(
-            variants,
-            "    BundledVariant {{ task: {task:?}, variant: {variant:?}, text: {text} }},"
-        )
-        .expect("writing to a String");
-    }
-    variants.push(']');
-    std::fs::write(out.join("variants.rs"), variants).expect("cannot write the variant table");
+    let out = Path::new(&std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("tasks.rs");
+    std::fs::write(out, table).expect("cannot write the bundled-task table");
 }
 
 /// The plan a scene's `[task] plan` names, relative to the scene file.

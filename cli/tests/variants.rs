@@ -62,6 +62,26 @@ fn every_bundled_variant_plan_validates_against_the_bundled_registry() {
     );
 }
 
+/// Every `plans/<task>.<variant>.json` is compiled in (listed in `host/src/tasks.rs`).
+#[test]
+fn every_variant_file_is_compiled_in() {
+    let dir = workspace().join("host/tasks/plans");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        let Some((task, variant)) = name.strip_suffix(".json").and_then(|s| s.split_once('.'))
+        else {
+            continue;
+        };
+        let variant = Variant::parse(variant).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let task = tasks::load(task).unwrap_or_else(|e| panic!("{name}: {e}"));
+        task.variant(variant)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        seen += 1;
+    }
+    assert_eq!(seen, tasks::names().len() * 2);
+}
+
 /// Two variants side by side: stack-blocks runs in both columns; points-only cannot express
 /// hammer-button (which end is the head), which says so in its cell instead of a trial's
 /// type error; the JSON carries a row per task and variant.

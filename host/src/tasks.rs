@@ -23,7 +23,54 @@ struct BundledVariant {
     text: &'static str,
 }
 
-const VARIANTS: &[BundledVariant] = include!(concat!(env!("OUT_DIR"), "/variants.rs"));
+/// `plans/<task>.<variant>.json`, compiled in from this crate's own directory. (Listed here
+/// rather than by `build.rs`: a build script's output directory is shared by every checkout
+/// that builds into one target directory, a file named here is not.)
+macro_rules! variant {
+    ($task:literal, $variant:literal) => {
+        BundledVariant {
+            task: $task,
+            variant: $variant,
+            text: include_str!(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/tasks/plans/",
+                $task,
+                ".",
+                $variant,
+                ".json"
+            )),
+        }
+    };
+}
+
+/// Every bundled variant file (`cli/tests/variants.rs` checks that none in `plans/` is left
+/// out).
+const VARIANTS: &[BundledVariant] = &[
+    variant!("blocks-in-box-ordered", "points-only"),
+    variant!("blocks-in-box-ordered", "rekep"),
+    variant!("close-laptop", "points-only"),
+    variant!("close-laptop", "rekep"),
+    variant!("hammer-button", "points-only"),
+    variant!("hammer-button", "rekep"),
+    variant!("insert-tools", "points-only"),
+    variant!("insert-tools", "rekep"),
+    variant!("open-drawer-if-closed", "points-only"),
+    variant!("open-drawer-if-closed", "rekep"),
+    variant!("open-drawer", "points-only"),
+    variant!("open-drawer", "rekep"),
+    variant!("plush-toys-upright", "points-only"),
+    variant!("plush-toys-upright", "rekep"),
+    variant!("pour", "points-only"),
+    variant!("pour", "rekep"),
+    variant!("recycle-can", "points-only"),
+    variant!("recycle-can", "rekep"),
+    variant!("stack-blocks", "points-only"),
+    variant!("stack-blocks", "rekep"),
+    variant!("sweep-trash", "points-only"),
+    variant!("sweep-trash", "rekep"),
+    variant!("toys-in-box", "points-only"),
+    variant!("toys-in-box", "rekep"),
+];
 
 /// Who planned a task: the adaptive planner with the whole registry (the task's own plan), or
 /// a VLM restricted to one toolkit, the paper's baselines written as plans.
@@ -71,6 +118,26 @@ impl Variant {
             Variant::Rekep => Some(&["SemanticKeypointExtractor"]),
         }
     }
+}
+
+/// A variant plan's tool choice outside the variant's toolkit.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "{file}: stage '{stage}' chooses {tool} for '{object}', outside the {variant} toolkit ({toolkit})"
+)]
+pub struct OutsideToolkit {
+    /// The variant file.
+    pub file: String,
+    /// The variant.
+    pub variant: &'static str,
+    /// The stage that chooses it.
+    pub stage: String,
+    /// The object it is chosen for.
+    pub object: String,
+    /// The tool.
+    pub tool: String,
+    /// The tools the variant allows.
+    pub toolkit: String,
 }
 
 /// A variant's plan for a task, or why its toolkit cannot express the task.
@@ -149,23 +216,8 @@ pub enum TaskError {
         looked: String,
     },
     /// A variant plan chooses a tool outside its variant's toolkit.
-    #[error(
-        "{file}: stage '{stage}' chooses {tool} for '{object}', outside the {variant} toolkit ({toolkit})"
-    )]
-    OutsideToolkit {
-        /// The variant file.
-        file: String,
-        /// The variant.
-        variant: &'static str,
-        /// The stage that chooses it.
-        stage: String,
-        /// The object it is chosen for.
-        object: String,
-        /// The tool.
-        tool: String,
-        /// The tools the variant allows.
-        toolkit: String,
-    },
+    #[error(transparent)]
+    OutsideToolkit(Box<OutsideToolkit>),
     /// A variant file's `cannot_express` reason is empty.
     #[error("{file}: cannot_express needs a reason")]
     EmptyReason {
@@ -313,14 +365,14 @@ impl Task {
         for stage in &plan.stages {
             for choice in &stage.tools {
                 if !toolkit.contains(&choice.tool.as_str()) {
-                    return Err(TaskError::OutsideToolkit {
+                    return Err(TaskError::OutsideToolkit(Box::new(OutsideToolkit {
                         file,
                         variant: variant.name(),
                         stage: stage.name.clone(),
                         object: choice.object.clone(),
                         tool: choice.tool.clone(),
                         toolkit: toolkit.join(", "),
-                    });
+                    })));
                 }
             }
         }
