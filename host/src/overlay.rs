@@ -25,7 +25,7 @@ const AXIS_M: f64 = 0.05;
 pub fn draw(frame: &Frame, results: &[Value], tcp_path: &[Point3<f64>]) -> RgbImage {
     let mut img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
         .unwrap_or_else(|| RgbImage::new(frame.width, frame.height));
-    let camera = camera(frame);
+    let camera = Camera::of(frame);
     draw_path(&mut img, &camera, tcp_path, PATH);
     draw_results(&mut img, &camera, results);
     img
@@ -114,16 +114,6 @@ pub(crate) fn draw_path(
 /// A caption in the image's top-left corner.
 pub(crate) fn caption(img: &mut RgbImage, s: &str) {
     text(img, 4.0, 4.0, s);
-}
-
-/// The frame's camera: where a world point appears in the image.
-fn camera(frame: &Frame) -> Camera {
-    Camera {
-        width: frame.width,
-        height: frame.height,
-        intrinsics: frame.intrinsics,
-        world_from_camera: frame.world_from_camera,
-    }
 }
 
 fn point(v: &Value) -> Option<Point3<f64>> {
@@ -285,9 +275,9 @@ mod tests {
     use super::*;
     use serde_json::json;
 
-    #[test]
-    fn a_point_is_drawn_where_it_projects() {
-        let frame = Frame {
+    /// A black 64×48 frame at the origin looking along +z, f = 50 px.
+    fn black_frame() -> Frame {
+        Frame {
             width: 64,
             height: 48,
             rgb: vec![0; 64 * 48 * 3],
@@ -300,7 +290,12 @@ mod tests {
             },
             world_from_camera: trex_geometry::Isometry3::identity(),
             depth_scale: 0.001,
-        };
+        }
+    }
+
+    #[test]
+    fn a_point_is_drawn_where_it_projects() {
+        let frame = black_frame();
         // 0.1 m right of the axis at 1 m: 5 px right of the centre.
         let results = [
             json!({"tool": "T", "objects": {"a": {"kind": "points", "points": [[0.1, 0.0, 1.0]]}}}),
@@ -312,20 +307,7 @@ mod tests {
 
     #[test]
     fn the_tcp_path_is_a_line_through_where_its_points_appear() {
-        let frame = Frame {
-            width: 64,
-            height: 48,
-            rgb: vec![0; 64 * 48 * 3],
-            depth: vec![1.0; 64 * 48],
-            intrinsics: trex_plugin_api::Intrinsics {
-                fx: 50.0,
-                fy: 50.0,
-                cx: 32.0,
-                cy: 24.0,
-            },
-            world_from_camera: trex_geometry::Isometry3::identity(),
-            depth_scale: 0.001,
-        };
+        let frame = black_frame();
         // From 10 px left of the centre to 10 px right, at 1 m; a point behind the camera
         // ends nothing.
         let path = [

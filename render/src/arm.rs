@@ -132,12 +132,7 @@ impl RobotMask {
 pub fn remove_inside(frame: &mut Frame, shapes: &[Drawable]) -> RobotMask {
     let (w, h) = (frame.width as usize, frame.height as usize);
     let k = frame.intrinsics;
-    let camera = crate::Camera {
-        width: frame.width,
-        height: frame.height,
-        intrinsics: k,
-        world_from_camera: frame.world_from_camera,
-    };
+    let camera = crate::Camera::of(frame);
     // Each shape in the camera frame, so that a pixel's point needs no transform.
     let camera_from_world = frame.world_from_camera.inverse();
     let mut removed = 0;

@@ -85,6 +85,16 @@ impl Camera {
         Camera::look_at(eye, target, 640, 480, 615.0, 615.0)
     }
 
+    /// The camera that took `frame`: where a world point appears in its image.
+    pub fn of(frame: &Frame) -> Camera {
+        Camera {
+            width: frame.width,
+            height: frame.height,
+            intrinsics: frame.intrinsics,
+            world_from_camera: frame.world_from_camera,
+        }
+    }
+
     /// The pixel `(u, v)` a world point projects to, or `None` unless it is in front of the
     /// camera (at least a micrometre).
     pub fn project(&self, world: &Point3<f64>) -> Option<(f64, f64)> {
