@@ -41,6 +41,9 @@ pub struct RobotState {
     pub time_s: f64,
     /// What the gripper holds, if the back-end knows.
     pub held: Option<String>,
+    /// The opening between the gripper's pads, metres, if the back-end knows: the self
+    /// filter places the fingers there (a closed hand's fingers are not an object).
+    pub gripper_opening_m: Option<f64>,
 }
 
 /// Why a robot stopped or refused.

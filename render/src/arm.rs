@@ -21,11 +21,15 @@ pub const LINK_COLOR: [u8; 3] = [160, 180, 200];
 pub const SELF_FILTER_INFLATION_M: f64 = 0.01;
 
 /// Which of the robot's shapes [`parts`] gives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shapes {
-    /// Every collision shape, those hung from a frozen off-chain joint (a gripper's fingers,
-    /// at full opening) included.
-    All,
+    /// Every collision shape, those hung from an off-chain joint included: a parallel
+    /// gripper's fingers with their pads `gripper_opening_m` apart (`None`: fully open, where
+    /// the URDF's zero puts them; see [`trex_robot::FingerTravel`]).
+    All {
+        /// The measured opening between the pads, metres, if the back-end knows it.
+        gripper_opening_m: Option<f64>,
+    },
     /// Only the shapes the chain alone places: a caller that draws the fingers where they
     /// really are (the simulator, which knows the opening) leaves the frozen ones out.
     ChainOnly,
@@ -45,16 +49,20 @@ pub fn parts(
     color: [u8; 3],
 ) -> Vec<Drawable> {
     let frames = robot.link_frames(q);
+    let opening = match which {
+        Shapes::All { gripper_opening_m } => gripper_opening_m,
+        Shapes::ChainOnly => None,
+    };
     robot
         .collision()
         .iter()
-        .filter(|c| which == Shapes::All || c.frozen_joint.is_none())
+        .filter(|c| which != Shapes::ChainOnly || c.frozen_joint.is_none())
         .filter_map(|c| {
             let (shape, local) = shape(&c.shape, inflate)?;
             let chain = frames.get(c.chain_index)?;
             Some(Drawable {
                 shape,
-                pose: world_from_base * chain * c.origin * local,
+                pose: world_from_base * chain * c.origin_at_opening(opening) * local,
                 color,
             })
         })
@@ -163,8 +171,8 @@ pub fn remove_inside(frame: &mut Frame, shapes: &[Drawable]) -> RobotMask {
 }
 
 /// The self filter: removes the depth of every pixel that sees the robot at joints `q` (its
-/// collision geometry, fingers at full opening included, grown by
-/// [`SELF_FILTER_INFLATION_M`]), and says which.
+/// collision geometry grown by [`SELF_FILTER_INFLATION_M`], the fingers at the gripper's
+/// measured opening, or fully open when the back-end does not say), and says which.
 ///
 /// # Panics
 /// If `q.len() != robot.dof()`, like [`Robot::fk`].
@@ -173,12 +181,13 @@ pub fn self_filter(
     robot: &Robot,
     world_from_base: &Isometry3<f64>,
     q: &[f64],
+    gripper_opening_m: Option<f64>,
 ) -> RobotMask {
     let shapes = parts(
         robot,
         world_from_base,
         q,
-        Shapes::All,
+        Shapes::All { gripper_opening_m },
         SELF_FILTER_INFLATION_M,
         LINK_COLOR,
     );

@@ -48,7 +48,9 @@ fn the_self_filter_removes_the_arm_and_nothing_the_scene_shows_without_it() {
         &robot,
         &base,
         &REACHING,
-        Shapes::All,
+        Shapes::All {
+            gripper_opening_m: None,
+        },
         0.0,
         LINK_COLOR,
     ));
@@ -60,7 +62,7 @@ fn the_self_filter_removes_the_arm_and_nothing_the_scene_shows_without_it() {
     assert!(arm_pixels > 2000, "the arm covers {arm_pixels} pixels");
 
     let unfiltered = seen.clone();
-    let mask = arm::self_filter(&mut seen, &robot, &base, &REACHING);
+    let mask = arm::self_filter(&mut seen, &robot, &base, &REACHING, None);
     // Every reading left is one the scene shows without the arm: no part of the arm is left.
     let left_of_arm = (0..seen.depth.len())
         .filter(|&i| seen.depth[i] != 0.0 && seen.depth[i] != bare.depth[i])
@@ -96,7 +98,10 @@ fn the_self_filter_removes_the_arm_and_nothing_the_scene_shows_without_it() {
 fn the_fingers_are_left_out_for_a_caller_that_draws_them_itself() {
     let robot = Robot::ur5e();
     let base = Isometry3::identity();
-    let all = arm::parts(&robot, &base, &REACHING, Shapes::All, 0.0, LINK_COLOR);
+    let open = Shapes::All {
+        gripper_opening_m: None,
+    };
+    let all = arm::parts(&robot, &base, &REACHING, open, 0.0, LINK_COLOR);
     let chain = arm::parts(&robot, &base, &REACHING, Shapes::ChainOnly, 0.0, LINK_COLOR);
     let fingers = robot
         .collision()
@@ -115,4 +120,55 @@ fn the_fingers_are_left_out_for_a_caller_that_draws_them_itself() {
         .map(|d| (d.pose.translation.vector - tcp).norm())
         .fold(f64::INFINITY, f64::min);
     assert!(nearest < 0.15, "nearest part {nearest} m from the TCP");
+}
+
+/// The hand closed on something 2 cm wide: its fingers drawn where they really are.
+fn closed_hand_scene(robot: &Robot, base: &Isometry3<f64>, opening: f64) -> Vec<Drawable> {
+    let closed = Shapes::All {
+        gripper_opening_m: Some(opening),
+    };
+    let mut parts = vec![block()];
+    parts.extend(arm::parts(robot, base, &REACHING, closed, 0.0, LINK_COLOR));
+    parts
+}
+
+#[test]
+fn the_self_filter_places_the_fingers_at_the_measured_opening() {
+    let robot = Robot::ur5e();
+    // Looking at the hand from close by, so the fingers cover many pixels.
+    let tcp = robot.fk(&REACHING).translation.vector;
+    let camera = Camera::d435i_like(
+        [tcp.x + 0.35, tcp.y + 0.25, tcp.z + 0.1],
+        [tcp.x, tcp.y, tcp.z],
+    );
+    let base = Isometry3::identity();
+    let opening = 0.02;
+    let seen = render(
+        &camera,
+        &[table()],
+        &closed_hand_scene(&robot, &base, opening),
+        &look(),
+        None,
+    );
+    let left = |gripper_opening_m: Option<f64>| {
+        let mut filtered = seen.clone();
+        let mask = arm::self_filter(&mut filtered, &robot, &base, &REACHING, gripper_opening_m);
+        let bare = render(&camera, &[table()], &[block()], &look(), None);
+        let left = (0..filtered.depth.len())
+            .filter(|&i| filtered.depth[i] != 0.0 && filtered.depth[i] != bare.depth[i])
+            .count();
+        (left, mask.removed)
+    };
+    let (left_measured, _) = left(Some(opening));
+    assert_eq!(
+        left_measured, 0,
+        "finger readings left at the measured opening"
+    );
+    // Assumed fully open, the filter misses the closed fingers' inner halves: the failure
+    // that put a drawer's pull inside its own fingers.
+    let (left_open, _) = left(None);
+    assert!(
+        left_open > 100,
+        "only {left_open} finger readings left with the fingers assumed open"
+    );
 }

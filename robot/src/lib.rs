@@ -27,7 +27,7 @@ pub use trex_geometry::{SeededRng, XorShift64};
 
 pub use error::{IkError, RobotError};
 pub use ik::{IkOptions, IkSolution};
-pub use model::{CollisionShape, LinkCollision, Robot};
+pub use model::{CollisionShape, FingerTravel, LinkCollision, Robot};
 pub use ur::{UrParams, dh_fk, dh_fk_ur5e};
 
 /// The bundled UR5e + parallel gripper URDF (`robot/assets/ur5e.urdf`), compiled in.

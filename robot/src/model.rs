@@ -54,6 +54,44 @@ pub struct LinkCollision {
     /// gripper finger at full opening): where the shape really is depends on a joint the
     /// chain does not know. `None` for shapes the chain alone places.
     pub frozen_joint: Option<String>,
+    /// Set when that joint is a parallel gripper's finger: how the shape moves with the
+    /// gripper's opening (see [`LinkCollision::origin_at_opening`]).
+    pub finger: Option<FingerTravel>,
+}
+
+/// How a finger of a parallel-jaw gripper moves: along a prismatic joint whose 0 is fully
+/// open and whose upper limit closes the finger onto the gripper's axis (the bundled URDF's
+/// convention, and the usual one for a parallel gripper with mimicked fingers). Each finger
+/// then travels half of what the opening closes: at opening `w` the joint is at
+/// `upper − w / 2`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FingerTravel {
+    /// The direction the finger closes in, in the shape's chain frame (unit).
+    pub closing: Vector3<f64>,
+    /// The joint's upper limit, metres: the travel from fully open to closed.
+    pub upper: f64,
+}
+
+impl FingerTravel {
+    /// The opening at which the finger's joint is at 0, metres.
+    pub fn full_opening(&self) -> f64 {
+        2.0 * self.upper
+    }
+}
+
+impl LinkCollision {
+    /// The shape's frame in its chain frame with the gripper's pads `opening_m` apart
+    /// (clamped to the finger's travel). A shape that is not on a finger, or no opening
+    /// given, stays where [`LinkCollision::origin`] puts it (a finger fully open).
+    pub fn origin_at_opening(&self, opening_m: Option<f64>) -> Isometry3<f64> {
+        match (&self.finger, opening_m) {
+            (Some(f), Some(w)) if w.is_finite() => {
+                let q = (f.upper - w / 2.0).clamp(0.0, f.upper);
+                Translation3::from(f.closing * q) * self.origin
+            }
+            _ => self.origin,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -609,11 +647,11 @@ impl<'a> Tree<'a> {
     ) -> (Vec<LinkCollision>, Vec<String>) {
         let mut out = Vec::new();
         let mut meshes = Vec::new();
-        // (link, chain index, link frame in that chain frame, the frozen joint above it),
-        // depth-first; `new` checked that the links form a tree, so this terminates.
-        let mut stack: Vec<(&str, usize, Isometry3<f64>, Option<&str>)> =
-            vec![(base, 0usize, Isometry3::identity(), None)];
-        while let Some((link, ci, frame, frozen_joint)) = stack.pop() {
+        // (link, chain index, link frame in that chain frame, the frozen joint above it, and
+        // how it moves if it is a finger), depth-first; `new` checked that the links form a
+        // tree, so this terminates.
+        let mut stack: Vec<Frozen> = vec![(base, 0usize, Isometry3::identity(), None, None)];
+        while let Some((link, ci, frame, frozen_joint, finger)) = stack.pop() {
             let urdf_link = &self.urdf.links[self.links[link]];
             for c in &urdf_link.collision {
                 match shape(&c.geometry) {
@@ -623,6 +661,7 @@ impl<'a> Tree<'a> {
                         origin: frame * pose(&c.origin),
                         shape: s,
                         frozen_joint: frozen_joint.map(str::to_string),
+                        finger: finger.clone(),
                     }),
                     None => meshes.push(link.to_string()),
                 }
@@ -631,20 +670,16 @@ impl<'a> Tree<'a> {
                 let joint = &self.urdf.joints[j];
                 let child = joint.child.link.as_str();
                 match chain_index_of.get(&j) {
-                    Some(&k) => stack.push((child, k, Isometry3::identity(), None)),
+                    Some(&k) => stack.push((child, k, Isometry3::identity(), None, None)),
                     None => {
+                        let at_joint = frame * pose(&joint.origin);
                         let moves = !matches!(joint.joint_type, urdf_rs::JointType::Fixed);
-                        let above = if moves {
-                            Some(joint.name.as_str())
+                        let (above, finger) = if moves {
+                            (Some(joint.name.as_str()), finger_travel(joint, &at_joint))
                         } else {
-                            frozen_joint
+                            (frozen_joint, finger.clone())
                         };
-                        stack.push((
-                            child,
-                            ci,
-                            frame * pose(&joint.origin) * frozen(joint),
-                            above,
-                        ));
+                        stack.push((child, ci, at_joint * frozen(joint), above, finger));
                     }
                 }
             }
@@ -652,6 +687,28 @@ impl<'a> Tree<'a> {
         meshes.dedup();
         (out, meshes)
     }
+}
+
+/// A link below `base` waiting to be visited by `Robot::collisions`.
+type Frozen<'a> = (
+    &'a str,
+    usize,
+    Isometry3<f64>,
+    Option<&'a str>,
+    Option<FingerTravel>,
+);
+
+/// How an off-chain joint whose frame sits at `at_joint` (in its chain frame) moves a
+/// finger, if it is a parallel gripper's finger joint: prismatic, from 0 to a positive upper
+/// limit (see [`FingerTravel`]).
+fn finger_travel(joint: &urdf_rs::Joint, at_joint: &Isometry3<f64>) -> Option<FingerTravel> {
+    let (lo, hi) = (joint.limit.lower, joint.limit.upper);
+    let finger = joint.joint_type == urdf_rs::JointType::Prismatic && lo == 0.0 && hi > 0.0;
+    let axis = joint_axis(joint).ok()?;
+    (finger && hi.is_finite()).then(|| FingerTravel {
+        closing: at_joint.rotation * axis.into_inner(),
+        upper: hi,
+    })
 }
 
 /// The motion of a joint that is not on the chain: frozen at the position nearest 0.

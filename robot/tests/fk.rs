@@ -160,6 +160,38 @@ fn collision_shapes_cover_every_link_and_ride_on_the_right_frames() {
         // Inner faces 0.0425 m from the axis: the 0.085 m opening.
         assert!((local.y.abs() - half_extents.y - 0.0425).abs() < 1e-9);
     }
+    // At a measured opening the fingers close symmetrically: their inner faces that far
+    // apart, the centres still 0.01 m behind the TCP; no opening given is fully open.
+    for opening in [0.0, 0.02, 0.085] {
+        let mut faces = Vec::new();
+        for c in robot.collision().iter().filter(|c| c.finger.is_some()) {
+            let centre = (frames[c.chain_index] * c.origin_at_opening(Some(opening)))
+                .translation
+                .vector;
+            let local = tcp.inverse_transform_point(&centre.into());
+            let CollisionShape::Box { half_extents } = c.shape else {
+                panic!("finger is a box")
+            };
+            faces.push(local.y.abs() - half_extents.y);
+            assert!((local.z + 0.01).abs() < 1e-9, "{local:?}");
+            assert_eq!(c.origin_at_opening(None), c.origin);
+        }
+        assert_eq!(faces.len(), 2, "two fingers at opening {opening}");
+        for face in faces {
+            assert!(
+                (face - opening / 2.0).abs() < 1e-9,
+                "face {face} at {opening}"
+            );
+        }
+    }
+    // The palm is not a finger: it stays put.
+    assert!(
+        robot
+            .collision()
+            .iter()
+            .filter(|c| c.link == "gripper_base_link")
+            .all(|c| c.finger.is_none() && c.origin_at_opening(Some(0.0)) == c.origin)
+    );
     // The upper-arm tube spans shoulder to elbow.
     let tube = robot
         .collision()

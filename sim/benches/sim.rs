@@ -59,7 +59,9 @@ fn main() {
                 .map(|_| {
                     let mut f = frame.clone();
                     let t = Instant::now();
-                    std::hint::black_box(trex_render::arm::self_filter(&mut f, &robot, &base, &q));
+                    std::hint::black_box(trex_render::arm::self_filter(
+                        &mut f, &robot, &base, &q, None,
+                    ));
                     t.elapsed().as_secs_f64() * 1e3
                 })
                 .collect(),

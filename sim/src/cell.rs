@@ -342,6 +342,7 @@ impl trex_cell::Robot for SimRobot {
             q: inner.q.clone(),
             time_s: inner.world.time(),
             held: inner.world.held().map(str::to_string),
+            gripper_opening_m: Some(inner.world.gripper_opening()),
         }
     }
 
@@ -387,12 +388,9 @@ impl trex_cell::Camera for SimCamera {
     fn observe(&mut self) -> Result<(Frame, f64), CameraError> {
         let mut inner = self.inner.borrow_mut();
         let inner = &mut *inner;
-        // The objects only: drawn with the arm and the hand, a grasp stage's closed fingers
-        // stay in the depth, because the self filter places the fingers at full opening (it
-        // does not know the gripper's opening yet) and the solver then starts the pull of a
-        // drawer inside its own fingers (open-drawer fell to 1/3 on seeds 1–3). The film
-        // (`SimCell::film`) shows the arm and the hand.
-        let drawables = inner.world.drawables(false);
+        // The camera sees the arm and the hand as they are, as a real camera would (the
+        // self filter, told the gripper's opening, cuts them out again).
+        let drawables = inner.seen();
         let noise = inner
             .noise
             .as_mut()

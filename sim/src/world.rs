@@ -438,6 +438,11 @@ impl World {
         released
     }
 
+    /// The opening between the pads now, metres.
+    pub fn gripper_opening(&self) -> f64 {
+        self.gripper.opening
+    }
+
     /// The name of the object the gripper holds, if any.
     pub fn held(&self) -> Option<&str> {
         self.gripper

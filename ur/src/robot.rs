@@ -229,6 +229,8 @@ pub struct UrRobot {
     target: [f64; 6],
     seq: i32,
     gripper: Box<dyn Gripper>,
+    /// The opening the gripper last reported at the end of a motion (none before the first).
+    opening_m: Option<f64>,
     latched: Option<Latched>,
     /// The speed scaling last reported in a notice.
     scaling: f64,
@@ -275,6 +277,7 @@ impl UrRobot {
             status,
             seq: 0,
             gripper: Box::new(NoGripper),
+            opening_m: None,
             latched: None,
             program: script::control_program(period_s),
             config,
@@ -434,6 +437,9 @@ impl UrRobot {
                     .gripper
                     .motion()
                     .map_err(|e| RobotError::Disconnected(e.to_string()))?;
+                if let Motion::Stalled { width_m } | Motion::Reached { width_m } = m {
+                    self.opening_m = Some(width_m);
+                }
                 if m != Motion::Moving {
                     return Ok(m);
                 }
@@ -488,6 +494,7 @@ impl Robot for UrRobot {
             q: self.status.q.to_vec(),
             time_s: self.time(),
             held: None,
+            gripper_opening_m: self.opening_m,
         }
     }
 
