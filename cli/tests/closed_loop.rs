@@ -181,6 +181,37 @@ fn the_drawer_policy_opens_a_shut_drawer_and_leaves_an_open_one() {
     assert!(!has(&seen, "grasped"), "{seen:#?}");
 }
 
+/// Seed 6268 puts the drawer where the hand, 8 cm in front of the handle, hides its left
+/// part from the camera when the grasp stage looks again: the orange that shows is centred
+/// 28 mm off, and grasping there turned the pull 11° off the slide (`keep_facing` failed).
+#[test]
+fn a_handle_the_hand_partly_hides_keeps_where_it_was_seen_and_the_drawer_opens() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (run, report) = demo(tmp.path(), &["open-drawer", "--seed", "6268", "--no-anim"]);
+    let seen = events(&report);
+    assert!(run.status.success(), "{}\n{seen:#?}", stdout(&run));
+    assert!(
+        has(
+            &seen,
+            "grasp drawer handle: orange drawer partly hidden by the arm"
+        ),
+        "{seen:#?}"
+    );
+    // The first look, before the arm moves, extracts all three objects the plan names — the
+    // pull's "orange handle" too, which no stage reads before the hand holds the handle.
+    let objects: Vec<String> = report["extractions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["objects"][0].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(
+        objects[..3],
+        ["orange drawer", "green cabinet", "orange handle"],
+        "{objects:?}"
+    );
+}
+
 #[test]
 fn a_plan_with_policies_is_refused_open_loop_naming_the_stage() {
     let tmp = tempfile::tempdir().unwrap();

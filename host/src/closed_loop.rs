@@ -371,6 +371,8 @@ impl Run<'_, '_> {
         let mut visits: BTreeMap<(usize, Option<String>), usize> = BTreeMap::new();
         let mut retries = self.lp.options.retries;
         let mut cursor = Cursor::new();
+        sync(&mut self.state, self.lp.robot, robot);
+        self.first_look(robot, camera);
         while !cursor.done(plan) {
             let i = cursor.index();
             let name = plan.stages[i].name.clone();
@@ -506,8 +508,9 @@ impl Run<'_, '_> {
         self.event(time, stage, format!("recovering: back to stage '{to}'"));
     }
 
-    /// The newest frame with the arm's own body cut out of its depth at the joints measured
-    /// now (`trex_render::arm::self_filter`): the camera sees the arm, and neither a tool nor
+    /// The newest frame with the arm's own body cut out of its depth at the joints and the
+    /// gripper opening measured now (`trex_render::arm::self_filter`): the camera sees the
+    /// arm, and neither a tool nor
     /// the collision world may take it for an object. The loop's world is the robot's base
     /// frame (see [`ClosedLoop::run`]).
     fn observe(
@@ -516,9 +519,15 @@ impl Run<'_, '_> {
         camera: &mut dyn Camera,
     ) -> Result<(Frame, RobotMask), trex_cell::CameraError> {
         let (mut frame, _) = camera.observe()?;
-        let q = robot.state().q;
-        let mask = if q.len() == self.lp.robot.dof() {
-            trex_render::arm::self_filter(&mut frame, self.lp.robot, &Isometry3::identity(), &q)
+        let state = robot.state();
+        let mask = if state.q.len() == self.lp.robot.dof() {
+            trex_render::arm::self_filter(
+                &mut frame,
+                self.lp.robot,
+                &Isometry3::identity(),
+                &state.q,
+                state.gripper_opening_m,
+            )
         } else {
             RobotMask {
                 mask: Vec::new(),
@@ -532,15 +541,16 @@ impl Run<'_, '_> {
     /// into the state. Not extracted again: an object the plan says not to track, once known,
     /// and the object in the hand (it travels with the hand; the ticks watch it for slips).
     /// An object known from before that this frame does not show (the arm hides it) keeps
-    /// where it was last seen, saying so; one never seen fails the stage.
+    /// where it was last seen, saying so, and so does one the arm hides part of (see
+    /// [`Run::keep_where_hidden`]); one never seen fails the stage.
     fn boundary(
         &mut self,
         stage: &Stage,
         robot: &dyn Robot,
         camera: &mut dyn Camera,
     ) -> Option<Frame> {
-        let frame = match self.observe(robot, camera) {
-            Ok((frame, _)) => frame,
+        let (frame, mask) = match self.observe(robot, camera) {
+            Ok(seen) => seen,
             Err(e) => {
                 self.fail(
                     Phase::Extraction,
@@ -614,16 +624,86 @@ impl Run<'_, '_> {
             }
         }
         self.out.extraction_s += started.elapsed().as_secs_f64();
-        let fresh = match Reps::from_json(&Value::Array(results.clone())) {
-            Ok(reps) => reps,
-            Err(e) => {
-                self.fail(
-                    Phase::Extraction,
-                    format!("the representations cannot be read: {e}"),
-                );
-                return None;
-            }
+        let now = robot.state();
+        let seen = Looked {
+            frame: &frame,
+            mask: &mask,
+            robot: &now,
         };
+        if let Err(e) = self.absorb(stage, results, now.time_s, Some(seen)) {
+            self.fail(
+                Phase::Extraction,
+                format!("the representations cannot be read: {e}"),
+            );
+            return None;
+        }
+        Some(frame)
+    }
+
+    /// Before the first stage, every object the plan names (outside a repeat's `{item}`) is
+    /// looked at in the first frame, before the arm has gone near anything: an object that a
+    /// later stage reads first may by then be under the hand (a drawer's handle the hand
+    /// already holds when the pull starts). An object this frame does not show is left for
+    /// its own stage to find; the stages re-extract what they track as before.
+    fn first_look(&mut self, robot: &dyn Robot, camera: &mut dyn Camera) {
+        let plan = self.plan;
+        let mut choices: Vec<trex_plan::ToolChoice> = Vec::new();
+        for t in plan.stages.iter().flat_map(|s| &s.tools) {
+            if !t.object.contains(trex_policy::ITEM)
+                && !choices.iter().any(|c| c.object == t.object)
+            {
+                choices.push(t.clone());
+            }
+        }
+        let Some(first) = plan.stages.first() else {
+            return;
+        };
+        // No frame: the first stage's boundary says so.
+        let Ok((frame, _)) = self.observe(robot, camera) else {
+            return;
+        };
+        let started = Instant::now();
+        let mut results = Vec::new();
+        for choice in &choices {
+            let (seen, error) = perceive(
+                self.lp.registry,
+                std::iter::once(choice),
+                &self.plan.instruction,
+                &frame,
+                &mut self.out.extractions,
+            );
+            match error {
+                None => results.extend(seen),
+                Some(_) => {
+                    let time = self.state.time;
+                    self.event(
+                        time,
+                        &first.name,
+                        format!(
+                            "{} not seen in the first frame: its stage will look",
+                            choice.object
+                        ),
+                    );
+                }
+            }
+        }
+        self.out.extraction_s += started.elapsed().as_secs_f64();
+        let now = robot.state().time_s;
+        // Results the tools returned always read (the boundary checks the same way); one
+        // that does not is the boundary's to report, when its stage extracts it again.
+        let _ = self.absorb(first, results, now, None);
+    }
+
+    /// Merges extraction `results` made at `now` into the state and the run's record; `seen`
+    /// is the frame they came from when the arm may be in it.
+    fn absorb(
+        &mut self,
+        stage: &Stage,
+        results: Vec<Value>,
+        now: f64,
+        seen: Option<Looked>,
+    ) -> Result<(), String> {
+        let fresh = Reps::from_json(&Value::Array(results.clone())).map_err(|e| e.to_string())?;
         for result in &results {
             if let (Some(tool), Some(objects)) =
                 (result["tool"].as_str(), result["objects"].as_object())
@@ -633,7 +713,6 @@ impl Run<'_, '_> {
                 }
             }
         }
-        let now = robot.state().time_s;
         self.out
             .representation_times
             .extend(std::iter::repeat_n(now, results.len()));
@@ -642,8 +721,61 @@ impl Run<'_, '_> {
         reanchor_held(&mut self.state, &ee);
         let mut fresh = fresh;
         self.keep_where_put(stage, &mut fresh);
+        if let Some(seen) = seen {
+            self.keep_where_hidden(stage, seen, &mut fresh);
+        }
         self.state.reps.0.extend(fresh.0);
-        Some(frame)
+        Ok(())
+    }
+
+    /// An object the arm now partly hides (the hand in front of the handle it is about to
+    /// grasp) is only partly seen: the tool's answer is the centre of the part that shows,
+    /// off by up to half the object. When nothing says it moved — its last-seen centre is
+    /// hidden, or a surface is still there at the depth it was — it keeps where it was last
+    /// seen. It is where it is seen when the arm is not near it (its view is whole), when the
+    /// last-seen centre now shows something deeper (it is gone from there), or when the
+    /// robot's body stands where it was (the hand pushed it). The ticks that track it see it
+    /// again once the hand has moved on.
+    fn keep_where_hidden(&mut self, stage: &Stage, seen: Looked, fresh: &mut Reps) {
+        let body = trex_render::arm::parts(
+            self.lp.robot,
+            &Isometry3::identity(),
+            &seen.robot.q,
+            trex_render::arm::Shapes::All {
+                gripper_opening_m: seen.robot.gripper_opening_m,
+            },
+            0.0,
+            trex_render::arm::LINK_COLOR,
+        );
+        let occupied = |p: &Point3<f64>| body.iter().any(|d| d.shape.contains_point(&d.pose, p));
+        let kept: Vec<(String, f64)> = fresh
+            .0
+            .iter()
+            .filter_map(|(object, rep)| {
+                let last = self.state.reps.get(object).and_then(centroid)?;
+                let off = (centroid(rep)? - last).norm();
+                let still_there = hidden(seen.frame, seen.mask, &last)
+                    || surface_at(seen.frame, &last).is_some_and(|z| z.abs() <= HIDDEN_MARGIN_M);
+                let partly_hidden = off > 0.0
+                    && near_the_arm(seen.frame, seen.mask, &last, PARTLY_HIDDEN_RADIUS_M)
+                    && still_there
+                    && !occupied(&last);
+                partly_hidden.then(|| (object.clone(), off))
+            })
+            .collect();
+        for (object, off) in kept {
+            fresh.0.remove(&object);
+            let time = self.state.time;
+            self.event(
+                time,
+                &stage.name,
+                format!(
+                    "{object} partly hidden by the arm (the part that shows is centred {:.0} mm \
+                     away): as last seen",
+                    off * 1e3
+                ),
+            );
+        }
     }
 
     /// How far `seen` is from where the hand put `object`, if the hand put it down (and both
@@ -1114,18 +1246,24 @@ const HIDDEN_MARGIN_M: f64 = 0.02;
 /// reading there counts as not hidden).
 fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
     // Behind the camera: nothing can be in front of it.
-    let Some((u, v, z)) = frame.project(at) else {
+    let Some((u, v, _)) = frame.project(at) else {
         return false;
     };
-    let (w, h) = (i64::from(frame.width), i64::from(frame.height));
     let (u, v) = (u.round() as i64, v.round() as i64);
     let robot_pixels = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
         .filter(|&(x, y)| arm.at(x, y, frame.width))
         .count();
-    if robot_pixels > 12 {
-        return true;
-    }
+    robot_pixels > 12 || surface_at(frame, at).is_some_and(|dz| dz < -HIDDEN_MARGIN_M)
+}
+
+/// How much nearer (negative) or deeper the surface the camera sees at world point `at` is
+/// than `at`, metres: the median of the 5×5 depth readings about its pixel (`None` without a
+/// reading there, or behind the camera).
+fn surface_at(frame: &Frame, at: &Point3<f64>) -> Option<f64> {
+    let (u, v, z) = frame.project(at)?;
+    let (w, h) = (i64::from(frame.width), i64::from(frame.height));
+    let (u, v) = (u.round() as i64, v.round() as i64);
     let mut depths: Vec<f32> = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
         .filter(|&(x, y)| (0..w).contains(&x) && (0..h).contains(&y))
@@ -1133,10 +1271,40 @@ fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
         .filter(|d| *d > 0.0)
         .collect();
     if depths.is_empty() {
-        return false;
+        return None;
     }
     depths.sort_by(f32::total_cmp);
-    f64::from(depths[depths.len() / 2]) < z - HIDDEN_MARGIN_M
+    Some(f64::from(depths[depths.len() / 2]) - z)
+}
+
+/// Within this of an object's last-seen centre, the arm in the image may hide part of it
+/// (half the longest bundled handle, and a little).
+const PARTLY_HIDDEN_RADIUS_M: f64 = 0.06;
+
+/// Whether the self filter took any pixel within `radius_m` (at its depth) of world point
+/// `at` for the robot: the arm is near enough in the image to hide part of what is there.
+fn near_the_arm(frame: &Frame, arm: &RobotMask, at: &Point3<f64>, radius_m: f64) -> bool {
+    let Some((u, v, z)) = frame.project(at) else {
+        return false;
+    };
+    let r = (frame.intrinsics.fx * radius_m / z).ceil();
+    if !r.is_finite() || r > f64::from(frame.width.max(frame.height)) {
+        return false;
+    }
+    let (u, v, r) = (u.round() as i64, v.round() as i64, r as i64);
+    (-r..=r)
+        .flat_map(|dv| (-r..=r).map(move |du| (du, dv)))
+        .filter(|(du, dv)| du * du + dv * dv <= r * r)
+        .any(|(du, dv)| arm.at(u + du, v + dv, frame.width))
+}
+
+/// A boundary's frame, what of it the self filter took for the robot, and the robot's state
+/// when it was taken.
+#[derive(Clone, Copy)]
+struct Looked<'a> {
+    frame: &'a Frame,
+    mask: &'a RobotMask,
+    robot: &'a trex_cell::RobotState,
 }
 
 /// The state's joints and clock from the robot, and a waypoint there as the safety check's

@@ -813,11 +813,23 @@ impl SimSetup {
             scene.camera.depth_noise_m,
             &mut noise_rng as &mut dyn SeededRng,
         ));
-        // The objects only, as the cell's camera sees them (see `SimCamera::observe`); the
-        // self filter runs on every frame all the same, as on a real camera's.
-        let mut frame = render(&camera, &scene.table, &world.drawables(false), noise);
-        let _arm =
-            trex_render::arm::self_filter(&mut frame, &robot, &Isometry3::identity(), &start);
+        // The camera sees the arm at its start, as a real camera would; the self filter cuts
+        // it out of the depth (the hand open, as the world starts it) before anything
+        // perceives.
+        let mut parts = world.drawables(true);
+        parts.extend(trex_sim::render::arm(
+            &robot,
+            &Isometry3::identity(),
+            &start,
+        ));
+        let mut frame = render(&camera, &scene.table, &parts, noise);
+        let _arm = trex_render::arm::self_filter(
+            &mut frame,
+            &robot,
+            &Isometry3::identity(),
+            &start,
+            Some(world.gripper_opening()),
+        );
         Ok(SimSetup {
             scene,
             robot,
