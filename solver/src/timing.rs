@@ -601,15 +601,22 @@ fn reachability_durations(
     let h: Vec<f64> = (0..n)
         .map(|i| {
             let speed = x[i].sqrt() + x[i + 1].sqrt();
+            // Rest to rest at the path acceleration the joints allow, no faster than the
+            // speed either end allows: never slower than that, however slowly the ends pass.
+            let a = (0..dof)
+                .filter(|&j| chords[i][j].abs() > 1e-12)
+                .map(|j| limits.acceleration[j] / chords[i][j].abs())
+                .fold(f64::INFINITY, f64::min);
+            let top = constraints[i].x_max.min(constraints[i + 1].x_max).sqrt();
+            let rest_to_rest = rest_to_rest_s(ds[i], a, top);
+            // u constant over a segment whose ends both pass almost at rest is almost no
+            // motion at all: 2 ds / speed grows without bound as the speeds go to 0 (a
+            // corner that must be passed at 1e-7 rad/s gave a 1.4e6 s segment, and the spline
+            // through it a knot at 8797 rad).
             let h = if speed > 1e-9 {
-                2.0 * ds[i] / speed
+                (2.0 * ds[i] / speed).min(rest_to_rest)
             } else {
-                // Both ends at rest: rest to rest at the path acceleration the joints allow.
-                let a = (0..dof)
-                    .filter(|&j| chords[i][j].abs() > 1e-12)
-                    .map(|j| limits.acceleration[j] / chords[i][j].abs())
-                    .fold(f64::INFINITY, f64::min);
-                2.0 * (ds[i] / a).sqrt()
+                rest_to_rest
             };
             h.max(min_h[i])
         })
@@ -625,6 +632,17 @@ fn reachability_durations(
         .collect();
     let speeds: Vec<f64> = x.iter().map(|v| v.sqrt()).collect();
     filtered_durations(&s, &speeds, &h, width)
+}
+
+/// The least time to travel `ds` from rest to rest at acceleration `a` and speed `top` at
+/// most (a triangle, or a trapezoid when `top` caps it).
+fn rest_to_rest_s(ds: f64, a: f64, top: f64) -> f64 {
+    let triangle = 2.0 * (ds / a).sqrt();
+    if top.is_finite() && top > 0.0 && top * top < ds * a {
+        ds / top + top / a
+    } else {
+        triangle
+    }
 }
 
 /// The path parameter's motion as reachability analysis gives it — s(t) through the samples
@@ -1161,6 +1179,176 @@ mod tests {
         assert_eq!(still.duration(), 0.0);
         assert!(time_path(&[], &JointState::at_rest(&[0.0, 0.0]), &l).is_err());
         assert!(time_path(&[vec![1.0, 0.0]], &JointState::at_rest(&[0.0, 0.0]), &l).is_err());
+    }
+
+    /// A path the solver planned (close-laptop, seed 6264): the forward pass must all but stop
+    /// at the corner before the last sample (ṡ ≈ 7e-8 there), and the last segment, timed as
+    /// 2 ds / speed, took 1.4e6 s; the spline through it put a knot at 8797 rad.
+    #[test]
+    // The recorded path starts at the UR home, whose joints print as π/2 in full.
+    #[allow(clippy::approx_constant)]
+    fn a_segment_passed_almost_at_rest_takes_no_longer_than_rest_to_rest() {
+        let path: Vec<Vec<f64>> = [
+            [
+                0.0,
+                -1.5707963267948966,
+                1.5707963267948966,
+                -1.5707963267948966,
+                -1.5707963267948966,
+                0.0,
+            ],
+            [
+                0.018475895996377743,
+                -1.6008670130563953,
+                1.6169213547379269,
+                -1.5884451206993315,
+                -1.5707963268065204,
+                0.11639331650913816,
+            ],
+            [
+                0.027491457002730268,
+                -1.6311688611058053,
+                1.6635287446972875,
+                -1.6059781171461753,
+                -1.570796326817447,
+                0.2227561011137535,
+            ],
+            [
+                0.01758365266438709,
+                -1.6619310182956968,
+                1.7110993803399768,
+                -1.6232784451966291,
+                -1.570796326826998,
+                0.3090548356692545,
+            ],
+            [
+                -0.002766074637431028,
+                -1.6931158954368737,
+                1.7593481127140884,
+                -1.64022640746938,
+                -1.5707963268345508,
+                0.38431967620627794,
+            ],
+            [
+                -0.025081465404637217,
+                -1.724682606075801,
+                1.8079897107016756,
+                -1.6567021489410818,
+                -1.5707963268395597,
+                0.4575495708164916,
+            ],
+            [
+                -0.04931246678427998,
+                -1.756588064592305,
+                1.8567417672661357,
+                -1.6725876021777202,
+                -1.5707963268415805,
+                0.5288511553168352,
+            ],
+            [
+                -0.07541408221460075,
+                -1.7887874679089362,
+                1.9053260352709425,
+                -1.6877678831536977,
+                -1.5707963268402856,
+                0.5983267115489896,
+            ],
+            [
+                -0.10334501116446697,
+                -1.8212343036575631,
+                1.953468327019852,
+                -1.702132395818301,
+                -1.5707963268354732,
+                0.6660756179099406,
+            ],
+            [
+                -0.1330661818569021,
+                -1.8538800017156525,
+                2.000897393461714,
+                -1.7155761759847432,
+                -1.5707963268270808,
+                0.7321961159555344,
+            ],
+            [
+                -0.1645390627266186,
+                -1.8866733407472753,
+                2.04734326515238,
+                -1.7280026118047889,
+                -1.5707963268151823,
+                0.7967872258769028,
+            ],
+            [
+                -0.1977238943641539,
+                -1.9195597105144702,
+                2.0925353289909387,
+                -1.7393303027949356,
+                -1.5707963267999878,
+                0.8599505972791686,
+            ],
+            [
+                -0.2325780136689697,
+                -1.9524802879544592,
+                2.1362004266915773,
+                -1.7495164747383745,
+                -1.5707963267818335,
+                0.9217921670039253,
+            ],
+            [
+                -0.26905439618448923,
+                -1.9853708915445099,
+                2.178061230420537,
+                -1.7591544047925365,
+                -1.5707963267611702,
+                0.9825243049343984,
+            ],
+            [
+                -0.2981674934652284,
+                -2.0086600386724087,
+                2.209050349237057,
+                -1.7761866292794832,
+                -1.570796326738544,
+                1.0480237812776927,
+            ],
+            [
+                -0.30226067161170894,
+                -1.980784856694196,
+                2.217701666410897,
+                -1.808560175222182,
+                -1.570796326714574,
+                1.1241711225519135,
+            ],
+            [
+                -0.29384589819238727,
+                -1.9373781227817348,
+                2.2151852796798788,
+                -1.848603483886416,
+                -1.5707963266899236,
+                1.2056422320991524,
+            ],
+        ]
+        .iter()
+        .map(|p| p.to_vec())
+        .collect();
+        let l = MotionLimits::for_robot(&Robot::ur5e(), &MotionConfig::default()).unwrap();
+        let timed = time_path(&path, &JointState::at_rest(&path[0]), &l).unwrap();
+        within(&timed, &l);
+        assert!(timed.duration() < 3.0, "{} s", timed.duration());
+        // Every knot, the free ones too, stays between the path's own extremes (and a little).
+        for j in 0..6 {
+            let (lo, hi) = path
+                .iter()
+                .map(|q| q[j])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                });
+            for k in timed.knots() {
+                let q = k.state.q[j];
+                assert!(
+                    q > lo - 0.05 && q < hi + 0.05,
+                    "joint {j} at {q} outside [{lo}, {hi}]"
+                );
+            }
+        }
     }
 
     #[test]
