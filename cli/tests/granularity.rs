@@ -334,6 +334,59 @@ fn fine_and_coarse_agree_on_large_near_objects() {
     assert!(shift < 0.005 && turn < 3.0, "{shift} m, {turn}°");
 }
 
+/// A fine crop (enlarged 4× by `registry.d`'s LocalSubImageExtractor) is made of the full
+/// frame's own pixels: each crop pixel's colour and depth are those of the one full pixel its
+/// ray meets. Interpolated colour with nearest depth gave an object's edge pixels its colour
+/// and the table's depth, and a tool that takes extremes (a box's corners) a box 5 cm too
+/// long.
+#[test]
+fn every_fine_crop_pixel_is_one_full_pixel_colour_and_depth_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = registry(&tmp);
+    let frame = Scene::workbench().render();
+    // Small enough to be enlarged (the hammer's crop is already 256 px long).
+    for object in ["red block", "green block"] {
+        let result = extract(
+            &registry,
+            "LocalSubImageExtractor",
+            &frame,
+            object,
+            Granularity::Coarse,
+        )
+        .expect("the crop");
+        let Representation::SubImage(sub) = camera_rep(&result, object) else {
+            panic!("{object}: not a sub-image");
+        };
+        let crop = trex_host::crop::crop_frame(&frame, sub).expect("a crop frame");
+        let factor = crop.intrinsics.fx / frame.intrinsics.fx;
+        assert!(factor >= 2.0, "{object}: enlarged {factor}×");
+        let mut edge = 0;
+        for y in 0..crop.height {
+            for x in 0..crop.width {
+                let [u, v] = trex_host::crop::full_pixel(&crop, &frame, [x, y]);
+                let (i, j) = (
+                    (y * crop.width + x) as usize,
+                    (v * frame.width + u) as usize,
+                );
+                assert_eq!(
+                    (crop.rgb[3 * i..3 * i + 3].to_vec(), crop.depth[i]),
+                    (frame.rgb[3 * j..3 * j + 3].to_vec(), frame.depth[j]),
+                    "{object}: crop pixel {x},{y} is not full pixel {u},{v}"
+                );
+                // Count the crop pixels on a depth edge of the full frame: the test is about them.
+                let right = (u + 1).min(frame.width - 1);
+                if (frame.depth[j] - frame.depth[(v * frame.width + right) as usize]).abs() > 0.02 {
+                    edge += 1;
+                }
+            }
+        }
+        assert!(
+            edge > 50,
+            "{object}: only {edge} crop pixels on a depth edge"
+        );
+    }
+}
+
 #[test]
 fn a_sub_image_cut_from_a_crop_is_placed_in_the_full_frame() {
     let tmp = tempfile::tempdir().unwrap();

@@ -12,7 +12,8 @@
 //! offset; focal lengths unchanged).
 //!
 //! With `upsample = k` (an integer, default 1: no resampling) the crop is enlarged k times
-//! (bilinear), so that a tool run on it sees a small, far object with k² times the pixels —
+//! (each pixel repeated k × k times: colour is not interpolated, so that every pixel's colour
+//! and the depth the host samples along its ray come from the same real pixel), so that a tool run on it sees a small, far object with k² times the pixels —
 //! what makes the host's fine granularity worth it for tools that work in pixels (a colour
 //! mask's opening and minimum area, a detector's input size). The factor is lowered so that
 //! the result's longer side stays within `max_upsampled_px` (default 512): a large object's
@@ -74,7 +75,7 @@ impl Plugin for SubImageTool {
                 "Segments the object by the colour word in its name (or a configured HSV range: mask, \
                  opening, largest connected component), grows its bounding box by a fixed padding \
                  (and to a minimum size), clips it to the image and crops, optionally enlarging the \
-                 crop by an integer factor (bilinear); returns the crop, its offset and its \
+                 crop by an integer factor (nearest pixel, not interpolated); returns the crop, its offset and its \
                  intrinsics (principal point shifted by the offset, scaled with the crop).",
             )
             // Measured with `cargo bench` (release, 640×480 workbench frame, on a 2-core machine
@@ -177,55 +178,25 @@ impl SubImageTool {
     }
 }
 
-/// The pixels of `roi` (inside the image) enlarged `factor` times by bilinear interpolation,
-/// with the intrinsics of the enlarged pixels. Output pixel `i` looks at the crop's
-/// coordinate `(i + ½)/factor − ½`; samples beyond the image edge take the edge pixel.
-/// Separable, in 8-bit fixed point: each source row is interpolated across once, then the
-/// output rows between two of them.
+/// The pixels of `roi` (inside the image) enlarged `factor` times, each source pixel
+/// repeated `factor × factor` times (nearest neighbour), with the intrinsics of the enlarged
+/// pixels. Not interpolated: the host samples the crop's depth at the nearest full pixel
+/// along each crop pixel's ray (`trex_host::crop`), which is this same source pixel, so every
+/// crop pixel's colour and depth are one real pixel's. Bilinear colour gave an object's edge
+/// pixels its colour with the table's depth behind it: a box tool's extent grew 5 cm.
 fn upsampled(request: &Request<'_>, roi: Roi, factor: u32) -> SubImage {
-    const ONE: u32 = 256;
     let rgb = request.rgb.as_slice();
     let (w, h) = (roi.width * factor, roi.height * factor);
     let k = f64::from(factor);
-    // Per output column (row): the source index on each side and the far one's weight.
-    let taps = |n: u32, start: u32, limit: u32| -> Vec<(usize, usize, u32)> {
-        (0..n)
-            .map(|i| {
-                let x = f64::from(start) + (f64::from(i) + 0.5) / k - 0.5;
-                let x = x.clamp(0.0, f64::from(limit - 1));
-                let x0 = x.floor();
-                let x1 = (x0 + 1.0).min(f64::from(limit - 1));
-                let weight = ((x - x0) * f64::from(ONE)).round() as u32;
-                (x0 as usize, x1 as usize, weight)
-            })
-            .collect()
-    };
-    let columns = taps(w, roi.x, request.width);
-    let rows = taps(h, roi.y, request.height);
     let stride = 3 * request.width as usize;
-    // The source rows the output rows read, interpolated across (values × ONE).
-    let first = rows.first().map_or(0, |r| r.0);
-    let last = rows.last().map_or(0, |r| r.1);
-    let across: Vec<Vec<u32>> = (first..=last)
-        .map(|y| {
-            let row = &rgb[y * stride..(y + 1) * stride];
-            let mut out = Vec::with_capacity(3 * w as usize);
-            for &(x0, x1, t) in &columns {
-                for c in 0..3 {
-                    let (a, b) = (u32::from(row[3 * x0 + c]), u32::from(row[3 * x1 + c]));
-                    out.push(a * (ONE - t) + b * t);
-                }
-            }
-            out
-        })
-        .collect();
     let mut out = Vec::with_capacity(3 * w as usize * h as usize);
-    for &(y0, y1, t) in &rows {
-        let (upper, lower) = (&across[y0 - first], &across[y1 - first]);
-        out.extend(upper.iter().zip(lower).map(|(&a, &b)| {
-            // ≤ 255·ONE², rounded; fits u32 and u8.
-            ((a * (ONE - t) + b * t + ONE * ONE / 2) / (ONE * ONE)) as u8
-        }));
+    for y in 0..h {
+        let source = (roi.y + y / factor) as usize * stride;
+        let row = &rgb[source..source + stride];
+        for x in 0..w {
+            let i = 3 * (roi.x + x / factor) as usize;
+            out.extend_from_slice(&row[i..i + 3]);
+        }
     }
     let full = request.intrinsics;
     SubImage {

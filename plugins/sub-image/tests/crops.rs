@@ -137,7 +137,8 @@ fn an_upsampled_crop_is_the_same_view_with_more_pixels() {
     let scene = Scene::workbench();
     let frame = scene.render();
     let plain = SubImageTool::open(&json!({})).expect("opens");
-    // 3×: every third output pixel (1, 4, 7, …) sits exactly on a source pixel centre.
+    // 3×: output pixel 3x + 1 sits exactly on source pixel x's centre, and its 3 × 3 block
+    // repeats that pixel (not interpolated).
     let tool =
         SubImageTool::open(&json!({"upsample": 3, "max_upsampled_px": 4096})).expect("opens");
     for object in OBJECTS {
@@ -166,10 +167,10 @@ fn an_upsampled_crop_is_the_same_view_with_more_pixels() {
                 "{object}: {v} vs {bv}"
             );
         }
-        for y in 0..base.height {
-            for x in 0..base.width {
-                let i = 3 * ((3 * y + 1) * s.width + 3 * x + 1) as usize;
-                let j = 3 * (y * base.width + x) as usize;
+        for y in 0..s.height {
+            for x in 0..s.width {
+                let i = 3 * (y * s.width + x) as usize;
+                let j = 3 * ((y / 3) * base.width + x / 3) as usize;
                 assert_eq!(s.rgb[i..i + 3], base.rgb[j..j + 3], "{object} at {x},{y}");
             }
         }
