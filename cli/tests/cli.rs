@@ -187,7 +187,8 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
     fs::write(registry.join("notes.txt"), "ignored: not a .toml").unwrap();
 
     let out = trex_host(&registry, &tmp.path().join("h.json"), &["tools", "--json"]);
-    assert!(out.status.success(), "{}", stderr(&out));
+    // What loaded is listed; the skipped files make it bad input.
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
     let json: Value = serde_json::from_str(&stdout(&out)).unwrap();
     let names: Vec<&str> = json["tool_registry"]
         .as_array()
@@ -224,6 +225,29 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
             "{file}: expected '{phrase}' in: {line}"
         );
     }
+
+    // `check` lists every skipped file once, by its path, and counts them apart from the
+    // plugins it checked.
+    let out = trex_host(&registry, &tmp.path().join("h.json"), &["check"]);
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let text = stdout(&out);
+    for (file, _) in expect {
+        let path = registry.join(file.split(':').next().unwrap());
+        let mentions = text.matches(path.to_str().unwrap()).count();
+        assert_eq!(mentions, 1, "{file} mentioned {mentions} times in:\n{text}");
+        assert!(
+            text.lines()
+                .any(|l| l.starts_with(&format!("skipped {}", path.display()))),
+            "{file}: no 'skipped' line in:\n{text}"
+        );
+    }
+    assert!(
+        text.contains(&format!(
+            "1 passed, 0 failed, {} registry files skipped",
+            expect.len()
+        )),
+        "{text}"
+    );
 }
 
 #[test]
@@ -506,4 +530,42 @@ fn a_frame_over_the_pixel_limit_and_an_overlong_object_name_are_refused_briefly(
         "{err:.400}"
     );
     assert!(err.len() < 400, "a {}-byte message", err.len());
+}
+
+#[test]
+fn a_config_typo_names_the_registry_file_and_the_key_when_the_tool_opens() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.d");
+    register(
+        &registry,
+        "center-point.toml",
+        &plugin("trex_center_point"),
+        "min_pixel = 3",
+    );
+    let frame = tmp.path().join("frame");
+    blocks_frame(&frame);
+    for isolation in [&[][..], &["--isolate-all"][..]] {
+        let mut args = isolation.to_vec();
+        args.extend([
+            "extract",
+            "--tool",
+            "CenterPointExtractor",
+            "--frame",
+            frame.to_str().unwrap(),
+            "--objects",
+            "red block",
+        ]);
+        let out = trex_host(&registry, &tmp.path().join("h.json"), &args);
+        assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+        let file = registry.join("center-point.toml");
+        let expected = format!(
+            "opening the tool with the [config] of {} failed: unknown config key 'min_pixel'",
+            file.display()
+        );
+        assert!(
+            stderr(&out).contains(&expected),
+            "{isolation:?}: {}",
+            stderr(&out)
+        );
+    }
 }

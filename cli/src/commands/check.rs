@@ -3,6 +3,7 @@
 
 use crate::Context;
 use anyhow::{Context as _, Result};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -32,16 +33,14 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry_unwarned()?;
     let mut reports = Vec::new();
     let mut chosen = Vec::new();
-    if args.targets.is_empty() {
-        for problem in &registry.problems {
-            reports.push(trex_conformance::Report::crashed(
-                &problem.file.display().to_string(),
-                &problem.file,
-                problem.error.to_string(),
-            ));
-        }
+    // A registry file that did not load has no library to check: listed once, by path (its
+    // reason starts with the file), and a failing test case in the JUnit report.
+    let skipped = if args.targets.is_empty() {
         chosen.extend(registry.tools.iter().map(Target::registered));
-    }
+        registry.problems.as_slice()
+    } else {
+        &[]
+    };
     for target in &args.targets {
         chosen.push(Target::resolve(registry, target)?);
     }
@@ -60,15 +59,30 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
         ));
     }
     let mut stdout = std::io::stdout().lock();
+    for problem in skipped {
+        writeln!(stdout, "skipped {problem}")?;
+    }
     for report in &reports {
         report.write_text(&mut stdout)?;
     }
     if let Some(path) = &args.junit {
-        super::write_atomically(path, trex_conformance::junit_xml(&reports).as_bytes())?;
+        let mut all: Vec<trex_conformance::Report> = skipped
+            .iter()
+            .map(|p| {
+                let file = p.file.display().to_string();
+                trex_conformance::Report::crashed(&file, &p.file, p.error.to_string())
+            })
+            .collect();
+        all.extend(reports.iter().cloned());
+        super::write_atomically(path, trex_conformance::junit_xml(&all).as_bytes())?;
     }
     let failed = reports.iter().filter(|r| !r.passed()).count();
-    println!("{} passed, {} failed", reports.len() - failed, failed);
-    Ok(super::status(failed == 0))
+    let mut summary = format!("{} passed, {} failed", reports.len() - failed, failed);
+    if !skipped.is_empty() {
+        summary += &format!(", {} registry files skipped", skipped.len());
+    }
+    writeln!(stdout, "{summary}")?;
+    Ok(super::status(failed == 0 && skipped.is_empty()))
 }
 
 /// The child: the kit on one library, its verdict as the exit status.

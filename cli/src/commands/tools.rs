@@ -12,6 +12,8 @@ pub struct Args {
     json: bool,
 }
 
+/// Lists what loaded; exits 2 (bad input) when a registry file was skipped — each is named
+/// on stderr — so a script that checks a registry with `tools` sees the broken file.
 pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let registry = context.registry()?;
     if args.json {
@@ -19,7 +21,11 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     } else {
         print_text(registry);
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(if registry.problems.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 fn print_text(registry: &Registry) {

@@ -142,10 +142,12 @@ impl Worker {
         }
     }
 
-    /// Opens the tool with `config` in this worker, once; later calls see the same result.
+    /// Opens the tool with `config` (from registry file `file`) in this worker, once; later
+    /// calls see the same result.
     fn ensure_open(
         &mut self,
         config: &str,
+        file: &Path,
         deadline: &Deadline,
     ) -> Result<Result<(), PluginError>, WorkerFailure> {
         if let Some(opened) = &self.opened {
@@ -155,7 +157,9 @@ impl Worker {
             config: config.to_string(),
         };
         let opened = match self.ask(&open, deadline, "while opening the tool")? {
-            FromWorker::Opened(result) => result.map_err(PluginError::from),
+            FromWorker::Opened(result) => result
+                .map_err(PluginError::from)
+                .map_err(|e| crate::registry::open_failed(file, e)),
             other => return Err(self.garbled(&other)),
         };
         self.opened = Some(opened.clone());
@@ -164,9 +168,11 @@ impl Worker {
 
     /// Runs one call on `frame`; the plugin's `complete` and `log` requests are served by
     /// `services` meanwhile. The outer error means the worker is dead (killed and reaped).
+    #[allow(clippy::too_many_arguments)]
     pub fn call(
         &mut self,
         config: &str,
+        file: &Path,
         frame: &Frame,
         objects: &[&str],
         instruction: &str,
@@ -174,7 +180,7 @@ impl Worker {
         timeout: Duration,
     ) -> Result<Result<Extraction, PluginError>, WorkerFailure> {
         let mut deadline = Deadline::new(timeout);
-        if let Err(e) = self.ensure_open(config, &deadline)? {
+        if let Err(e) = self.ensure_open(config, file, &deadline)? {
             return Ok(Err(e));
         }
         let call = self.place_frame(frame, objects, instruction)?;
@@ -447,6 +453,8 @@ pub struct IsolatedTool {
     name: String,
     library: PathBuf,
     config: String,
+    /// The registry file the config comes from (named when opening fails).
+    file: PathBuf,
     command: WorkerCommand,
     timeout: Duration,
     worker: Mutex<Option<Worker>>,
@@ -470,6 +478,7 @@ impl IsolatedTool {
             name: manifest.name.to_string(),
             library: library.to_path_buf(),
             config: String::new(),
+            file: PathBuf::new(),
             command: command.clone(),
             timeout,
             worker: Mutex::new(Some(worker)),
@@ -477,9 +486,11 @@ impl IsolatedTool {
         Ok((manifest, tool))
     }
 
-    /// The config JSON the tool is opened with in each worker.
-    pub fn set_config(&mut self, config: String) {
+    /// The config JSON the tool is opened with in each worker, and the registry file it
+    /// comes from.
+    pub fn set_config(&mut self, config: String, file: &Path) {
         self.config = config;
+        self.file = file.to_path_buf();
     }
 
     /// Runs one call in the worker, starting a new worker first if the last one died. A dead
@@ -498,6 +509,7 @@ impl IsolatedTool {
         };
         match worker.call(
             &self.config,
+            &self.file,
             frame,
             objects,
             instruction,

@@ -118,7 +118,9 @@ impl RegisteredTool {
                 let tool = opened
                     .get_or_init(|| {
                         let config = self.plugin_config().to_string();
-                        (module.open())(RStr::from_str(&config)).into_result()
+                        (module.open())(RStr::from_str(&config))
+                            .into_result()
+                            .map_err(|e| open_failed(&self.file, e))
                     })
                     .as_ref()
                     .map_err(Clone::clone)?;
@@ -135,6 +137,20 @@ impl RegisteredTool {
                 Ok((result, start.elapsed().as_secs_f64()))
             }
         }
+    }
+}
+
+/// A tool's refusal to open, saying that it came from opening it with `file`'s `[config]`
+/// (the plugin's own message names the key).
+pub(crate) fn open_failed(file: &Path, e: PluginError) -> PluginError {
+    PluginError {
+        message: format!(
+            "opening the tool with the [config] of {} failed: {}",
+            file.display(),
+            e.message
+        )
+        .into(),
+        ..e
     }
 }
 
@@ -338,7 +354,7 @@ impl Registry {
         // The worker opens the tool with the same config an in-process open would get.
         let config = tool.plugin_config().to_string();
         if let Backend::Process(isolated) = &mut tool.backend {
-            isolated.set_config(config);
+            isolated.set_config(config, file);
         }
         Ok(tool)
     }
