@@ -177,6 +177,22 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
             .success()
     );
     register(&registry, "j-fifo.toml", &fifo, "");
+    // A typo in what `check` reads is refused at load, not only when `check` runs.
+    fs::write(
+        registry.join("m-conformance-typo.toml"),
+        format!(
+            "library = {:?}\n[conformance]\nobjectz = [\"red block\"]\n",
+            center.display().to_string()
+        ),
+    )
+    .unwrap();
+    // A crate built without crate-type = ["cdylib"]: its .rlib where the .so would be.
+    fs::write(registry.join("libtrex_rlib_only.rlib"), "!<arch>\n").unwrap();
+    fs::write(
+        registry.join("n-rlib-only.toml"),
+        "library = \"libtrex_rlib_only.so\"\n",
+    )
+    .unwrap();
     // Skipped without a word before: a symlink loop and a dangling link.
     std::os::unix::fs::symlink(registry.join("k-loop.toml"), registry.join("k-loop.toml")).unwrap();
     std::os::unix::fs::symlink(
@@ -214,6 +230,14 @@ fn bad_registry_entries_are_reported_and_the_rest_still_works() {
         ("j-fifo.toml", "is not a regular file (a FIFO)"),
         ("k-loop.toml", "cannot read"),
         ("l-dangling.toml", "cannot read"),
+        (
+            "m-conformance-typo.toml",
+            "[conformance].objectz is not a kit option",
+        ),
+        (
+            "n-rlib-only.toml",
+            "add `crate-type = [\"cdylib\", \"rlib\"]`",
+        ),
     ];
     for (file, phrase) in expect {
         let line = err

@@ -270,11 +270,26 @@ fn split_options(config: &Value) -> Result<(Options, Value), String> {
     else {
         return Ok((Options::default(), plugin_config));
     };
+    let options = parse_options(&raw, &format!("config {OPTIONS_KEY}"))?;
+    Ok((options, plugin_config))
+}
+
+/// Whether `table` (a registry file's `[conformance]`, as JSON) holds only options the kit
+/// reads, each of the right type: the host checks it when it parses the file, so a typo is
+/// reported with the file at load, not when `check` runs.
+pub fn check_options(table: &Value) -> Result<(), String> {
+    parse_options(table, "[conformance]").map(|_| ())
+}
+
+/// The kit's options in `raw`; errors name them as `name.key`.
+fn parse_options(raw: &Value, name: &str) -> Result<Options, String> {
+    if !raw.is_object() {
+        return Err(format!("{name} must be a table"));
+    }
     let objects = match raw.get("objects") {
         None => None,
         Some(v) => Some(
-            string_list(v)
-                .ok_or_else(|| format!("config {OPTIONS_KEY}.objects must be a list of strings"))?,
+            string_list(v).ok_or_else(|| format!("{name}.objects must be a list of strings"))?,
         ),
     };
     let instruction = match raw.get("instruction") {
@@ -282,34 +297,29 @@ fn split_options(config: &Value) -> Result<(Options, Value), String> {
         Some(v) => Some(
             v.as_str()
                 .map(str::to_string)
-                .ok_or_else(|| format!("config {OPTIONS_KEY}.instruction must be a string"))?,
+                .ok_or_else(|| format!("{name}.instruction must be a string"))?,
         ),
     };
     let vlm_answers = match raw.get("vlm_answers") {
         None => Vec::new(),
         Some(v) => string_list(v)
             .filter(|answers| !answers.is_empty())
-            .ok_or_else(|| {
-                format!("config {OPTIONS_KEY}.vlm_answers must be a non-empty list of strings")
-            })?,
+            .ok_or_else(|| format!("{name}.vlm_answers must be a non-empty list of strings"))?,
     };
     if let Some(key) = raw
         .as_object()
         .and_then(|m| m.keys().find(|k| !OPTION_NAMES.contains(&k.as_str())))
     {
         return Err(format!(
-            "config {OPTIONS_KEY}.{key} is not a kit option (known: {})",
+            "{name}.{key} is not a kit option (known: {})",
             OPTION_NAMES.join(", ")
         ));
     }
-    Ok((
-        Options {
-            objects,
-            instruction,
-            vlm_answers,
-        },
-        plugin_config,
-    ))
+    Ok(Options {
+        objects,
+        instruction,
+        vlm_answers,
+    })
 }
 
 /// The kit's options, under [`OPTIONS_KEY`].

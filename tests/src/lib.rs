@@ -69,7 +69,8 @@ mod locate;
 mod report;
 
 pub use checks::{
-    ABSENT_OBJECT, CHECK_NAMES, OPTIONS_KEY, check_library, check_module, check_plugin,
+    ABSENT_OBJECT, CHECK_NAMES, OPTIONS_KEY, check_library, check_module, check_options,
+    check_plugin,
 };
 pub use harness::{
     assert_conformant, assert_conformant_as_registered, bench_workbench, median_call_s,

@@ -108,6 +108,21 @@ pub enum EntryError {
         /// The cargo package that usually builds it.
         package: String,
     },
+    /// The library is missing, but its crate was built as a Rust library only.
+    #[error(
+        "{file}: library '{library}' not found, but {} is: the crate builds no shared \
+         library; add `crate-type = [\"cdylib\", \"rlib\"]` under `[lib]` in its Cargo.toml \
+         and build it again",
+        rlib.display()
+    )]
+    OnlyRlib {
+        /// The registry file.
+        file: PathBuf,
+        /// The library as written.
+        library: String,
+        /// The `.rlib` found where the library was looked for.
+        rlib: PathBuf,
+    },
     /// The library is there but is not a loadable trex plugin.
     #[error("{file}: {source}")]
     Load {
@@ -210,6 +225,13 @@ impl Entry {
             .conformance
             .map(|t| as_json(t, "conformance"))
             .transpose()?;
+        // Checked now, so that a typo is reported with the file at load, not only by `check`.
+        if let Some(table) = &conformance {
+            trex_conformance::check_options(table).map_err(|reason| EntryError::Invalid {
+                file: file.to_path_buf(),
+                reason,
+            })?;
+        }
         let isolation = match parsed.isolation.as_deref() {
             None => Isolation::None,
             Some(name) => Isolation::parse(name).ok_or_else(|| EntryError::Invalid {
@@ -259,6 +281,19 @@ impl Entry {
     }
 
     fn missing(&self, looked: &[PathBuf]) -> EntryError {
+        // cargo built the crate, but only as a Rust library: the .rlib sits where the .so
+        // would (`target/<profile>/libX.rlib`).
+        if let Some(rlib) = looked
+            .iter()
+            .map(|p| p.with_extension("rlib"))
+            .find(|p| p.is_file())
+        {
+            return EntryError::OnlyRlib {
+                file: self.file.clone(),
+                library: self.library.clone(),
+                rlib,
+            };
+        }
         let looked = looked
             .iter()
             .map(|p| p.display().to_string())
