@@ -9,6 +9,7 @@ use std::time::Duration;
 use trex_cog::{VlmClient, VlmConfig};
 use trex_host::Registry;
 use trex_host::registry::{RegistryOptions, discover, history};
+use trex_plugin_api::LogLevel;
 
 /// Options every command takes.
 #[derive(clap::Args)]
@@ -41,6 +42,12 @@ pub struct GlobalArgs {
     /// `isolation = "process"`: a plugin that aborts, segfaults or hangs fails its call only.
     #[arg(long, global = true)]
     isolate_all: bool,
+    /// Show plugins' debug messages too (by default: info, warnings and errors).
+    #[arg(short, long, global = true, conflicts_with = "quiet")]
+    verbose: bool,
+    /// Show only plugins' warnings and errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
     /// How a ROS 2 bag given as a frame (`--frame FILE.mcap`) is read.
     #[command(flatten)]
     bag: BagArgs,
@@ -126,6 +133,11 @@ impl Context {
         if let Some(secs) = self.args.completion_timeout {
             registry = registry.with_completion_deadline(Duration::from_secs(secs));
         }
+        registry = registry.with_min_log(match (self.args.verbose, self.args.quiet) {
+            (true, _) => LogLevel::Debug,
+            (_, true) => LogLevel::Warn,
+            _ => LogLevel::Info,
+        });
         if let Some(warning) = &registry.history_warning {
             eprintln!("warning: {warning}");
         }

@@ -17,6 +17,18 @@ pub struct CallServices<'a> {
     vlm: Option<Arc<dyn Vlm>>,
     /// When the call's completions must be over.
     deadline: Option<Instant>,
+    /// The least severe log message shown.
+    min_log: LogLevel,
+}
+
+/// How severe a log level is: debug 0 … error 3.
+fn severity(level: LogLevel) -> u8 {
+    match level {
+        LogLevel::Debug => 0,
+        LogLevel::Info => 1,
+        LogLevel::Warn => 2,
+        LogLevel::Error => 3,
+    }
 }
 
 impl<'a> CallServices<'a> {
@@ -27,7 +39,14 @@ impl<'a> CallServices<'a> {
             frame,
             vlm,
             deadline: None,
+            min_log: LogLevel::Info,
         }
+    }
+
+    /// Plugins' log messages less severe than `level` are dropped (default: info and up).
+    pub fn with_min_log(mut self, level: LogLevel) -> Self {
+        self.min_log = level;
+        self
     }
 
     /// Completion requests made during the call must be answered by `deadline`.
@@ -72,6 +91,20 @@ impl<'a> CallServices<'a> {
         })
     }
 
+    /// The stderr line for a plugin's log message, or `None` below the threshold.
+    fn log_line(&self, level: LogLevel, message: &str) -> Option<String> {
+        if severity(level) < severity(self.min_log) {
+            return None;
+        }
+        let level = match level {
+            LogLevel::Debug => "debug",
+            LogLevel::Info => "info",
+            LogLevel::Warn => "warning",
+            LogLevel::Error => "error",
+        };
+        Some(format!("{level}: {}: {message}", self.tool))
+    }
+
     fn complete_with(&self, vlm: &dyn Vlm, request: &str) -> Result<String, PluginError> {
         let request: CompletionRequest = serde_json::from_str(request).map_err(|e| {
             PluginError::bad_input(format!("the completion request is not valid: {e}"))
@@ -105,13 +138,9 @@ impl HostServices for CallServices<'_> {
     }
 
     fn log(&self, level: LogLevel, message: RStr<'_>) {
-        let level = match level {
-            LogLevel::Debug => "debug",
-            LogLevel::Info => "info",
-            LogLevel::Warn => "warning",
-            LogLevel::Error => "error",
-        };
-        eprintln!("{level}: {}: {message}", self.tool);
+        if let Some(line) = self.log_line(level, message.as_str()) {
+            eprintln!("{line}");
+        }
     }
 }
 
@@ -228,5 +257,30 @@ mod tests {
             .unwrap_err();
         assert!(err.to_string().contains("no VLM configured"), "{err}");
         assert!(err.to_string().contains("TREX_VLM_URL"), "{err}");
+    }
+
+    #[test]
+    fn log_messages_below_the_threshold_are_dropped() {
+        let frame = frame();
+        let shown = |min: LogLevel| {
+            let services = CallServices::new("T", &frame, None).with_min_log(min);
+            [
+                LogLevel::Debug,
+                LogLevel::Info,
+                LogLevel::Warn,
+                LogLevel::Error,
+            ]
+            .map(|level| services.log_line(level, "m").is_some())
+        };
+        assert_eq!(shown(LogLevel::Debug), [true, true, true, true]);
+        assert_eq!(shown(LogLevel::Info), [false, true, true, true]);
+        assert_eq!(shown(LogLevel::Warn), [false, false, true, true]);
+        let services = CallServices::new("T", &frame, None);
+        assert_eq!(
+            services.log_line(LogLevel::Warn, "slow").as_deref(),
+            Some("warning: T: slow"),
+            "the default shows info and up"
+        );
+        assert_eq!(services.log_line(LogLevel::Debug, "detail"), None);
     }
 }

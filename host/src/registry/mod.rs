@@ -24,7 +24,8 @@ use std::time::{Duration, Instant};
 use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
-    ErrorKind, Extraction, Manifest, PluginError, PluginModRef, REGISTRY_DIR_KEY, ToolBox,
+    ErrorKind, Extraction, LogLevel, Manifest, PluginError, PluginModRef, REGISTRY_DIR_KEY,
+    ToolBox,
     std_types::{RStr, RString},
 };
 
@@ -242,6 +243,8 @@ pub struct Registry {
     vlm: Option<Arc<dyn Vlm>>,
     /// How long one call's completion requests may take in all, from the call's start.
     completion_deadline: Duration,
+    /// The least severe plugin log message shown.
+    min_log: LogLevel,
     options: RegistryOptions,
 }
 
@@ -303,6 +306,7 @@ impl Registry {
             history_warning: loaded.warning,
             vlm: None,
             completion_deadline: COMPLETION_DEADLINE,
+            min_log: LogLevel::Info,
             options,
         };
         registry.problems.extend(unreadable);
@@ -407,6 +411,13 @@ impl Registry {
         self
     }
 
+    /// Plugins' log messages less severe than `level` are dropped (default
+    /// [`LogLevel::Info`]: a tool's debug detail is shown only when asked for).
+    pub fn with_min_log(mut self, level: LogLevel) -> Registry {
+        self.min_log = level;
+        self
+    }
+
     /// The VLM plugins are served by, if any.
     pub fn vlm(&self) -> Option<&Arc<dyn Vlm>> {
         self.vlm.as_ref()
@@ -479,7 +490,8 @@ impl Registry {
             error,
         };
         let services = CallServices::new(name, frame, self.vlm.clone())
-            .with_deadline(Instant::now() + self.completion_deadline);
+            .with_deadline(Instant::now() + self.completion_deadline)
+            .with_min_log(self.min_log);
         let (result, elapsed_s) = registered
             .call(frame, objects, instruction, &services)
             .map_err(plugin_error)?;
