@@ -1232,8 +1232,13 @@ impl Run<'_, '_> {
     }
 }
 
-/// The robot self filter's padding round the arm's collision spheres: depth noise, and the
-/// arm's pose a period old.
+/// The padding round the solver's collision spheres within which depth points are the arm,
+/// not obstacles: depth noise, and the arm's pose a period old.
+///
+/// Not a twin of the frame's self filter (`trex_render::arm::self_filter`, the URDF's shapes
+/// grown 1 cm): that one removes what the camera sees of the arm, by the arm's geometry; this
+/// one keeps the solver's own body model (spheres that reach past the URDF's shapes) from
+/// starting in collision with the points just beside the arm that the first filter left.
 const ROBOT_FILTER_PAD_M: f64 = 0.01;
 
 /// Nearer than this in front of where an object was, something hides it (a D435's depth
