@@ -43,6 +43,8 @@ pub mod isolation;
 pub mod overlay;
 pub mod pipeline;
 pub mod planner;
+#[cfg(feature = "rerun")]
+pub mod recording;
 pub mod registry;
 pub mod services;
 pub mod solve;

@@ -116,7 +116,7 @@ pub(crate) fn caption(img: &mut RgbImage, s: &str) {
     text(img, 4.0, 4.0, s);
 }
 
-fn point(v: &Value) -> Option<Point3<f64>> {
+pub(crate) fn point(v: &Value) -> Option<Point3<f64>> {
     let a = v.as_array()?;
     Some(Point3::new(
         a.first()?.as_f64()?,
@@ -125,7 +125,7 @@ fn point(v: &Value) -> Option<Point3<f64>> {
     ))
 }
 
-fn pose(v: &Value) -> Option<[[f64; 4]; 3]> {
+pub(crate) fn pose(v: &Value) -> Option<[[f64; 4]; 3]> {
     let rows = v.as_array()?;
     let mut m = [[0.0; 4]; 3];
     for (i, row) in m.iter_mut().enumerate() {

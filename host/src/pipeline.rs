@@ -66,6 +66,16 @@ pub enum PipelineError {
     /// The run's animation could not be made (a runtime failure).
     #[error("the animation: {0}")]
     Film(#[source] crate::film::FilmError),
+    /// `--rerun` asked of a host built without the `rerun` feature (bad usage).
+    #[error(
+        "--rerun: this trex-host was built without the `rerun` feature: build it with \
+         `cargo build --release -p trex-cli --features rerun`"
+    )]
+    RecordingNotBuilt,
+    /// The Rerun recording could not be written (a runtime failure).
+    #[cfg(feature = "rerun")]
+    #[error("the Rerun recording: {0}")]
+    Recording(#[source] crate::recording::RecordingError),
 }
 
 impl PipelineError {
@@ -73,6 +83,8 @@ impl PipelineError {
     pub fn is_bad_input(&self) -> bool {
         match self {
             PipelineError::Write { .. } | PipelineError::Film(_) => false,
+            #[cfg(feature = "rerun")]
+            PipelineError::Recording(_) => false,
             PipelineError::Plan(e) => e.is_bad_input(),
             _ => true,
         }
@@ -210,6 +222,9 @@ pub struct Pipeline<'a> {
     /// Film a simulated run into `animation.gif` (`demo` and `run` do unless `--no-anim`;
     /// the bench does not).
     pub animate: bool,
+    /// Write a Rerun recording of the run here (`--rerun FILE.rrd`; needs the `rerun`
+    /// feature, see [`crate::recording`]).
+    pub recording: Option<PathBuf>,
 }
 
 /// The intermediate products of a run, kept to write them out.
@@ -260,6 +275,7 @@ impl<'a> Pipeline<'a> {
             disturb: false,
             solver: SolverOptions::default(),
             animate: false,
+            recording: None,
         })
     }
 }
@@ -294,6 +310,7 @@ impl Pipeline<'_> {
         planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
+        self.check_recording()?;
         let wall = Instant::now();
         let SimSetup {
             scene,
@@ -316,7 +333,8 @@ impl Pipeline<'_> {
             start.clone(),
             seed.unwrap_or(0) ^ 0x5eed_c10c,
         );
-        if self.animate {
+        // The recording animates the arm along the stills too.
+        if self.animate || self.recording.is_some() {
             cell.film(crate::film::FPS, crate::film::SCALE);
         }
         let mut representation_times = Vec::new();
@@ -402,7 +420,57 @@ impl Pipeline<'_> {
         if let Some(out) = out {
             write_products(out, &report, &products)?;
         }
+        self.record(&robot, &report, &products, &representation_times, &stills)?;
         Ok(report)
+    }
+
+    /// Refuses `--rerun` before any work when this host was built without the feature.
+    fn check_recording(&self) -> Result<(), PipelineError> {
+        if self.recording.is_some() && !cfg!(feature = "rerun") {
+            return Err(PipelineError::RecordingNotBuilt);
+        }
+        Ok(())
+    }
+
+    /// Writes the Rerun recording, if asked for.
+    #[cfg(feature = "rerun")]
+    fn record(
+        &self,
+        robot: &Robot,
+        report: &Report,
+        products: &Products,
+        result_times: &[f64],
+        stills: &[trex_sim::Still],
+    ) -> Result<(), PipelineError> {
+        let Some(path) = &self.recording else {
+            return Ok(());
+        };
+        // Plain data with string keys: serialising it cannot fail.
+        let report_json = serde_json::to_string_pretty(report).unwrap_or_default();
+        let run = crate::recording::Run {
+            frame: &products.frame,
+            results: &products.representations,
+            result_times,
+            trajectory: products.trajectory.as_ref(),
+            tcp_path: &products.tcp_path,
+            stills,
+            robot,
+            events: &report.events,
+            report_json: &report_json,
+        };
+        crate::recording::write(path, &run).map_err(PipelineError::Recording)
+    }
+
+    #[cfg(not(feature = "rerun"))]
+    fn record(
+        &self,
+        _: &Robot,
+        _: &Report,
+        _: &Products,
+        _: &[f64],
+        _: &[trex_sim::Still],
+    ) -> Result<(), PipelineError> {
+        self.check_recording()
     }
 
     /// With `--disturb`: one of the scene's disturbances (picked by the trial's seed), or by
@@ -445,6 +513,7 @@ impl Pipeline<'_> {
         planner: &dyn Planner,
         out: Option<&Path>,
     ) -> Result<Report, PipelineError> {
+        self.check_recording()?;
         let wall = Instant::now();
         let robot = Robot::ur5e();
         let start = robot.home();
@@ -460,6 +529,8 @@ impl Pipeline<'_> {
         if let Some(out) = out {
             write_products(out, &report, &products)?;
         }
+        // Nothing moved: the frame, the representations and the plan.
+        self.record(&robot, &report, &products, &[], &[])?;
         Ok(report)
     }
 

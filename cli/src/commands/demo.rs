@@ -17,9 +17,8 @@ pub struct Args {
     /// Randomise the scene with this seed (the scene as written when absent).
     #[arg(long)]
     seed: Option<u64>,
-    /// Do not film the run (`OUT/animation.gif`, 10 frames a second of simulated time).
-    #[arg(long)]
-    no_anim: bool,
+    #[command(flatten)]
+    film: super::FilmArgs,
     #[command(flatten)]
     execution: super::LoopArgs,
 }
@@ -30,7 +29,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let plan = task.plan()?;
     let mut pipeline = Pipeline::new(registry, None)?;
     args.execution.configure(&mut pipeline);
-    pipeline.animate = !args.no_anim;
+    args.film.configure(&mut pipeline);
     let report = pipeline.run_scene(&task.scene, args.seed, &plan, Some(&args.out))?;
     Ok(super::run::finish(&report, &args.out))
 }

@@ -20,6 +20,27 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// What a simulated run leaves to watch: the animation, and a Rerun recording.
+#[derive(clap::Args)]
+pub struct FilmArgs {
+    /// Do not film the run (`OUT/animation.gif`, 10 frames a second of simulated time).
+    #[arg(long)]
+    no_anim: bool,
+    /// Write a Rerun recording of the run (frames, point cloud, representations, plan, the
+    /// arm along the executed joints, events, report) to FILE.rrd; open it with `rerun
+    /// FILE.rrd`. Needs a host built with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<std::path::PathBuf>,
+}
+
+impl FilmArgs {
+    /// Sets the pipeline's animation and recording.
+    pub fn configure(&self, pipeline: &mut trex_host::pipeline::Pipeline<'_>) {
+        pipeline.animate = !self.no_anim;
+        pipeline.recording = self.rerun.clone();
+    }
+}
+
 /// How a simulated run executes: the flags `demo`, `run` and `bench` share.
 #[derive(clap::Args)]
 pub struct LoopArgs {

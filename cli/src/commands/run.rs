@@ -35,9 +35,8 @@ pub struct Args {
     /// Replace every tool choice of the plan with this tool.
     #[arg(long)]
     fixed_tool: Option<String>,
-    /// Do not film the run (`OUT/animation.gif`, 10 frames a second of simulated time).
-    #[arg(long)]
-    no_anim: bool,
+    #[command(flatten)]
+    film: super::FilmArgs,
     #[command(flatten)]
     execution: super::LoopArgs,
     #[command(flatten)]
@@ -58,7 +57,7 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     let planner = planner(context, &args, task.as_ref())?;
     let mut pipeline = Pipeline::new(registry, args.fixed_tool.clone())?;
     args.execution.configure(&mut pipeline);
-    pipeline.animate = !args.no_anim;
+    args.film.configure(&mut pipeline);
     let dry_run = args.backend == Backend::DryRun;
     let report = match (task, &args.frame) {
         (Some(_), Some(_)) => return usage("give --scene or --frame, not both"),

@@ -1,0 +1,422 @@
+//! `--rerun FILE.rrd`: a [Rerun](https://rerun.io) recording of a run — what the robot saw,
+//! what it planned and what it did — for the official viewer (`pip install rerun-sdk`, then
+//! `rerun FILE.rrd`). Built with the `rerun` cargo feature (the SDK alone, no viewer).
+//!
+//! Entities, in the world frame (z up, metres), on the `sim_time` timeline (simulated
+//! seconds):
+//!
+//! | entity | what |
+//! |---|---|
+//! | `world/camera` | the camera's pose and pinhole; `…/rgb`, `…/depth`: the frame the plan was made on |
+//! | `world/cloud` | that frame's depth as points in their colours: the collision scene the solver saw |
+//! | `world/reps/<object>` | every representation when it was extracted: points, arrows, a pose's axes |
+//! | `world/plan/<stage>/waypoints` | each stage's waypoints (TCP positions) |
+//! | `world/plan/tcp_path` | the TCP's path through them |
+//! | `world/robot/<n>` | the arm's collision shapes (its URDF) along the executed joints |
+//! | `world/film` | the scene camera's stills (the arm and hand drawn), as the animation |
+//! | `stage`, `events` | the stage running, and every event, as text logs on the timeline |
+//! | `report` | report.json |
+
+use crate::pipeline::Event;
+use parry3d_f64::shape::ShapeType;
+use rerun::{
+    Arrows3D, Boxes3D, Capsules3D, ChannelDatatype, Color, DepthImage, Ellipsoids3D, Image,
+    LineStrips3D, Pinhole, Points3D, Quaternion, RecordingStream, RecordingStreamBuilder,
+    TextDocument, TextLog, Transform3D, TransformAxes3D, ViewCoordinates,
+};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use trex_frame::Frame;
+use trex_geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
+use trex_render::Drawable;
+use trex_robot::Robot;
+use trex_sim::Still;
+use trex_trajectory::PlanTrajectory;
+
+/// The timeline every entity is logged on.
+pub const TIMELINE: &str = "sim_time";
+
+/// What a run leaves to record.
+pub struct Run<'a> {
+    /// The frame the plan was made on (the first one).
+    pub frame: &'a Frame,
+    /// Extraction results (`extract --json` form), in the order made.
+    pub results: &'a [Value],
+    /// When each was made (simulated seconds; missing: at the start).
+    pub result_times: &'a [f64],
+    /// The stages as executed.
+    pub trajectory: Option<&'a PlanTrajectory>,
+    /// The TCP's path along them.
+    pub tcp_path: &'a [Point3<f64>],
+    /// The scene camera's stills of the execution, with the joints of each.
+    pub stills: &'a [Still],
+    /// The arm.
+    pub robot: &'a Robot,
+    /// The report's events.
+    pub events: &'a [Event],
+    /// report.json.
+    pub report_json: &'a str,
+}
+
+/// Why a recording could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    /// The file could not be read as a recording.
+    #[error("{path}: cannot read the Rerun recording: {source}")]
+    Read {
+        /// The .rrd file.
+        path: PathBuf,
+        /// What went wrong.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The file could not be opened, or a message not logged or flushed.
+    #[error("{path}: cannot write the Rerun recording: {source}")]
+    Stream {
+        /// The .rrd file.
+        path: PathBuf,
+        /// The SDK's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+}
+
+/// Writes the recording of `run` to `path` (an .rrd file, replaced if it exists).
+pub fn write(path: &Path, run: &Run<'_>) -> Result<(), RecordingError> {
+    let fail = |e: Box<dyn std::error::Error + Send + Sync>| RecordingError::Stream {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let rec = RecordingStreamBuilder::new("trex")
+        .save(path)
+        .map_err(|e| fail(e.into()))?;
+    log_run(&rec, run).map_err(|e| fail(e.into()))?;
+    rec.flush_blocking().map_err(|e| fail(e.into()))?;
+    Ok(())
+}
+
+/// What the recording at `path` holds, read back with the SDK's own decoder: every entity
+/// path (as logged: `world/reps/red block`) and how many rows were logged to it (a row is one
+/// `log` call's data at one time). The SDK's own entities (`__properties`) are left out.
+pub fn entities(path: &Path) -> Result<std::collections::BTreeMap<String, usize>, RecordingError> {
+    let fail = |e: Box<dyn std::error::Error + Send + Sync>| RecordingError::Read {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
+    let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .map_err(|e| fail(e.into()))?;
+    let mut rows = std::collections::BTreeMap::new();
+    for message in messages {
+        if let re_log_types::LogMsg::ArrowMsg(_, arrow) = message.map_err(|e| fail(e.into()))? {
+            let chunk = re_chunk::Chunk::from_arrow_msg(&arrow).map_err(|e| fail(e.into()))?;
+            let entity: Vec<&str> = chunk
+                .entity_path()
+                .iter()
+                .map(|part| part.unescaped_str())
+                .collect();
+            if entity.first().is_some_and(|p| p.starts_with("__")) {
+                continue;
+            }
+            *rows.entry(entity.join("/")).or_insert(0) += chunk.num_rows();
+        }
+    }
+    Ok(rows)
+}
+
+fn log_run(rec: &RecordingStream, run: &Run<'_>) -> rerun::RecordingStreamResult<()> {
+    rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    rec.log_static(
+        "report",
+        &TextDocument::new(run.report_json).with_media_type(rerun::MediaType::plain_text()),
+    )?;
+    rec.set_duration_secs(TIMELINE, 0.0);
+    log_frame(rec, run.frame)?;
+    log_plan(rec, run.trajectory, run.tcp_path)?;
+    for (i, result) in run.results.iter().enumerate() {
+        rec.set_duration_secs(TIMELINE, run.result_times.get(i).copied().unwrap_or(0.0));
+        log_representations(rec, result)?;
+    }
+    log_execution(rec, run.robot, run.stills)?;
+    for event in run.events {
+        rec.set_duration_secs(TIMELINE, event.time);
+        let text = if event.stage.is_empty() {
+            event.what.clone()
+        } else {
+            format!("{}: {}", event.stage, event.what)
+        };
+        rec.log("events", &TextLog::new(text))?;
+    }
+    Ok(())
+}
+
+/// The camera, its colour and depth images, and the depth as a coloured point cloud.
+fn log_frame(rec: &RecordingStream, frame: &Frame) -> rerun::RecordingStreamResult<()> {
+    let k = frame.intrinsics;
+    let size = [frame.width, frame.height];
+    rec.log("world/camera", &transform(&frame.world_from_camera))?;
+    rec.log(
+        "world/camera",
+        &Pinhole::from_focal_length_and_resolution(
+            [k.fx as f32, k.fy as f32],
+            [frame.width as f32, frame.height as f32],
+        )
+        // The frame's camera axes are Rerun's default for a pinhole: x right, y down, z forward.
+        .with_principal_point([k.cx as f32, k.cy as f32]),
+    )?;
+    rec.log(
+        "world/camera/rgb",
+        &Image::from_rgb24(frame.rgb.clone(), size),
+    )?;
+    let depth: Vec<u8> = frame.depth.iter().flat_map(|d| d.to_le_bytes()).collect();
+    rec.log(
+        "world/camera/depth",
+        &DepthImage::from_data_type_and_bytes(depth, size, ChannelDatatype::F32).with_meter(1.0),
+    )?;
+    let (mut points, mut colors) = (Vec::new(), Vec::new());
+    // Every other pixel each way: a quarter of the points shows the scene as well.
+    for v in (0..frame.height).step_by(2) {
+        for u in (0..frame.width).step_by(2) {
+            let i = (v * frame.width + u) as usize;
+            let z = f64::from(frame.depth[i]);
+            if !(z.is_finite() && z > 0.0) {
+                continue;
+            }
+            let camera = Point3::new(
+                (f64::from(u) - k.cx) / k.fx * z,
+                (f64::from(v) - k.cy) / k.fy * z,
+                z,
+            );
+            points.push(f32s(&(frame.world_from_camera * camera)));
+            colors.push(Color::from_rgb(
+                frame.rgb[3 * i],
+                frame.rgb[3 * i + 1],
+                frame.rgb[3 * i + 2],
+            ));
+        }
+    }
+    rec.log(
+        "world/cloud",
+        &Points3D::new(points)
+            .with_colors(colors)
+            .with_radii([0.002]),
+    )
+}
+
+/// Each stage's waypoints, and the TCP's path through them all.
+fn log_plan(
+    rec: &RecordingStream,
+    trajectory: Option<&PlanTrajectory>,
+    tcp_path: &[Point3<f64>],
+) -> rerun::RecordingStreamResult<()> {
+    for (i, stage) in trajectory.into_iter().flat_map(|t| &t.stages).enumerate() {
+        let at: Vec<[f32; 3]> = stage
+            .waypoints
+            .iter()
+            .map(|w| {
+                let p = &w.pose;
+                [p[0][3] as f32, p[1][3] as f32, p[2][3] as f32]
+            })
+            .collect();
+        rec.log_static(
+            format!("world/plan/{i:02} {}/waypoints", stage.name),
+            &Points3D::new(at)
+                .with_radii([0.006])
+                .with_colors([Color::from_rgb(255, 200, 0)]),
+        )?;
+    }
+    let path: Vec<[f32; 3]> = tcp_path.iter().map(f32s).collect();
+    rec.log_static(
+        "world/plan/tcp_path",
+        &LineStrips3D::new([path]).with_colors([Color::from_rgb(0, 220, 255)]),
+    )
+}
+
+/// One extraction result's representations, each under `world/reps/<object>`.
+fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::RecordingStreamResult<()> {
+    let Some(objects) = result.get("objects").and_then(Value::as_object) else {
+        return Ok(());
+    };
+    for (name, rep) in objects {
+        let entity = format!("world/reps/{name}");
+        match rep.get("kind").and_then(Value::as_str) {
+            Some("points") => {
+                let points: Vec<[f32; 3]> = rep["points"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .filter_map(crate::overlay::point)
+                    .map(|p| f32s(&p))
+                    .collect();
+                rec.log(
+                    entity,
+                    &Points3D::new(points)
+                        .with_radii([0.01])
+                        .with_labels([name.as_str()]),
+                )?;
+            }
+            Some("vectors") => {
+                let (mut origins, mut vectors) = (Vec::new(), Vec::new());
+                for v in rep["vectors"].as_array().into_iter().flatten() {
+                    if let (Some(a), Some(b)) = (
+                        crate::overlay::point(&v["start"]),
+                        crate::overlay::point(&v["end"]),
+                    ) {
+                        origins.push(f32s(&a));
+                        vectors.push(f32v(&(b - a)));
+                    }
+                }
+                rec.log(
+                    entity,
+                    &Arrows3D::from_vectors(vectors)
+                        .with_origins(origins)
+                        .with_labels([name.as_str()]),
+                )?;
+            }
+            Some("pose") => {
+                if let Some(m) = crate::overlay::pose(&rep["pose"]) {
+                    let rotation = nalgebra::Rotation3::from_matrix_unchecked(
+                        nalgebra::Matrix3::from_fn(|i, j| m[i][j]),
+                    );
+                    let pose = Isometry3::from_parts(
+                        Vector3::new(m[0][3], m[1][3], m[2][3]).into(),
+                        UnitQuaternion::from_rotation_matrix(&rotation),
+                    );
+                    rec.log(entity.clone(), &transform(&pose))?;
+                    rec.log(entity, &TransformAxes3D::new(0.08))?;
+                }
+            }
+            // States and orders have no geometry: the events say what they decided.
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// The arm along the executed joints (one pose per still), the stills themselves, and the
+/// stage running at each.
+fn log_execution(
+    rec: &RecordingStream,
+    robot: &Robot,
+    stills: &[Still],
+) -> rerun::RecordingStreamResult<()> {
+    let mut stage = None;
+    for still in stills {
+        rec.set_duration_secs(TIMELINE, still.time_s);
+        if stage != Some(&still.stage) {
+            stage = Some(&still.stage);
+            rec.log("stage", &TextLog::new(still.stage.clone()))?;
+        }
+        if still.q.len() == robot.dof() {
+            let parts = trex_render::arm::parts(
+                robot,
+                &Isometry3::identity(),
+                &still.q,
+                trex_render::arm::Shapes::All {
+                    gripper_opening_m: None,
+                },
+                0.0,
+                trex_render::arm::LINK_COLOR,
+            );
+            for (n, part) in parts.iter().enumerate() {
+                log_shape(rec, &format!("world/robot/{n:02}"), part)?;
+            }
+        }
+        let size = [still.camera.width, still.camera.height];
+        rec.log("world/film", &Image::from_rgb24(still.rgb.clone(), size))?;
+    }
+    Ok(())
+}
+
+/// One drawable as the Rerun primitive of its shape (boxes, cylinders, capsules, balls).
+fn log_shape(
+    rec: &RecordingStream,
+    entity: &str,
+    part: &Drawable,
+) -> rerun::RecordingStreamResult<()> {
+    let [r, g, b] = part.color;
+    let color = Color::from_rgb(r, g, b);
+    let centre = f32s(&Point3::from(part.pose.translation.vector));
+    let shape = part.shape.as_ref();
+    match shape.shape_type() {
+        ShapeType::Cuboid => {
+            if let Some(c) = shape.as_cuboid() {
+                rec.log(
+                    entity,
+                    &Boxes3D::from_centers_and_half_sizes([centre], [f32v(&c.half_extents)])
+                        .with_quaternions([quaternion(&part.pose.rotation)])
+                        .with_colors([color]),
+                )?;
+            }
+        }
+        ShapeType::Cylinder => {
+            if let Some(c) = shape.as_cylinder() {
+                // parry's cylinders run along their y axis, Rerun's along z.
+                let axis = part.pose.rotation * Vector3::y();
+                rec.log(
+                    entity,
+                    &rerun::Cylinders3D::from_lengths_and_radii(
+                        [2.0 * c.half_height as f32],
+                        [c.radius as f32],
+                    )
+                    .with_centers([centre])
+                    .with_quaternions([quaternion(&z_to(&axis))])
+                    .with_colors([color]),
+                )?;
+            }
+        }
+        ShapeType::Capsule => {
+            if let Some(c) = shape.as_capsule() {
+                let (a, b) = (part.pose * c.segment.a, part.pose * c.segment.b);
+                rec.log(
+                    entity,
+                    &Capsules3D::from_lengths_and_radii([(b - a).norm() as f32], [c.radius as f32])
+                        .with_translations([f32s(&a)])
+                        .with_quaternions([quaternion(&z_to(&(b - a)))])
+                        .with_colors([color]),
+                )?;
+            }
+        }
+        ShapeType::Ball => {
+            if let Some(ball) = shape.as_ball() {
+                rec.log(
+                    entity,
+                    &Ellipsoids3D::from_centers_and_radii([centre], [ball.radius as f32])
+                        .with_colors([color]),
+                )?;
+            }
+        }
+        // The bundled URDFs use primitives only (meshes are skipped when they load).
+        _ => {}
+    }
+    Ok(())
+}
+
+/// The rotation taking z onto `direction` (identity for a zero vector).
+fn z_to(direction: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::z(), direction).unwrap_or_else(|| {
+        // Opposite to z: half a turn about x.
+        if direction.z < 0.0 {
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+        } else {
+            UnitQuaternion::identity()
+        }
+    })
+}
+
+fn transform(pose: &Isometry3<f64>) -> Transform3D {
+    Transform3D::from_translation_rotation(
+        f32v(&pose.translation.vector),
+        quaternion(&pose.rotation),
+    )
+}
+
+fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
+    Quaternion::from_xyzw([q.i as f32, q.j as f32, q.k as f32, q.w as f32])
+}
+
+fn f32s(p: &Point3<f64>) -> [f32; 3] {
+    [p.x as f32, p.y as f32, p.z as f32]
+}
+
+fn f32v(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
