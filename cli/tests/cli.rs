@@ -583,7 +583,7 @@ fn a_config_typo_names_the_registry_file_and_the_key_when_the_tool_opens() {
         assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
         let file = registry.join("center-point.toml");
         let expected = format!(
-            "opening the tool with the [config] of {} failed: unknown config key 'min_pixel'",
+            "the tool refused to open with the [config] of {}: unknown config key 'min_pixel'",
             file.display()
         );
         assert!(

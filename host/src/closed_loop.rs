@@ -720,9 +720,9 @@ impl Run<'_, '_> {
         let ee = self.lp.robot.fk(&self.state.q);
         reanchor_held(&mut self.state, &ee);
         let mut fresh = fresh;
-        self.keep_where_put(stage, &mut fresh);
+        let moved = self.keep_where_put(stage, &mut fresh);
         if let Some(seen) = seen {
-            self.keep_where_hidden(stage, seen, &mut fresh);
+            self.keep_where_hidden(stage, seen, &moved, &mut fresh);
         }
         self.state.reps.0.extend(fresh.0);
         Ok(())
@@ -733,10 +733,19 @@ impl Run<'_, '_> {
     /// off by up to half the object. When nothing says it moved — its last-seen centre is
     /// hidden, or a surface is still there at the depth it was — it keeps where it was last
     /// seen. It is where it is seen when the arm is not near it (its view is whole), when the
-    /// last-seen centre now shows something deeper (it is gone from there), or when the
-    /// robot's body stands where it was (the hand pushed it). The ticks that track it see it
-    /// again once the hand has moved on.
-    fn keep_where_hidden(&mut self, stage: &Stage, seen: Looked, fresh: &mut Reps) {
+    /// part that shows is further than [`PARTLY_HIDDEN_RADIUS_M`] off (no partial view is off
+    /// by more: it moved), when the last-seen centre now shows something deeper (it is gone
+    /// from there), when the robot's body stands where it was (the hand pushed it), or when
+    /// `moved` names it (it is not where the hand put it). The stage's ticks track it as
+    /// before, on crops, and re-solve only for a move beyond the tracking tolerance outside
+    /// the final approach.
+    fn keep_where_hidden(
+        &mut self,
+        stage: &Stage,
+        seen: Looked,
+        moved: &[String],
+        fresh: &mut Reps,
+    ) {
         let body = trex_render::arm::parts(
             self.lp.robot,
             &Isometry3::identity(),
@@ -752,11 +761,15 @@ impl Run<'_, '_> {
             .0
             .iter()
             .filter_map(|(object, rep)| {
+                if moved.contains(object) {
+                    return None;
+                }
                 let last = self.state.reps.get(object).and_then(centroid)?;
                 let off = (centroid(rep)? - last).norm();
                 let still_there = hidden(seen.frame, seen.mask, &last)
                     || surface_at(seen.frame, &last).is_some_and(|z| z.abs() <= HIDDEN_MARGIN_M);
                 let partly_hidden = off > 0.0
+                    && off <= PARTLY_HIDDEN_RADIUS_M
                     && near_the_arm(seen.frame, seen.mask, &last, PARTLY_HIDDEN_RADIUS_M)
                     && still_there
                     && !occupied(&last);
@@ -798,7 +811,9 @@ impl Run<'_, '_> {
     /// An object the hand put down is where the hand put it — the hand knew its pose; a view
     /// of it in a box, half hidden, fits worse — unless perception sees it more than the slip
     /// tolerance away (it fell, or something moved it): then it is where it is seen.
-    fn keep_where_put(&mut self, stage: &Stage, fresh: &mut Reps) {
+    /// Returns the objects it found moved (taken as seen).
+    fn keep_where_put(&mut self, stage: &Stage, fresh: &mut Reps) -> Vec<String> {
+        let mut moved = Vec::new();
         let offs: Vec<(String, f64)> = fresh
             .0
             .iter()
@@ -818,8 +833,10 @@ impl Run<'_, '_> {
                         off * 1e3
                     ),
                 );
+                moved.push(object);
             }
         }
+        moved
     }
 
     /// Solves `stage` from the state (synced to the robot), the collision world from `frame`.
@@ -1250,11 +1267,10 @@ const HIDDEN_MARGIN_M: f64 = 0.02;
 /// front of it), or their median depth is nearer than `at` by [`HIDDEN_MARGIN_M`] (no
 /// reading there counts as not hidden).
 fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
-    // Behind the camera: nothing can be in front of it.
-    let Some((u, v, _)) = frame.project(at) else {
+    // Behind the camera (nothing can be in front of it), or far outside the image.
+    let Some((u, v)) = pixel_of(frame, at) else {
         return false;
     };
-    let (u, v) = (u.round() as i64, v.round() as i64);
     let robot_pixels = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
         .filter(|&(x, y)| arm.at(x, y, frame.width))
@@ -1266,9 +1282,9 @@ fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
 /// than `at`, metres: the median of the 5×5 depth readings about its pixel (`None` without a
 /// reading there, or behind the camera).
 fn surface_at(frame: &Frame, at: &Point3<f64>) -> Option<f64> {
-    let (u, v, z) = frame.project(at)?;
+    let (u, v) = pixel_of(frame, at)?;
+    let (_, _, z) = frame.project(at)?;
     let (w, h) = (i64::from(frame.width), i64::from(frame.height));
-    let (u, v) = (u.round() as i64, v.round() as i64);
     let mut depths: Vec<f32> = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
         .filter(|&(x, y)| (0..w).contains(&x) && (0..h).contains(&y))
@@ -1289,18 +1305,32 @@ const PARTLY_HIDDEN_RADIUS_M: f64 = 0.06;
 /// Whether the self filter took any pixel within `radius_m` (at its depth) of world point
 /// `at` for the robot: the arm is near enough in the image to hide part of what is there.
 fn near_the_arm(frame: &Frame, arm: &RobotMask, at: &Point3<f64>, radius_m: f64) -> bool {
-    let Some((u, v, z)) = frame.project(at) else {
+    let (Some((u, v)), Some((_, _, z))) = (pixel_of(frame, at), frame.project(at)) else {
         return false;
     };
     let r = (frame.intrinsics.fx * radius_m / z).ceil();
-    if !r.is_finite() || r > f64::from(frame.width.max(frame.height)) {
+    if !r.is_finite() {
         return false;
     }
-    let (u, v, r) = (u.round() as i64, v.round() as i64, r as i64);
-    (-r..=r)
-        .flat_map(|dv| (-r..=r).map(move |du| (du, dv)))
-        .filter(|(du, dv)| du * du + dv * dv <= r * r)
-        .any(|(du, dv)| arm.at(u + du, v + dv, frame.width))
+    // Only the part of the disc inside the image: a near object's disc may cover all of it.
+    let r = r.min(f64::from(frame.width.max(frame.height))) as i64;
+    let (w, h) = (i64::from(frame.width), i64::from(frame.height));
+    let rows = (v - r).max(0)..=(v + r).min(h - 1);
+    let columns = move || (u - r).max(0)..=(u + r).min(w - 1);
+    rows.flat_map(|y| columns().map(move |x| (x, y)))
+        .filter(|(x, y)| (x - u) * (x - u) + (y - v) * (y - v) <= r * r)
+        .any(|(x, y)| arm.at(x, y, frame.width))
+}
+
+/// The pixel world point `at` projects to, rounded, if it is in front of the camera and
+/// within an image's width of the image (further out nothing near it is in the image, and
+/// pixel arithmetic stays far from overflow whatever a tool answered).
+fn pixel_of(frame: &Frame, at: &Point3<f64>) -> Option<(i64, i64)> {
+    let (u, v, _) = frame.project(at)?;
+    let margin = f64::from(frame.width.max(frame.height));
+    let inside = |x: f64, size: u32| x > -margin && x < f64::from(size) + margin;
+    (inside(u, frame.width) && inside(v, frame.height))
+        .then(|| (u.round() as i64, v.round() as i64))
 }
 
 /// A boundary's frame, what of it the self filter took for the robot, and the robot's state

@@ -223,7 +223,7 @@ pub struct Pipeline<'a> {
     /// the bench does not).
     pub animate: bool,
     /// Write a Rerun recording of the run here (`--rerun FILE.rrd`; needs the `rerun`
-    /// feature, see [`crate::recording`]).
+    /// feature: `trex_host::recording`).
     pub recording: Option<PathBuf>,
 }
 

@@ -8,8 +8,8 @@
 //! | entity | what |
 //! |---|---|
 //! | `world/camera` | the camera's pose and pinhole; `…/rgb`, `…/depth`: the frame the plan was made on |
-//! | `world/cloud` | that frame's depth as points in their colours: the collision scene the solver saw |
-//! | `world/reps/<object>` | every representation when it was extracted: points, arrows, a pose's axes |
+//! | `world/cloud` | that frame's depth as points in their colours: the first collision scene the solver saw |
+//! | `world/reps/<object>` | every representation when it was extracted: points, arrows; a pose's axes in `…/pose` |
 //! | `world/plan/<stage>/waypoints` | each stage's waypoints (TCP positions) |
 //! | `world/plan/tcp_path` | the TCP's path through them |
 //! | `world/robot/<n>` | the arm's collision shapes (its URDF) along the executed joints |
@@ -217,7 +217,12 @@ fn log_plan(
             })
             .collect();
         rec.log_static(
-            format!("world/plan/{i:02} {}/waypoints", stage.name),
+            entity(&[
+                "world",
+                "plan",
+                &format!("{i:02} {}", stage.name),
+                "waypoints",
+            ]),
             &Points3D::new(at)
                 .with_radii([0.006])
                 .with_colors([Color::from_rgb(255, 200, 0)]),
@@ -236,7 +241,7 @@ fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::Recordin
         return Ok(());
     };
     for (name, rep) in objects {
-        let entity = format!("world/reps/{name}");
+        let path = entity(&["world", "reps", name]);
         match rep.get("kind").and_then(Value::as_str) {
             Some("points") => {
                 let points: Vec<[f32; 3]> = rep["points"]
@@ -247,7 +252,7 @@ fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::Recordin
                     .map(|p| f32s(&p))
                     .collect();
                 rec.log(
-                    entity,
+                    path,
                     &Points3D::new(points)
                         .with_radii([0.01])
                         .with_labels([name.as_str()]),
@@ -265,7 +270,7 @@ fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::Recordin
                     }
                 }
                 rec.log(
-                    entity,
+                    path,
                     &Arrows3D::from_vectors(vectors)
                         .with_origins(origins)
                         .with_labels([name.as_str()]),
@@ -273,15 +278,20 @@ fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::Recordin
             }
             Some("pose") => {
                 if let Some(m) = crate::overlay::pose(&rep["pose"]) {
-                    let rotation = nalgebra::Rotation3::from_matrix_unchecked(
-                        nalgebra::Matrix3::from_fn(|i, j| m[i][j]),
-                    );
-                    let pose = Isometry3::from_parts(
-                        Vector3::new(m[0][3], m[1][3], m[2][3]).into(),
-                        UnitQuaternion::from_rotation_matrix(&rotation),
-                    );
-                    rec.log(entity.clone(), &transform(&pose))?;
-                    rec.log(entity, &TransformAxes3D::new(0.08))?;
+                    // A tool's pose that is not rigid is drawn by no one.
+                    let Ok(pose) = trex_geometry::isometry_from_rows(&[
+                        m[0],
+                        m[1],
+                        m[2],
+                        [0.0, 0.0, 0.0, 1.0],
+                    ]) else {
+                        continue;
+                    };
+                    // Its own child, so that points or arrows logged for the same object by
+                    // another tool are not drawn in the pose's frame.
+                    let axes = entity(&["world", "reps", name, "pose"]);
+                    rec.log(axes.clone(), &transform(&pose))?;
+                    rec.log(axes, &TransformAxes3D::new(0.08))?;
                 }
             }
             // States and orders have no geometry: the events say what they decided.
@@ -388,6 +398,17 @@ fn log_shape(
         _ => {}
     }
     Ok(())
+}
+
+/// An entity path from its parts, each taken as written (a name with a `/` or a space is one
+/// part, not a path to parse).
+fn entity(parts: &[&str]) -> rerun::EntityPath {
+    rerun::EntityPath::new(
+        parts
+            .iter()
+            .map(|p| rerun::EntityPathPart::from(*p))
+            .collect(),
+    )
 }
 
 /// The rotation taking z onto `direction` (identity for a zero vector).

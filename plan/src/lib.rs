@@ -107,9 +107,10 @@ pub struct ToolChoice {
     /// Why this tool for this object, in the planner's words.
     #[serde(default)]
     pub why: String,
-    /// Whether the closed loop re-extracts the object while the arm moves (`false` for
-    /// objects that cannot move: a fixed bin, a table marker). Stage boundaries perceive it
-    /// either way.
+    /// Whether the closed loop extracts the object again (`false` for objects that cannot
+    /// move: a fixed bin, a table marker). An untracked object is perceived once, when first
+    /// needed (the closed loop's first look, before the arm moves, or its stage's start) and
+    /// kept; neither later boundaries nor the ticks look at it again.
     #[serde(default = "yes", skip_serializing_if = "is_true")]
     pub track: bool,
 }

@@ -126,10 +126,9 @@ impl RobotMask {
         let w = i64::from(width);
         (0..w).contains(&u)
             && v >= 0
-            && self
-                .mask
-                .get((v * w + u) as usize)
-                .copied()
+            && v.checked_mul(w)
+                .and_then(|i| usize::try_from(i + u).ok())
+                .and_then(|i| self.mask.get(i).copied())
                 .unwrap_or(false)
     }
 }

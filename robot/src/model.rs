@@ -72,13 +72,6 @@ pub struct FingerTravel {
     pub upper: f64,
 }
 
-impl FingerTravel {
-    /// The opening at which the finger's joint is at 0, metres.
-    pub fn full_opening(&self) -> f64 {
-        2.0 * self.upper
-    }
-}
-
 impl LinkCollision {
     /// The shape's frame in its chain frame with the gripper's pads `opening_m` apart
     /// (clamped to the finger's travel). A shape that is not on a finger, or no opening
@@ -689,7 +682,8 @@ impl<'a> Tree<'a> {
     }
 }
 
-/// A link below `base` waiting to be visited by `Robot::collisions`.
+/// A link below `base` waiting to be visited by `Robot::collisions`: the link, its chain
+/// index, its frame in that chain frame, the moving joint above it, and its finger travel.
 type Frozen<'a> = (
     &'a str,
     usize,
@@ -699,13 +693,18 @@ type Frozen<'a> = (
 );
 
 /// How an off-chain joint whose frame sits at `at_joint` (in its chain frame) moves a
-/// finger, if it is a parallel gripper's finger joint: prismatic, from 0 to a positive upper
-/// limit (see [`FingerTravel`]).
+/// finger, if it is a parallel gripper's finger joint as [`FingerTravel`] means it:
+/// prismatic, from 0 to a positive upper limit, and moving towards the gripper's axis as it
+/// grows — its origin lies off its parent's z axis on the side the travel leaves (a
+/// gripper whose 0 is closed, such as Franka's, is left frozen).
 fn finger_travel(joint: &urdf_rs::Joint, at_joint: &Isometry3<f64>) -> Option<FingerTravel> {
     let (lo, hi) = (joint.limit.lower, joint.limit.upper);
     let finger = joint.joint_type == urdf_rs::JointType::Prismatic && lo == 0.0 && hi > 0.0;
     let axis = joint_axis(joint).ok()?;
-    (finger && hi.is_finite()).then(|| FingerTravel {
+    let origin = pose(&joint.origin);
+    let off_axis = Vector3::new(origin.translation.x, origin.translation.y, 0.0);
+    let closes = off_axis.dot(&(origin.rotation * axis.into_inner())) < 0.0;
+    (finger && closes && hi.is_finite()).then(|| FingerTravel {
         closing: at_joint.rotation * axis.into_inner(),
         upper: hi,
     })

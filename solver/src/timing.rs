@@ -609,10 +609,11 @@ fn reachability_durations(
                 .fold(f64::INFINITY, f64::min);
             let top = constraints[i].x_max.min(constraints[i + 1].x_max).sqrt();
             let rest_to_rest = rest_to_rest_s(ds[i], a, top);
-            // u constant over a segment whose ends both pass almost at rest is almost no
-            // motion at all: 2 ds / speed grows without bound as the speeds go to 0 (a
-            // corner that must be passed at 1e-7 rad/s gave a 1.4e6 s segment, and the spline
-            // through it a knot at 8797 rad).
+            // Every segment is capped so; it matters where both ends pass almost at rest: u
+            // constant over such a segment is almost no motion, and 2 ds / speed grows
+            // without bound as the speeds go to 0 (a corner that must be passed at 1e-7
+            // rad/s gave a 1.4e6 s segment, and the spline through it a knot at 8797 rad).
+            // The spline's exact check stretches whatever the cap leaves too fast.
             let h = if speed > 1e-9 {
                 (2.0 * ds[i] / speed).min(rest_to_rest)
             } else {

@@ -141,12 +141,12 @@ impl RegisteredTool {
     }
 }
 
-/// A tool's refusal to open, saying that it came from opening it with `file`'s `[config]`
-/// (the plugin's own message names the key).
+/// A tool's refusal to open, naming the registry file whose `[config]` it was opened with
+/// (a plugin that refuses its config names the key in its own message).
 pub(crate) fn open_failed(file: &Path, e: PluginError) -> PluginError {
     PluginError {
         message: format!(
-            "opening the tool with the [config] of {} failed: {}",
+            "the tool refused to open with the [config] of {}: {}",
             file.display(),
             e.message
         )
