@@ -1268,7 +1268,7 @@ const HIDDEN_MARGIN_M: f64 = 0.02;
 /// reading there counts as not hidden).
 fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
     // Behind the camera (nothing can be in front of it), or far outside the image.
-    let Some((u, v)) = pixel_of(frame, at) else {
+    let Some((u, v, _)) = pixel_of(frame, at) else {
         return false;
     };
     let robot_pixels = (-2..=2)
@@ -1282,8 +1282,7 @@ fn hidden(frame: &Frame, arm: &RobotMask, at: &Point3<f64>) -> bool {
 /// than `at`, metres: the median of the 5×5 depth readings about its pixel (`None` without a
 /// reading there, or behind the camera).
 fn surface_at(frame: &Frame, at: &Point3<f64>) -> Option<f64> {
-    let (u, v) = pixel_of(frame, at)?;
-    let (_, _, z) = frame.project(at)?;
+    let (u, v, z) = pixel_of(frame, at)?;
     let (w, h) = (i64::from(frame.width), i64::from(frame.height));
     let mut depths: Vec<f32> = (-2..=2)
         .flat_map(|dv| (-2..=2).map(move |du| (u + du, v + dv)))
@@ -1305,7 +1304,7 @@ const PARTLY_HIDDEN_RADIUS_M: f64 = 0.06;
 /// Whether the self filter took any pixel within `radius_m` (at its depth) of world point
 /// `at` for the robot: the arm is near enough in the image to hide part of what is there.
 fn near_the_arm(frame: &Frame, arm: &RobotMask, at: &Point3<f64>, radius_m: f64) -> bool {
-    let (Some((u, v)), Some((_, _, z))) = (pixel_of(frame, at), frame.project(at)) else {
+    let Some((u, v, z)) = pixel_of(frame, at) else {
         return false;
     };
     let r = (frame.intrinsics.fx * radius_m / z).ceil();
@@ -1322,15 +1321,15 @@ fn near_the_arm(frame: &Frame, arm: &RobotMask, at: &Point3<f64>, radius_m: f64)
         .any(|(x, y)| arm.at(x, y, frame.width))
 }
 
-/// The pixel world point `at` projects to, rounded, if it is in front of the camera and
-/// within an image's width of the image (further out nothing near it is in the image, and
-/// pixel arithmetic stays far from overflow whatever a tool answered).
-fn pixel_of(frame: &Frame, at: &Point3<f64>) -> Option<(i64, i64)> {
-    let (u, v, _) = frame.project(at)?;
+/// The pixel world point `at` projects to, rounded, and its camera depth, if it is in front
+/// of the camera and within an image's width of the image (further out nothing near it is in
+/// the image, and pixel arithmetic stays far from overflow whatever a tool answered).
+fn pixel_of(frame: &Frame, at: &Point3<f64>) -> Option<(i64, i64, f64)> {
+    let (u, v, z) = frame.project(at)?;
     let margin = f64::from(frame.width.max(frame.height));
     let inside = |x: f64, size: u32| x > -margin && x < f64::from(size) + margin;
     (inside(u, frame.width) && inside(v, frame.height))
-        .then(|| (u.round() as i64, v.round() as i64))
+        .then(|| (u.round() as i64, v.round() as i64, z))
 }
 
 /// A boundary's frame, what of it the self filter took for the robot, and the robot's state

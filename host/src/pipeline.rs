@@ -461,6 +461,7 @@ impl Pipeline<'_> {
         crate::recording::write(path, &run).map_err(PipelineError::Recording)
     }
 
+    /// Nothing to write: `check_recording` refused `--rerun` when the run started.
     #[cfg(not(feature = "rerun"))]
     fn record(
         &self,
@@ -470,7 +471,7 @@ impl Pipeline<'_> {
         _: &[f64],
         _: &[trex_sim::Still],
     ) -> Result<(), PipelineError> {
-        self.check_recording()
+        Ok(())
     }
 
     /// With `--disturb`: one of the scene's disturbances (picked by the trial's seed), or by

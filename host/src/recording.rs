@@ -175,17 +175,11 @@ fn log_frame(rec: &RecordingStream, frame: &Frame) -> rerun::RecordingStreamResu
     // Every other pixel each way: a quarter of the points shows the scene as well.
     for v in (0..frame.height).step_by(2) {
         for u in (0..frame.width).step_by(2) {
-            let i = (v * frame.width + u) as usize;
-            let z = f64::from(frame.depth[i]);
-            if !(z.is_finite() && z > 0.0) {
+            let Some(p) = frame.world_point(u, v) else {
                 continue;
-            }
-            let camera = Point3::new(
-                (f64::from(u) - k.cx) / k.fx * z,
-                (f64::from(v) - k.cy) / k.fy * z,
-                z,
-            );
-            points.push(f32s(&(frame.world_from_camera * camera)));
+            };
+            let i = (v * frame.width + u) as usize;
+            points.push(f32s(&p));
             colors.push(Color::from_rgb(
                 frame.rgb[3 * i],
                 frame.rgb[3 * i + 1],

@@ -142,24 +142,22 @@ impl Worker {
         }
     }
 
-    /// Opens the tool with `config` (from registry file `file`) in this worker, once; later
-    /// calls see the same result.
+    /// Opens the tool as `with` says in this worker, once; later calls see the same result.
     fn ensure_open(
         &mut self,
-        config: &str,
-        file: &Path,
+        with: &OpenWith,
         deadline: &Deadline,
     ) -> Result<Result<(), PluginError>, WorkerFailure> {
         if let Some(opened) = &self.opened {
             return Ok(opened.clone());
         }
         let open = ToWorker::Open {
-            config: config.to_string(),
+            config: with.config.clone(),
         };
         let opened = match self.ask(&open, deadline, "while opening the tool")? {
             FromWorker::Opened(result) => result
                 .map_err(PluginError::from)
-                .map_err(|e| crate::registry::open_failed(file, e)),
+                .map_err(|e| crate::registry::open_failed(&with.file, e)),
             other => return Err(self.garbled(&other)),
         };
         self.opened = Some(opened.clone());
@@ -168,11 +166,9 @@ impl Worker {
 
     /// Runs one call on `frame`; the plugin's `complete` and `log` requests are served by
     /// `services` meanwhile. The outer error means the worker is dead (killed and reaped).
-    #[allow(clippy::too_many_arguments)]
     pub fn call(
         &mut self,
-        config: &str,
-        file: &Path,
+        open: &OpenWith,
         frame: &Frame,
         objects: &[&str],
         instruction: &str,
@@ -180,7 +176,7 @@ impl Worker {
         timeout: Duration,
     ) -> Result<Result<Extraction, PluginError>, WorkerFailure> {
         let mut deadline = Deadline::new(timeout);
-        if let Err(e) = self.ensure_open(config, file, &deadline)? {
+        if let Err(e) = self.ensure_open(open, &deadline)? {
             return Ok(Err(e));
         }
         let call = self.place_frame(frame, objects, instruction)?;
@@ -447,14 +443,22 @@ impl Deadline {
     }
 }
 
+/// What a worker opens its tool with: the config JSON, and the registry file it comes from
+/// (named when the tool refuses it).
+#[derive(Clone, Debug, Default)]
+pub struct OpenWith {
+    /// The config JSON.
+    pub config: String,
+    /// The registry file.
+    pub file: PathBuf,
+}
+
 /// A tool that runs in a worker process: the worker (started at load for the manifest, and
 /// again after it dies), one call at a time.
 pub struct IsolatedTool {
     name: String,
     library: PathBuf,
-    config: String,
-    /// The registry file the config comes from (named when opening fails).
-    file: PathBuf,
+    open: OpenWith,
     command: WorkerCommand,
     timeout: Duration,
     worker: Mutex<Option<Worker>>,
@@ -477,8 +481,7 @@ impl IsolatedTool {
         let tool = IsolatedTool {
             name: manifest.name.to_string(),
             library: library.to_path_buf(),
-            config: String::new(),
-            file: PathBuf::new(),
+            open: OpenWith::default(),
             command: command.clone(),
             timeout,
             worker: Mutex::new(Some(worker)),
@@ -486,11 +489,9 @@ impl IsolatedTool {
         Ok((manifest, tool))
     }
 
-    /// The config JSON the tool is opened with in each worker, and the registry file it
-    /// comes from.
-    pub fn set_config(&mut self, config: String, file: &Path) {
-        self.config = config;
-        self.file = file.to_path_buf();
+    /// What the tool is opened with in each worker.
+    pub fn set_open(&mut self, open: OpenWith) {
+        self.open = open;
     }
 
     /// Runs one call in the worker, starting a new worker first if the last one died. A dead
@@ -508,8 +509,7 @@ impl IsolatedTool {
             None => self.restart().map_err(|f| PluginError::internal(f.0))?,
         };
         match worker.call(
-            &self.config,
-            &self.file,
+            &self.open,
             frame,
             objects,
             instruction,

@@ -358,7 +358,10 @@ impl Registry {
         // The worker opens the tool with the same config an in-process open would get.
         let config = tool.plugin_config().to_string();
         if let Backend::Process(isolated) = &mut tool.backend {
-            isolated.set_config(config, file);
+            isolated.set_open(crate::isolation::process::OpenWith {
+                config,
+                file: file.to_path_buf(),
+            });
         }
         Ok(tool)
     }
