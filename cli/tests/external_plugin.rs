@@ -6,21 +6,28 @@ mod common;
 use common::*;
 use std::process::Command;
 
-#[test]
-fn an_outside_plugin_is_listed_and_passes_check() {
+/// Builds tests/external-plugin into `target/<target_dir>` with extra cargo arguments and
+/// returns the library.
+fn build_outside_plugin(target_dir: &str, extra: &[&str]) -> std::path::PathBuf {
     let crate_dir = workspace().join("tests/external-plugin");
     // Its own target dir: this test runs while the outer cargo holds the workspace's.
-    let target = workspace().join("target/external-plugin");
+    let target = workspace().join("target").join(target_dir);
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let build = Command::new(cargo)
         .args(["build", "--quiet", "--manifest-path"])
         .arg(crate_dir.join("Cargo.toml"))
         .arg("--target-dir")
         .arg(&target)
+        .args(extra)
         .status()
         .expect("run cargo");
     assert!(build.success(), "building the external plugin failed");
-    let library = target.join("debug/libnearest_point_tool.so");
+    target.join("debug/libnearest_point_tool.so")
+}
+
+#[test]
+fn an_outside_plugin_is_listed_and_passes_check() {
+    let library = build_outside_plugin("external-plugin", &[]);
 
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
@@ -44,4 +51,63 @@ fn an_outside_plugin_is_listed_and_passes_check() {
         stderr(&out)
     );
     assert!(stdout(&out).contains("1 passed, 0 failed"));
+}
+
+/// The same plugin with `panic = "abort"` in its profile: loaded into the host, any panic in it
+/// would kill the host, so the host refuses it at load and says what to do; in a worker process
+/// of its own it is usable; the kit fails its panic guard without probing (which would abort).
+#[test]
+fn an_abort_build_is_refused_in_process_and_runs_isolated() {
+    let library = build_outside_plugin(
+        "external-plugin-abort",
+        &["--config", "profile.dev.panic=\"abort\""],
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.d");
+    register(&registry, "nearest-point.toml", &library, "min_pixels = 40");
+    let history = tmp.path().join("h.json");
+
+    let out = trex_host(&registry, &history, &["tools"]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("nearest-point.toml")
+            && err.contains("panic = \"abort\"")
+            && err.contains("isolation = \"process\""),
+        "{err}"
+    );
+    assert!(!stdout(&out).contains("NearestPointExtractor"));
+
+    let file = registry.join("nearest-point.toml");
+    let text = std::fs::read_to_string(&file).unwrap();
+    std::fs::write(&file, format!("isolation = \"process\"\n{text}")).unwrap();
+    let frame = workspace().join("tests/fixtures/frames/blocks");
+    let out = trex_host(
+        &registry,
+        &history,
+        &[
+            "extract",
+            "--tool",
+            "NearestPointExtractor",
+            "--frame",
+            frame.to_str().unwrap(),
+            "--objects",
+            "red block",
+            "--json",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stdout(&out).contains("red block"), "{}", stdout(&out));
+
+    let out = trex_host(&registry, &history, &["check", "NearestPointExtractor"]);
+    let text = stdout(&out);
+    assert_eq!(out.status.code(), Some(1), "{text}{}", stderr(&out));
+    let guard = text
+        .lines()
+        .find(|l| l.contains("panic guard"))
+        .unwrap_or_else(|| panic!("no panic guard line:\n{text}"));
+    assert!(
+        guard.contains("FAIL") && guard.contains("panic = \"abort\""),
+        "{text}"
+    );
 }

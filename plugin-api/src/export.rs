@@ -3,7 +3,7 @@
 
 use crate::{
     Extraction, Host, HostRef, InputKind, Manifest, PluginError, Request,
-    module::{PluginMod, PluginModRef, Tool, Tool_TO, ToolBox},
+    module::{PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox},
 };
 use abi_stable::{
     prefix_type::PrefixTypeTrait,
@@ -108,11 +108,12 @@ extern "C" fn probe_panic_guard_shim() -> RResult<(), PluginError> {
 /// The root module of plugin `P`. Called by the code [`export_plugin!`](crate::export_plugin)
 /// writes; not meant to be called directly.
 #[doc(hidden)]
-pub fn root_module<P: Plugin>() -> PluginModRef {
+pub fn root_module<P: Plugin>(panic_strategy: PanicStrategy) -> PluginModRef {
     PluginMod {
         manifest: manifest_shim::<P>,
         open: open_shim::<P>,
         probe_panic_guard: probe_panic_guard_shim,
+        panic_strategy,
     }
     .leak_into_prefix()
 }
@@ -131,7 +132,10 @@ macro_rules! export_plugin {
     ($plugin:ty) => {
         #[doc(hidden)]
         pub fn __trex_plugin_root_module() -> $crate::PluginModRef {
-            $crate::export::root_module::<$plugin>()
+            // cfg!(panic) here is the plugin crate's (its profile's), not plugin-api's.
+            $crate::export::root_module::<$plugin>($crate::PanicStrategy::of(cfg!(
+                panic = "unwind"
+            )))
         }
 
         // The name is abi_stable's ROOT_MODULE_LOADER_NAME (a test in plugin-api checks it).

@@ -29,7 +29,9 @@
 //! ```
 //!
 //! Do not set `panic = "abort"` in the profile you build the plugin with: the export macro
-//! turns panics into errors by unwinding, which `abort` forbids (the conformance kit checks).
+//! turns panics into errors by unwinding, which `abort` forbids. The macro records the
+//! strategy ([`PanicStrategy`]); `trex-host` refuses to load an abort build into its own process
+//! (only with `isolation = "process"`), and the conformance kit fails it.
 //!
 //! ## 2. The tool
 //!
@@ -170,7 +172,7 @@ pub use host::{
 };
 pub use loader::{LoadError, abi_version, load};
 pub use manifest::{InputKind, Manifest};
-pub use module::{PluginMod, PluginModRef, Tool, Tool_TO, ToolBox};
+pub use module::{PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox};
 pub use repr::{
     Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind,
     StateMachine, SubImage, Transition, Vector3, rigid_transform_problem,

@@ -25,6 +25,36 @@ pub struct PluginMod {
     /// was built with `panic = "abort"`).
     #[sabi(last_prefix_field)]
     pub probe_panic_guard: extern "C" fn() -> RResult<(), PluginError>,
+    /// How the library was built to handle a panic. Read it before calling anything else: in a
+    /// `panic = "abort"` build every panic, even inside the guard, ends the process that
+    /// loaded the library. Absent (`None` from the getter) in libraries built before it was
+    /// added.
+    #[sabi(missing_field(option))]
+    pub panic_strategy: PanicStrategy,
+}
+
+/// The panic strategy a plugin library was compiled with (its Cargo profile's `panic` key).
+#[repr(u8)]
+#[derive(StableAbi, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PanicStrategy {
+    /// `panic = "unwind"` (the default): the export glue turns a panic into an `Internal`
+    /// error.
+    Unwind,
+    /// `panic = "abort"`: a panic ends the process; no guard can catch it.
+    Abort,
+}
+
+impl PanicStrategy {
+    /// The strategy of the crate this is expanded in: [`crate::export_plugin!`] calls it in the
+    /// plugin's own crate, whose profile decides.
+    #[doc(hidden)]
+    pub const fn of(unwinds: bool) -> PanicStrategy {
+        if unwinds {
+            PanicStrategy::Unwind
+        } else {
+            PanicStrategy::Abort
+        }
+    }
 }
 
 impl RootModule for PluginModRef {

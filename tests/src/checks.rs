@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use trex_plugin_api::std_types::{RResult, RStr, RString};
 use trex_plugin_api::{
     CompletionRequest, ErrorKind, Extraction, HostServices, HostServices_TO, InputKind, LogLevel,
-    Manifest, Plugin, PluginError, PluginModRef, Representation, RepresentationKind, Request,
-    ToolBox, abi_version, format,
+    Manifest, PanicStrategy, Plugin, PluginError, PluginModRef, Representation, RepresentationKind,
+    Request, ToolBox, abi_version, format,
 };
 
 /// Every check the kit runs, in the order it runs them and reports them.
@@ -60,7 +60,10 @@ pub fn check_module(module: PluginModRef, library: &Path, config: &Value) -> Rep
 pub fn check_plugin<P: Plugin>(config: &Value) -> Report {
     let library = format!("in-process:{}", std::any::type_name::<P>());
     check_module(
-        trex_plugin_api::export::root_module::<P>(),
+        // Linked into this binary, the plugin unwinds or aborts as this binary does.
+        trex_plugin_api::export::root_module::<P>(trex_plugin_api::PanicStrategy::of(cfg!(
+            panic = "unwind"
+        ))),
         Path::new(&library),
         config,
     )
@@ -235,6 +238,15 @@ fn check_manifest(manifest: &Result<Manifest, PluginError>) -> Verdict {
 }
 
 fn check_panic_guard(module: PluginModRef) -> Verdict {
+    // Probing an abort build would end this process: its strategy says enough.
+    if module.panic_strategy() == Some(PanicStrategy::Abort) {
+        return fail(
+            "the library was built with panic = \"abort\": a panic in it ends the process \
+             that loaded it instead of coming back as an error. trex-host loads such a library \
+             only with isolation = \"process\" (a panic then costs the call and a worker \
+             restart); build it with panic = \"unwind\", the default, to pass",
+        );
+    }
     match (module.probe_panic_guard())().into_result() {
         Err(e) if e.kind == ErrorKind::Internal => pass(format!(
             "a panic inside the plugin came back as an error ({e})"

@@ -131,6 +131,20 @@ pub enum EntryError {
         /// Why the loader refused it.
         source: trex_plugin_api::LoadError,
     },
+    /// The library was built with `panic = "abort"` and would be loaded into the host.
+    #[error(
+        "{file}: {} was built with panic = \"abort\": a panic in it would end this process \
+         instead of failing the call. Build it with the default panic = \"unwind\" (remove \
+         `panic = \"abort\"` from its Cargo profile), or add isolation = \"process\" to {file} \
+         to run it in a worker process of its own",
+        library.display()
+    )]
+    AbortBuild {
+        /// The registry file.
+        file: PathBuf,
+        /// The library.
+        library: PathBuf,
+    },
     /// The plugin's `manifest()` failed.
     #[error("{file}: the plugin's manifest() failed: {reason}")]
     Manifest {

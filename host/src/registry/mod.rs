@@ -24,8 +24,8 @@ use std::time::{Duration, Instant};
 use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
-    ErrorKind, Extraction, LogLevel, Manifest, PluginError, PluginModRef, REGISTRY_DIR_KEY,
-    ToolBox,
+    ErrorKind, Extraction, LogLevel, Manifest, PanicStrategy, PluginError, PluginModRef,
+    REGISTRY_DIR_KEY, ToolBox,
     std_types::{RStr, RString},
 };
 
@@ -580,6 +580,14 @@ fn load_in_process(file: &Path, library: &Path) -> Result<(Manifest, Backend), E
         file: file.to_path_buf(),
         source,
     })?;
+    // Checked before calling into the library at all: in an abort build even manifest()'s
+    // panic would end the host.
+    if module.panic_strategy() == Some(PanicStrategy::Abort) {
+        return Err(EntryError::AbortBuild {
+            file: file.to_path_buf(),
+            library: library.to_path_buf(),
+        });
+    }
     let manifest = (module.manifest())()
         .into_result()
         .map_err(|reason| EntryError::Manifest {

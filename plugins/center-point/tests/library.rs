@@ -31,6 +31,11 @@ fn the_library_loads_and_answers_through_the_abi() {
     let manifest = module.manifest()().into_result().expect("a manifest");
     assert_eq!(manifest.name, "CenterPointExtractor");
     assert_eq!(manifest.problems(), Vec::<String>::new());
+    assert_eq!(
+        module.panic_strategy(),
+        Some(trex_plugin_api::PanicStrategy::Unwind),
+        "the workspace builds with the default panic = \"unwind\""
+    );
     let panic = module.probe_panic_guard()()
         .into_result()
         .expect_err("the probe panics");
