@@ -50,6 +50,9 @@ enum Command {
     Bench(commands::bench::Args),
     /// Frames out of ROS 2 bags (MCAP): `frames export FILE.mcap -o DIR`.
     Frames(commands::frames::Args),
+    /// Write a new plugin crate (a minimal working tool of the given kind, its registry file,
+    /// a conformance test and a README) that builds and passes `check` as it is.
+    NewPlugin(commands::new_plugin::Args),
     /// The child side of `check` (one plugin, isolated); not for people.
     #[command(name = "__check-one", hide = true)]
     CheckOne(commands::check::ChildArgs),
@@ -72,6 +75,7 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::run::run(&context, args),
         Command::Bench(args) => commands::bench::run(&context, args),
         Command::Frames(args) => commands::frames::run(&context, args),
+        Command::NewPlugin(args) => commands::new_plugin::run(args),
         Command::CheckOne(args) => commands::check::run_child(args),
         // A worker has no registry or history of its own: nothing else of main applies.
         Command::PluginWorker => return trex_host::isolation::serve(),

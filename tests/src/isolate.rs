@@ -79,6 +79,42 @@ pub fn child_command(
     command
 }
 
+/// Set in the child [`run_isolated_in_test`] starts: there the call checks and exits.
+pub const TEST_CHILD_ENV: &str = "TREX_CONFORMANCE_TEST_CHILD";
+
+/// [`run_isolated`] from a plugin's own `#[test]`, with no extra binary: the child is the
+/// running test binary again, asked to run only the test `test` (which must be the test that
+/// makes this call, named exactly). In that child this call checks `library` with `config`,
+/// prints the protocol and exits the process; in the parent it starts the child and returns
+/// the report. A wrong test name leaves the child with nothing to run: the report then fails,
+/// saying the child exited without a report.
+pub fn run_isolated_in_test(
+    test: &str,
+    library: &Path,
+    config: &serde_json::Value,
+    timeout: Duration,
+) -> Report {
+    if std::env::var_os(TEST_CHILD_ENV).is_some() {
+        std::process::exit(child_main(library, &config.to_string()));
+    }
+    let tool = library.file_stem().map_or_else(
+        || library.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    );
+    let exe = match std::env::current_exe() {
+        Ok(exe) => exe,
+        Err(e) => {
+            return Report::crashed(&tool, library, format!("cannot find this test binary: {e}"));
+        }
+    };
+    let mut command = Command::new(exe);
+    // --nocapture: the protocol goes to the real stdout, which the parent reads.
+    command
+        .args([test, "--exact", "--nocapture", "--test-threads=1"])
+        .env(TEST_CHILD_ENV, "1");
+    run_isolated(command, &tool, library, timeout)
+}
+
 /// Runs `command` (which must end up calling [`child_main`]) and returns the report it
 /// prints. If the child dies by a signal, outlives `timeout` (it is then killed), or exits
 /// without a report, the result is a failed report that says so, names the check that was

@@ -34,6 +34,12 @@
 //! let command = trex_conformance::child_command("trex-conformance-child", &library, &config);
 //! let report = trex_conformance::run_isolated(command, "my-tool", &library, Duration::from_secs(60));
 //! assert!(report.passed());
+//!
+//! // Isolated with no extra binary (a crate outside this workspace cannot build the child):
+//! // the child is this test binary again, running only the named test — this one.
+//! let report = trex_conformance::run_isolated_in_test(
+//!     "my_tool_passes_isolated", &library, &config, Duration::from_secs(60));
+//! assert!(report.passed());
 //! # Ok(()) }
 //! ```
 //!
@@ -76,7 +82,10 @@ pub use harness::{
     assert_conformant, assert_conformant_as_registered, bench_workbench, median_call_s,
     registry_file_config,
 };
-pub use isolate::{CHECK_PREFIX, REPORT_PREFIX, child_command, child_main, run_isolated};
+pub use isolate::{
+    CHECK_PREFIX, REPORT_PREFIX, TEST_CHILD_ENV, child_command, child_main, run_isolated,
+    run_isolated_in_test,
+};
 pub use junit::junit_xml;
 pub use locate::{LocateError, built_library, library_file_name};
 pub use report::{CheckResult, PROCESS_CHECK, Report, Status, Timing};

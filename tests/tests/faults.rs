@@ -169,3 +169,40 @@ fn junit_lists_every_check_and_marks_the_failures() {
     );
     assert!(xml.contains("failures=\"2\""), "two failures in all: {xml}");
 }
+
+/// The isolation a crate outside the workspace can use: this test binary is the child.
+#[test]
+fn an_abort_is_a_failed_check_when_the_test_binary_is_its_own_child() {
+    let report = trex_conformance::run_isolated_in_test(
+        "an_abort_is_a_failed_check_when_the_test_binary_is_its_own_child",
+        &misbehaving(),
+        &json!({"fault": "abort"}),
+        TIMEOUT,
+    );
+    assert_failed(&report, "output", "SIGABRT");
+    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+}
+
+#[test]
+fn a_well_behaved_plugin_passes_when_the_test_binary_is_its_own_child() {
+    let report = trex_conformance::run_isolated_in_test(
+        "a_well_behaved_plugin_passes_when_the_test_binary_is_its_own_child",
+        &misbehaving(),
+        &json!({}),
+        TIMEOUT,
+    );
+    assert!(report.passed(), "{}", text(&report));
+    assert_eq!(report.checks.len(), CHECK_NAMES.len(), "{}", text(&report));
+}
+
+#[test]
+fn a_test_name_that_runs_nothing_fails_instead_of_passing() {
+    let report =
+        trex_conformance::run_isolated_in_test("no_such_test", &misbehaving(), &json!({}), TIMEOUT);
+    assert!(!report.passed(), "{}", text(&report));
+    assert!(
+        text(&report).contains("without a report"),
+        "{}",
+        text(&report)
+    );
+}

@@ -5,6 +5,7 @@ pub mod check;
 pub mod demo;
 pub mod extract;
 pub mod frames;
+pub mod new_plugin;
 pub mod plan;
 pub mod robot;
 pub mod run;
