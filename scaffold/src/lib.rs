@@ -1,6 +1,6 @@
 //! # trex-scaffold: a new extractor plugin crate, ready to build and to pass the kit
 //!
-//! [`write`] lays out a crate (`trex-host new-plugin NAME --kind KIND` calls it) with a
+//! [`write()`] lays out a crate (`trex-host new-plugin NAME --kind KIND` calls it) with a
 //! minimal working tool of the asked [`RepresentationKind`]: it finds objects by the colour
 //! word in their names and answers that kind from their pixels. The crate is a `cdylib` (what
 //! the host loads) and an `rlib` (what its test names), depends on `trex-plugin-api` and, for
