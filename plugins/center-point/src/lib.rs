@@ -13,12 +13,14 @@
 //!   surface (see [`trex_vision::geometry::TopSurface`] for why not the plain mean).
 //! * `backend = "server"`: one request to an open-vocabulary detector server (`url`) with
 //!   every object as a text prompt; each object's best box at or above `box_threshold` is
-//!   back-projected at its centre with the median depth of a window around it.
+//!   back-projected at its centre with the median depth of a window around it. The server
+//!   speaks the Open Inference Protocol (`protocol = "oip"`, `model = "…"`: Triton, KServe,
+//!   MLServer) or Roboflow-style JSON (the default); https, `headers`, `token_env`, `ca_file`,
+//!   `timeout_s` and `retries` as [`DetectorConfig::from_config`] reads them.
 //!
 //! An object that is not there is `NotFound`, never a guess.
 
 use serde_json::Value;
-use std::time::Duration;
 use trex_geometry::Vector3;
 use trex_plugin_api::{
     Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Representation,
@@ -30,22 +32,14 @@ use trex_vision::geometry::{self, OutlierRejection, TopSurface};
 use trex_vision::segment::{
     Appearance, MIN_DEPTH_READINGS, SegmentError, Segmenter, distinct_objects,
 };
-use trex_vision::server::{DetectorClient, DetectorConfig, ServerError, best_detection};
+use trex_vision::server::{
+    DetectorClient, DetectorConfig, SERVER_KEYS, ServerError, best_detection,
+};
 
 /// The registry name.
 pub const NAME: &str = "CenterPointExtractor";
 
-const CONFIG_KEYS: &[&str] = &[
-    "backend",
-    "colors",
-    "min_area_px",
-    "open_radius_px",
-    "url",
-    "box_threshold",
-    "timeout_s",
-];
 const COLOR_KEYS: &[&str] = &["colors", "min_area_px", "open_radius_px"];
-const SERVER_KEYS: &[&str] = &["url", "box_threshold", "timeout_s"];
 
 const DEFAULT_BOX_THRESHOLD: f64 = 0.35;
 const DEFAULT_TIMEOUT_S: f64 = 10.0;
@@ -62,7 +56,8 @@ pub struct CenterPoint {
 #[derive(Debug)]
 enum Backend {
     Color(ColorBackend),
-    Server(ServerBackend),
+    // Boxed: the HTTP agent is large, and a tool is one or the other for its life.
+    Server(Box<ServerBackend>),
 }
 
 #[derive(Debug)]
@@ -97,10 +92,16 @@ impl Plugin for CenterPoint {
     }
 
     fn open(config: &Value) -> Result<Self, PluginError> {
-        let config = Config::new(config, CONFIG_KEYS)?;
+        let keys: Vec<&str> = ["backend"]
+            .iter()
+            .chain(COLOR_KEYS)
+            .chain(SERVER_KEYS)
+            .copied()
+            .collect();
+        let config = Config::new(config, &keys)?;
         let backend = match config.choice("backend", "color", &["color", "server"])? {
             "color" => Backend::Color(ColorBackend::from_config(&config)?),
-            _ => Backend::Server(ServerBackend::from_config(&config)?),
+            _ => Backend::Server(Box::new(ServerBackend::from_config(&config)?)),
         };
         Ok(CenterPoint { backend })
     }
@@ -206,21 +207,7 @@ type Located<'a> = (&'a str, Point3, Option<f64>);
 impl ServerBackend {
     fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
         reject_keys_of_other_backend(config, COLOR_KEYS, "server")?;
-        let url = config.string("url")?.ok_or_else(|| {
-            PluginError::bad_input(
-                "config key 'url' is required with backend = \"server\" (the detector's http:// endpoint)",
-            )
-        })?;
-        let config = DetectorConfig {
-            url: url.to_string(),
-            box_threshold: config.number("box_threshold", DEFAULT_BOX_THRESHOLD, 0.0, 1.0)?,
-            timeout: Duration::from_secs_f64(config.number(
-                "timeout_s",
-                DEFAULT_TIMEOUT_S,
-                0.001,
-                3600.0,
-            )?),
-        };
+        let config = DetectorConfig::from_config(config, DEFAULT_BOX_THRESHOLD, DEFAULT_TIMEOUT_S)?;
         let client = DetectorClient::new(config)
             .map_err(|e| PluginError::bad_input(format!("config key 'url': {e}")))?;
         Ok(ServerBackend { client })
@@ -331,8 +318,36 @@ mod tests {
             (json!({"url": "http://x"}), "'url'"),
             (json!({"backend": "server"}), "'url'"),
             (
-                json!({"backend": "server", "url": "https://x/infer"}),
-                "https",
+                json!({"backend": "server", "url": "ftp://x/infer"}),
+                "ftp://x",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "protocol": "oip"}),
+                "'model'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "model": "m"}),
+                "'model'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "protocol": "grpc"}),
+                "'protocol'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "retries": 9}),
+                "'retries'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "headers": {"X-Key": 1}}),
+                "'headers.X-Key'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "token_env": "TREX_NO_SUCH_VAR_7"}),
+                "TREX_NO_SUCH_VAR_7",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "ca_file": "/nonexistent/ca.pem"}),
+                "'ca_file'",
             ),
             (
                 json!({"backend": "server", "url": "http://x", "box_threshold": 2}),

@@ -180,14 +180,3 @@ fn bad_json_is_internal_and_names_the_url() {
         "{e}"
     );
 }
-
-#[test]
-fn https_is_refused_when_opening() {
-    let e = CenterPoint::open(&json!({"backend": "server", "url": "https://models.lab/infer"}))
-        .expect_err("no TLS");
-    assert_eq!(e.kind, ErrorKind::BadInput, "{e}");
-    assert!(
-        e.message.contains("https") && e.message.contains("plain-http"),
-        "{e}"
-    );
-}

@@ -1,6 +1,7 @@
-//! A blocking client for an open-vocabulary detector server, Grounding-DINO style.
-//!
-//! The wire format is the one Roboflow-inference-style model servers speak:
+//! A blocking client for an open-vocabulary detector server, in one of two protocols
+//! ([`Protocol`]): the Open Inference Protocol (KServe v2; [`crate::oip`]) that Triton, KServe
+//! and Seldon MLServer speak, or the JSON that Roboflow-inference-style Grounding-DINO servers
+//! speak:
 //!
 //! ```text
 //! POST {url}
@@ -14,9 +15,14 @@
 //! `x, y` are the box centre in pixels of the image sent. The client sends only the request's
 //! search region and shifts the boxes back into full-image coordinates.
 //!
-//! Only plain `http://` is compiled in (no TLS stack): model servers run on the lab network
-//! or the robot PC. An `https://` URL is refused up front with an error that says so.
+//! Both go over [`crate::http`]: `http://` or `https://` (rustls; the platform's trust store or
+//! a configured CA), extra headers, a bearer token, a timeout per attempt and bounded retries.
+//! [`DetectorConfig::from_config`] reads all of it from a registry `[config]` table, so any
+//! plugin gets the same server backend with the same keys.
 
+use crate::config::{Config, ConfigError};
+use crate::http::{Connection, Http, MAX_RETRIES};
+use crate::oip::{OipClient, OipModel};
 use base64::Engine as _;
 use image::{ExtendedColorType, ImageEncoder, codecs::png};
 use serde::Deserialize;
@@ -26,12 +32,127 @@ use trex_plugin_api::{Request, Roi};
 /// Where the server is and how to ask it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DetectorConfig {
-    /// The endpoint to POST to, e.g. `http://10.0.0.5:9001/grounding_dino/infer`.
+    /// For [`Protocol::Oip`] the server (`https://models.lab:8443`); for
+    /// [`Protocol::Detect`] the endpoint to POST to (`http://10.0.0.5:9001/grounding_dino/infer`).
     pub url: String,
     /// Sent to the server, and applied again to what it returns.
     pub box_threshold: f64,
-    /// For the whole exchange: connect, upload, inference, download.
+    /// For one attempt's whole exchange: connect, upload, inference, download.
     pub timeout: Duration,
+    /// What the server speaks.
+    pub protocol: Protocol,
+    /// Headers, token, CA and retries.
+    pub connection: Connection,
+}
+
+/// The wire format of a detector server.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Protocol {
+    /// Roboflow-inference-style JSON: one POST of a base64 PNG and the prompts.
+    Detect,
+    /// The Open Inference Protocol v2 over REST, trex's detector contract ([`crate::oip`]).
+    Oip(OipModel),
+}
+
+/// The registry `[config]` keys [`DetectorConfig::from_config`] reads.
+pub const SERVER_KEYS: &[&str] = &[
+    "url",
+    "protocol",
+    "model",
+    "model_version",
+    "box_threshold",
+    "timeout_s",
+    "retries",
+    "headers",
+    "token_env",
+    "ca_file",
+];
+
+impl DetectorConfig {
+    /// Reads a server backend from a registry `[config]` table: `url` (required), `protocol`
+    /// (`"oip"` or `"detect"`, default `"detect"`), `model` (required with `oip`) and
+    /// `model_version`, `box_threshold` (default `default_threshold`), `timeout_s` (default
+    /// `default_timeout_s`), `retries` (0–5, default 2), `headers` (a table of strings),
+    /// `token_env` (the name of an environment variable holding a bearer token: no secret is
+    /// written in a registry file), `ca_file` (PEM, relative to the registry file).
+    pub fn from_config(
+        config: &Config<'_>,
+        default_threshold: f64,
+        default_timeout_s: f64,
+    ) -> Result<DetectorConfig, ConfigError> {
+        let url = config.string("url")?.ok_or_else(|| ConfigError::Missing {
+            key: "url".into(),
+            why: "the detector server's http:// or https:// URL".into(),
+        })?;
+        let protocol = match config.choice("protocol", "detect", &["detect", "oip"])? {
+            "oip" => Protocol::Oip(OipModel {
+                name: config
+                    .string("model")?
+                    .ok_or_else(|| ConfigError::Missing {
+                        key: "model".into(),
+                        why: "protocol = \"oip\" names the server's model".into(),
+                    })?
+                    .to_string(),
+                version: config.string("model_version")?.map(str::to_string),
+            }),
+            _ => {
+                for key in ["model", "model_version"] {
+                    if config.contains(key) {
+                        return Err(ConfigError::Invalid {
+                            key: key.into(),
+                            reason: "applies to protocol = \"oip\" only".into(),
+                        });
+                    }
+                }
+                Protocol::Detect
+            }
+        };
+        let mut headers = Vec::new();
+        for (name, value) in config.table("headers")?.into_iter().flatten() {
+            let value = value.as_str().ok_or_else(|| {
+                crate::config::bad_value(&format!("headers.{name}"), value, "a string")
+            })?;
+            headers.push((name.clone(), value.to_string()));
+        }
+        let bearer_token = match config.string("token_env")? {
+            None => None,
+            Some(var) => Some(std::env::var(var).map_err(|_| ConfigError::Invalid {
+                key: "token_env".into(),
+                reason: format!("the environment variable {var} is not set"),
+            })?),
+        };
+        let ca_pem = match config.string("ca_file")? {
+            None => None,
+            Some(file) => {
+                let path = config.resolve_path(file);
+                Some(std::fs::read(&path).map_err(|e| ConfigError::Invalid {
+                    key: "ca_file".into(),
+                    reason: format!(
+                        "cannot read {}: {e}{}",
+                        path.display(),
+                        config.relative_paths_note()
+                    ),
+                })?)
+            }
+        };
+        Ok(DetectorConfig {
+            url: url.to_string(),
+            box_threshold: config.number("box_threshold", default_threshold, 0.0, 1.0)?,
+            timeout: Duration::from_secs_f64(config.number(
+                "timeout_s",
+                default_timeout_s,
+                0.001,
+                3600.0,
+            )?),
+            protocol,
+            connection: Connection {
+                headers,
+                bearer_token,
+                ca_pem,
+                retries: config.integer("retries", 2, 0, u64::from(MAX_RETRIES))? as u32,
+            },
+        })
+    }
 }
 
 /// One box the server found, in full-image pixel coordinates.
@@ -75,31 +196,42 @@ impl Detection {
 /// What went wrong talking to the server. Every variant names the URL.
 #[derive(Debug, thiserror::Error)]
 pub enum ServerError {
-    /// An `https://` URL: this build has no TLS.
-    #[error(
-        "detector URL {url} uses https, but this build has plain-http support only (no TLS is compiled in): use an http:// URL, e.g. through a local TLS-terminating proxy"
-    )]
-    HttpsUnsupported {
-        /// The URL configured.
-        url: String,
-    },
-    /// Not an `http://` URL at all.
-    #[error("detector URL '{url}' is not an http:// URL")]
+    /// Not an `http://` or `https://` URL.
+    #[error("detector URL '{url}' is not an http:// or https:// URL")]
     BadUrl {
         /// The URL configured.
         url: String,
     },
-    /// The request did not get through (connection refused, host not found, …).
+    /// The configured CA file cannot be used.
+    #[error("detector server {url}: {reason}")]
+    Tls {
+        /// The URL configured.
+        url: String,
+        /// What is wrong with the CA file.
+        reason: String,
+    },
+    /// The request did not get through (connection refused, host not found, a TLS failure…).
     #[error(
-        "cannot reach the detector server at {url}: {}",
+        "cannot reach the detector server at {url}{}: {}",
+        if *attempts > 1 { format!(" ({attempts} attempts)") } else { String::new() },
         unreachable_reason(source)
     )]
     Unreachable {
         /// The server URL.
         url: String,
+        /// How many attempts were made.
+        attempts: u32,
         /// The HTTP client's error.
         #[source]
         source: ureq::Error,
+    },
+    /// The OIP server has no such model, or the model does not take the contract's inputs.
+    #[error("the model server at {url}: {reason}")]
+    Model {
+        /// The model's URL.
+        url: String,
+        /// What is wrong.
+        reason: String,
     },
     /// No answer within the configured timeout.
     #[error("the detector server at {url} did not answer within {seconds} s")]
@@ -151,6 +283,12 @@ pub enum ResponseError {
         /// The start of the body.
         body: String,
     },
+    /// OIP output tensors that are missing, misshapen or of the wrong type.
+    #[error("{reason}")]
+    Tensor {
+        /// What is wrong.
+        reason: String,
+    },
     /// A box with a NaN, infinite or negative number.
     #[error("prediction {index} ('{class}') has a non-finite or negative number")]
     BadNumber {
@@ -176,7 +314,14 @@ fn unreachable_reason(error: &ureq::Error) -> String {
 #[derive(Debug)]
 pub struct DetectorClient {
     config: DetectorConfig,
-    agent: ureq::Agent,
+    speaker: Speaker,
+}
+
+/// The protocol's client.
+#[derive(Debug)]
+enum Speaker {
+    Detect(Http),
+    Oip(OipClient),
 }
 
 impl DetectorClient {
@@ -185,16 +330,18 @@ impl DetectorClient {
     /// [`detect`]: DetectorClient::detect
     pub fn new(config: DetectorConfig) -> Result<Self, ServerError> {
         check_url(&config.url)?;
-        let agent = ureq::Agent::config_builder()
-            .timeout_global(Some(config.timeout))
-            // Read 4xx/5xx bodies ourselves: the server's message is the useful part.
-            .http_status_as_error(false)
-            // A model server is local infrastructure; an HTTP_PROXY set for internet access
-            // must not capture it.
-            .proxy(None)
-            .build()
-            .new_agent();
-        Ok(DetectorClient { config, agent })
+        let speaker = match &config.protocol {
+            Protocol::Detect => {
+                Speaker::Detect(Http::new(&config.url, &config.connection, config.timeout)?)
+            }
+            Protocol::Oip(model) => Speaker::Oip(OipClient::new(
+                &config.url,
+                model.clone(),
+                &config.connection,
+                config.timeout,
+            )?),
+        };
+        Ok(DetectorClient { config, speaker })
     }
 
     /// The configuration the client was made with.
@@ -209,6 +356,18 @@ impl DetectorClient {
         request: &Request<'_>,
         prompts: &[&str],
     ) -> Result<Vec<Detection>, ServerError> {
+        match &self.speaker {
+            Speaker::Oip(client) => client.detect(request, prompts, self.config.box_threshold),
+            Speaker::Detect(http) => self.detect_json(http, request, prompts),
+        }
+    }
+
+    fn detect_json(
+        &self,
+        http: &Http,
+        request: &Request<'_>,
+        prompts: &[&str],
+    ) -> Result<Vec<Detection>, ServerError> {
         let region = request.search_region();
         let url = &self.config.url;
         let png = encode_png(request, region).map_err(|source| ServerError::Encode {
@@ -220,27 +379,19 @@ impl DetectorClient {
             "text": prompts,
             "box_threshold": self.config.box_threshold,
         });
-        let mut response = self
-            .agent
-            .post(url)
-            .send_json(&body)
-            .map_err(|e| self.transport_error(e))?;
-        let status = response.status().as_u16();
-        let text = response
-            .body_mut()
-            .read_to_string()
-            .map_err(|e| self.transport_error(e))?;
-        if !(200..300).contains(&status) {
+        let reply = http.post_json(url, body.to_string().as_bytes())?;
+        if !(200..300).contains(&reply.status) {
             return Err(ServerError::Status {
                 url: url.clone(),
-                status,
-                body: excerpt(&text, 200),
+                status: reply.status,
+                body: excerpt(&reply.body, 200),
             });
         }
-        let predictions = parse_predictions(&text).map_err(|source| ServerError::BadResponse {
-            url: url.clone(),
-            source,
-        })?;
+        let predictions =
+            parse_predictions(&reply.body).map_err(|source| ServerError::BadResponse {
+                url: url.clone(),
+                source,
+            })?;
         Ok(predictions
             .into_iter()
             .filter(|d| d.confidence >= self.config.box_threshold)
@@ -250,17 +401,6 @@ impl DetectorClient {
                 ..d
             })
             .collect())
-    }
-
-    fn transport_error(&self, error: ureq::Error) -> ServerError {
-        let url = self.config.url.clone();
-        match error {
-            ureq::Error::Timeout(_) => ServerError::Timeout {
-                url,
-                seconds: self.config.timeout.as_secs_f64(),
-            },
-            other => ServerError::Unreachable { url, source: other },
-        }
     }
 }
 
@@ -280,14 +420,12 @@ pub fn best_detection<'d>(
         })
 }
 
-fn check_url(url: &str) -> Result<(), ServerError> {
+pub(crate) fn check_url(url: &str) -> Result<(), ServerError> {
     let lower = url.trim().to_ascii_lowercase();
-    if lower.starts_with("https://") {
-        return Err(ServerError::HttpsUnsupported {
-            url: url.to_string(),
-        });
-    }
-    let host = lower.strip_prefix("http://").unwrap_or("");
+    let host = lower
+        .strip_prefix("http://")
+        .or_else(|| lower.strip_prefix("https://"))
+        .unwrap_or("");
     if host.is_empty() || host.starts_with('/') {
         return Err(ServerError::BadUrl {
             url: url.to_string(),
@@ -299,23 +437,26 @@ fn check_url(url: &str) -> Result<(), ServerError> {
 /// The `roi` of the request's RGB as a PNG. Fast compression: the image crosses a LAN once,
 /// and the default level costs more time than it saves in transfer.
 pub fn encode_png(request: &Request<'_>, roi: Roi) -> Result<Vec<u8>, image::ImageError> {
-    let full =
-        roi.x == 0 && roi.y == 0 && roi.width == request.width && roi.height == request.height;
-    let crop;
-    let pixels = if full {
-        request.rgb.as_slice()
-    } else {
-        crop = crop_rgb(request, roi);
-        &crop
-    };
+    let pixels = region_rgb(request, roi);
     let mut out = Vec::new();
     png::PngEncoder::new_with_quality(
         &mut out,
         png::CompressionType::Fast,
         png::FilterType::Adaptive,
     )
-    .write_image(pixels, roi.width, roi.height, ExtendedColorType::Rgb8)?;
+    .write_image(&pixels, roi.width, roi.height, ExtendedColorType::Rgb8)?;
     Ok(out)
+}
+
+/// The RGB bytes of `roi`, row-major (borrowed when it is the whole image).
+pub(crate) fn region_rgb<'r>(request: &Request<'r>, roi: Roi) -> std::borrow::Cow<'r, [u8]> {
+    let full =
+        roi.x == 0 && roi.y == 0 && roi.width == request.width && roi.height == request.height;
+    if full {
+        std::borrow::Cow::Borrowed(request.rgb.as_slice())
+    } else {
+        std::borrow::Cow::Owned(crop_rgb(request, roi))
+    }
 }
 
 fn crop_rgb(request: &Request<'_>, roi: Roi) -> Vec<u8> {
@@ -374,7 +515,7 @@ fn parse_predictions(text: &str) -> Result<Vec<Detection>, ResponseError> {
 }
 
 /// At most `max` characters of `text`, marked when cut.
-fn excerpt(text: &str, max: usize) -> String {
+pub(crate) fn excerpt(text: &str, max: usize) -> String {
     let text = text.trim();
     match text.char_indices().nth(max) {
         Some((cut, _)) => format!("{}…", &text[..cut]),
@@ -394,6 +535,9 @@ mod tests {
             url: url.to_string(),
             box_threshold: 0.3,
             timeout: Duration::from_secs(5),
+            protocol: Protocol::Detect,
+            // One attempt: these tests count what the server saw.
+            connection: Connection::default(),
         }
     }
 
@@ -455,22 +599,18 @@ mod tests {
     }
 
     #[test]
-    fn https_and_garbage_urls_are_refused_up_front() {
-        let err = DetectorClient::new(config("https://models.lab/infer")).unwrap_err();
-        assert!(matches!(err, ServerError::HttpsUnsupported { .. }));
-        let text = err.to_string();
-        assert!(
-            text.contains("https://models.lab/infer") && text.contains("plain-http"),
-            "{text}"
-        );
-        assert!(matches!(
-            DetectorClient::new(config("localhost:9001")),
-            Err(ServerError::BadUrl { .. })
-        ));
-        assert!(matches!(
-            DetectorClient::new(config("http://")),
-            Err(ServerError::BadUrl { .. })
-        ));
+    fn garbage_urls_are_refused_up_front_and_https_is_taken() {
+        assert!(DetectorClient::new(config("https://models.lab/infer")).is_ok());
+        for bad in [
+            "localhost:9001",
+            "http://",
+            "https:///x",
+            "ftp://models.lab",
+        ] {
+            let err = DetectorClient::new(config(bad)).unwrap_err();
+            assert!(matches!(err, ServerError::BadUrl { .. }), "{bad}: {err}");
+            assert!(err.to_string().contains("http:// or https://"), "{err}");
+        }
     }
 
     #[test]
