@@ -145,20 +145,52 @@ fn type_name(value: &Value) -> &'static str {
     }
 }
 
-/// A representative value of `kind`, in template shape: a manifest's format must describe it.
+/// `Ok` if `template` describes values of `kind`, else why not: a representative value of the
+/// kind, with as many elements as the template fixes when it is a fixed-length list (eight
+/// corners, two keypoints), must match it.
+pub fn describes(template: &Value, kind: RepresentationKind) -> Result<(), String> {
+    matches(template, &sample_of_length(kind, fixed_length(template)))
+}
+
+/// How many elements a fixed-length list template has (`[A, B, C]`, or a typed `array` of
+/// one); `None` for a repeated list (`[T, "..."]`) or anything else.
+pub fn fixed_length(template: &Value) -> Option<usize> {
+    let items = match template {
+        Value::Array(items) => items,
+        Value::Object(map) => match (map.get("type").and_then(Value::as_str), map.get("shape")) {
+            (Some("array" | "list"), Some(Value::Array(items))) => items,
+            _ => return None,
+        },
+        _ => return None,
+    };
+    let repeated = items.last().and_then(Value::as_str) == Some("...");
+    (!repeated).then_some(items.len())
+}
+
+/// A representative value of `kind`, in template shape: a manifest's format must describe it
+/// (lists have two elements; see [`describes`] for fixed-length templates).
 pub fn sample(kind: RepresentationKind) -> Value {
+    sample_of_length(kind, None)
+}
+
+/// [`sample`] with `length` elements for the list kinds (points, vectors, orders).
+fn sample_of_length(kind: RepresentationKind, length: Option<usize>) -> Value {
+    let n = length.unwrap_or(2);
     let p = Point3::new(0.1, 0.2, 0.3);
     let identity = [
         1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
     ];
     let names = |n: &[&str]| n.iter().map(|s| RString::from(*s)).collect::<RVec<_>>();
     let representation = match kind {
-        RepresentationKind::Points => Representation::Points(vec![p, p].into()),
+        RepresentationKind::Points => Representation::Points(vec![p; n].into()),
         RepresentationKind::Vectors => Representation::Vectors(
-            vec![Vector3 {
-                start: p,
-                end: Point3::new(0.2, 0.2, 0.3),
-            }]
+            vec![
+                Vector3 {
+                    start: p,
+                    end: Point3::new(0.2, 0.2, 0.3),
+                };
+                n
+            ]
             .into(),
         ),
         RepresentationKind::Pose => Representation::Pose(Pose { matrix: identity }),
@@ -179,7 +211,11 @@ pub fn sample(kind: RepresentationKind) -> Value {
             current: "closed".into(),
             transitions: RVec::new(),
         }),
-        RepresentationKind::Order => Representation::Order(names(&["a", "b"])),
+        RepresentationKind::Order => Representation::Order(
+            (0..n)
+                .map(|i| RString::from(format!("object_{i}")))
+                .collect(),
+        ),
     };
     representation.to_format_json("object")
 }
@@ -222,6 +258,29 @@ mod tests {
         for (template, kind) in cases {
             assert_eq!(matches(&template, &sample(kind)), Ok(()), "{kind}");
         }
+    }
+
+    #[test]
+    fn fixed_length_templates_are_judged_on_their_own_terms() {
+        let xyz = json!({"x": "float", "y": "float", "z": "float"});
+        let corners = Value::Array(vec![xyz.clone(); 8]);
+        assert_eq!(fixed_length(&corners), Some(8));
+        assert_eq!(describes(&corners, RepresentationKind::Points), Ok(()));
+        let two = json!([xyz, {"x": "float", "y": "float", "z": "float"}]);
+        assert_eq!(describes(&two, RepresentationKind::Points), Ok(()));
+        let typed = json!({"type": "array", "shape": ["first", "second", "third"]});
+        assert_eq!(describes(&typed, RepresentationKind::Order), Ok(()));
+        // An answer of another length is the tool's fault, and says so.
+        let seven = Value::Array(vec![json!({"x": 0.0, "y": 0.0, "z": 0.0}); 7]);
+        assert_eq!(
+            matches(&corners, &seven),
+            Err("$: expected 8 elements, found 7".to_string())
+        );
+        // Repeated lists and non-list kinds are as before.
+        let repeated = json!([xyz, "..."]);
+        assert_eq!(fixed_length(&repeated), None);
+        assert_eq!(describes(&repeated, RepresentationKind::Points), Ok(()));
+        assert!(describes(&corners, RepresentationKind::Pose).is_err());
     }
 
     #[test]

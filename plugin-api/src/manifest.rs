@@ -212,7 +212,7 @@ impl Manifest {
             Err(e) => problems.push(format!("output format is not JSON: {e}")),
             Ok(template) => {
                 if let Some(kind) = kind
-                    && let Err(why) = format::matches(&template, &format::sample(kind))
+                    && let Err(why) = format::describes(&template, kind)
                 {
                     problems.push(format!("output format does not describe {kind}: {why}"));
                 }

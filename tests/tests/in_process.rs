@@ -143,3 +143,90 @@ fn kit_options_name_the_fixture_objects_and_are_not_passed_to_the_tool() {
     let bad = check_plugin::<ModelTool>(&json!({ OPTIONS_KEY: { "objects": "cube_5cm" } }));
     assert_eq!(status(&bad, "opens"), Status::Fail, "{}", text(&bad));
 }
+
+/// The eight corners of each object's camera-aligned bounding box: a fixed-length format.
+/// `CORNERS` is how many it answers (a broken variant answers seven).
+struct BoxCorners<const CORNERS: usize>;
+
+impl<const CORNERS: usize> Plugin for BoxCorners<CORNERS> {
+    fn manifest() -> Manifest {
+        let xyz = json!({"x": "float", "y": "float", "z": "float"});
+        Manifest::new("BoxCorners", "0.1.0")
+            .inputs(&[
+                InputKind::RgbImage,
+                InputKind::DepthImage,
+                InputKind::ObjectList,
+            ])
+            .output(
+                RepresentationKind::Points,
+                "box_corners : the 8 corners of each object's camera-aligned box, camera frame",
+            )
+            .format(serde_json::Value::Array(vec![xyz; 8]))
+            .summary("Red or green pixels by dominant channel; min and max of their points.")
+    }
+
+    fn open(_config: &serde_json::Value) -> Result<Self, PluginError> {
+        Ok(BoxCorners)
+    }
+
+    fn extract(&self, request: &Request<'_>, _host: &Host<'_>) -> Result<Extraction, PluginError> {
+        let mut result = Extraction::new();
+        for object in request.objects() {
+            let red = object.contains("red");
+            if !red && !object.contains("green") {
+                return Err(PluginError::not_found(object, "neither red nor green"));
+            }
+            let mut points = Vec::new();
+            for v in 0..request.height {
+                for u in 0..request.width {
+                    let [r, g, b] = request.rgb_at(u, v).map(i32::from);
+                    let hit = if red {
+                        r > 120 && r > 2 * g && r > 2 * b
+                    } else {
+                        g > 90 && g > r + 40 && g > b + 40
+                    };
+                    points.extend(hit.then(|| request.point_at(u, v)).flatten());
+                }
+            }
+            if points.len() < 30 {
+                return Err(PluginError::not_found(object, "too few pixels with depth"));
+            }
+            let lo = |f: fn(&trex_plugin_api::Point3) -> f64| {
+                points.iter().map(f).fold(f64::MAX, f64::min)
+            };
+            let hi = |f: fn(&trex_plugin_api::Point3) -> f64| {
+                points.iter().map(f).fold(f64::MIN, f64::max)
+            };
+            let (x, y, z) = (
+                [lo(|p| p.x), hi(|p| p.x)],
+                [lo(|p| p.y), hi(|p| p.y)],
+                [lo(|p| p.z), hi(|p| p.z)],
+            );
+            let corners: Vec<_> = (0..8)
+                .map(|i| trex_plugin_api::Point3::new(x[i & 1], y[(i >> 1) & 1], z[i >> 2]))
+                .take(CORNERS)
+                .collect();
+            result = result.with(object, Representation::Points(corners.into()));
+        }
+        Ok(result)
+    }
+}
+
+#[test]
+fn a_fixed_length_format_is_valid_and_an_answer_of_another_length_fails_output() {
+    let report = check_plugin::<BoxCorners<8>>(&json!({}));
+    assert!(
+        report.checks.iter().all(|c| c.status == Status::Pass),
+        "{}",
+        text(&report)
+    );
+    let short = check_plugin::<BoxCorners<7>>(&json!({}));
+    assert_eq!(status(&short, "manifest"), Status::Pass, "{}", text(&short));
+    let output = short.check("output").expect("output");
+    assert_eq!(output.status, Status::Fail, "{}", text(&short));
+    assert!(
+        output.reason.contains("expected 8 elements, found 7"),
+        "{}",
+        text(&short)
+    );
+}
