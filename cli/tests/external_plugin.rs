@@ -110,4 +110,16 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
         guard.contains("FAIL") && guard.contains("panic = \"abort\""),
         "{text}"
     );
+    // Failed from the recorded strategy, not by probing (which would have killed the checker:
+    // SIGABRT, and every later check not run).
+    assert!(!text.contains("SIGABRT"), "{text}");
+    for check in ["opens", "output", "timing"] {
+        // "  PASS opens — …": the status, then the check's name.
+        let status = text.lines().find_map(|l| {
+            let mut words = l.split_whitespace();
+            let status = words.next()?;
+            (words.next() == Some(check)).then_some(status)
+        });
+        assert_eq!(status, Some("PASS"), "{check}: {text}");
+    }
 }

@@ -83,7 +83,11 @@ fn a_new_plugin_is_never_written_over_anything() {
         .output()
         .expect("run trex-host");
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
-    assert!(stderr(&out).contains("not empty"), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("not an empty directory"),
+        "{}",
+        stderr(&out)
+    );
     assert_eq!(
         std::fs::read_to_string(dir.join("notes.txt")).unwrap(),
         "keep me"

@@ -3,7 +3,7 @@
 
 use crate::{
     Extraction, Host, HostRef, InputKind, Manifest, PluginError, Request,
-    module::{PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox},
+    module::{PluginMod, PluginModRef, Tool, Tool_TO, ToolBox},
 };
 use abi_stable::{
     prefix_type::PrefixTypeTrait,
@@ -108,12 +108,11 @@ extern "C" fn probe_panic_guard_shim() -> RResult<(), PluginError> {
 /// The root module of plugin `P`. Called by the code [`export_plugin!`](crate::export_plugin)
 /// writes; not meant to be called directly.
 #[doc(hidden)]
-pub fn root_module<P: Plugin>(panic_strategy: PanicStrategy) -> PluginModRef {
+pub fn root_module<P: Plugin>() -> PluginModRef {
     PluginMod {
         manifest: manifest_shim::<P>,
         open: open_shim::<P>,
         probe_panic_guard: probe_panic_guard_shim,
-        panic_strategy,
     }
     .leak_into_prefix()
 }
@@ -132,11 +131,18 @@ macro_rules! export_plugin {
     ($plugin:ty) => {
         #[doc(hidden)]
         pub fn __trex_plugin_root_module() -> $crate::PluginModRef {
-            // cfg!(panic) here is the plugin crate's (its profile's), not plugin-api's.
-            $crate::export::root_module::<$plugin>($crate::PanicStrategy::of(cfg!(
-                panic = "unwind"
-            )))
+            $crate::export::root_module::<$plugin>()
         }
+
+        // The library's panic strategy, as plain C data beside the root module (not a field of
+        // it: abi_stable refuses a root module with fewer fields than the host's, so a field
+        // would shut out every library built before it). cfg!(panic) here is the plugin
+        // crate's, whose profile decides. The name is PANIC_STRATEGY_SYMBOL.
+        #[doc(hidden)]
+        #[allow(non_upper_case_globals)]
+        #[unsafe(no_mangle)]
+        pub static trex_plugin_panic_strategy: u8 =
+            $crate::PanicStrategy::of(cfg!(panic = "unwind")).as_raw();
 
         // The name is abi_stable's ROOT_MODULE_LOADER_NAME (a test in plugin-api checks it).
         #[doc(hidden)]

@@ -164,7 +164,8 @@ pub fn fixed_length(template: &Value) -> Option<usize> {
         _ => return None,
     };
     let repeated = items.last().and_then(Value::as_str) == Some("...");
-    (!repeated).then_some(items.len())
+    // An empty list fixes nothing an answer could match (answers are never empty).
+    (!repeated && !items.is_empty()).then_some(items.len())
 }
 
 /// A representative value of `kind`, in template shape: a manifest's format must describe it
@@ -281,6 +282,9 @@ mod tests {
         assert_eq!(fixed_length(&repeated), None);
         assert_eq!(describes(&repeated, RepresentationKind::Points), Ok(()));
         assert!(describes(&corners, RepresentationKind::Pose).is_err());
+        for kind in [RepresentationKind::Points, RepresentationKind::Order] {
+            assert!(describes(&json!([]), kind).is_err(), "{kind}");
+        }
     }
 
     #[test]

@@ -170,9 +170,11 @@ pub use host::{
     CompletionRequest, Host, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel,
     OfflineServices,
 };
-pub use loader::{LoadError, abi_version, load};
+pub use loader::{LoadError, PANIC_STRATEGY_SYMBOL, abi_version, load, panic_strategy};
 pub use manifest::{InputKind, Manifest};
-pub use module::{PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox};
+pub use module::{
+    ABORT_BUILD, ABORT_BUILD_FIX, PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox,
+};
 pub use repr::{
     Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind,
     StateMachine, SubImage, Transition, Vector3, rigid_transform_problem,

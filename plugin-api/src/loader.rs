@@ -1,7 +1,7 @@
 //! Loading a plugin library: the host's side of the ABI.
 
-use crate::PluginModRef;
-use abi_stable::library::{LibraryError, RootModule, lib_header_from_path};
+use crate::{PanicStrategy, PluginModRef};
+use abi_stable::library::{LibraryError, RawLibrary, RootModule, lib_header_from_path};
 use std::path::{Path, PathBuf};
 
 /// Why a library could not be loaded as a trex plugin.
@@ -79,6 +79,26 @@ pub fn load(path: &Path) -> Result<PluginModRef, LoadError> {
     header
         .init_root_module::<PluginModRef>()
         .map_err(|e| classify(path, e))
+}
+
+/// The symbol [`crate::export_plugin!`] exports with the library's [`PanicStrategy`] (a `u8`,
+/// [`PanicStrategy::as_raw`]).
+pub const PANIC_STRATEGY_SYMBOL: &str = "trex_plugin_panic_strategy";
+
+/// The panic strategy the plugin library at `path` says it was built with: `None` when it
+/// exports no [`PANIC_STRATEGY_SYMBOL`] (built before the symbol existed) or cannot be opened.
+/// Reads plain data: nothing of the plugin runs. Call it after [`load`], which has checked the
+/// file and keeps the library mapped.
+pub fn panic_strategy(path: &Path) -> Option<PanicStrategy> {
+    let library = RawLibrary::load_at(path).ok()?;
+    let name = format!("{PANIC_STRATEGY_SYMBOL}\0");
+    // SAFETY: the symbol is export_plugin!'s `static u8`; the pointer is read while `library`
+    // holds the mapping.
+    let raw = unsafe {
+        let symbol = library.get::<*const u8>(name.as_bytes()).ok()?;
+        **symbol
+    };
+    Some(PanicStrategy::from_raw(raw))
 }
 
 /// The checks `load` makes before mapping anything.

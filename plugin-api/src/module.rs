@@ -25,24 +25,27 @@ pub struct PluginMod {
     /// was built with `panic = "abort"`).
     #[sabi(last_prefix_field)]
     pub probe_panic_guard: extern "C" fn() -> RResult<(), PluginError>,
-    /// How the library was built to handle a panic. Read it before calling anything else: in a
-    /// `panic = "abort"` build every panic, even inside the guard, ends the process that
-    /// loaded the library. Absent (`None` from the getter) in libraries built before it was
-    /// added.
-    #[sabi(missing_field(option))]
-    pub panic_strategy: PanicStrategy,
 }
 
 /// The panic strategy a plugin library was compiled with (its Cargo profile's `panic` key).
-#[repr(u8)]
-#[derive(StableAbi, Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PanicStrategy {
     /// `panic = "unwind"` (the default): the export glue turns a panic into an `Internal`
     /// error.
     Unwind,
-    /// `panic = "abort"`: a panic ends the process; no guard can catch it.
+    /// `panic = "abort"` (or a strategy this version does not know): a panic ends the
+    /// process; no guard can catch it.
     Abort,
 }
+
+/// What a library built with `panic = "abort"` does, for messages.
+pub const ABORT_BUILD: &str = "was built with panic = \"abort\": a panic in it ends the process \
+     that loaded it instead of coming back as an error";
+
+/// What to do about it, for messages.
+pub const ABORT_BUILD_FIX: &str = "build it with the default panic = \"unwind\" (remove \
+     `panic = \"abort\"` from its Cargo profile), or set isolation = \"process\" in its \
+     registry file to run it in a worker process of its own";
 
 impl PanicStrategy {
     /// The strategy of the crate this is expanded in: [`crate::export_plugin!`] calls it in the
@@ -53,6 +56,22 @@ impl PanicStrategy {
             PanicStrategy::Unwind
         } else {
             PanicStrategy::Abort
+        }
+    }
+
+    /// The byte the library exports ([`crate::PANIC_STRATEGY_SYMBOL`]).
+    pub const fn as_raw(self) -> u8 {
+        match self {
+            PanicStrategy::Unwind => 0,
+            PanicStrategy::Abort => 1,
+        }
+    }
+
+    /// The strategy a byte names; an unknown byte is taken for `Abort` (the safe reading).
+    pub const fn from_raw(raw: u8) -> PanicStrategy {
+        match raw {
+            0 => PanicStrategy::Unwind,
+            _ => PanicStrategy::Abort,
         }
     }
 }

@@ -30,11 +30,13 @@ pub enum ScaffoldError {
     /// The name cannot be a crate name (or a tool name made from it).
     #[error(
         "'{0}' cannot name a plugin crate: use lowercase letters, digits and '-', starting with \
-         a letter (e.g. my-detector)"
+         a letter (e.g. my-detector), and not a Rust keyword, a built-in crate, a dependency \
+         (serde-json, trex-plugin-api, trex-conformance) or a name the template uses (segment, \
+         request, result, …)"
     )]
     Name(String),
-    /// The crate directory exists and is not empty: nothing there is overwritten.
-    #[error("{0} already exists and is not empty; nothing was written")]
+    /// The crate directory exists and is not empty (or is a file): nothing is overwritten.
+    #[error("{0} already exists and is not an empty directory; nothing was written")]
     Exists(PathBuf),
     /// A dependency's directory has no Cargo.toml.
     #[error("{path} is not a crate directory (no Cargo.toml there); {hint}")]
@@ -122,7 +124,12 @@ pub fn write(dir: &Path, spec: &Spec) -> Result<Vec<PathBuf>, ScaffoldError> {
         &spec.conformance,
         "the conformance kit's crate (tests/ in a trex checkout)",
     )?;
-    if std::fs::read_dir(dir).is_ok_and(|mut entries| entries.next().is_some()) {
+    // A file there, or a directory with anything in it: nothing is written over.
+    let occupied = match std::fs::read_dir(dir) {
+        Ok(mut entries) => entries.next().is_some(),
+        Err(_) => dir.symlink_metadata().is_ok(),
+    };
+    if occupied {
         return Err(ScaffoldError::Exists(dir.to_path_buf()));
     }
     let mut written = Vec::with_capacity(files.len());
@@ -155,13 +162,109 @@ pub fn camel_case(name: &str) -> String {
         .collect()
 }
 
+/// Crate names the new crate cannot have: Rust's keywords and built-in crates (cargo or rustc
+/// refuse them) and the crates it depends on.
+const RESERVED_CRATES: &[&str] = &[
+    "as",
+    "async",
+    "await",
+    "break",
+    "const",
+    "continue",
+    "crate",
+    "dyn",
+    "else",
+    "enum",
+    "extern",
+    "false",
+    "fn",
+    "for",
+    "gen",
+    "if",
+    "impl",
+    "in",
+    "let",
+    "loop",
+    "match",
+    "mod",
+    "move",
+    "mut",
+    "pub",
+    "ref",
+    "return",
+    "self",
+    "static",
+    "struct",
+    "super",
+    "trait",
+    "true",
+    "try",
+    "type",
+    "unsafe",
+    "use",
+    "where",
+    "while",
+    "abstract",
+    "become",
+    "box",
+    "do",
+    "final",
+    "macro",
+    "override",
+    "priv",
+    "typeof",
+    "unsized",
+    "virtual",
+    "yield",
+    "std",
+    "core",
+    "alloc",
+    "test",
+    "proc_macro",
+    "serde_json",
+    "trex_plugin_api",
+    "trex_conformance",
+];
+
+/// Type names the template already uses: a tool struct of that name would clash with them.
+const RESERVED_TYPES: &[&str] = &[
+    "Segment",
+    "Extraction",
+    "Host",
+    "InputKind",
+    "Manifest",
+    "Plugin",
+    "PluginError",
+    "Point3",
+    "Representation",
+    "RepresentationKind",
+    "Request",
+    "Result",
+    "Option",
+    "Ok",
+    "Err",
+    "Some",
+    "None",
+    "String",
+    "Vec",
+    "Box",
+    "Self",
+    "StateMachine",
+    "Transition",
+    "SubImage",
+    "Pose",
+    "Vector3",
+];
+
 fn check_name(name: &str) -> Result<(), ScaffoldError> {
     let ok = name.starts_with(|c: char| c.is_ascii_lowercase())
         && name
             .chars()
             .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-')
         && !name.ends_with('-')
-        && !name.contains("--");
+        && !name.contains("--")
+        && !RESERVED_CRATES.contains(&name.replace('-', "_").as_str())
+        && !RESERVED_TYPES.contains(&camel_case(name).as_str());
     if ok {
         Ok(())
     } else {
@@ -247,7 +350,25 @@ mod tests {
     #[test]
     fn names_become_tools_and_bad_names_are_refused() {
         assert_eq!(camel_case("my-detector-2"), "MyDetector2");
-        for bad in ["", "My", "2d", "a_b", "a-", "a--b", "a b"] {
+        for bad in [
+            "",
+            "My",
+            "2d",
+            "a_b",
+            "a-",
+            "a--b",
+            "a b",
+            "segment",
+            "result",
+            "plugin-error",
+            "request",
+            "test",
+            "std",
+            "self",
+            "type",
+            "serde-json",
+            "trex-plugin-api",
+        ] {
             assert!(
                 matches!(files(&spec(bad)), Err(ScaffoldError::Name(_))),
                 "{bad:?}"
@@ -291,5 +412,9 @@ mod tests {
         let err = write(tmp.path(), &spec("box-finder")).expect_err("refused");
         assert!(matches!(err, ScaffoldError::Exists(_)), "{err}");
         assert_eq!(std::fs::read_dir(tmp.path()).expect("dir").count(), 1);
+        let file = tmp.path().join("keep.txt");
+        let err = write(&file, &spec("box-finder")).expect_err("a file is not a directory");
+        assert!(matches!(err, ScaffoldError::Exists(_)), "{err}");
+        assert_eq!(std::fs::read_to_string(&file).expect("kept"), "mine");
     }
 }

@@ -8,9 +8,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 use trex_plugin_api::std_types::{RResult, RStr, RString};
 use trex_plugin_api::{
-    CompletionRequest, ErrorKind, Extraction, HostServices, HostServices_TO, InputKind, LogLevel,
-    Manifest, PanicStrategy, Plugin, PluginError, PluginModRef, Representation, RepresentationKind,
-    Request, ToolBox, abi_version, format,
+    ABORT_BUILD, ABORT_BUILD_FIX, CompletionRequest, ErrorKind, Extraction, HostServices,
+    HostServices_TO, InputKind, LogLevel, Manifest, PanicStrategy, Plugin, PluginError,
+    PluginModRef, Representation, RepresentationKind, Request, ToolBox, abi_version, format,
 };
 
 /// Every check the kit runs, in the order it runs them and reports them.
@@ -60,10 +60,7 @@ pub fn check_module(module: PluginModRef, library: &Path, config: &Value) -> Rep
 pub fn check_plugin<P: Plugin>(config: &Value) -> Report {
     let library = format!("in-process:{}", std::any::type_name::<P>());
     check_module(
-        // Linked into this binary, the plugin unwinds or aborts as this binary does.
-        trex_plugin_api::export::root_module::<P>(trex_plugin_api::PanicStrategy::of(cfg!(
-            panic = "unwind"
-        ))),
+        trex_plugin_api::export::root_module::<P>(),
         Path::new(&library),
         config,
     )
@@ -99,7 +96,9 @@ fn check_module_with(
         Status::Pass,
         format!("{} loaded ({})", library.display(), abi_version()),
     );
-    let (tool, timing) = run_checks(&mut rec, module, config);
+    // A library file says how it was built; a type linked in unwinds as its test binary does.
+    let strategy = trex_plugin_api::panic_strategy(library);
+    let (tool, timing) = run_checks(&mut rec, module, strategy, config);
     rec.into_report(
         tool.unwrap_or_else(|| library.display().to_string()),
         library,
@@ -168,6 +167,7 @@ fn skip(reason: impl Into<String>) -> Verdict {
 fn run_checks(
     rec: &mut Recorder<'_>,
     module: PluginModRef,
+    strategy: Option<PanicStrategy>,
     config: &Value,
 ) -> (Option<String>, Option<Timing>) {
     let manifest = (module.manifest())().into_result();
@@ -177,7 +177,7 @@ fn run_checks(
         .map(|m| m.name.to_string())
         .filter(|n| !n.trim().is_empty());
     rec.verdict("manifest", check_manifest(&manifest));
-    rec.verdict("panic guard", check_panic_guard(module));
+    rec.verdict("panic guard", check_panic_guard(module, strategy));
     let Ok(manifest) = manifest else {
         rec.skip_rest("not run: the manifest is needed to know what to ask the tool");
         return (tool, None);
@@ -237,15 +237,13 @@ fn check_manifest(manifest: &Result<Manifest, PluginError>) -> Verdict {
     }
 }
 
-fn check_panic_guard(module: PluginModRef) -> Verdict {
+fn check_panic_guard(module: PluginModRef, strategy: Option<PanicStrategy>) -> Verdict {
     // Probing an abort build would end this process: its strategy says enough.
-    if module.panic_strategy() == Some(PanicStrategy::Abort) {
-        return fail(
-            "the library was built with panic = \"abort\": a panic in it ends the process \
-             that loaded it instead of coming back as an error. trex-host loads such a library \
-             only with isolation = \"process\" (a panic then costs the call and a worker \
-             restart); build it with panic = \"unwind\", the default, to pass",
-        );
+    if strategy == Some(PanicStrategy::Abort) {
+        return fail(format!(
+            "the library {ABORT_BUILD}, so trex-host refuses to load it in process; \
+             {ABORT_BUILD_FIX}"
+        ));
     }
     match (module.probe_panic_guard())().into_result() {
         Err(e) if e.kind == ErrorKind::Internal => pass(format!(

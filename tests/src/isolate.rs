@@ -110,7 +110,14 @@ pub fn run_isolated_in_test(
     let mut command = Command::new(exe);
     // --nocapture: the protocol goes to the real stdout, which the parent reads.
     command
-        .args([test, "--exact", "--nocapture", "--test-threads=1"])
+        // --include-ignored: the calling test may be #[ignore]d and run with --ignored.
+        .args([
+            test,
+            "--exact",
+            "--include-ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env(TEST_CHILD_ENV, "1");
     run_isolated(command, &tool, library, timeout)
 }

@@ -25,7 +25,9 @@ pub enum LocateError {
 
 /// The cdylib of package `package` (e.g. `trex-test-misbehaving`) in the target profile
 /// directory the running binary was built into (`target/<profile>/`, the parent of `deps/`),
-/// or in `deps/` itself, where `cargo test` leaves the cdylib of the crate under test.
+/// or in `deps/` itself, where `cargo test` leaves the cdylib of the crate under test —
+/// whichever is newer when both are there (a `cargo build` leaves the profile directory's
+/// copy behind when a later `cargo test` rebuilds the crate).
 ///
 /// `cargo test` does not build other packages' cdylibs: build them first
 /// (`cargo build --workspace`, same profile).
@@ -37,9 +39,14 @@ pub fn built_library(package: &str) -> Result<PathBuf, LocateError> {
     let dir = profile_dir(&exe).ok_or_else(|| LocateError::NoProfileDir(exe.clone()))?;
     let file = library_file_name(package);
     let path = dir.join(&file);
+    // Both can exist: `cargo build` puts the library in deps/ and links it into the profile
+    // directory; a later `cargo test` rebuilds only deps/'s. The newer one is the current one.
+    let modified = |p: &PathBuf| std::fs::metadata(p).and_then(|m| m.modified()).ok();
     [path.clone(), dir.join("deps").join(&file)]
         .into_iter()
-        .find(|p| p.exists())
+        .filter_map(|p| modified(&p).map(|time| (time, p)))
+        .max_by_key(|(time, _)| *time)
+        .map(|(_, p)| p)
         .ok_or(LocateError::NotBuilt { path })
 }
 

@@ -133,11 +133,10 @@ pub enum EntryError {
     },
     /// The library was built with `panic = "abort"` and would be loaded into the host.
     #[error(
-        "{file}: {} was built with panic = \"abort\": a panic in it would end this process \
-         instead of failing the call. Build it with the default panic = \"unwind\" (remove \
-         `panic = \"abort\"` from its Cargo profile), or add isolation = \"process\" to {file} \
-         to run it in a worker process of its own",
-        library.display()
+        "{file}: {} {}; {}",
+        library.display(),
+        trex_plugin_api::ABORT_BUILD,
+        trex_plugin_api::ABORT_BUILD_FIX
     )]
     AbortBuild {
         /// The registry file.

@@ -581,8 +581,8 @@ fn load_in_process(file: &Path, library: &Path) -> Result<(Manifest, Backend), E
         source,
     })?;
     // Checked before calling into the library at all: in an abort build even manifest()'s
-    // panic would end the host.
-    if module.panic_strategy() == Some(PanicStrategy::Abort) {
+    // panic would end the host. (load() ran none of the plugin's code.)
+    if trex_plugin_api::panic_strategy(library) == Some(PanicStrategy::Abort) {
         return Err(EntryError::AbortBuild {
             file: file.to_path_buf(),
             library: library.to_path_buf(),

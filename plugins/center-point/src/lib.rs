@@ -208,8 +208,11 @@ impl ServerBackend {
     fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
         reject_keys_of_other_backend(config, COLOR_KEYS, "server")?;
         let config = DetectorConfig::from_config(config, DEFAULT_BOX_THRESHOLD, DEFAULT_TIMEOUT_S)?;
-        let client = DetectorClient::new(config)
-            .map_err(|e| PluginError::bad_input(format!("config key 'url': {e}")))?;
+        // from_config has checked the CA file: what is left to refuse is the URL.
+        let client = DetectorClient::new(config).map_err(|e| match e {
+            ServerError::BadUrl { .. } => PluginError::bad_input(format!("config key 'url': {e}")),
+            other => PluginError::bad_input(other.to_string()),
+        })?;
         Ok(ServerBackend { client })
     }
 
@@ -348,6 +351,27 @@ mod tests {
             (
                 json!({"backend": "server", "url": "http://x", "ca_file": "/nonexistent/ca.pem"}),
                 "'ca_file'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "ca_file": "/dev/null"}),
+                "no certificate",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "headers": {"X-Key": "a\nb"}}),
+                "'headers.X-Key'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "headers": {"bad name": "v"}}),
+                "'headers.bad name'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "protocol": "oip", "model": "a/b"}),
+                "'model'",
+            ),
+            (
+                json!({"backend": "server", "url": "http://x", "protocol": "oip", "model": "m",
+                       "model_version": ".."}),
+                "'model_version'",
             ),
             (
                 json!({"backend": "server", "url": "http://x", "box_threshold": 2}),

@@ -32,7 +32,7 @@ fn the_library_loads_and_answers_through_the_abi() {
     assert_eq!(manifest.name, "CenterPointExtractor");
     assert_eq!(manifest.problems(), Vec::<String>::new());
     assert_eq!(
-        module.panic_strategy(),
+        trex_plugin_api::panic_strategy(&path),
         Some(trex_plugin_api::PanicStrategy::Unwind),
         "the workspace builds with the default panic = \"unwind\""
     );

@@ -261,11 +261,20 @@ fn a_busy_server_is_retried_and_a_refusal_is_not() {
     );
     assert_eq!(e.kind, ErrorKind::Internal, "{e}");
     assert!(
-        e.message.contains("no model 'detector'")
-            && e.message.contains("401")
-            && e.message.contains("invalid token"),
+        e.message.contains("answered HTTP 401") && e.message.contains("invalid token"),
         "{e}"
     );
+}
+
+#[test]
+fn a_redirect_is_reported_not_followed() {
+    let frame = Scene::blocks().render();
+    let (url, server) = serve(vec![(302, "{}".into())], None);
+    let tool = oip_tool(&url, json!({"headers": {"X-Api-Key": "secret"}})).expect("opens");
+    let e = run(&tool, &frame, &["red block"]).expect_err("a redirect");
+    assert_eq!(server.join().expect("the fake server").len(), 1);
+    assert!(e.message.contains("answered HTTP 302"), "{e}");
+    assert!(!e.message.contains("secret"), "{e}");
 }
 
 #[test]
@@ -275,7 +284,11 @@ fn a_model_that_does_not_take_the_contracts_tensors_is_named_once() {
     let (url, server) = serve(vec![(200, metadata.into())], None);
     let tool = oip_tool(&url, json!({})).expect("opens");
     let e = run(&tool, &frame, &["red block"]).expect_err("wrong model");
-    server.join().expect("the fake server");
+    // The verdict is kept: the second call fails the same way without asking the server (which
+    // answers one connection only, so a second request would fail as unreachable).
+    let again = run(&tool, &frame, &["red block"]).expect_err("still the wrong model");
+    assert_eq!(again.message, e.message);
+    assert_eq!(server.join().expect("the fake server").len(), 1);
     assert_eq!(e.kind, ErrorKind::Internal, "{e}");
     assert!(
         e.message.contains("does not take trex's detector inputs")

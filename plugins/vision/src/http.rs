@@ -8,17 +8,38 @@ use std::time::Duration;
 use ureq::tls::{Certificate, PemItem, RootCerts, TlsConfig, TlsProvider};
 
 /// How to reach a server, beyond its URL.
-#[derive(Clone, Debug, PartialEq, Default)]
+#[derive(Clone, PartialEq, Default)]
 pub struct Connection {
     /// Extra request headers (an API key header, a routing header), sent on every request.
+    /// Their values are never shown (`Debug` prints the names only).
     pub headers: Vec<(String, String)>,
-    /// Sent as `Authorization: Bearer <token>`. Never shown in errors.
+    /// Sent as `Authorization: Bearer <token>`. Never shown in errors or `Debug` output.
     pub bearer_token: Option<String>,
     /// PEM certificates to trust instead of the platform's store (a lab's own CA).
     pub ca_pem: Option<Vec<u8>>,
     /// Further attempts after a refused or reset connection or a 429/502/503/504 answer.
     pub retries: u32,
 }
+
+/// Names only: a header's value may be an API key.
+impl std::fmt::Debug for Connection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = self.headers.iter().map(|(n, _)| n.as_str()).collect();
+        f.debug_struct("Connection")
+            .field("headers", &names)
+            .field(
+                "bearer_token",
+                &self.bearer_token.as_ref().map(|_| "<redacted>"),
+            )
+            .field("ca_pem_bytes", &self.ca_pem.as_ref().map(Vec::len))
+            .field("retries", &self.retries)
+            .finish()
+    }
+}
+
+/// The most an answer's body may be: a detection answer is kilobytes; a runaway server must
+/// not fill memory.
+const MAX_BODY_BYTES: u64 = 64 << 20;
 
 /// The most retries a configuration may ask for: each can cost a whole timeout.
 pub const MAX_RETRIES: u32 = 5;
@@ -50,6 +71,28 @@ fn retryable_error(error: &ureq::Error) -> bool {
 pub(crate) struct Reply {
     pub status: u16,
     pub body: String,
+}
+
+impl Reply {
+    /// The body of a 2xx answer; any other status is [`ServerError::Status`] with the start
+    /// of the body (the server's message).
+    pub fn ok_or_status(self, url: &str) -> Result<String, ServerError> {
+        if (200..300).contains(&self.status) {
+            Ok(self.body)
+        } else {
+            Err(ServerError::Status {
+                url: url.to_string(),
+                status: self.status,
+                body: crate::server::excerpt(&self.body, 200),
+            })
+        }
+    }
+}
+
+/// The PEM certificates of a CA file, for [`Connection::ca_pem`]: an error when it holds
+/// none or is not PEM.
+pub fn check_ca_pem(pem: &[u8]) -> Result<(), String> {
+    certificates(pem).map(|_| ())
 }
 
 /// The agent and what every request carries.
@@ -88,6 +131,11 @@ impl Http {
             // A model server is local infrastructure; an HTTP_PROXY set for internet access
             // must not capture it.
             .proxy(None)
+            // No redirects: ureq would carry the configured headers (an API key) to wherever
+            // a 30x points, and turn the infer POST into a GET. A 3xx is reported instead.
+            .max_redirects(0)
+            .max_redirects_will_error(false)
+            .https_only(url.trim().to_ascii_lowercase().starts_with("https://"))
             .tls_config(tls)
             .build()
             .new_agent();
@@ -131,7 +179,11 @@ impl Http {
         loop {
             let outcome = send().and_then(|mut response| {
                 let status = response.status().as_u16();
-                let body = response.body_mut().read_to_string()?;
+                let body = response
+                    .body_mut()
+                    .with_config()
+                    .limit(MAX_BODY_BYTES)
+                    .read_to_string()?;
                 Ok(Reply { status, body })
             });
             let retry = match &outcome {
@@ -195,6 +247,26 @@ mod tests {
         let refused = ureq::Error::Io(std::io::ErrorKind::ConnectionRefused.into());
         assert!(retryable_error(&refused));
         assert!(!retryable_error(&ureq::Error::HostNotFound));
+    }
+
+    #[test]
+    fn debug_output_shows_no_secret() {
+        let connection = Connection {
+            headers: vec![("X-Api-Key".into(), "key-123".into())],
+            bearer_token: Some("tok-456".into()),
+            ca_pem: None,
+            retries: 1,
+        };
+        let http = Http::new("http://x", &connection, Duration::from_secs(1)).expect("agent");
+        let shown = format!("{connection:?} {http:?}");
+        assert!(
+            shown.contains("X-Api-Key") && shown.contains("<redacted>"),
+            "{shown}"
+        );
+        assert!(
+            !shown.contains("key-123") && !shown.contains("tok-456"),
+            "{shown}"
+        );
     }
 
     #[test]

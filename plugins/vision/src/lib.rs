@@ -22,8 +22,11 @@
 //! * [`icp`]: Kabsch (SVD), point-to-point and point-to-plane ICP with outlier rejection,
 //!   PCA-based initial guesses, fitness.
 //! * [`ply`]: PLY point clouds and meshes (ASCII and binary), sampled into surface points.
-//! * [`server`]: a blocking client for an open-vocabulary detector server (Grounding-DINO
-//!   style, plain HTTP).
+//! * [`server`]: a blocking client for an open-vocabulary detector server, in the Open
+//!   Inference Protocol ([`oip`]: Triton, KServe, MLServer) or Grounding-DINO-style JSON, and
+//!   [`server::DetectorConfig::from_config`], the registry keys for it.
+//! * [`http`]: their transport: http or https (rustls; the platform store or a CA file),
+//!   headers and a bearer token (never shown), bounded retries, no redirects.
 //!
 //! Everything here is deterministic and allocation-conscious: the per-pixel loops allocate
 //! nothing, so a plugin built from these parts stays within a few milliseconds on 640×480.

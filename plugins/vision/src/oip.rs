@@ -17,8 +17,9 @@
 //! RGB; boxes are corners in pixels of the image sent; a label is the prompt it answers (BYTES)
 //! or its index in `prompts` (an integer datatype). A model whose outputs come with an extra
 //! unit dimension (`[M, 1]`, as MLServer's codecs write them) is read the same. The model's
-//! metadata is read once, before the first inference, so that a model without these inputs is
-//! named as such instead of failing each call.
+//! metadata is read before the first inference, so that a model without these inputs is named
+//! as such; once it has answered, its verdict is kept (a wrong model fails every call with the
+//! same message, without asking again; a server that was down is asked again).
 
 use crate::http::{Connection, Http};
 use crate::server::{Detection, ResponseError, ServerError, excerpt};
@@ -43,8 +44,9 @@ pub struct OipClient {
     base: String,
     model: OipModel,
     http: Http,
-    /// Set once the metadata said the model takes the contract's inputs.
-    checked: OnceLock<()>,
+    /// What the metadata said, once it answered: `Ok` when the model takes the contract's
+    /// inputs, else why not.
+    checked: OnceLock<Result<(), String>>,
 }
 
 /// What the server says about a model (the parts the client reads).
@@ -118,27 +120,27 @@ impl OipClient {
         Ok(self.http.get(&url)?.status == 200)
     }
 
-    /// The model's metadata. A server without the model answers an HTTP error: that is
-    /// [`ServerError::Model`], naming the model.
+    /// The model's metadata. A 404 is [`ServerError::Model`], naming the model; any other
+    /// failure status (a refused token, a server error) is [`ServerError::Status`].
     pub fn metadata(&self) -> Result<ModelMetadata, ServerError> {
         let url = self.model_url();
         let reply = self.http.get(&url)?;
-        if reply.status != 200 {
+        if reply.status == 404 {
             return Err(ServerError::Model {
                 url,
                 reason: format!(
-                    "no model '{}' there (HTTP {}: {})",
+                    "no model '{}' there (HTTP 404: {})",
                     self.model.name,
-                    reply.status,
                     excerpt(&reply.body, 200)
                 ),
             });
         }
-        serde_json::from_str(&reply.body).map_err(|source| ServerError::BadResponse {
+        let text = reply.ok_or_status(&url)?;
+        serde_json::from_str(&text).map_err(|source| ServerError::BadResponse {
             url,
             source: ResponseError::Json {
                 source,
-                body: excerpt(&reply.body, 200),
+                body: excerpt(&text, 200),
             },
         })
     }
@@ -155,58 +157,57 @@ impl OipClient {
         let region = request.search_region();
         let url = format!("{}/infer", self.model_url());
         let body = infer_body(request, region, prompts, box_threshold);
-        let reply = self.http.post_json(&url, &body)?;
-        if !(200..300).contains(&reply.status) {
-            return Err(ServerError::Status {
-                url,
-                status: reply.status,
-                body: excerpt(&reply.body, 200),
-            });
-        }
-        let detections = parse_detections(&reply.body, prompts)
+        let text = self.http.post_json(&url, &body)?.ok_or_status(&url)?;
+        let detections = parse_detections(&text, prompts)
             .map_err(|source| ServerError::BadResponse { url, source })?;
-        Ok(detections
-            .into_iter()
-            .filter(|d| d.confidence >= box_threshold)
-            .map(|d| Detection {
-                x: d.x + f64::from(region.x),
-                y: d.y + f64::from(region.y),
-                ..d
-            })
-            .collect())
+        Ok(crate::server::in_full_image(
+            detections,
+            region,
+            box_threshold,
+        ))
     }
 
-    /// Reads the metadata until once it says the model takes `image` (UINT8) and `prompts`
-    /// (BYTES), or declares no inputs at all.
+    /// Reads the metadata until it answers, and keeps its verdict: the model takes `image`
+    /// (UINT8) and `prompts` (BYTES), or declares no inputs at all.
     fn check_model(&self) -> Result<(), ServerError> {
-        if self.checked.get().is_some() {
-            return Ok(());
-        }
-        let metadata = self.metadata()?;
-        if !metadata.inputs.is_empty() {
-            for (name, datatype) in [("image", "UINT8"), ("prompts", "BYTES")] {
-                let declared = metadata.inputs.iter().find(|t| t.name == name);
-                if declared.is_none_or(|t| !t.datatype.eq_ignore_ascii_case(datatype)) {
-                    let has: Vec<String> = metadata
-                        .inputs
-                        .iter()
-                        .map(|t| format!("{} ({})", t.name, t.datatype))
-                        .collect();
-                    return Err(ServerError::Model {
-                        url: self.model_url(),
-                        reason: format!(
-                            "model '{}' does not take trex's detector inputs: it needs '{name}' \
-                             ({datatype}), and declares {}",
-                            metadata.name,
-                            has.join(", ")
-                        ),
-                    });
-                }
+        let verdict = match self.checked.get() {
+            Some(verdict) => verdict,
+            None => {
+                // A failure to ask (down, refused, a 404) is not kept: it may pass.
+                let metadata = self.metadata()?;
+                self.checked.get_or_init(|| takes_the_contract(&metadata))
             }
-        }
-        let _ = self.checked.set(());
-        Ok(())
+        };
+        verdict.clone().map_err(|reason| ServerError::Model {
+            url: self.model_url(),
+            reason,
+        })
     }
+}
+
+/// `Ok` when the declared inputs include `image` (UINT8) and `prompts` (BYTES), or none are
+/// declared (not every server declares them); else why not, naming what it takes.
+fn takes_the_contract(metadata: &ModelMetadata) -> Result<(), String> {
+    if metadata.inputs.is_empty() {
+        return Ok(());
+    }
+    for (name, datatype) in [("image", "UINT8"), ("prompts", "BYTES")] {
+        let declared = metadata.inputs.iter().find(|t| t.name == name);
+        if declared.is_none_or(|t| !t.datatype.eq_ignore_ascii_case(datatype)) {
+            let has: Vec<String> = metadata
+                .inputs
+                .iter()
+                .map(|t| format!("{} ({})", t.name, t.datatype))
+                .collect();
+            return Err(format!(
+                "model '{}' does not take trex's detector inputs: it needs '{name}' \
+                 ({datatype}), and declares {}",
+                metadata.name,
+                has.join(", ")
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The inference request's JSON: the region's RGB as a UINT8 `[H, W, 3]` tensor and the

@@ -45,6 +45,46 @@ pub struct DetectorConfig {
     pub connection: Connection,
 }
 
+/// A header the HTTP client would refuse at the first call: refused when the config is read,
+/// naming the key and never echoing the value (it may be a secret).
+fn check_header(key: &str, name: &str, value: &str) -> Result<(), ConfigError> {
+    use ureq::http::{HeaderName, HeaderValue};
+    if HeaderName::from_bytes(name.as_bytes()).is_err() {
+        return Err(ConfigError::Invalid {
+            key: key.into(),
+            reason: format!("'{name}' is not an HTTP header name"),
+        });
+    }
+    if HeaderValue::from_str(value).is_err() {
+        return Err(ConfigError::Invalid {
+            key: key.into(),
+            reason: "the value is not a valid HTTP header value (a line break or a control \
+                     character in it?)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// A model name or version as it goes into a URL path: letters, digits, `.`, `_`, `-` only
+/// (what Triton, KServe and MLServer accept), so that nothing needs escaping.
+fn path_segment(key: &str, value: &str) -> Result<String, ConfigError> {
+    let ok = !value.is_empty()
+        && value
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'))
+        && value != "."
+        && value != "..";
+    if ok {
+        Ok(value.to_string())
+    } else {
+        Err(ConfigError::Invalid {
+            key: key.into(),
+            reason: format!("'{value}' must be letters, digits, '.', '_' or '-'"),
+        })
+    }
+}
+
 /// The wire format of a detector server.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Protocol {
@@ -86,14 +126,19 @@ impl DetectorConfig {
         })?;
         let protocol = match config.choice("protocol", "detect", &["detect", "oip"])? {
             "oip" => Protocol::Oip(OipModel {
-                name: config
-                    .string("model")?
-                    .ok_or_else(|| ConfigError::Missing {
-                        key: "model".into(),
-                        why: "protocol = \"oip\" names the server's model".into(),
-                    })?
-                    .to_string(),
-                version: config.string("model_version")?.map(str::to_string),
+                name: path_segment(
+                    "model",
+                    config
+                        .string("model")?
+                        .ok_or_else(|| ConfigError::Missing {
+                            key: "model".into(),
+                            why: "protocol = \"oip\" names the server's model".into(),
+                        })?,
+                )?,
+                version: config
+                    .string("model_version")?
+                    .map(|v| path_segment("model_version", v))
+                    .transpose()?,
             }),
             _ => {
                 for key in ["model", "model_version"] {
@@ -109,30 +154,40 @@ impl DetectorConfig {
         };
         let mut headers = Vec::new();
         for (name, value) in config.table("headers")?.into_iter().flatten() {
-            let value = value.as_str().ok_or_else(|| {
-                crate::config::bad_value(&format!("headers.{name}"), value, "a string")
-            })?;
+            let key = format!("headers.{name}");
+            let value = value
+                .as_str()
+                .ok_or_else(|| crate::config::bad_value(&key, value, "a string"))?;
+            check_header(&key, name, value)?;
             headers.push((name.clone(), value.to_string()));
         }
         let bearer_token = match config.string("token_env")? {
             None => None,
-            Some(var) => Some(std::env::var(var).map_err(|_| ConfigError::Invalid {
-                key: "token_env".into(),
-                reason: format!("the environment variable {var} is not set"),
-            })?),
+            Some(var) => {
+                let token = std::env::var(var).map_err(|_| ConfigError::Invalid {
+                    key: "token_env".into(),
+                    reason: format!("the environment variable {var} is not set"),
+                })?;
+                check_header("token_env", "authorization", &format!("Bearer {token}"))?;
+                Some(token)
+            }
         };
         let ca_pem = match config.string("ca_file")? {
             None => None,
             Some(file) => {
                 let path = config.resolve_path(file);
-                Some(std::fs::read(&path).map_err(|e| ConfigError::Invalid {
+                let invalid = |reason: String| ConfigError::Invalid {
                     key: "ca_file".into(),
                     reason: format!(
-                        "cannot read {}: {e}{}",
+                        "{}: {reason}{}",
                         path.display(),
                         config.relative_paths_note()
                     ),
-                })?)
+                };
+                let pem =
+                    std::fs::read(&path).map_err(|e| invalid(format!("cannot read it: {e}")))?;
+                crate::http::check_ca_pem(&pem).map_err(invalid)?;
+                Some(pem)
             }
         };
         Ok(DetectorConfig {
@@ -329,9 +384,9 @@ impl DetectorClient {
     ///
     /// [`detect`]: DetectorClient::detect
     pub fn new(config: DetectorConfig) -> Result<Self, ServerError> {
-        check_url(&config.url)?;
         let speaker = match &config.protocol {
             Protocol::Detect => {
+                check_url(&config.url)?;
                 Speaker::Detect(Http::new(&config.url, &config.connection, config.timeout)?)
             }
             Protocol::Oip(model) => Speaker::Oip(OipClient::new(
@@ -379,29 +434,36 @@ impl DetectorClient {
             "text": prompts,
             "box_threshold": self.config.box_threshold,
         });
-        let reply = http.post_json(url, body.to_string().as_bytes())?;
-        if !(200..300).contains(&reply.status) {
-            return Err(ServerError::Status {
-                url: url.clone(),
-                status: reply.status,
-                body: excerpt(&reply.body, 200),
-            });
-        }
-        let predictions =
-            parse_predictions(&reply.body).map_err(|source| ServerError::BadResponse {
-                url: url.clone(),
-                source,
-            })?;
-        Ok(predictions
-            .into_iter()
-            .filter(|d| d.confidence >= self.config.box_threshold)
-            .map(|d| Detection {
-                x: d.x + f64::from(region.x),
-                y: d.y + f64::from(region.y),
-                ..d
-            })
-            .collect())
+        let text = http
+            .post_json(url, body.to_string().as_bytes())?
+            .ok_or_status(url)?;
+        let predictions = parse_predictions(&text).map_err(|source| ServerError::BadResponse {
+            url: url.clone(),
+            source,
+        })?;
+        Ok(in_full_image(
+            predictions,
+            region,
+            self.config.box_threshold,
+        ))
     }
+}
+
+/// The boxes at or above `threshold`, moved from the sent region's pixels to the full image's.
+pub(crate) fn in_full_image(
+    detections: Vec<Detection>,
+    region: Roi,
+    threshold: f64,
+) -> Vec<Detection> {
+    detections
+        .into_iter()
+        .filter(|d| d.confidence >= threshold)
+        .map(|d| Detection {
+            x: d.x + f64::from(region.x),
+            y: d.y + f64::from(region.y),
+            ..d
+        })
+        .collect()
 }
 
 /// The most confident box for `prompt` (matched case-insensitively, ignoring surrounding

@@ -1,11 +1,12 @@
 //! Seldon MLServer on loopback ports serving the colour-detector runtime in
 //! `plugins/vision/tests/oip/`, for the OIP test and bench.
 
-use std::io::{Read, Write};
-use std::net::{TcpListener, TcpStream};
+use std::net::TcpListener;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use trex_vision::http::Connection;
+use trex_vision::oip::{OipClient, OipModel};
 
 /// The model the runtime serves.
 pub const MODEL: &str = "colour-detector";
@@ -46,44 +47,57 @@ impl MlServer {
             std::fs::copy(source.join(file), dir.join(file)).expect("copy the model");
         }
         let http = free_port();
+        let log_path = models.path().join("mlserver.log");
+        let log = std::fs::File::create(&log_path).expect("a log file");
+        // Run in the copy, and keep MLServer's metrics there too: nothing lands in the tree.
         let child = Command::new(executable)
             .arg("start")
             .arg(models.path())
+            .current_dir(models.path())
             .env("MLSERVER_HOST", "127.0.0.1")
             .env("MLSERVER_HTTP_PORT", http.to_string())
             .env("MLSERVER_GRPC_PORT", free_port().to_string())
             .env("MLSERVER_METRICS_PORT", free_port().to_string())
+            .env("MLSERVER_METRICS_DIR", models.path())
             // In-process inference: MLServer 1.7's worker pool fails under the uvloop pip picks.
             .env("MLSERVER_PARALLEL_WORKERS", "0")
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(log)
             .spawn()
             .expect("start mlserver");
-        let server = MlServer {
+        let mut server = MlServer {
             child,
             url: format!("http://127.0.0.1:{http}"),
             _models: models,
         };
+        // The client under test answers readiness: /v2/health/ready is 200 once every model
+        // has loaded.
+        let model = OipModel {
+            name: MODEL.to_string(),
+            version: None,
+        };
+        let client = OipClient::new(
+            &server.url,
+            model,
+            &Connection::default(),
+            Duration::from_secs(2),
+        )
+        .expect("a client");
         let deadline = Instant::now() + Duration::from_secs(90);
         while Instant::now() < deadline {
-            if model_ready(http) {
+            if client.ready().unwrap_or(false) {
                 return server;
+            }
+            if let Ok(Some(status)) = server.child.try_wait() {
+                let log = std::fs::read_to_string(&log_path).unwrap_or_default();
+                let tail: Vec<&str> = log.lines().rev().take(15).collect();
+                panic!(
+                    "mlserver exited ({status}) before the model was ready:\n{}",
+                    tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+                );
             }
             std::thread::sleep(Duration::from_millis(200));
         }
         panic!("mlserver did not get the model ready within 90 s");
     }
-}
-
-/// `GET /v2/models/MODEL/ready` answers 200.
-fn model_ready(port: u16) -> bool {
-    let Ok(mut stream) = TcpStream::connect(("127.0.0.1", port)) else {
-        return false;
-    };
-    let request =
-        format!("GET /v2/models/{MODEL}/ready HTTP/1.1\r\nhost: x\r\nconnection: close\r\n\r\n");
-    let mut answer = String::new();
-    stream.write_all(request.as_bytes()).is_ok()
-        && stream.read_to_string(&mut answer).is_ok()
-        && answer.starts_with("HTTP/1.1 200")
 }
