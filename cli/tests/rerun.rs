@@ -69,6 +69,47 @@ fn a_demo_recording_holds_what_the_robot_saw_planned_and_did() {
     );
     assert_eq!(rows["world/film"], poses);
     assert_eq!(rows["events"], report["events"].as_array().unwrap().len());
+
+    // The official tooling (`pip install rerun-sdk`, the viewer's own CLI) reads the same file:
+    // it verifies, and lists the same entities.
+    let Some(rerun) = std::env::var_os("TREX_RERUN_CLI") else {
+        eprintln!(
+            "TREX_RERUN_CLI is not set: not checking the recording with the official rerun CLI \
+             (.ci/run installs rerun-sdk into a venv and sets it)"
+        );
+        return;
+    };
+    let official = |args: &[&str]| {
+        let out = std::process::Command::new(&rerun)
+            .args(args)
+            .arg(&rrd)
+            .output()
+            .expect("run the rerun CLI");
+        assert!(out.status.success(), "rerun {args:?}: {}", stderr(&out));
+        format!("{}{}", stdout(&out), stderr(&out))
+    };
+    // verify exits 0 for a file it cannot read at all, saying "0 files verified".
+    let verified = official(&["rrd", "verify"]);
+    assert!(
+        verified.contains("1 file verified without error"),
+        "{verified}"
+    );
+    // `Chunk(…) with N rows (…) - /world/reps/red\ block - data columns: […]`
+    let listed: std::collections::BTreeSet<String> = official(&["rrd", "print"])
+        .lines()
+        .filter_map(|line| {
+            let (_, rest) = line.split_once(" - /")?;
+            let (path, _) = rest.split_once(" - ")?;
+            Some(path.replace("\\ ", " "))
+        })
+        // `__properties`: the recording's properties, which the SDK writes by itself.
+        .filter(|path| !path.starts_with("__"))
+        .collect();
+    let ours: std::collections::BTreeSet<String> = rows.keys().cloned().collect();
+    assert_eq!(
+        listed, ours,
+        "the official CLI and the SDK's decoder disagree"
+    );
 }
 
 #[cfg(not(feature = "rerun"))]
