@@ -208,11 +208,9 @@ impl ServerBackend {
     fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
         reject_keys_of_other_backend(config, COLOR_KEYS, "server")?;
         let config = DetectorConfig::from_config(config, DEFAULT_BOX_THRESHOLD, DEFAULT_TIMEOUT_S)?;
-        // from_config has checked the CA file: what is left to refuse is the URL.
-        let client = DetectorClient::new(config).map_err(|e| match e {
-            ServerError::BadUrl { .. } => PluginError::bad_input(format!("config key 'url': {e}")),
-            other => PluginError::bad_input(other.to_string()),
-        })?;
+        // from_config has read everything else: what is left to refuse is the URL.
+        let client = DetectorClient::new(config)
+            .map_err(|e| PluginError::bad_input(format!("config key 'url': {e}")))?;
         Ok(ServerBackend { client })
     }
 

@@ -15,8 +15,8 @@ pub struct Connection {
     pub headers: Vec<(String, String)>,
     /// Sent as `Authorization: Bearer <token>`. Never shown in errors or `Debug` output.
     pub bearer_token: Option<String>,
-    /// PEM certificates to trust instead of the platform's store (a lab's own CA).
-    pub ca_pem: Option<Vec<u8>>,
+    /// Certificates to trust instead of the platform's store (a lab's own CA).
+    pub ca: Option<CaCertificates>,
     /// Further attempts after a refused or reset connection or a 429/502/503/504 answer.
     pub retries: u32,
 }
@@ -31,7 +31,7 @@ impl std::fmt::Debug for Connection {
                 "bearer_token",
                 &self.bearer_token.as_ref().map(|_| "<redacted>"),
             )
-            .field("ca_pem_bytes", &self.ca_pem.as_ref().map(Vec::len))
+            .field("ca", &self.ca)
             .field("retries", &self.retries)
             .finish()
     }
@@ -89,10 +89,45 @@ impl Reply {
     }
 }
 
-/// The PEM certificates of a CA file, for [`Connection::ca_pem`]: an error when it holds
-/// none or is not PEM.
-pub fn check_ca_pem(pem: &[u8]) -> Result<(), String> {
-    certificates(pem).map(|_| ())
+/// The certificates of a CA file, parsed once when the config is read (so that building the
+/// agent cannot fail on them).
+#[derive(Clone)]
+pub struct CaCertificates(Arc<Vec<Certificate<'static>>>);
+
+impl CaCertificates {
+    /// The certificates of PEM text: an error when it holds none or is not PEM.
+    pub fn from_pem(pem: &[u8]) -> Result<CaCertificates, String> {
+        let mut certs = Vec::new();
+        for item in ureq::tls::parse_pem(pem) {
+            match item {
+                Ok(PemItem::Certificate(cert)) => certs.push(cert),
+                Ok(_) => {}
+                Err(e) => return Err(format!("the CA file is not PEM: {e}")),
+            }
+        }
+        if certs.is_empty() {
+            return Err("the CA file holds no certificate".to_string());
+        }
+        Ok(CaCertificates(Arc::new(certs)))
+    }
+}
+
+/// The same certificates, by their DER bytes.
+impl PartialEq for CaCertificates {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.len() == other.0.len()
+            && self
+                .0
+                .iter()
+                .zip(other.0.iter())
+                .all(|(a, b)| a.der() == b.der())
+    }
+}
+
+impl std::fmt::Debug for CaCertificates {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} CA certificate(s)", self.0.len())
+    }
 }
 
 /// The agent and what every request carries.
@@ -104,16 +139,11 @@ pub(crate) struct Http {
 }
 
 impl Http {
-    /// Builds the agent; `url` is only named in errors (a CA file that holds no certificate).
-    pub fn new(url: &str, connection: &Connection, timeout: Duration) -> Result<Http, ServerError> {
-        let roots = match &connection.ca_pem {
+    /// Builds the agent for the server at `url` (an https URL allows https only).
+    pub fn new(url: &str, connection: &Connection, timeout: Duration) -> Http {
+        let roots = match &connection.ca {
             None => RootCerts::PlatformVerifier,
-            Some(pem) => RootCerts::Specific(Arc::new(certificates(pem).map_err(|reason| {
-                ServerError::Tls {
-                    url: url.to_string(),
-                    reason,
-                }
-            })?)),
+            Some(ca) => RootCerts::Specific(ca.0.clone()),
         };
         // rustls deprecates ring's provider only to steer users to aws-lc-rs (post-quantum key
         // exchange), the large C build this workspace avoids (as trex-cog's client does).
@@ -139,11 +169,11 @@ impl Http {
             .tls_config(tls)
             .build()
             .new_agent();
-        Ok(Http {
+        Http {
             agent,
             connection: connection.clone(),
             timeout,
-        })
+        }
     }
 
     /// `GET url`.
@@ -214,22 +244,6 @@ impl Http {
     }
 }
 
-/// The certificates of a PEM file's text; an error when it holds none or is not PEM.
-fn certificates(pem: &[u8]) -> Result<Vec<Certificate<'static>>, String> {
-    let mut certs = Vec::new();
-    for item in ureq::tls::parse_pem(pem) {
-        match item {
-            Ok(PemItem::Certificate(cert)) => certs.push(cert),
-            Ok(_) => {}
-            Err(e) => return Err(format!("the CA file is not PEM: {e}")),
-        }
-    }
-    if certs.is_empty() {
-        return Err("the CA file holds no certificate".to_string());
-    }
-    Ok(certs)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -254,10 +268,10 @@ mod tests {
         let connection = Connection {
             headers: vec![("X-Api-Key".into(), "key-123".into())],
             bearer_token: Some("tok-456".into()),
-            ca_pem: None,
+            ca: None,
             retries: 1,
         };
-        let http = Http::new("http://x", &connection, Duration::from_secs(1)).expect("agent");
+        let http = Http::new("http://x", &connection, Duration::from_secs(1));
         let shown = format!("{connection:?} {http:?}");
         assert!(
             shown.contains("X-Api-Key") && shown.contains("<redacted>"),
@@ -271,16 +285,9 @@ mod tests {
 
     #[test]
     fn a_ca_file_without_a_certificate_is_refused() {
-        assert!(certificates(b"not pem at all").is_err());
-        let err = Http::new(
-            "https://x",
-            &Connection {
-                ca_pem: Some(b"".to_vec()),
-                ..Connection::default()
-            },
-            Duration::from_secs(1),
-        )
-        .unwrap_err();
-        assert!(err.to_string().contains("no certificate"), "{err}");
+        let err = CaCertificates::from_pem(b"not pem at all").unwrap_err();
+        assert!(err.contains("no certificate"), "{err}");
+        let err = CaCertificates::from_pem(b"").unwrap_err();
+        assert!(err.contains("no certificate"), "{err}");
     }
 }

@@ -98,7 +98,7 @@ impl OipClient {
         crate::server::check_url(url)?;
         Ok(OipClient {
             base: url.trim().trim_end_matches('/').to_string(),
-            http: Http::new(url, connection, timeout)?,
+            http: Http::new(url, connection, timeout),
             model,
             checked: OnceLock::new(),
         })

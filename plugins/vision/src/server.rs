@@ -21,7 +21,7 @@
 //! plugin gets the same server backend with the same keys.
 
 use crate::config::{Config, ConfigError};
-use crate::http::{Connection, Http, MAX_RETRIES};
+use crate::http::{CaCertificates, Connection, Http, MAX_RETRIES};
 use crate::oip::{OipClient, OipModel};
 use base64::Engine as _;
 use image::{ExtendedColorType, ImageEncoder, codecs::png};
@@ -172,7 +172,7 @@ impl DetectorConfig {
                 Some(token)
             }
         };
-        let ca_pem = match config.string("ca_file")? {
+        let ca = match config.string("ca_file")? {
             None => None,
             Some(file) => {
                 let path = config.resolve_path(file);
@@ -186,8 +186,7 @@ impl DetectorConfig {
                 };
                 let pem =
                     std::fs::read(&path).map_err(|e| invalid(format!("cannot read it: {e}")))?;
-                crate::http::check_ca_pem(&pem).map_err(invalid)?;
-                Some(pem)
+                Some(CaCertificates::from_pem(&pem).map_err(invalid)?)
             }
         };
         Ok(DetectorConfig {
@@ -203,7 +202,7 @@ impl DetectorConfig {
             connection: Connection {
                 headers,
                 bearer_token,
-                ca_pem,
+                ca,
                 retries: config.integer("retries", 2, 0, u64::from(MAX_RETRIES))? as u32,
             },
         })
@@ -256,14 +255,6 @@ pub enum ServerError {
     BadUrl {
         /// The URL configured.
         url: String,
-    },
-    /// The configured CA file cannot be used.
-    #[error("detector server {url}: {reason}")]
-    Tls {
-        /// The URL configured.
-        url: String,
-        /// What is wrong with the CA file.
-        reason: String,
     },
     /// The request did not get through (connection refused, host not found, a TLS failure…).
     #[error(
@@ -387,7 +378,7 @@ impl DetectorClient {
         let speaker = match &config.protocol {
             Protocol::Detect => {
                 check_url(&config.url)?;
-                Speaker::Detect(Http::new(&config.url, &config.connection, config.timeout)?)
+                Speaker::Detect(Http::new(&config.url, &config.connection, config.timeout))
             }
             Protocol::Oip(model) => Speaker::Oip(OipClient::new(
                 &config.url,
