@@ -14,6 +14,8 @@ pub struct CatalogueTool {
     pub inputs: Vec<String>,
     /// `points`, `vectors`, `pose`, `sub_image`, `state_machine` or `order`.
     pub output_kind: String,
+    /// A points tool's names for its points, in order (empty: unnamed).
+    pub point_names: Vec<String>,
 }
 
 impl CatalogueTool {
@@ -23,7 +25,14 @@ impl CatalogueTool {
             name: name.to_string(),
             inputs: inputs.iter().map(|s| s.to_string()).collect(),
             output_kind: output_kind.to_string(),
+            point_names: Vec::new(),
         }
+    }
+
+    /// Names the points the tool answers (builder style).
+    pub fn with_point_names(mut self, names: &[&str]) -> CatalogueTool {
+        self.point_names = names.iter().map(|s| s.to_string()).collect();
+        self
     }
 }
 

@@ -263,8 +263,21 @@ impl StageCheck<'_> {
         let choice = self.stage.tools.iter().find(|t| t.object == object)?;
         let tool = self.catalogue.get(&choice.tool)?;
         let kind = tool.output_kind.as_str();
-        match Rep::fields_of_kind(kind) {
+        // `.named` is there only when the tool names its points.
+        let named = !tool.point_names.is_empty();
+        let readable = Rep::fields_of_kind(kind).map(|fields| -> Vec<&str> {
+            fields
+                .iter()
+                .copied()
+                .filter(|f| *f != "named" || named)
+                .collect()
+        });
+        match readable {
             Some(fields) if fields.contains(&field) => None,
+            Some(_) if field == "named" && kind == "points" => Some(format!(
+                "reads reps[\"{object}\"].named, but {} does not name its points (it has no point_names)",
+                tool.name
+            )),
             Some(fields) => Some(format!(
                 "reads reps[\"{object}\"].{field}, but '{object}' comes from {} which outputs {kind} (readable: .{})",
                 tool.name,
@@ -456,6 +469,7 @@ fn item_fields(stage: &Stage) -> Vec<(String, String)> {
 fn placeholder_reps(stage: &Stage, catalogue: &Catalogue, covered: bool) -> trex_constraints::Reps {
     use trex_constraints::{Isometry3, Point3, Reps, Transition};
     let kind_of = |tool: &str| catalogue.get(tool).map(|t| t.output_kind.as_str());
+    let point_names = |tool: &str| catalogue.get(tool).map_or(&[][..], |t| &t.point_names[..]);
     let ordered: Vec<String> = stage
         .tools
         .iter()
@@ -467,7 +481,15 @@ fn placeholder_reps(stage: &Stage, catalogue: &Catalogue, covered: bool) -> trex
         let offset = 0.05 * j as f64;
         let point = Point3::new(0.4 + offset, -0.1 + offset, 0.05);
         let rep = match kind_of(&choice.tool) {
-            Some("points") => Rep::Points(vec![point]),
+            Some("points") => {
+                // As many points as the tool names, so that `.named[…]` reads as it will.
+                let names = point_names(&choice.tool).to_vec();
+                let count = names.len().max(1);
+                let points = (0..count)
+                    .map(|i| point + trex_constraints::Vector3::new(0.0, 0.01 * i as f64, 0.0))
+                    .collect();
+                Rep::Points { points, names }
+            }
             // Neither level nor upright: a direction projected on a plane stays a direction.
             Some("vectors") => Rep::Vectors(vec![(
                 point,

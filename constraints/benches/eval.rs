@@ -52,7 +52,7 @@ fn reps() -> Reps {
     let mut reps = Reps::default();
     reps.insert(
         "green block",
-        Rep::Points(vec![Point3::new(0.4, 0.1, 0.02)]),
+        Rep::points(vec![Point3::new(0.4, 0.1, 0.02)]),
     );
     reps.insert(
         "cup",
@@ -71,7 +71,7 @@ fn reps() -> Reps {
     let cloud = (0..20)
         .map(|i| Point3::new(0.3 + 0.001 * i as f64, 0.0, 0.1))
         .collect();
-    reps.insert("cloud", Rep::Points(cloud));
+    reps.insert("cloud", Rep::points(cloud));
     reps
 }
 

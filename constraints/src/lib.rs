@@ -14,7 +14,7 @@
 //!     .compile("place", r#"fn above(ee, reps) { distance(ee.pos, reps["green block"].point + vec3(0, 0, 0.05)) }"#)
 //!     .unwrap();
 //! let mut reps = Reps::default();
-//! reps.insert("green block", Rep::Points(vec![Point3::new(0.4, 0.1, 0.02)]));
+//! reps.insert("green block", Rep::points(vec![Point3::new(0.4, 0.1, 0.02)]));
 //! let mut eval = script.bind(&engine, &reps);
 //! let cost = eval.cost("above", &Isometry3::translation(0.4, 0.1, 0.07)).unwrap();
 //! assert!(cost < 1e-9);

@@ -4,7 +4,7 @@
 
 use rhai::{Array, Dynamic, EvalAltResult, FLOAT, INT, ImmutableString};
 
-use crate::values::{ObjectVal, PoseVal, RepsVal, Vec3, VectorVal, runtime_error};
+use crate::values::{NamedPointsVal, ObjectVal, PoseVal, RepsVal, Vec3, VectorVal, runtime_error};
 
 type Fallible<T> = Result<T, Box<EvalAltResult>>;
 
@@ -386,6 +386,7 @@ fn register_reps(engine: &mut rhai::Engine) {
     for field in [
         "point",
         "points",
+        "named",
         "vector",
         "vectors",
         "pose",
@@ -398,4 +399,12 @@ fn register_reps(engine: &mut rhai::Engine) {
     }
     engine.register_fn("to_string", |o: &mut ObjectVal| o.to_string());
     engine.register_fn("to_debug", |o: &mut ObjectVal| o.to_string());
+
+    // Rhai falls back to this string indexer for `named.front_left` too.
+    engine.register_type_with_name::<NamedPointsVal>("named points");
+    engine
+        .register_indexer_get(|named: &mut NamedPointsVal, name: ImmutableString| named.get(&name));
+    engine.register_fn("names", |named: &mut NamedPointsVal| named.names());
+    engine.register_fn("to_string", |n: &mut NamedPointsVal| n.to_string());
+    engine.register_fn("to_debug", |n: &mut NamedPointsVal| n.to_string());
 }

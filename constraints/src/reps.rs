@@ -25,9 +25,14 @@ pub struct Transition {
 /// One object's representation, in the world frame (metres, radians).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Rep {
-    /// Points on the object (a centre, keypoints), metres; scripts read `.point` (the first)
-    /// and `.points`.
-    Points(Vec<Point3<f64>>),
+    /// Points on the object (a centre, keypoints), metres; scripts read `.point` (the first),
+    /// `.points`, and `.named`, the points by the names the tool gives them.
+    Points {
+        /// The points, in the tool's order.
+        points: Vec<Point3<f64>>,
+        /// One name per point (a tool's `point_names`), or empty when the points are unnamed.
+        names: Vec<String>,
+    },
     /// Each vector as (start, end).
     Vectors(Vec<(Point3<f64>, Point3<f64>)>),
     /// The object's pose in the world; scripts read `.pose`.
@@ -49,10 +54,18 @@ pub enum Rep {
 pub const KINDS: [&str; 5] = ["points", "vectors", "pose", "state_machine", "order"];
 
 impl Rep {
+    /// Unnamed points.
+    pub fn points(points: Vec<Point3<f64>>) -> Rep {
+        Rep::Points {
+            points,
+            names: Vec::new(),
+        }
+    }
+
     /// The kind string of this representation, as in JSON.
     pub fn kind(&self) -> &'static str {
         match self {
-            Rep::Points(_) => "points",
+            Rep::Points { .. } => "points",
             Rep::Vectors(_) => "vectors",
             Rep::Pose(_) => "pose",
             Rep::StateMachine { .. } => "state_machine",
@@ -70,7 +83,7 @@ impl Rep {
     /// Every kind also has `.name` and `.kind`.
     pub fn fields_of_kind(kind: &str) -> Option<&'static [&'static str]> {
         Some(match kind {
-            "points" => &["point", "points"],
+            "points" => &["point", "points", "named"],
             "vectors" => &["vector", "vectors"],
             "pose" => &["pose"],
             "state_machine" => &["state", "states", "transitions"],
@@ -83,7 +96,7 @@ impl Rep {
     /// `delta * P`. States and orders have no geometry and stay as they are.
     pub fn transform(&mut self, delta: &Isometry3<f64>) {
         match self {
-            Rep::Points(points) => points.iter_mut().for_each(|p| *p = delta * *p),
+            Rep::Points { points, .. } => points.iter_mut().for_each(|p| *p = delta * *p),
             Rep::Vectors(vectors) => vectors.iter_mut().for_each(|(s, e)| {
                 *s = delta * *s;
                 *e = delta * *e;
@@ -95,9 +108,13 @@ impl Rep {
 
     fn to_json(&self) -> Value {
         match self {
-            Rep::Points(points) => {
+            Rep::Points { points, names } => {
                 let points: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
-                json!({"kind": "points", "points": points})
+                if names.is_empty() {
+                    json!({"kind": "points", "points": points})
+                } else {
+                    json!({"kind": "points", "points": points, "names": names})
+                }
             }
             Rep::Vectors(vectors) => {
                 let vectors: Vec<Value> = vectors
@@ -351,7 +368,7 @@ fn parse_object(name: &str, value: &Value) -> Result<Option<Rep>, RepsError> {
         }
     };
     let rep = match kind {
-        "points" => Rep::Points(fields.points("points")?),
+        "points" => fields.named_points()?,
         "vectors" => Rep::Vectors(fields.vectors("vectors")?),
         "pose" => Rep::Pose(fields.pose("pose")?),
         "state_machine" => fields.state_machine()?,
@@ -435,6 +452,29 @@ impl Fields<'_> {
             .enumerate()
             .map(|(i, item)| self.point(&format!("{field}[{i}]"), item))
             .collect()
+    }
+
+    /// `points`, and `names` when the entry has them: one distinct name per point.
+    fn named_points(&self) -> Result<Rep, RepsError> {
+        let points = self.points("points")?;
+        let names = match self.entry.get("names") {
+            None => Vec::new(),
+            Some(_) => self.strings("names")?,
+        };
+        if !names.is_empty() && names.len() != points.len() {
+            return Err(self.error(
+                "names",
+                format!("{} names for {} points", names.len(), points.len()),
+            ));
+        }
+        if let Some((i, name)) = names
+            .iter()
+            .enumerate()
+            .find(|(i, n)| names[..*i].contains(n))
+        {
+            return Err(self.error(format!("names[{i}]"), format!("\"{name}\" is named twice")));
+        }
+        Ok(Rep::Points { points, names })
     }
 
     fn vectors(&self, field: &str) -> Result<Vec<StartEnd>, RepsError> {

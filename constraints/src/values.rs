@@ -81,6 +81,53 @@ impl fmt::Display for VectorVal {
     }
 }
 
+/// A points representation's points by the names its tool gives them (`reps["box"].named`).
+/// Script type name `named points`; `named["front_left"]` (or `named.front_left`) is a vec3,
+/// and an unknown name is an error that lists the names there are.
+#[derive(Debug, Clone)]
+pub(crate) struct NamedPointsVal {
+    object: ImmutableString,
+    points: Arc<Vec<(String, Vec3)>>,
+}
+
+impl NamedPointsVal {
+    /// The point named `name`, or an error naming the object and the names it has.
+    pub fn get(&self, name: &str) -> Result<Vec3, Box<EvalAltResult>> {
+        if let Some((_, point)) = self.points.iter().find(|(n, _)| n == name) {
+            return Ok(*point);
+        }
+        let names: Vec<String> = self
+            .points
+            .iter()
+            .map(|(n, _)| format!("\"{n}\""))
+            .collect();
+        Err(access_error(format!(
+            "reps[\"{}\"].named has no point \"{name}\"; its points are {}",
+            self.object,
+            names.join(", ")
+        )))
+    }
+
+    /// The names, in the tool's order.
+    pub fn names(&self) -> Array {
+        self.points
+            .iter()
+            .map(|(n, _)| Dynamic::from(n.clone()))
+            .collect()
+    }
+}
+
+impl fmt::Display for NamedPointsVal {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let parts: Vec<String> = self
+            .points
+            .iter()
+            .map(|(n, p)| format!("{n}: {p}"))
+            .collect();
+        write!(f, "#{{{}}}", parts.join(", "))
+    }
+}
+
 /// One object of `reps`, with its fields already converted to script values.
 /// Script type name `object`.
 #[derive(Debug, Clone)]
@@ -104,11 +151,30 @@ impl ObjectVal {
         let mut fields = BTreeMap::new();
         let mut empty = BTreeMap::new();
         match rep {
-            Rep::Points(points) => {
+            Rep::Points { points, names } => {
                 let array: Array = points
                     .iter()
                     .map(|p| Dynamic::from(Vec3::from(*p)))
                     .collect();
+                if names.is_empty() {
+                    empty.insert(
+                        "named",
+                        "its tool does not name its points (no point_names in its manifest)"
+                            .to_owned(),
+                    );
+                } else {
+                    let named = NamedPointsVal {
+                        object: name.into(),
+                        points: Arc::new(
+                            names
+                                .iter()
+                                .cloned()
+                                .zip(points.iter().map(|p| Vec3::from(*p)))
+                                .collect(),
+                        ),
+                    };
+                    fields.insert("named", Dynamic::from(named));
+                }
                 match array.first() {
                     Some(first) => {
                         fields.insert("point", first.clone());

@@ -44,11 +44,11 @@ fn scene() -> Reps {
     let mut reps = Reps::default();
     reps.insert(
         "red block",
-        Rep::Points(vec![Point3::new(0.4, -0.1, 0.025)]),
+        Rep::points(vec![Point3::new(0.4, -0.1, 0.025)]),
     );
     reps.insert(
         "green block",
-        Rep::Points(vec![Point3::new(0.5, 0.1, 0.025)]),
+        Rep::points(vec![Point3::new(0.5, 0.1, 0.025)]),
     );
     reps.insert(
         "cup",
@@ -306,7 +306,7 @@ fn set_reps_follows_moved_added_and_removed_objects() {
     assert!((evaluator.cost("z", &at).unwrap() - 0.025).abs() < 1e-12);
     evaluator.set_reps(&reps.moved_with("red block", &Isometry3::translation(0.0, 0.0, 0.1)));
     assert!((evaluator.cost("z", &at).unwrap() - 0.125).abs() < 1e-12);
-    reps.insert("plate", Rep::Points(vec![Point3::origin()]));
+    reps.insert("plate", Rep::points(vec![Point3::origin()]));
     evaluator.set_reps(&reps);
     assert_eq!(evaluator.cost("n", &at).unwrap(), 7.0);
     assert!((evaluator.cost("z", &at).unwrap() - 0.025).abs() < 1e-12);

@@ -199,7 +199,7 @@ const SAMPLES: &[(&str, f64)] = &[
         "if \"cup\" in reps && !(\"plate\" in reps) { 1 } else { 0 }",
         1.0,
     ),
-    ("reps.names().len()", 6.0),
+    ("reps.names().len()", 7.0),
     // Poses.
     (
         "distance(to_world(reps[\"box\"].pose, vec3(0.1, 0, 0)), vec3(0.3, 0.3, 0.05))",
@@ -455,4 +455,38 @@ fn a_function_can_be_called_many_times_with_moving_poses() {
             .expect("evaluates");
         assert_close(cost, z, "height");
     }
+}
+
+#[test]
+fn named_points_are_read_by_name_and_a_wrong_name_lists_the_right_ones() {
+    assert_close(
+        value(r#"distance(reps["mug"].named["handle"], vec3(0.7, 0, 0.05))"#),
+        0.0,
+        "named[…]",
+    );
+    assert_close(
+        value(r#"distance(reps["mug"].named.rim, vec3(0.65, 0, 0.1))"#),
+        0.0,
+        ".named.rim",
+    );
+    assert_close(value(r#"reps["mug"].named.names().len()"#), 2.0, "names()");
+    assert_close(
+        value(r#"distance(reps["mug"].point, reps["mug"].named.handle)"#),
+        0.0,
+        "the first point is the first named",
+    );
+    let message = |body: &str| match eval(body) {
+        Err(ConstraintError::Runtime { message, .. }) => message,
+        other => panic!("`{body}` should fail at run time, got {other:?}"),
+    };
+    let wrong = message(r#"reps["mug"].named["spout"].x"#);
+    assert!(
+        wrong.contains(r#"reps["mug"].named has no point "spout"; its points are "handle", "rim""#),
+        "{wrong}"
+    );
+    let unnamed = message(r#"reps["green block"].named.handle.x"#);
+    assert!(
+        unnamed.contains(r#"reps["green block"] has no .named: its tool does not name its points"#),
+        "{unnamed}"
+    );
 }

@@ -23,7 +23,7 @@ fn reads_every_kind_of_the_design_example() {
     let reps = Reps::from_json(&design_example()).expect("the design example parses");
     assert_eq!(
         reps.get("red block"),
-        Some(&Rep::Points(vec![Point3::new(0.41, -0.12, 0.025)]))
+        Some(&Rep::points(vec![Point3::new(0.41, -0.12, 0.025)]))
     );
     assert_eq!(
         reps.get("hammer"),
@@ -104,7 +104,7 @@ fn accepts_bare_maps_maps_of_results_and_arrays_of_results() {
         let reps = Reps::from_json(value).expect("parses");
         assert_eq!(
             reps.get("a"),
-            Some(&Rep::Points(vec![Point3::new(1.0, 2.0, 3.0)]))
+            Some(&Rep::points(vec![Point3::new(1.0, 2.0, 3.0)]))
         );
     }
     let reps = Reps::from_json(&by_tool).expect("a map of tool results parses");
@@ -119,7 +119,7 @@ fn accepts_bare_maps_maps_of_results_and_arrays_of_results() {
     let reps = Reps::from_json(&array).expect("an array of tool results parses");
     assert_eq!(
         reps.get("a"),
-        Some(&Rep::Points(vec![Point3::new(1.0, 2.0, 3.5)]))
+        Some(&Rep::points(vec![Point3::new(1.0, 2.0, 3.5)]))
     );
     assert_eq!(reps.get("b"), Some(&Rep::Order(vec!["x".into()])));
     // The host's own output carries extra keys (a detector score): they are ignored.
@@ -241,7 +241,7 @@ fn moved_with_moves_points_vectors_and_poses_rigidly() {
     let close = |a: Point3<f64>, b: Point3<f64>| (a - b).norm() < 1e-12;
 
     let moved = reps.moved_with("red block", &delta);
-    let Some(Rep::Points(points)) = moved.get("red block") else {
+    let Some(Rep::Points { points, .. }) = moved.get("red block") else {
         panic!()
     };
     assert!(
@@ -296,7 +296,7 @@ fn moved_with_moves_points_vectors_and_poses_rigidly() {
 fn fields_of_each_kind_are_published_for_validation() {
     assert_eq!(
         Rep::fields_of_kind("points"),
-        Some(&["point", "points"][..])
+        Some(&["point", "points", "named"][..])
     );
     assert_eq!(
         Rep::fields_of_kind("vectors"),

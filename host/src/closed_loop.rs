@@ -570,7 +570,7 @@ impl Run<'_, '_> {
             .collect();
         let started = Instant::now();
         let made = self.out.extractions.len();
-        let (mut results, error) = perceive(
+        let (results, error) = perceive(
             self.lp.registry,
             wanted.iter().copied(),
             &self.plan.instruction,
@@ -578,48 +578,25 @@ impl Run<'_, '_> {
             &mut self.out.extractions,
         );
         if error.is_some() {
-            // One object unseen fails its whole call: ask again for each object alone.
-            let failed: Vec<trex_plan::ToolChoice> = self.out.extractions[made..]
+            // Partial results: an object one call did not give is unseen, and the call's
+            // other objects stand.
+            let unseen: Vec<(String, String)> = self.out.extractions[made..]
                 .iter()
-                .filter(|r| r.error.is_some())
-                .flat_map(|r| {
-                    let tool = r.tool.clone();
-                    wanted
-                        .iter()
-                        .filter(move |t| t.tool == tool && r.objects.contains(&t.object))
-                        .map(|t| (*t).clone())
-                })
+                .flat_map(|r| r.unseen())
+                .map(|(object, why)| (object.to_string(), why))
                 .collect();
-            for choice in failed {
-                let (alone, error) = perceive(
-                    self.lp.registry,
-                    std::iter::once(&choice),
-                    &self.plan.instruction,
-                    &frame,
-                    &mut self.out.extractions,
-                );
-                results.extend(alone);
-                match error {
-                    None => {}
-                    Some(_) if known(&self.state, &choice.object) => {
-                        let time = self.state.time;
-                        self.event(
-                            time,
-                            &stage.name,
-                            format!(
-                                "{} not seen at the stage's start (hidden?): as last seen",
-                                choice.object
-                            ),
-                        );
-                    }
-                    Some(reason) => {
-                        self.out.extraction_s += started.elapsed().as_secs_f64();
-                        self.fail(
-                            Phase::Extraction,
-                            format!("stage '{}': {reason}", stage.name),
-                        );
-                        return None;
-                    }
+            for (object, why) in unseen {
+                if known(&self.state, &object) {
+                    let time = self.state.time;
+                    self.event(
+                        time,
+                        &stage.name,
+                        format!("{object} not seen at the stage's start (hidden?): as last seen"),
+                    );
+                } else {
+                    self.out.extraction_s += started.elapsed().as_secs_f64();
+                    self.fail(Phase::Extraction, format!("stage '{}': {why}", stage.name));
+                    return None;
                 }
             }
         }

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 use trex_frame::Frame;
-use trex_plugin_api::{Intrinsics, Representation, SubImage};
+use trex_plugin_api::{Extraction, Intrinsics, ObjectRepresentation, Representation, SubImage};
 
 /// A crop may be resampled, but not beyond this many times the full frame's pixels: more is
 /// a broken sub-image tool, not detail.
@@ -215,6 +215,22 @@ pub fn map_back(representation: Representation, crop: &Frame, full: &Frame) -> R
         Representation::StateMachine(m) => Representation::StateMachine(m),
         Representation::Order(o) => Representation::Order(o),
     }
+}
+
+/// A whole answer a tool gave on `crop`, as it reads on `full` (see [`map_back`]); what it did
+/// not find stays missing.
+pub fn map_back_all(answer: Extraction, crop: &Frame, full: &Frame) -> Extraction {
+    let mut mapped = Extraction {
+        missing: answer.missing,
+        ..Extraction::default()
+    };
+    for o in answer.objects {
+        mapped.objects.push(ObjectRepresentation {
+            representation: map_back(o.representation, crop, full),
+            ..o
+        });
+    }
+    mapped
 }
 
 /// A file-name-safe, readable name for an object: `red block` → `red-block`.

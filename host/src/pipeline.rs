@@ -128,6 +128,28 @@ pub struct ExtractionRecord {
     /// The tool's error, when the call failed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The objects the call answered without, and why (a partial result).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub missing: BTreeMap<String, String>,
+}
+
+impl ExtractionRecord {
+    /// Each object this call gave no representation of, and why: all of them when the call
+    /// failed, else the ones it reported missing.
+    pub fn unseen(&self) -> Vec<(&str, String)> {
+        match &self.error {
+            Some(error) => self
+                .objects
+                .iter()
+                .map(|o| (o.as_str(), format!("{}: {error}", self.tool)))
+                .collect(),
+            None => self
+                .missing
+                .iter()
+                .map(|(o, why)| (o.as_str(), format!("{}: not found ({o}): {why}", self.tool)))
+                .collect(),
+        }
+    }
 }
 
 /// One stage of the solved plan (`report.json`'s `stages`).
@@ -700,7 +722,8 @@ impl Pipeline<'_> {
 }
 
 /// Runs every (tool, granularity) of `choices` on the objects it was chosen for, once each.
-/// Returns the `extract --json`-shaped results and the first failure.
+/// Returns the `extract --json`-shaped results (of what was found: a call that found some of
+/// its objects gives those) and the first failure or object not found.
 pub fn perceive<'c>(
     registry: &Registry,
     choices: impl IntoIterator<Item = &'c trex_plan::ToolChoice>,
@@ -733,11 +756,16 @@ pub fn perceive<'c>(
             granularity: if fine { "fine" } else { "coarse" },
             elapsed_s: started.elapsed().as_secs_f64(),
             error: None,
+            missing: BTreeMap::new(),
         };
         match result {
             Ok(r) => {
                 record.elapsed_s = r.elapsed_s;
                 results.push(r.world.to_json(&r.tool, r.elapsed_s));
+                record.missing = r.world.missing.into_iter().collect();
+                if let Some((object, why)) = record.missing.iter().next() {
+                    first_error.get_or_insert(format!("{tool}: not found ({object}): {why}"));
+                }
             }
             Err(e) => {
                 let message = format!("{tool} on {}: {e}", objects.join(", "));

@@ -192,6 +192,12 @@ pub fn catalogue(registry: &Registry) -> Catalogue {
             name: t.name().to_string(),
             inputs: t.manifest.inputs.iter().map(|i| i.to_string()).collect(),
             output_kind: t.manifest.output_kind.to_string(),
+            point_names: t
+                .manifest
+                .point_names
+                .iter()
+                .map(|n| n.to_string())
+                .collect(),
         })
         .collect();
     Catalogue::new(tools, registry.to_json())

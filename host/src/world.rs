@@ -4,7 +4,7 @@
 
 use serde_json::{Map, Value, json};
 use trex_geometry::{Isometry3, Matrix4, Point3};
-use trex_plugin_api::{Extraction, Representation};
+use trex_plugin_api::{Extraction, Representation, std_types::RString};
 
 /// `world_from_camera` applied to a camera-frame point of a plugin's answer.
 fn world_point(world_from_camera: &Matrix4<f64>, p: &trex_plugin_api::Point3) -> [f64; 3] {
@@ -18,18 +18,24 @@ fn rows(m: &Matrix4<f64>) -> [[f64; 4]; 4] {
 }
 
 /// One tool's result in the world frame, as `object → representation JSON`, in the order the
-/// tool answered.
+/// tool answered, and the objects it did not find.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WorldExtraction {
     /// Each object's name and its representation as world-frame JSON (`{"kind": …, …}`, with
-    /// the tool's `score` when it gave one).
+    /// the tool's `score` when it gave one, and a points tool's point `names`).
     pub objects: Vec<(String, Value)>,
+    /// Each object asked for and not found, and why.
+    pub missing: Vec<(String, String)>,
 }
 
 impl WorldExtraction {
     /// Moves `extraction` (camera frame) into the world frame with the camera pose
-    /// `world_from_camera`.
-    pub fn from_camera(extraction: &Extraction, world_from_camera: &Isometry3<f64>) -> Self {
+    /// `world_from_camera`; `point_names` are the tool's ([`trex_plugin_api::Manifest::point_names`]).
+    pub fn from_camera(
+        extraction: &Extraction,
+        point_names: &[RString],
+        world_from_camera: &Isometry3<f64>,
+    ) -> Self {
         // As a matrix: a plugin's pose is rigid only within the ABI's tolerance, and is moved
         // to the world as the plugin gave it (reading the representations projects it).
         let world_from_camera = world_from_camera.to_homogeneous();
@@ -38,19 +44,42 @@ impl WorldExtraction {
             .iter()
             .map(|o| {
                 let mut value = to_world_json(&o.representation, &world_from_camera);
-                if let (Some(score), Value::Object(map)) = (o.score.into_option(), &mut value) {
-                    map.insert("score".into(), json!(score));
+                if let Value::Object(map) = &mut value {
+                    if let Some(score) = o.score.into_option() {
+                        map.insert("score".into(), json!(score));
+                    }
+                    if matches!(o.representation, Representation::Points(_))
+                        && !point_names.is_empty()
+                    {
+                        let names: Vec<&str> = point_names.iter().map(RString::as_str).collect();
+                        map.insert("names".into(), json!(names));
+                    }
                 }
                 (o.object.to_string(), value)
             })
             .collect();
-        WorldExtraction { objects }
+        let missing = extraction
+            .missing
+            .iter()
+            .map(|m| (m.object.to_string(), m.reason.to_string()))
+            .collect();
+        WorldExtraction { objects, missing }
     }
 
-    /// `{"tool": …, "elapsed_s": …, "objects": {…}}`, what `extract --json` prints.
+    /// `{"tool": …, "elapsed_s": …, "objects": {…}}`, what `extract --json` prints, with
+    /// `"missing": {object: reason}` when the tool did not find some of the objects.
     pub fn to_json(&self, tool: &str, elapsed_s: f64) -> Value {
         let objects: Map<String, Value> = self.objects.iter().cloned().collect();
-        json!({"tool": tool, "elapsed_s": elapsed_s, "objects": objects})
+        let mut result = json!({"tool": tool, "elapsed_s": elapsed_s, "objects": objects});
+        if !self.missing.is_empty() {
+            let missing: Map<String, Value> = self
+                .missing
+                .iter()
+                .map(|(object, reason)| (object.clone(), json!(reason)))
+                .collect();
+            result["missing"] = Value::Object(missing);
+        }
+        result
     }
 }
 
@@ -129,7 +158,8 @@ mod tests {
                     matrix: trex_plugin_api::IDENTITY,
                 }),
             );
-        let world = WorldExtraction::from_camera(&extraction, &shift_and_turn()).to_json("T", 0.5);
+        let world =
+            WorldExtraction::from_camera(&extraction, &[], &shift_and_turn()).to_json("T", 0.5);
         assert_eq!(world["objects"]["a"]["points"], json!([[1.0, 3.0, 3.0]]));
         assert_eq!(
             world["objects"]["b"]["vectors"][0]["start"],
@@ -145,5 +175,27 @@ mod tests {
             ])
         );
         assert_eq!(world["elapsed_s"], json!(0.5));
+        assert!(world["objects"]["a"].get("names").is_none());
+        assert!(world.get("missing").is_none());
+    }
+
+    #[test]
+    fn named_points_keep_their_names_and_missing_objects_their_reasons() {
+        let mut extraction = Extraction::new().with(
+            "mug",
+            Representation::Points(
+                vec![Point3::new(0.0, 0.0, 1.0), Point3::new(0.1, 0.0, 1.0)].into(),
+            ),
+        );
+        extraction.push_missing("plate", "no white pixels");
+        let names = [RString::from("handle"), RString::from("rim")];
+        let world = WorldExtraction::from_camera(&extraction, &names, &shift_and_turn());
+        assert_eq!(
+            world.missing,
+            [("plate".to_string(), "no white pixels".to_string())]
+        );
+        let json = world.to_json("T", 0.5);
+        assert_eq!(json["objects"]["mug"]["names"], json!(["handle", "rim"]));
+        assert_eq!(json["missing"], json!({"plate": "no white pixels"}));
     }
 }

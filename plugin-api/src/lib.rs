@@ -176,8 +176,8 @@ pub use module::{
     ABORT_BUILD, ABORT_BUILD_FIX, PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox,
 };
 pub use repr::{
-    Extraction, ObjectRepresentation, Point3, Pose, Representation, RepresentationKind,
-    StateMachine, SubImage, Transition, Vector3, rigid_transform_problem,
+    Extraction, MissingObject, ObjectRepresentation, Point3, Pose, Representation,
+    RepresentationKind, StateMachine, SubImage, Transition, Vector3, rigid_transform_problem,
 };
 
 /// Re-exported for the code [`export_plugin!`] writes, and for hosts that build requests.

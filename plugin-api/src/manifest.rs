@@ -1,6 +1,6 @@
 //! What a tool is: the registry entry the host shows the VLM, minus the measured time.
 
-use crate::{RepresentationKind, format};
+use crate::{Extraction, Representation, RepresentationKind, format};
 use abi_stable::{
     StableAbi,
     std_types::{ROption, RString, RVec},
@@ -92,6 +92,11 @@ pub struct Manifest {
     pub summary: RString,
     /// Expected seconds per call, shown until the host has measured one.
     pub exec_time_prior_s: ROption<f64>,
+    /// For a points tool whose points mean the same thing every call (a box's corners, a
+    /// mug's handle and rim): one name per point, in the order the tool answers them. Empty
+    /// when the points are not named. Constraint code reads them as
+    /// `reps["box"].named["front_left"]`; every answer then has exactly this many points.
+    pub point_names: RVec<RString>,
 }
 
 impl Manifest {
@@ -106,7 +111,14 @@ impl Manifest {
             output_format: RString::new(),
             summary: RString::new(),
             exec_time_prior_s: ROption::RNone,
+            point_names: RVec::new(),
         }
+    }
+
+    /// Names each point a points tool answers, in order (see [`Manifest::point_names`]).
+    pub fn point_names(mut self, names: &[&str]) -> Self {
+        self.point_names = names.iter().map(|n| RString::from(*n)).collect();
+        self
     }
 
     /// Declares the inputs the tool uses (replaces any declared before).
@@ -218,6 +230,7 @@ impl Manifest {
                 }
             }
         }
+        problems.extend(self.point_name_problems(kind));
         if self.summary.trim().is_empty() {
             problems.push("implementation summary is empty".to_string());
         }
@@ -227,6 +240,66 @@ impl Manifest {
             problems.push(format!(
                 "execution-time prior {prior} is not a non-negative number"
             ));
+        }
+        problems
+    }
+
+    fn point_name_problems(&self, kind: Option<RepresentationKind>) -> Vec<String> {
+        let mut problems = Vec::new();
+        if self.point_names.is_empty() {
+            return problems;
+        }
+        if kind.is_some_and(|k| k != RepresentationKind::Points) {
+            problems.push(format!(
+                "point names are declared but the output kind is {}, not points",
+                self.output_kind
+            ));
+        }
+        for (i, name) in self.point_names.iter().enumerate() {
+            if name.trim().is_empty() {
+                problems.push(format!("point name {} is blank", i + 1));
+            } else if self.point_names.iter().take(i).any(|n| n == name) {
+                problems.push(format!("point name '{name}' is declared twice"));
+            }
+        }
+        if let Some(length) = self.format_json().as_ref().and_then(format::fixed_length)
+            && length != self.point_names.len()
+        {
+            problems.push(format!(
+                "{} point names for an output format of {length} points",
+                self.point_names.len()
+            ));
+        }
+        problems
+    }
+
+    /// Everything wrong with `extraction` as this tool's answer to a request for `asked`
+    /// (empty: the tool names its own objects): [`Extraction::problems`] for the declared
+    /// kind, and a points count that differs from the declared [`Manifest::point_names`].
+    /// The host runs this on every result.
+    pub fn answer_problems(&self, extraction: &Extraction, asked: &[&str]) -> Vec<String> {
+        let Some(kind) = self.kind() else {
+            return vec![format!("unknown output kind '{}'", self.output_kind)];
+        };
+        let mut problems = extraction.problems(kind, asked);
+        if !self.point_names.is_empty() {
+            for o in extraction.objects.iter() {
+                if let Representation::Points(points) = &o.representation
+                    && points.len() != self.point_names.len()
+                {
+                    problems.push(format!(
+                        "'{}' has {} points but the tool names {} ({})",
+                        o.object,
+                        points.len(),
+                        self.point_names.len(),
+                        self.point_names
+                            .iter()
+                            .map(RString::as_str)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ));
+                }
+            }
         }
         problems
     }

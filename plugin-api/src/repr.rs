@@ -1,6 +1,6 @@
 //! The spatial representations a plugin returns, all in the camera frame.
 
-use crate::Intrinsics;
+use crate::{ErrorKind, Intrinsics, PluginError};
 use abi_stable::{
     StableAbi,
     std_types::{ROption, RString, RVec},
@@ -326,12 +326,28 @@ pub struct ObjectRepresentation {
     pub score: ROption<f64>,
 }
 
-/// What a plugin returns: one representation per object.
+/// An object asked for that the tool did not find, and why.
+#[repr(C)]
+#[derive(StableAbi, Clone, Debug, PartialEq)]
+pub struct MissingObject {
+    /// The object's name, as asked for.
+    pub object: RString,
+    /// Why it was not found, in words (e.g. `no red pixels`).
+    pub reason: RString,
+}
+
+/// What a plugin returns: one representation per object found, and each object asked for but
+/// not found with the reason (a partial result: one object missing does not fail the others).
+/// Every object asked for is in exactly one of the two lists. A call that finds none of them
+/// may answer with every object missing or with a `not found` error; the host treats both
+/// alike.
 #[repr(C)]
 #[derive(StableAbi, Clone, Debug, PartialEq, Default)]
 pub struct Extraction {
-    /// One entry per object, each name at most once.
+    /// One entry per object found, each name at most once.
     pub objects: RVec<ObjectRepresentation>,
+    /// The objects asked for and not found.
+    pub missing: RVec<MissingObject>,
 }
 
 impl Extraction {
@@ -355,6 +371,46 @@ impl Extraction {
         });
     }
 
+    /// Records that `object` was asked for and not found, and why.
+    pub fn push_missing(&mut self, object: &str, reason: impl Into<String>) {
+        self.missing.push(MissingObject {
+            object: RString::from(object),
+            reason: RString::from(reason.into()),
+        });
+    }
+
+    /// A call's answer built object by object: `each` gives an object's representation and
+    /// score, or an error. A `not found` error becomes the object's entry in
+    /// [`Extraction::missing`] and the other objects are still answered; any other error ends
+    /// the call with that error.
+    pub fn per_object<'a, F>(
+        objects: impl IntoIterator<Item = &'a str>,
+        mut each: F,
+    ) -> Result<Extraction, PluginError>
+    where
+        F: FnMut(&'a str) -> Result<(Representation, Option<f64>), PluginError>,
+    {
+        let mut extraction = Extraction::new();
+        for object in objects {
+            match each(object) {
+                Ok((representation, score)) => extraction.push(object, representation, score),
+                Err(e) if e.kind == ErrorKind::NotFound => {
+                    extraction.push_missing(object, e.message.as_str())
+                }
+                Err(e) => return Err(e.for_object(object)),
+            }
+        }
+        Ok(extraction)
+    }
+
+    /// Why `object` was not found, if the extraction reports it missing.
+    pub fn missing_reason(&self, object: &str) -> Option<&str> {
+        self.missing
+            .iter()
+            .find(|m| m.object == object)
+            .map(|m| m.reason.as_str())
+    }
+
     /// The representation of `object`, if the extraction has one.
     pub fn get(&self, object: &str) -> Option<&Representation> {
         self.objects
@@ -367,8 +423,26 @@ impl Extraction {
     /// `asked` (empty: the tool names its own objects). The host runs this on every result.
     pub fn problems(&self, kind: RepresentationKind, asked: &[&str]) -> Vec<String> {
         let mut problems = Vec::new();
-        if self.objects.is_empty() {
+        if self.objects.is_empty() && self.missing.is_empty() {
             problems.push("the result holds no objects".to_string());
+        }
+        for (i, m) in self.missing.iter().enumerate() {
+            let name = m.object.as_str();
+            if self.missing.iter().take(i).any(|n| n.object == m.object) {
+                problems.push(format!("'{name}' is reported missing twice"));
+            }
+            if self.objects.iter().any(|o| o.object == m.object) {
+                problems.push(format!("'{name}' is both answered and reported missing"));
+            }
+            if !asked.contains(&name) {
+                problems.push(format!(
+                    "'{name}' is reported missing but was not asked for (asked: {})",
+                    asked.join(", ")
+                ));
+            }
+            if m.reason.trim().is_empty() {
+                problems.push(format!("'{name}' is reported missing without a reason"));
+            }
         }
         for (i, o) in self.objects.iter().enumerate() {
             let name = o.object.as_str();
@@ -400,8 +474,9 @@ impl Extraction {
             );
         }
         for object in asked {
-            if !self.objects.iter().any(|o| o.object == *object) {
-                problems.push(format!("'{object}' was asked for but is missing (a tool that cannot find it must say not found)"));
+            let answered = self.objects.iter().any(|o| o.object == *object);
+            if !answered && self.missing_reason(object).is_none() {
+                problems.push(format!("'{object}' was asked for but is neither answered nor reported missing (a tool that cannot find it must say why, in Extraction::missing or a not found error)"));
             }
         }
         problems

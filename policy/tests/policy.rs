@@ -26,7 +26,7 @@ fn scene(drawer: &str) -> Reps {
             }],
         },
     );
-    reps.insert("brown box", Rep::Points(vec![Point3::new(0.5, -0.1, 0.03)]));
+    reps.insert("brown box", Rep::points(vec![Point3::new(0.5, -0.1, 0.03)]));
     reps
 }
 

@@ -208,7 +208,7 @@ impl Held {
 /// a pose's origin.
 pub fn anchor_points(rep: &Rep) -> Vec<Point3<f64>> {
     match rep {
-        Rep::Points(points) => points.clone(),
+        Rep::Points { points, .. } => points.clone(),
         Rep::Vectors(vectors) => vectors.iter().flat_map(|(s, e)| [*s, *e]).collect(),
         Rep::Pose(pose) => vec![Point3::from(pose.translation.vector)],
         Rep::StateMachine { .. } | Rep::Order(_) => Vec::new(),

@@ -10,11 +10,11 @@ use trex_plugin_api::std_types::{RResult, RStr, RString};
 use trex_plugin_api::{
     ABORT_BUILD, ABORT_BUILD_FIX, CompletionRequest, ErrorKind, Extraction, HostServices,
     HostServices_TO, InputKind, LogLevel, Manifest, PanicStrategy, Plugin, PluginError,
-    PluginModRef, Representation, RepresentationKind, Request, ToolBox, abi_version, format,
+    PluginModRef, Representation, Request, ToolBox, abi_version, format,
 };
 
 /// Every check the kit runs, in the order it runs them and reports them.
-pub const CHECK_NAMES: [&str; 12] = [
+pub const CHECK_NAMES: [&str; 13] = [
     "loads",
     "manifest",
     "panic guard",
@@ -23,6 +23,7 @@ pub const CHECK_NAMES: [&str; 12] = [
     "deterministic",
     "no objects",
     "absent object",
+    "partial result",
     "empty frame",
     "mismatched frame",
     "no depth",
@@ -163,7 +164,7 @@ fn skip(reason: impl Into<String>) -> Verdict {
     (Status::Skip, reason.into())
 }
 
-/// Runs checks 2–12; returns the tool's name (if the manifest gave one) and the timing.
+/// Runs checks 2–13; returns the tool's name (if the manifest gave one) and the timing.
 fn run_checks(
     rec: &mut Recorder<'_>,
     module: PluginModRef,
@@ -496,13 +497,14 @@ impl Session {
         self.ask(&self.frame, &self.objects)
     }
 
-    /// Runs checks 5–12 and returns the timing.
+    /// Runs checks 5–13 and returns the timing.
     fn run(&self, rec: &mut Recorder<'_>) -> Option<Timing> {
         let (verdict, good) = self.check_output();
         rec.verdict("output", verdict);
         rec.verdict("deterministic", self.check_deterministic(good.as_ref()));
         rec.verdict("no objects", self.check_no_objects());
         rec.verdict("absent object", self.check_absent_object());
+        rec.verdict("partial result", self.check_partial_result(good.as_ref()));
         rec.verdict("empty frame", self.check_empty_frame());
         rec.verdict("mismatched frame", self.check_mismatched_frame());
         rec.verdict("no depth", self.check_no_depth(good.as_ref()));
@@ -534,29 +536,30 @@ impl Session {
             }
             Err(e) => return (fail(format!("{asked} failed: {e}")), None),
         };
-        let Some(kind) = self.manifest.kind() else {
+        if self.manifest.kind().is_none() {
             let why = format!(
                 "answers not checked: the manifest's output kind '{}' is unknown (see manifest)",
                 self.manifest.output_kind
             );
             return (skip(why), Some(extraction));
-        };
-        let verdict = self.judge_output(&extraction, kind, &asked);
+        }
+        let verdict = self.judge_output(&extraction, &asked);
         (verdict, Some(extraction))
     }
 
-    fn judge_output(
-        &self,
-        extraction: &Extraction,
-        kind: RepresentationKind,
-        asked: &str,
-    ) -> Verdict {
+    fn judge_output(&self, extraction: &Extraction, asked: &str) -> Verdict {
         let asked_names: Vec<&str> = if self.names_objects() {
             self.objects.iter().map(String::as_str).collect()
         } else {
             Vec::new()
         };
-        let mut problems = extraction.problems(kind, &asked_names);
+        let mut problems = self.manifest.answer_problems(extraction, &asked_names);
+        for m in extraction.missing.iter() {
+            problems.push(format!(
+                "'{}' is in the scene but was reported missing: {}",
+                m.object, m.reason
+            ));
+        }
         let template = self.manifest.format_json();
         if let Some(template) = &template {
             for o in extraction.objects.iter() {
@@ -627,6 +630,79 @@ impl Session {
             &what,
             "answered with a guess",
         )
+    }
+
+    /// The fixture's objects and one that is not in the scene, together: the tool answers the
+    /// ones there are and reports the other missing, or fails as not found naming it (the
+    /// host then asks again without it). One object not found must not cost the others.
+    fn check_partial_result(&self, good: Option<&Extraction>) -> Verdict {
+        if !self.names_objects() {
+            return skip("the tool takes no object names");
+        }
+        if self.manifest.needs(InputKind::Object) && !self.manifest.needs(InputKind::ObjectList) {
+            return skip("the tool takes one object per request");
+        }
+        if good.is_none() {
+            return skip("not run: the fixture request gave no answer to build on (see output)");
+        }
+        let mut objects = self.objects.clone();
+        objects.push(ABSENT_OBJECT.to_string());
+        let outcome = self.ask(&self.frame, &objects);
+        if let Some(e) = outcome.needs_vlm() {
+            return skip(format!(
+                "the tool needs a VLM, which the kit's offline host does not have: {e}"
+            ));
+        }
+        let what = format!(
+            "[{}] ('{ABSENT_OBJECT}' is not in the scene)",
+            objects.join(", ")
+        );
+        let x = match outcome.result {
+            Ok(x) => x,
+            // The host asks again without the object such an error names.
+            Err(e) if e.kind == ErrorKind::NotFound && e.object() == Some(ABSENT_OBJECT) => {
+                return pass(format!(
+                    "{what}: the whole request failed as not found naming '{ABSENT_OBJECT}' \
+                     ({e}); the host asks again without it, one more call (an answer with \
+                     Extraction::missing, e.g. from Extraction::per_object, takes one)"
+                ));
+            }
+            Err(e) if e.kind == ErrorKind::NotFound => {
+                return fail(format!(
+                    "{what}: the whole request failed as not found without naming \
+                     '{ABSENT_OBJECT}' ({e}), so the host cannot ask again for the others: \
+                     report it in Extraction::missing (Extraction::per_object does), or name \
+                     it in the error (PluginError::not_found)"
+                ));
+            }
+            // A name the tool cannot read makes the whole request bad, as it does alone.
+            Err(e) if e.kind == ErrorKind::BadInput => {
+                return pass(format!(
+                    "{what} was refused as bad input, as '{ABSENT_OBJECT}' alone is (a name the \
+                     tool cannot read): {e}"
+                ));
+            }
+            Err(e) => return fail(format!("{what} failed: {e}")),
+        };
+        let names: Vec<&str> = objects.iter().map(String::as_str).collect();
+        let mut problems = self.manifest.answer_problems(&x, &names);
+        for object in &self.objects {
+            if x.get(object).is_none() {
+                problems.push(format!(
+                    "'{object}' was answered alone but not beside '{ABSENT_OBJECT}'"
+                ));
+            }
+        }
+        match x.missing_reason(ABSENT_OBJECT) {
+            _ if !problems.is_empty() => fail(format!("{what}: {}", problems.join("; "))),
+            Some(why) => pass(format!(
+                "{what}: {} answered, '{ABSENT_OBJECT}' reported missing: {why}",
+                self.objects.join(", ")
+            )),
+            None => fail(format!(
+                "{what}: '{ABSENT_OBJECT}' was not reported missing"
+            )),
+        }
     }
 
     fn check_empty_frame(&self) -> Verdict {
@@ -758,6 +834,20 @@ fn refused(outcome: Outcome, kinds: &[ErrorKind], what: &str, answered: &str) ->
         .collect::<Vec<_>>()
         .join(" or ");
     match outcome.result {
+        // Every object reported missing is the other way to say not found.
+        Ok(x) if x.objects.is_empty() && !x.missing.is_empty() => {
+            if kinds.contains(&ErrorKind::NotFound) {
+                pass(format!(
+                    "{what}: every object was reported missing: {}",
+                    summarize(&x)
+                ))
+            } else {
+                fail(format!(
+                    "{what} should be refused as {expected}, but every object was reported missing: {}",
+                    summarize(&x)
+                ))
+            }
+        }
         Err(e) if kinds.contains(&e.kind) => pass(format!("{what} was refused: {e}")),
         Err(e) => fail(format!(
             "{what} should be refused as {expected}, but the error was {e}"
@@ -822,22 +912,22 @@ fn value_of(representation: &Representation, object: &str) -> String {
 
 /// A short description of an answer: each object's kind and value.
 fn summarize(x: &Extraction) -> String {
-    if x.objects.is_empty() {
-        return "no objects".to_string();
+    if x.objects.is_empty() && x.missing.is_empty() {
+        return "nothing (no objects, none reported missing)".to_string();
     }
-    let parts: Vec<String> = x
-        .objects
+    let answered = x.objects.iter().map(|o| {
+        format!(
+            "'{}' {} {}",
+            o.object,
+            o.representation.kind(),
+            clip(&value_of(&o.representation, &o.object))
+        )
+    });
+    let missing = x
+        .missing
         .iter()
-        .map(|o| {
-            format!(
-                "'{}' {} {}",
-                o.object,
-                o.representation.kind(),
-                clip(&value_of(&o.representation, &o.object))
-            )
-        })
-        .collect();
-    parts.join(", ")
+        .map(|m| format!("'{}' missing ({})", m.object, clip(&m.reason)));
+    answered.chain(missing).collect::<Vec<_>>().join(", ")
 }
 
 fn brief(value: &Value) -> String {
@@ -857,6 +947,7 @@ fn clip(text: &str) -> String {
 mod tests {
     use super::*;
     use serde_json::json;
+    use trex_plugin_api::RepresentationKind;
 
     #[test]
     fn percentiles_are_nearest_rank() {
@@ -929,18 +1020,20 @@ mod tests {
                     ..Default::default()
                 })
             };
-            let parse = |answer: &str| -> Option<Vec<String>> {
-                let order: Vec<String> = serde_json::from_str(answer).ok()?;
-                let mut sorted = order.clone();
-                sorted.sort();
-                let mut want: Vec<String> = asked.iter().map(|s| s.to_string()).collect();
-                want.sort();
-                (sorted == want).then_some(order)
+            // The order, or the first object asked that it lacks.
+            let parse = |answer: &str| -> Result<Vec<String>, &str> {
+                let order: Vec<String> = serde_json::from_str(answer).map_err(|_| asked[0])?;
+                match asked.iter().find(|a| !order.iter().any(|o| o == *a)) {
+                    Some(lacking) => Err(lacking),
+                    None if order.len() == asked.len() => Ok(order),
+                    None => Err(asked[0]),
+                }
             };
+            // A whole-request not found naming the object: the host asks for the others.
             let order = match parse(&ask()?) {
-                Some(order) => order,
-                None => parse(&ask()?)
-                    .ok_or_else(|| PluginError::not_found(asked[0], "not in the VLM's order"))?,
+                Ok(order) => order,
+                Err(_) => parse(&ask()?)
+                    .map_err(|lacking| PluginError::not_found(lacking, "not in the VLM's order"))?,
             };
             let mut result = Extraction::new();
             for object in &asked {

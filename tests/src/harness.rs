@@ -6,7 +6,7 @@ use crate::{built_library, check_library, check_plugin};
 use serde_json::Value;
 use std::time::Instant;
 use trex_plugin_api::std_types::RStr;
-use trex_plugin_api::{Host, OfflineServices, Plugin, PluginError};
+use trex_plugin_api::{ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError};
 
 /// Runs the kit on `P` in process and on `package`'s built cdylib, printing both reports, and
 /// panics (failing the test) unless both pass.
@@ -126,5 +126,31 @@ pub fn bench_workbench<P: Plugin>(
         println!(
             "{tool_name}, 640x480 workbench, {label}: median {median:.3} ms over {calls} calls{goal}"
         );
+    }
+}
+
+/// For a tool's own tests: why `object` was not found in `answer`, which either reports it
+/// missing (a partial result) or fails as `not found` naming it; the host takes both. Panics,
+/// showing the answer, when it did neither.
+pub fn not_found_reason(answer: &Result<Extraction, PluginError>, object: &str) -> String {
+    match answer {
+        Ok(x) => match x.missing_reason(object) {
+            Some(why) => why.to_string(),
+            None => panic!("'{object}' should be not found, but the answer was {x:?}"),
+        },
+        Err(e) if e.kind == ErrorKind::NotFound && e.object() == Some(object) => {
+            e.message.to_string()
+        }
+        Err(e) => panic!("'{object}' should be not found, but the error was {e}"),
+    }
+}
+
+/// For a tool's own tests that need every object: `answer`, or a `not found` error for the
+/// first object it reports missing.
+pub fn all_found(answer: Result<Extraction, PluginError>) -> Result<Extraction, PluginError> {
+    let x = answer?;
+    match x.missing.first() {
+        Some(m) => Err(PluginError::not_found(&m.object, m.reason.as_str())),
+        None => Ok(x),
     }
 }

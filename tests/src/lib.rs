@@ -79,8 +79,8 @@ pub use checks::{
     check_plugin,
 };
 pub use harness::{
-    assert_conformant, assert_conformant_as_registered, bench_workbench, median_call_s,
-    registry_file_config,
+    all_found, assert_conformant, assert_conformant_as_registered, bench_workbench, median_call_s,
+    not_found_reason, registry_file_config,
 };
 pub use isolate::{
     CHECK_PREFIX, REPORT_PREFIX, TEST_CHILD_ENV, child_command, child_main, run_isolated,

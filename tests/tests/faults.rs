@@ -109,7 +109,7 @@ fn guessing_an_absent_object_fails() {
     // It guesses without depth too.
     assert_eq!(
         failed(&report),
-        ["absent object", "no depth"],
+        ["absent object", "partial result", "no depth"],
         "{}",
         text(&report)
     );

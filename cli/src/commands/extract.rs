@@ -80,7 +80,16 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
     } else {
         print_text(&result, &value);
     }
-    Ok(ExitCode::SUCCESS)
+    // A partial result is printed, then counts as what a whole not-found is: bad input
+    // (an object asked for is not in the scene), exit 2.
+    for (object, why) in &result.world.missing {
+        eprintln!("{}: not found ({object}): {why}", result.tool);
+    }
+    Ok(if result.world.missing.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(2)
+    })
 }
 
 fn print_text(result: &ToolResult, value: &serde_json::Value) {
@@ -99,6 +108,9 @@ fn print_text(result: &ToolResult, value: &serde_json::Value) {
         for (object, value) in objects {
             println!("  {object}: {value}");
         }
+    }
+    for (object, why) in &result.world.missing {
+        println!("  {object}: not found: {why}");
     }
     if let Some(crops) = value["crops"].as_array() {
         for crop in crops.iter().filter_map(|c| c["path"].as_str()) {

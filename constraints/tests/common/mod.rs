@@ -8,14 +8,14 @@ pub fn scene() -> Reps {
     let mut reps = Reps::default();
     reps.insert(
         "red block",
-        Rep::Points(vec![
+        Rep::points(vec![
             Point3::new(0.4, -0.1, 0.025),
             Point3::new(0.42, -0.1, 0.025),
         ]),
     );
     reps.insert(
         "green block",
-        Rep::Points(vec![Point3::new(0.5, 0.1, 0.025)]),
+        Rep::points(vec![Point3::new(0.5, 0.1, 0.025)]),
     );
     reps.insert(
         "cup",
@@ -41,6 +41,13 @@ pub fn scene() -> Reps {
                 to: "open".into(),
                 trigger: "pull handle".into(),
             }],
+        },
+    );
+    reps.insert(
+        "mug",
+        Rep::Points {
+            points: vec![Point3::new(0.7, 0.0, 0.05), Point3::new(0.65, 0.0, 0.1)],
+            names: vec!["handle".into(), "rim".into()],
         },
     );
     reps.insert(

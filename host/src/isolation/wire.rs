@@ -10,8 +10,8 @@ use base64::Engine as _;
 use base64::engine::general_purpose::STANDARD as BASE64;
 use serde::{Deserialize, Serialize};
 use trex_plugin_api::{
-    ErrorKind, Extraction, Intrinsics, Manifest, ObjectRepresentation, PluginError, Point3, Pose,
-    Representation, StateMachine, SubImage, Transition, Vector3,
+    ErrorKind, Extraction, Intrinsics, Manifest, MissingObject, ObjectRepresentation, PluginError,
+    Point3, Pose, Representation, StateMachine, SubImage, Transition, Vector3,
     std_types::{ROption, RString, RVec},
 };
 
@@ -97,6 +97,7 @@ pub struct WireManifest {
     output_format: String,
     summary: String,
     exec_time_prior_s: Option<Bits>,
+    point_names: Vec<String>,
 }
 
 impl From<&Manifest> for WireManifest {
@@ -110,6 +111,7 @@ impl From<&Manifest> for WireManifest {
             output_format: m.output_format.to_string(),
             summary: m.summary.to_string(),
             exec_time_prior_s: m.exec_time_prior_s.into_option().map(Bits::from),
+            point_names: m.point_names.iter().map(RString::to_string).collect(),
         }
     }
 }
@@ -125,6 +127,7 @@ impl From<WireManifest> for Manifest {
             output_format: m.output_format.into(),
             summary: m.summary.into(),
             exec_time_prior_s: m.exec_time_prior_s.map(f64::from).into(),
+            point_names: m.point_names.into_iter().map(RString::from).collect(),
         }
     }
 }
@@ -133,6 +136,8 @@ impl From<WireManifest> for Manifest {
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
 pub struct WireExtraction {
     objects: Vec<WireObject>,
+    /// `(object, reason)` of each object not found.
+    missing: Vec<(String, String)>,
 }
 
 #[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
@@ -186,6 +191,11 @@ impl From<&Extraction> for WireExtraction {
                     representation: WireRepresentation::from(&o.representation),
                     score: o.score.into_option().map(Bits::from),
                 })
+                .collect(),
+            missing: extraction
+                .missing
+                .iter()
+                .map(|m| (m.object.to_string(), m.reason.to_string()))
                 .collect(),
         }
     }
@@ -246,7 +256,15 @@ impl TryFrom<WireExtraction> for Extraction {
                 })
             })
             .collect::<Result<RVec<_>, String>>()?;
-        Ok(Extraction { objects })
+        let missing = wire
+            .missing
+            .into_iter()
+            .map(|(object, reason)| MissingObject {
+                object: object.into(),
+                reason: reason.into(),
+            })
+            .collect();
+        Ok(Extraction { objects, missing })
     }
 }
 
@@ -376,6 +394,7 @@ mod tests {
             );
         let mut scored = extraction.clone();
         scored.objects[0].score = ROption::RSome(0.1 + 0.7);
+        scored.push_missing("g", "no green pixels");
         assert_eq!(round_trip(&scored), scored);
     }
 
@@ -397,7 +416,9 @@ mod tests {
     fn errors_and_manifests_round_trip() {
         let error = PluginError::not_found("red block", "no red pixels");
         assert_eq!(PluginError::from(WireError::from(&error)), error);
-        let manifest = Manifest::new("T", "1.0").prior_s(0.1 + 0.2);
+        let manifest = Manifest::new("T", "1.0")
+            .prior_s(0.1 + 0.2)
+            .point_names(&["handle", "rim"]);
         assert_eq!(Manifest::from(WireManifest::from(&manifest)), manifest);
     }
 }

@@ -9,14 +9,26 @@
 //! are merged into one [`ToolResult`] whose time is the tool's own (the crops are timed
 //! apart, and each call's time goes to its own tool's history).
 
-use super::{Registry, RegistryError, ToolResult};
+use super::{Registry, RegistryError, ToolResult, nothing_found};
 use crate::crop::{self, CropError};
-use crate::world::WorldExtraction;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use trex_frame::Frame;
 pub use trex_plan::Granularity;
-use trex_plugin_api::{Extraction, Representation, RepresentationKind, SubImage};
+use trex_plugin_api::{ErrorKind, Extraction, Representation, RepresentationKind, SubImage};
+
+/// The sub-image tool's reason, when a crop failed because it did not find the object.
+fn not_found_reason(error: &GranularityError) -> Option<&str> {
+    match error {
+        GranularityError::CropFailed { error, .. } => match error.as_ref() {
+            RegistryError::Plugin { error, .. } if error.kind == ErrorKind::NotFound => {
+                Some(error.message.as_str())
+            }
+            _ => None,
+        },
+        _ => None,
+    }
+}
 
 /// One object's crop, as fine granularity used it.
 #[derive(Debug, Clone)]
@@ -179,26 +191,45 @@ impl Registry {
         let mut camera = Extraction::new();
         let mut crops = Vec::with_capacity(distinct.len());
         let mut elapsed_s = 0.0;
+        // Object by object, as a partial result: one object that is not found (no crop of
+        // it, or not found on its crop) is missing, and the others are still answered.
         for object in distinct {
-            let crop = self.crop_around(&crop_tool, frame, object, instruction)?;
-            let on_crop = self
-                .extract(name, &crop.frame, &[object], instruction)
-                .map_err(|error| GranularityError::OnCrop {
-                    object: object.to_string(),
-                    crop_tool: crop_tool.clone(),
-                    error: Box::new(error),
-                })?;
+            let crop = match self.crop_around(&crop_tool, frame, object, instruction) {
+                Err(e) => match not_found_reason(&e) {
+                    Some(reason) => {
+                        camera.push_missing(object, format!("{crop_tool} found no crop: {reason}"));
+                        continue;
+                    }
+                    None => return Err(e.into()),
+                },
+                Ok(crop) => crop,
+            };
+            let on_crop = match self.extract(name, &crop.frame, &[object], instruction) {
+                Err(RegistryError::Plugin { error, .. }) if error.kind == ErrorKind::NotFound => {
+                    camera
+                        .push_missing(object, format!("not found on its crop: {}", error.message));
+                    crops.push(crop);
+                    continue;
+                }
+                Err(error) => {
+                    return Err(GranularityError::OnCrop {
+                        object: object.to_string(),
+                        crop_tool: crop_tool.clone(),
+                        error: Box::new(error),
+                    }
+                    .into());
+                }
+                Ok(on_crop) => on_crop,
+            };
             elapsed_s += on_crop.elapsed_s;
-            for o in on_crop.camera.objects {
-                camera.push(
-                    o.object.as_str(),
-                    crop::map_back(o.representation, &crop.frame, frame),
-                    o.score.into_option(),
-                );
-            }
+            let mapped = crop::map_back_all(on_crop.camera, &crop.frame, frame);
+            camera.objects.extend(mapped.objects);
             crops.push(crop);
         }
-        let world = WorldExtraction::from_camera(&camera, &frame.world_from_camera);
+        if let Some(error) = nothing_found(name, &camera) {
+            return Err(error);
+        }
+        let world = self.to_world(name, &camera, &frame.world_from_camera);
         Ok(ToolResult {
             tool: name.to_string(),
             elapsed_s,

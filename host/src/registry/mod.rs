@@ -24,8 +24,8 @@ use std::time::{Duration, Instant};
 use trex_cog::Vlm;
 use trex_frame::Frame;
 use trex_plugin_api::{
-    ErrorKind, Extraction, LogLevel, Manifest, PanicStrategy, PluginError, PluginModRef,
-    REGISTRY_DIR_KEY, ToolBox,
+    ErrorKind, Extraction, LogLevel, Manifest, MissingObject, PanicStrategy, PluginError,
+    PluginModRef, REGISTRY_DIR_KEY, ToolBox,
     std_types::{RStr, RString},
 };
 
@@ -266,7 +266,7 @@ pub struct ToolResult {
     pub world: WorldExtraction,
     /// How it was called.
     pub granularity: Granularity,
-    /// Fine granularity's crops, one per object, in order; empty for coarse.
+    /// Fine granularity's crops, one per object it could crop, in order; empty for coarse.
     pub crops: Vec<Crop>,
 }
 
@@ -464,14 +464,21 @@ impl Registry {
             .tools
             .iter()
             .map(|t| {
-                json!({
+                let mut entry = json!({
                     "tool_name": t.name(),
                     "output": t.manifest.output_description.as_str(),
                     "output_format": t.manifest.format_json().unwrap_or(Value::Null),
                     "input": t.manifest.inputs.iter().map(RString::as_str).collect::<Vec<_>>(),
                     "implementation_summary": t.manifest.summary.as_str(),
                     "avg_historical_exec_time_s": self.avg_exec_time_s(t),
-                })
+                });
+                // Only where there are some: the paper's entries have no such field.
+                if !t.manifest.point_names.is_empty() {
+                    let names: Vec<&str> =
+                        t.manifest.point_names.iter().map(RString::as_str).collect();
+                    entry["point_names"] = json!(names);
+                }
+                entry
             })
             .collect();
         json!({ "tool_registry": tools })
@@ -480,6 +487,11 @@ impl Registry {
     /// Runs `name` on `frame`, timed, checked and converted to the world frame. The time is
     /// recorded for calls that did the tool's work (an answer or `not found`); calls refused as
     /// bad input or failed internally say nothing about the tool's cost.
+    ///
+    /// Partial results: a tool may answer some objects and report the others missing. One
+    /// that instead fails a request for several objects as `not found` naming one of them is
+    /// asked again without that object (one more call per object it cannot find), so every
+    /// tool gives partial results to its callers.
     pub fn extract(
         &self,
         name: &str,
@@ -488,45 +500,45 @@ impl Registry {
         instruction: &str,
     ) -> Result<ToolResult, RegistryError> {
         let registered = self.get(name)?;
-        let plugin_error = |error| RegistryError::Plugin {
-            tool: name.to_string(),
-            error,
-        };
-        let services = CallServices::new(name, frame, self.vlm.clone())
-            .with_deadline(Instant::now() + self.completion_deadline)
-            .with_min_log(self.min_log);
-        let (result, elapsed_s) = registered
-            .call(frame, objects, instruction, &services)
-            .map_err(plugin_error)?;
-        if result
-            .as_ref()
-            .map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true)
-        {
-            self.note_sample(name, elapsed_s);
-        }
-        let camera = result.map_err(plugin_error)?;
-        let kind = registered
-            .manifest
-            .kind()
-            .expect("manifest was validated at load");
-        let asked: &[&str] = if registered
+        let names_objects = registered
             .manifest
             .input_kinds()
             .into_iter()
-            .any(|k| k.names_objects())
-        {
-            objects
-        } else {
-            &[]
+            .any(|k| k.names_objects());
+        let mut asking: Vec<&str> = objects.to_vec();
+        let mut given_up: Vec<MissingObject> = Vec::new();
+        let mut elapsed_s = 0.0;
+        let mut camera = loop {
+            let (answer, call_s) = self.call_checked(registered, frame, &asking, instruction)?;
+            elapsed_s += call_s;
+            match answer {
+                Err(error)
+                    if error.kind == ErrorKind::NotFound
+                        && names_objects
+                        && asking.len() > 1
+                        && error.object().is_some_and(|o| asking.contains(&o)) =>
+                {
+                    let object = error.object().unwrap_or_default().to_string();
+                    asking.retain(|a| *a != object);
+                    given_up.push(MissingObject {
+                        object: object.as_str().into(),
+                        reason: error.message,
+                    });
+                }
+                Err(error) => {
+                    return Err(RegistryError::Plugin {
+                        tool: name.to_string(),
+                        error,
+                    });
+                }
+                Ok(camera) => break camera,
+            }
         };
-        let problems = camera.problems(kind, asked);
-        if !problems.is_empty() {
-            return Err(RegistryError::Garbage {
-                tool: name.to_string(),
-                problems,
-            });
+        camera.missing.extend(given_up);
+        if let Some(error) = nothing_found(name, &camera) {
+            return Err(error);
         }
-        let world = WorldExtraction::from_camera(&camera, &frame.world_from_camera);
+        let world = self.to_world(name, &camera, &frame.world_from_camera);
         Ok(ToolResult {
             tool: name.to_string(),
             elapsed_s,
@@ -535,6 +547,66 @@ impl Registry {
             granularity: Granularity::Coarse,
             crops: Vec::new(),
         })
+    }
+
+    /// One timed call of `registered` for `objects`: the plugin's answer, checked against its
+    /// manifest, or its own error, and the call's seconds. The outer error is a failure of the
+    /// call itself (a dead worker) or an unusable answer.
+    fn call_checked(
+        &self,
+        registered: &RegisteredTool,
+        frame: &Frame,
+        objects: &[&str],
+        instruction: &str,
+    ) -> Result<(Result<Extraction, PluginError>, f64), RegistryError> {
+        let name = registered.name();
+        let services = CallServices::new(name, frame, self.vlm.clone())
+            .with_deadline(Instant::now() + self.completion_deadline)
+            .with_min_log(self.min_log);
+        let (result, elapsed_s) = registered
+            .call(frame, objects, instruction, &services)
+            .map_err(|error| RegistryError::Plugin {
+                tool: name.to_string(),
+                error,
+            })?;
+        if result
+            .as_ref()
+            .map_or_else(|e| e.kind == ErrorKind::NotFound, |_| true)
+        {
+            self.note_sample(name, elapsed_s);
+        }
+        let Ok(camera) = result else {
+            return Ok((result, elapsed_s));
+        };
+        let names_objects = registered
+            .manifest
+            .input_kinds()
+            .into_iter()
+            .any(|k| k.names_objects());
+        let asked: &[&str] = if names_objects { objects } else { &[] };
+        let problems = registered.manifest.answer_problems(&camera, asked);
+        if !problems.is_empty() {
+            return Err(RegistryError::Garbage {
+                tool: name.to_string(),
+                problems,
+            });
+        }
+        Ok((Ok(camera), elapsed_s))
+    }
+
+    /// `camera`, an answer of the tool `name`, in the world frame (with the tool's point
+    /// names).
+    pub(crate) fn to_world(
+        &self,
+        name: &str,
+        camera: &Extraction,
+        world_from_camera: &trex_geometry::Isometry3<f64>,
+    ) -> WorldExtraction {
+        let names = self
+            .get(name)
+            .map(|t| t.manifest.point_names.as_slice())
+            .unwrap_or_default();
+        WorldExtraction::from_camera(camera, names, world_from_camera)
     }
 
     fn note_sample(&self, tool: &str, seconds: f64) {
@@ -572,6 +644,30 @@ impl Registry {
     pub fn unsaved_samples(&self) -> usize {
         self.pending.lock().unwrap_or_else(|e| e.into_inner()).len()
     }
+}
+
+/// An answer that found none of the objects, as the `not found` error it means (a tool may
+/// say so either way; callers see one): the first object's, with every object's reason.
+fn nothing_found(tool: &str, answer: &Extraction) -> Option<RegistryError> {
+    if !answer.objects.is_empty() {
+        return None;
+    }
+    let first = answer.missing.first()?;
+    let reasons: Vec<String> = answer
+        .missing
+        .iter()
+        .skip(1)
+        .map(|m| format!("{}: {}", m.object, m.reason))
+        .collect();
+    let message = if reasons.is_empty() {
+        first.reason.to_string()
+    } else {
+        format!("{} (also not found: {})", first.reason, reasons.join("; "))
+    };
+    Some(RegistryError::Plugin {
+        tool: tool.to_string(),
+        error: PluginError::not_found(&first.object, message),
+    })
 }
 
 /// Loads the library into this process and reads its manifest.

@@ -6,10 +6,9 @@
 
 use super::{Registry, RegistryError, ToolResult};
 use crate::crop;
-use crate::world::WorldExtraction;
 use nalgebra::Point3;
 use trex_frame::Frame;
-use trex_plugin_api::{ErrorKind, Extraction};
+use trex_plugin_api::ErrorKind;
 
 /// Where a tracked call ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +34,10 @@ impl Registry {
     ) -> Result<(ToolResult, Searched), RegistryError> {
         if let Some(cropped) = crop_around(frame, near, radius_m) {
             match self.extract(name, &cropped, &[object], instruction) {
-                Ok(on_crop) => return Ok((mapped_back(on_crop, &cropped, frame), Searched::Crop)),
+                Ok(on_crop) => {
+                    let mapped = self.mapped_back(on_crop, &cropped, frame);
+                    return Ok((mapped, Searched::Crop));
+                }
                 Err(RegistryError::Plugin { error, .. }) if error.kind == ErrorKind::NotFound => {}
                 Err(other) => return Err(other),
             }
@@ -43,24 +45,17 @@ impl Registry {
         let whole = self.extract(name, frame, &[object], instruction)?;
         Ok((whole, Searched::Frame))
     }
-}
 
-/// A result on `cropped` as it reads on `full` (the camera frame is shared; pixel-space
-/// results move to the full image).
-fn mapped_back(result: ToolResult, cropped: &Frame, full: &Frame) -> ToolResult {
-    let mut camera = Extraction::new();
-    for o in result.camera.objects {
-        camera.push(
-            o.object.as_str(),
-            crop::map_back(o.representation, cropped, full),
-            o.score.into_option(),
-        );
-    }
-    let world = WorldExtraction::from_camera(&camera, &full.world_from_camera);
-    ToolResult {
-        camera,
-        world,
-        ..result
+    /// A result on `cropped` as it reads on `full` (the camera frame is shared; pixel-space
+    /// results move to the full image).
+    fn mapped_back(&self, result: ToolResult, cropped: &Frame, full: &Frame) -> ToolResult {
+        let camera = crop::map_back_all(result.camera, cropped, full);
+        let world = self.to_world(&result.tool, &camera, &full.world_from_camera);
+        ToolResult {
+            camera,
+            world,
+            ..result
+        }
     }
 }
 

@@ -108,15 +108,15 @@ impl Plugin for CenterPoint {
 
     fn extract(&self, request: &Request<'_>, _host: &Host<'_>) -> Result<Extraction, PluginError> {
         let objects = distinct_objects(request);
-        let points = match &self.backend {
+        // Object by object: one not found is missing, the others are answered.
+        let located = match &self.backend {
             Backend::Color(b) => b.locate_all(request, &objects)?,
             Backend::Server(b) => b.locate_all(request, &objects)?,
         };
-        let mut result = Extraction::new();
-        for (object, point, score) in points {
-            result.push(object, Representation::Points(vec![point].into()), score);
-        }
-        Ok(result)
+        Extraction::per_object(objects, |object| {
+            let (point, score) = located(object)?;
+            Ok((Representation::Points(vec![point].into()), score))
+        })
     }
 }
 
@@ -130,23 +130,22 @@ impl ColorBackend {
         })
     }
 
-    fn locate_all<'a>(
-        &self,
-        request: &Request<'_>,
-        objects: &[&'a str],
-    ) -> Result<Vec<Located<'a>>, PluginError> {
+    /// Checks every name, then gives each object's point when asked.
+    fn locate_all<'s>(
+        &'s self,
+        request: &'s Request<'_>,
+        objects: &[&str],
+    ) -> Result<Locator<'s>, PluginError> {
         // Check every name before doing any work: a name the tool cannot read is the caller's
         // mistake whatever the image shows.
-        let appearances = objects
-            .iter()
-            .map(|o| self.appearance(o))
-            .collect::<Result<Vec<_>, _>>()?;
+        for object in objects {
+            self.appearance(object)?;
+        }
         let region = request.search_region();
-        objects
-            .iter()
-            .zip(&appearances)
-            .map(|(object, look)| Ok((*object, self.locate(request, region, object, look)?, None)))
-            .collect()
+        Ok(Box::new(move |object| {
+            let look = self.appearance(object)?;
+            Ok((self.locate(request, region, object, &look)?, None))
+        }))
     }
 
     fn appearance(&self, object: &str) -> Result<Appearance, PluginError> {
@@ -201,8 +200,9 @@ fn visual_centre(points: &[Point3], up: &Vector3<f64>) -> Option<Point3> {
     }
 }
 
-/// An object's answer: its name, its point, and the tool's confidence if it has one.
-type Located<'a> = (&'a str, Point3, Option<f64>);
+/// A back-end's answer for one object: its point and the tool's confidence if it has one, or
+/// why there is none.
+type Locator<'s> = Box<dyn Fn(&str) -> Result<(Point3, Option<f64>), PluginError> + 's>;
 
 impl ServerBackend {
     fn from_config(config: &Config<'_>) -> Result<Self, PluginError> {
@@ -214,41 +214,43 @@ impl ServerBackend {
         Ok(ServerBackend { client })
     }
 
-    fn locate_all<'a>(
-        &self,
-        request: &Request<'_>,
-        objects: &[&'a str],
-    ) -> Result<Vec<Located<'a>>, PluginError> {
+    /// Asks the detector about every object at once, then gives each object's point when
+    /// asked.
+    fn locate_all<'s>(
+        &'s self,
+        request: &'s Request<'_>,
+        objects: &[&str],
+    ) -> Result<Locator<'s>, PluginError> {
         let detections = self.client.detect(request, objects).map_err(server_error)?;
         let threshold = self.client.config().box_threshold;
         let (w, h) = (request.width, request.height);
-        objects
-            .iter()
-            .map(|&object| {
-                let best = best_detection(&detections, object, threshold).ok_or_else(|| {
-                    PluginError::not_found(
-                        object,
-                        format!(
-                            "the detector at {} returned no box for it at box_threshold {threshold}",
-                            self.client.config().url
-                        ),
-                    )
-                })?;
-                let bbox = best.bbox(w, h);
-                let max_half = bbox.width.max(bbox.height) / 2 + 1;
-                let point = geometry::back_project_robust(
-                    request,
-                    (best.x, best.y),
-                    bbox,
-                    MIN_BOX_DEPTH_READINGS,
-                    max_half,
+        Ok(Box::new(move |object| {
+            let best = best_detection(&detections, object, threshold).ok_or_else(|| {
+                PluginError::not_found(
+                    object,
+                    format!(
+                        "the detector at {} returned no box for it at box_threshold {threshold}",
+                        self.client.config().url
+                    ),
                 )
-                .ok_or_else(|| {
-                    PluginError::not_found(object, format!("too few depth readings in its box {bbox:?}"))
-                })?;
-                Ok((object, point, Some(best.confidence.clamp(0.0, 1.0))))
-            })
-            .collect()
+            })?;
+            let bbox = best.bbox(w, h);
+            let max_half = bbox.width.max(bbox.height) / 2 + 1;
+            let point = geometry::back_project_robust(
+                request,
+                (best.x, best.y),
+                bbox,
+                MIN_BOX_DEPTH_READINGS,
+                max_half,
+            )
+            .ok_or_else(|| {
+                PluginError::not_found(
+                    object,
+                    format!("too few depth readings in its box {bbox:?}"),
+                )
+            })?;
+            Ok((point, Some(best.confidence.clamp(0.0, 1.0))))
+        }))
     }
 }
 

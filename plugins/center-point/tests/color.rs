@@ -4,6 +4,7 @@ use serde_json::json;
 use std::time::Instant;
 use trex_center_point::CenterPoint;
 use trex_conformance::fixtures::{Frame, Scene};
+use trex_conformance::not_found_reason;
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Point3, Representation, Roi,
@@ -112,18 +113,23 @@ fn a_region_of_interest_limits_the_search() {
         the_point(&inside, "red block"),
         the_point(&full, "red block")
     );
-    let e = run(&tool, &frame, &["blue block"], Some(roi)).expect_err("blue is outside the region");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
+    let outside = run(&tool, &frame, &["blue block"], Some(roi));
+    let why = not_found_reason(&outside, "blue block");
+    assert!(why.contains("search region"), "{why}");
 }
 
 #[test]
-fn an_absent_object_is_not_found() {
+fn an_absent_object_is_missing_and_the_others_are_answered() {
     let frame = Scene::blocks().render();
-    let e = run(&color_tool(), &frame, &["red block", "yellow block"], None)
-        .expect_err("no yellow block");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
-    assert_eq!(e.object(), Some("yellow block"));
-    println!("{e}");
+    let answer = run(&color_tool(), &frame, &["red block", "yellow block"], None);
+    let why = not_found_reason(&answer, "yellow block");
+    assert_eq!(why, "no yellow pixels in the search region");
+    let alone = run(&color_tool(), &frame, &["red block"], None).expect("red");
+    let answer = answer.expect("a partial result");
+    assert_eq!(
+        the_point(&answer, "red block"),
+        the_point(&alone, "red block")
+    );
 }
 
 #[test]
@@ -154,18 +160,19 @@ fn a_configured_range_names_an_object_without_a_colour_word() {
 #[test]
 fn no_depth_is_not_found() {
     let frame = Scene::blocks().render().empty_depth();
-    let e = run(&color_tool(), &frame, &["red block"], None).expect_err("no depth");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
-    assert!(e.message.contains("depth"), "{e}");
+    let why = not_found_reason(
+        &run(&color_tool(), &frame, &["red block"], None),
+        "red block",
+    );
+    assert!(why.contains("depth"), "{why}");
 }
 
 #[test]
 fn too_small_regions_are_not_found() {
     let frame = Scene::blocks().render();
     let tool = CenterPoint::open(&json!({"min_area_px": 100000})).expect("opens");
-    let e = run(&tool, &frame, &["red block"], None).expect_err("the block is smaller than that");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
-    assert!(e.message.contains("min_area_px"), "{e}");
+    let why = not_found_reason(&run(&tool, &frame, &["red block"], None), "red block");
+    assert!(why.contains("min_area_px"), "{why}");
 }
 
 #[test]

@@ -7,6 +7,7 @@ use std::net::TcpListener;
 use std::thread::JoinHandle;
 use trex_center_point::CenterPoint;
 use trex_conformance::fixtures::{Frame, Scene};
+use trex_conformance::not_found_reason;
 use trex_plugin_api::std_types::RStr;
 use trex_plugin_api::{
     ErrorKind, Extraction, Host, OfflineServices, Plugin, PluginError, Representation,
@@ -124,7 +125,7 @@ fn boxes_are_back_projected_and_the_request_carries_image_and_prompts() {
 }
 
 #[test]
-fn an_object_without_a_box_above_threshold_is_not_found() {
+fn an_object_without_a_box_above_threshold_is_missing_and_the_others_answered() {
     let scene = Scene::blocks();
     let frame = scene.render();
     let canned = json!({"predictions": [
@@ -132,11 +133,14 @@ fn an_object_without_a_box_above_threshold_is_not_found() {
         prediction(&scene, "blue block", "mug", 0.1),
     ]});
     let (url, server) = serve_once(200, canned.to_string());
-    let e = run(&server_tool(&url), &frame, &["red block", "mug"])
-        .expect_err("the mug box is below threshold");
+    let answer = run(&server_tool(&url), &frame, &["red block", "mug"]);
     server.join().expect("the fake server");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
-    assert_eq!(e.object(), Some("mug"));
+    let why = not_found_reason(&answer, "mug");
+    assert!(
+        why.contains("returned no box for it at box_threshold 0.3"),
+        "{why}"
+    );
+    assert!(answer.expect("partial").get("red block").is_some());
 }
 
 #[test]

@@ -29,8 +29,8 @@ use serde_json::{Value, json};
 use std::cmp::Ordering;
 use trex_plugin_api::std_types::{RString, RVec};
 use trex_plugin_api::{
-    Extraction, Host, InputKind, Manifest, Plugin, PluginError, Representation, RepresentationKind,
-    Request, Roi, export_plugin,
+    ErrorKind, Extraction, Host, InputKind, Manifest, Plugin, PluginError, Representation,
+    RepresentationKind, Request, Roi, export_plugin,
 };
 use trex_vision::Mask;
 use trex_vision::config::Config;
@@ -131,19 +131,26 @@ impl Plugin for OcclusionOrder {
                 .appearance(object)
                 .map_err(|e| e.for_object(object))?;
         }
-        let observed = objects
-            .iter()
-            .map(|object| self.observe(request, object))
-            .collect::<Result<Vec<_>, _>>()?;
+        // An object not found is left out of the order and reported missing.
+        let mut result = Extraction::new();
+        let mut observed = Vec::with_capacity(objects.len());
+        for object in &objects {
+            match self.observe(request, object) {
+                Ok(seen) => observed.push(seen),
+                Err(e) if e.kind == ErrorKind::NotFound => {
+                    result.push_missing(object, e.message.as_str())
+                }
+                Err(e) => return Err(e),
+            }
+        }
         let before = self.relations(request, &observed);
         let order: RVec<RString> = self
             .sort(&observed, &before)
             .into_iter()
             .map(|i| RString::from(observed[i].name))
             .collect();
-        let mut result = Extraction::new();
-        for object in &objects {
-            result.push(object, Representation::Order(order.clone()), None);
+        for seen in &observed {
+            result.push(seen.name, Representation::Order(order.clone()), None);
         }
         Ok(result)
     }

@@ -34,10 +34,10 @@ fn order_with(
     let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from(*o)).collect();
     let services = OfflineServices;
     let handle = services.handle();
-    let result = tool.extract(
+    let result = trex_conformance::all_found(tool.extract(
         &frame.request(&names, ""),
         &trex_plugin_api::Host::new(&handle),
-    )?;
+    ))?;
     let mut orders = Vec::new();
     for object in objects {
         match result.get(object) {

@@ -148,12 +148,12 @@ impl Plugin for PositionState {
     fn extract(&self, request: &Request<'_>, host: &Host<'_>) -> Result<Extraction, PluginError> {
         let objects = distinct_objects(request);
         // Every name must be configured and readable before any work.
-        let configured = objects
-            .iter()
-            .map(|object| self.configured(object))
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut result = Extraction::new();
-        for (object, machine) in objects.iter().zip(configured) {
+        for object in &objects {
+            self.configured(object)?;
+        }
+        // Object by object: one not seen is missing, the others are answered.
+        Extraction::per_object(objects.iter().copied(), |object| {
+            let machine = self.configured(object)?;
             let position = self.position(request, object)?;
             let reference = match &machine.reference {
                 Reference::Point(point) => *point,
@@ -170,13 +170,11 @@ impl Plugin for PositionState {
                 LogLevel::Debug,
                 &format!("{NAME}: '{object}' is {distance:.3} m from its reference: {state}"),
             );
-            result.push(
-                object,
+            Ok((
                 Representation::StateMachine(machine_of(machine, state)),
                 None,
-            );
-        }
-        Ok(result)
+            ))
+        })
     }
 }
 

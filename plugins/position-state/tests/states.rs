@@ -53,7 +53,8 @@ fn machines(
     let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from(*o)).collect();
     let services = OfflineServices;
     let handle = services.handle();
-    let result = tool.extract(&frame.request(&names, ""), &Host::new(&handle))?;
+    let result =
+        trex_conformance::all_found(tool.extract(&frame.request(&names, ""), &Host::new(&handle)))?;
     Ok(objects
         .iter()
         .map(|object| match result.get(object) {

@@ -195,8 +195,8 @@ impl Plugin for PrincipalAxis {
                 .map_err(|e| e.for_object(object))?;
         }
         let up = abi::up_in_camera(request);
-        let mut result = Extraction::new();
-        for object in objects {
+        // Object by object: one not found is missing, the others are answered.
+        Extraction::per_object(objects, |object| {
             let (_, surface) = self.segmenter.object_surface(request, object)?;
             let points: Vec<Vec3> = surface.points.iter().map(|p| cloud::vec3(*p)).collect();
             let axis = self
@@ -211,13 +211,8 @@ impl Plugin for PrincipalAxis {
                 start: cloud::point3(axis.start),
                 end: cloud::point3(axis.end),
             };
-            result.push(
-                object,
-                Representation::Vectors(vec![vector].into()),
-                Some(score),
-            );
-        }
-        Ok(result)
+            Ok((Representation::Vectors(vec![vector].into()), Some(score)))
+        })
     }
 }
 

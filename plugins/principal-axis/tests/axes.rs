@@ -17,7 +17,8 @@ fn run(tool: &PrincipalAxis, frame: &Frame, objects: &[&str]) -> Result<Extracti
     request.check_frame()?;
     let services = OfflineServices;
     let handle = services.handle();
-    tool.extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(tool.extract(&request, &Host::new(&handle)))
 }
 
 fn tool(config: Value) -> PrincipalAxis {

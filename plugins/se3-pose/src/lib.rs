@@ -200,21 +200,18 @@ impl Plugin for Se3Pose {
     fn extract(&self, request: &Request<'_>, _host: &Host<'_>) -> Result<Extraction, PluginError> {
         let objects = segment::distinct_objects(request);
         // Check every id before doing any work: an unknown id is the caller's mistake.
-        let models = objects
-            .iter()
-            .map(|o| self.model(o))
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut result = Extraction::new();
-        for (object, model) in objects.iter().zip(models) {
-            let estimate = self.estimate(request, object, model)?;
+        for object in &objects {
+            self.model(object)?;
+        }
+        // Object by object: one not found (or not fitted) is missing, the others answered.
+        Extraction::per_object(objects, |object| {
+            let estimate = self.estimate_object(request, object)?;
             let pose = abi::pose(&estimate.pose);
-            result.push(
-                object,
+            Ok((
                 Representation::Pose(pose),
                 Some(estimate.score.clamp(0.0, 1.0)),
-            );
-        }
-        Ok(result)
+            ))
+        })
     }
 }
 

@@ -23,7 +23,8 @@ fn run(tool: &Se3Pose, frame: &Frame, objects: &[&str]) -> Result<Extraction, Pl
     request.check_frame()?;
     let services = OfflineServices;
     let handle = services.handle();
-    tool.extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(tool.extract(&request, &Host::new(&handle)))
 }
 
 /// Writes the model of `object` (sampled from the scene's own boxes, in its object frame)

@@ -129,13 +129,12 @@ impl Plugin for SemanticKeypoints {
                 .appearance(object)
                 .map_err(|e| e.for_object(object))?;
         }
-        let mut result = Extraction::new();
-        for object in objects {
+        // Object by object: one not found is missing, the others are answered.
+        Extraction::per_object(objects, |object| {
             let (_, surface) = self.segmenter.object_surface(request, object)?;
             let keypoints = self.keypoints(request, &surface);
-            result.push(object, Representation::Points(keypoints.into()), None);
-        }
-        Ok(result)
+            Ok((Representation::Points(keypoints.into()), None))
+        })
     }
 }
 

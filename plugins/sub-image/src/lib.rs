@@ -115,16 +115,16 @@ impl Plugin for SubImageTool {
 
     fn extract(&self, request: &Request<'_>, _host: &Host<'_>) -> Result<Extraction, PluginError> {
         let objects = segment::distinct_objects(request);
-        let looks = objects
-            .iter()
-            .map(|o| self.segmenter.appearance(o).map_err(|e| e.for_object(o)))
-            .collect::<Result<Vec<_>, _>>()?;
-        let mut result = Extraction::new();
-        for (object, look) in objects.iter().zip(&looks) {
-            let found = self
-                .segmenter
-                .find(request, look)
+        for object in &objects {
+            self.segmenter
+                .appearance(object)
                 .map_err(|e| e.for_object(object))?;
+        }
+        // Object by object: one not found is missing, the others are answered.
+        Extraction::per_object(objects, |object| {
+            let segment_error = |e: trex_vision::segment::SegmentError| e.for_object(object);
+            let look = self.segmenter.appearance(object).map_err(segment_error)?;
+            let found = self.segmenter.find(request, &look).map_err(segment_error)?;
             let crop = self.crop_box(found.bbox, request.width, request.height);
             let factor = self.factor_for(crop);
             let sub = if factor > 1 {
@@ -132,9 +132,8 @@ impl Plugin for SubImageTool {
             } else {
                 cut(request, crop)
             };
-            result.push(object, Representation::SubImage(sub), None);
-        }
-        Ok(result)
+            Ok((Representation::SubImage(sub), None))
+        })
     }
 }
 

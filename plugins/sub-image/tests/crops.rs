@@ -14,7 +14,8 @@ fn run(tool: &SubImageTool, frame: &Frame, objects: &[&str]) -> Result<Extractio
     request.check_frame()?;
     let services = OfflineServices;
     let handle = services.handle();
-    tool.extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(tool.extract(&request, &Host::new(&handle)))
 }
 
 fn sub_image<'a>(result: &'a Extraction, object: &str) -> &'a SubImage {

@@ -80,14 +80,13 @@ impl Plugin for UniformKeypoints {
                 .appearance(object)
                 .map_err(|e| e.for_object(object))?;
         }
-        let mut result = Extraction::new();
-        for object in objects {
+        // Object by object: one not found is missing, the others are answered.
+        Extraction::per_object(objects, |object| {
             let (_, surface) = self.segmenter.object_surface(request, object)?;
             let points: Vec<Vec3> = surface.points.iter().map(|p| cloud::vec3(*p)).collect();
             let keypoints = self.sample(&points);
-            result.push(object, Representation::Points(keypoints.into()), None);
-        }
-        Ok(result)
+            Ok((Representation::Points(keypoints.into()), None))
+        })
     }
 }
 

@@ -28,7 +28,8 @@ fn run(
     request.check_frame()?;
     let services = OfflineServices;
     let handle = services.handle();
-    tool.extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(tool.extract(&request, &Host::new(&handle)))
 }
 
 fn points<'a>(result: &'a Extraction, object: &str) -> &'a [Point3] {

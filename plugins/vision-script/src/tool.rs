@@ -167,16 +167,15 @@ impl ScriptTool {
         for (object, located) in answered.value {
             match located {
                 Located::Found(representation) => result.push(&object, representation, None),
-                Located::NotVisible => {
-                    return Err(PluginError::not_found(
-                        &object,
-                        format!(
-                            "{}: the VLM's script found no '{object}' in the image (it gave () \
-                             for it)",
-                            self.name
-                        ),
-                    ));
-                }
+                // Missing; the objects the script found are still answered.
+                Located::NotVisible => result.push_missing(
+                    &object,
+                    format!(
+                        "{}: the VLM's script found no '{object}' in the image (it gave () for \
+                         it)",
+                        self.name
+                    ),
+                ),
             }
         }
         Ok(result)

@@ -108,13 +108,14 @@ impl Plugin for VlmStateMachine {
         })?;
         let mut result = Extraction::new();
         for (object, machine) in answered.value {
-            let Some(machine) = machine else {
-                return Err(PluginError::not_found(
+            match machine {
+                Some(machine) => result.push(&object, Representation::StateMachine(machine), None),
+                // Missing; the objects it sees are still answered.
+                None => result.push_missing(
                     &object,
                     format!("{NAME}: the VLM does not see '{object}' in the image"),
-                ));
-            };
-            result.push(&object, Representation::StateMachine(machine), None);
+                ),
+            }
         }
         Ok(result)
     }

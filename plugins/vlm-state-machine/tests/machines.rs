@@ -18,9 +18,12 @@ fn ask(objects: &[&str], vlm: &ScriptedVlm) -> Result<Extraction, PluginError> {
     let names: Vec<RStr<'_>> = objects.iter().map(|o| RStr::from(*o)).collect();
     let request = frame.request(&names, INSTRUCTION);
     let handle = vlm.handle();
-    VlmStateMachine::open(&json!({}))
-        .expect("opens")
-        .extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(
+        VlmStateMachine::open(&json!({}))
+            .expect("opens")
+            .extract(&request, &Host::new(&handle)),
+    )
 }
 
 fn drawer() -> Value {

@@ -31,7 +31,8 @@ fn ask(frame: &Frame, objects: &[&str], vlm: &ScriptedVlm) -> Result<Extraction,
     let request = frame.request(&names, INSTRUCTION);
     request.check_frame()?;
     let handle = vlm.handle();
-    tool().extract(&request, &Host::new(&handle))
+    // Every object or a not found, as the tests expect; partial results: the kit.
+    trex_conformance::all_found(tool().extract(&request, &Host::new(&handle)))
 }
 
 fn points(result: &Extraction, object: &str) -> Vec<[f64; 3]> {

@@ -105,20 +105,21 @@ impl Plugin for VlmTopoSorter {
                 sort(&json_answer(answer)?, &objects)
             })?
             .value;
-        if let Some(hidden) = sorted.not_visible.first() {
-            return Err(PluginError::not_found(
-                hidden,
-                format!("{NAME}: the VLM does not see '{hidden}' in the image"),
-            ));
-        }
         let order: RVec<RString> = sorted
             .order
             .iter()
             .map(|o| RString::from(o.as_str()))
             .collect();
+        // The objects it does not see are missing, and left out of the order of the others.
         let mut result = Extraction::new();
-        for object in &objects {
+        for object in &sorted.order {
             result.push(object, Representation::Order(order.clone()), None);
+        }
+        for hidden in &sorted.not_visible {
+            result.push_missing(
+                hidden,
+                format!("{NAME}: the VLM does not see '{hidden}' in the image"),
+            );
         }
         Ok(result)
     }

@@ -38,8 +38,8 @@ pub fn pick_and_place() -> Problem {
     let red = Point3::new(0.45, -0.15, BLOCK);
     let green = Point3::new(0.40, 0.20, BLOCK);
     let mut reps = Reps::default();
-    reps.insert("red block", Rep::Points(vec![red]));
-    reps.insert("green block", Rep::Points(vec![green]));
+    reps.insert("red block", Rep::points(vec![red]));
+    reps.insert("green block", Rep::points(vec![green]));
     let world = CollisionWorld::empty().with_table(0.0);
     let world = block_at(world, "red block", Translation3::from(red.coords).into());
     let world = block_at(
@@ -159,7 +159,7 @@ pub const REACH_TARGET: [f64; 3] = [0.45, 0.25, 0.25];
 pub fn reach_past_obstacle() -> Problem {
     let target = Point3::from(Vector3::from(REACH_TARGET));
     let mut reps = Reps::default();
-    reps.insert("target", Rep::Points(vec![target]));
+    reps.insert("target", Rep::points(vec![target]));
     Problem {
         name: "reach past an obstacle",
         plan: plan(
@@ -185,7 +185,7 @@ pub fn obstacle_for(start: &Point3<f64>) -> Isometry3<f64> {
 /// (5) A target 2 m from the base.
 pub fn unreachable_target() -> Problem {
     let mut reps = Reps::default();
-    reps.insert("far target", Rep::Points(vec![Point3::new(2.0, 0.3, 0.3)]));
+    reps.insert("far target", Rep::points(vec![Point3::new(2.0, 0.3, 0.3)]));
     Problem {
         name: "unreachable target",
         plan: plan(
@@ -203,7 +203,7 @@ pub fn unreachable_target() -> Problem {
 /// (6) A stage whose cost function never returns.
 pub fn endless_loop() -> Problem {
     let mut reps = Reps::default();
-    reps.insert("target", Rep::Points(vec![Point3::new(0.4, 0.0, 0.3)]));
+    reps.insert("target", Rep::points(vec![Point3::new(0.4, 0.0, 0.3)]));
     Problem {
         name: "endless script",
         plan: plan(
