@@ -53,6 +53,75 @@ fn an_outside_plugin_is_listed_and_passes_check() {
     assert!(stdout(&out).contains("1 passed, 0 failed"));
 }
 
+/// The same plugin through `extract`: its named point is named in the world-frame answer and
+/// in the registry the planner sees, and an object it cannot find is missing while the
+/// others are answered (exit 2: an object asked for is not in the scene).
+#[test]
+fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
+    let library = build_outside_plugin("external-plugin", &[]);
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.d");
+    register(&registry, "nearest-point.toml", &library, "min_pixels = 40");
+    let history = tmp.path().join("h.json");
+    // The blocks without the blue one: a colour the tool reads, not in the scene.
+    let frame = tmp.path().join("frame");
+    let mut scene = trex_conformance::fixtures::Scene::blocks();
+    scene.objects.retain(|o| o.name != "blue block");
+    scene.render().write_dir(&frame).expect("write frame");
+
+    let out = trex_host(&registry, &history, &["tools", "--json"]);
+    let tools: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("json");
+    let entry = tools["tool_registry"]
+        .as_array()
+        .and_then(|t| t.iter().find(|t| t["tool_name"] == "NearestPointExtractor"))
+        .unwrap_or_else(|| panic!("{tools}"));
+    assert_eq!(entry["point_names"], serde_json::json!(["nearest"]));
+
+    let extract = |objects: &str| {
+        trex_host(
+            &registry,
+            &history,
+            &[
+                "extract",
+                "--tool",
+                "NearestPointExtractor",
+                "--frame",
+                frame.to_str().unwrap(),
+                "--objects",
+                objects,
+                "--json",
+            ],
+        )
+    };
+    let both = extract("red block,green block");
+    assert!(both.status.success(), "{}", stderr(&both));
+    let both: serde_json::Value = serde_json::from_str(&stdout(&both)).expect("json");
+    assert_eq!(
+        both["objects"]["red block"]["names"],
+        serde_json::json!(["nearest"])
+    );
+
+    let out = extract("red block,blue block,green block");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let partial: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("json");
+    for found in ["red block", "green block"] {
+        assert_eq!(
+            partial["objects"][found]["points"], both["objects"][found]["points"],
+            "{found}: {partial}"
+        );
+    }
+    assert!(partial["objects"].get("blue block").is_none(), "{partial}");
+    let why = partial["missing"]["blue block"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(why.contains("blue pixels with depth"), "{partial}");
+    assert!(
+        stderr(&out).contains("NearestPointExtractor: not found (blue block)"),
+        "{}",
+        stderr(&out)
+    );
+}
+
 /// The same plugin with `panic = "abort"` in its profile: loaded into the host, any panic in it
 /// would kill the host, so the host refuses it at load and says what to do; in a worker process
 /// of its own it is usable; the kit fails its panic guard without probing (which would abort).

@@ -480,8 +480,27 @@ fn fine_without_objects_or_a_crop_tool_says_why() {
         .expect("absent");
     let text = e.to_string();
     assert!(
-        text.contains("'purple unicorn'") && text.contains("LocalSubImageExtractor"),
+        text.contains("(purple unicorn)") && text.contains("LocalSubImageExtractor found no crop"),
         "{text}"
+    );
+    // Beside an object it can crop, that one is missing and the other answered on its crop.
+    let partial = registry
+        .extract_at(
+            "CenterPointExtractor",
+            &frame,
+            &["purple unicorn", "red block"],
+            "",
+            Granularity::Fine,
+        )
+        .expect("a partial result");
+    assert_eq!(partial.crops.len(), 1);
+    assert_eq!(partial.crops[0].object, "red block");
+    assert!(partial.camera.get("red block").is_some());
+    let (object, why) = &partial.world.missing[0];
+    assert_eq!(object, "purple unicorn");
+    assert!(
+        why.starts_with("LocalSubImageExtractor found no crop: no purple pixels"),
+        "{why}"
     );
 }
 

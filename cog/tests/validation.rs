@@ -158,3 +158,44 @@ fn a_function_that_fails_whatever_the_values_is_found_before_anything_runs() {
         assert_eq!(problems(&plan), Vec::<String>::new(), "{body}");
     }
 }
+
+#[test]
+fn named_points_are_readable_only_from_a_tool_that_names_them() {
+    let mut plan = stacking_plan();
+    assert!(plan.stages[1].code.contains("reps[\"red block\"].point"));
+    plan.stages[1].code = plan.stages[1].code.replace(
+        "reps[\"red block\"].point",
+        "reps[\"red block\"].named[\"top\"]",
+    );
+    let capabilities = Capabilities::frame(640, 480, &plan.instruction);
+    let check = |plan: &Plan, catalogue: &trex_cog::Catalogue| -> Vec<String> {
+        validate(plan, catalogue, &capabilities, &Engine::default())
+            .iter()
+            .map(ToString::to_string)
+            .collect()
+    };
+    let unnamed = check(&plan, &catalogue());
+    assert!(
+        unnamed.iter().any(|p| p.contains(
+            "reads reps[\"red block\"].named, but CenterPointExtractor does not name its points"
+        )),
+        "{unnamed:?}"
+    );
+    let mut named = catalogue();
+    let tool = named
+        .tools
+        .iter_mut()
+        .find(|t| t.name == "CenterPointExtractor")
+        .expect("in the catalogue");
+    *tool = tool.clone().with_point_names(&["top"]);
+    assert_eq!(check(&plan, &named), Vec::<String>::new());
+    // A name the tool does not give fails on the placeholders, naming the ones it does.
+    plan.stages[1].code = plan.stages[1]
+        .code
+        .replace("named[\"top\"]", "named[\"bottom\"]");
+    let wrong = check(&plan, &named).join("\n");
+    assert!(
+        wrong.contains("has no point \"bottom\"; its points are \"top\""),
+        "{wrong}"
+    );
+}

@@ -157,6 +157,18 @@ fn bad_json_gives_errors_that_name_object_and_field() {
             "object \"a\", field \"points\": missing",
         ),
         (
+            json!({"a": {"kind": "points", "points": [[1, 2, 3]], "names": ["p", "q"]}}),
+            "object \"a\", field \"names\": 2 names for 1 points",
+        ),
+        (
+            json!({"a": {"kind": "points", "points": [[1, 2, 3], [4, 5, 6]], "names": ["p", "p"]}}),
+            "object \"a\", field \"names[1]\": \"p\" is named twice",
+        ),
+        (
+            json!({"a": {"kind": "points", "points": [[1, 2, 3]], "names": [7]}}),
+            "object \"a\", field \"names[0]\": expected a string",
+        ),
+        (
             json!({"a": {"kind": "points", "points": {"x": 1}}}),
             "field \"points\": expected an array",
         ),
@@ -312,4 +324,28 @@ fn fields_of_each_kind_are_published_for_validation() {
     for kind in trex_constraints::KINDS {
         assert!(Rep::fields_of_kind(kind).is_some(), "{kind}");
     }
+}
+
+#[test]
+fn named_points_keep_their_names_through_json_and_motion() {
+    let value = json!({"tool": "Corners", "objects": {
+        "box": {"kind": "points", "points": [[0.4, 0.0, 0.0], [0.5, 0.0, 0.0]],
+                "names": ["left", "right"]}
+    }, "missing": {"lid": "no lid pixels"}});
+    let reps = Reps::from_json(&value).expect("parses");
+    let Some(Rep::Points { names, .. }) = reps.get("box") else {
+        panic!("{reps:?}")
+    };
+    assert_eq!(names, &["left", "right"]);
+    assert!(
+        reps.get("lid").is_none(),
+        "a missing object has no representation"
+    );
+    assert_eq!(Reps::from_json(&reps.to_json()).expect("round trip"), reps);
+    let moved = reps.moved_with("box", &Isometry3::translation(0.0, 0.1, 0.0));
+    let Some(Rep::Points { points, names }) = moved.get("box") else {
+        panic!("{moved:?}")
+    };
+    assert_eq!(names, &["left", "right"]);
+    assert_eq!(points[1], Point3::new(0.5, 0.1, 0.0));
 }

@@ -207,8 +207,13 @@ fn a_crash_in_manifest_skips_only_its_registry_file() {
     assert_no_zombies();
 }
 
-/// One call of CenterPointExtractor on every block, in a registry isolated or not.
-fn center_points(frame: &Frame, options: RegistryOptions, keys: &str) -> ToolResult {
+/// One call of CenterPointExtractor on `objects`, in a registry isolated or not.
+fn center_points(
+    frame: &Frame,
+    objects: &[&str],
+    options: RegistryOptions,
+    keys: &str,
+) -> ToolResult {
     let dir = tempfile::tempdir().unwrap();
     register(
         dir.path(),
@@ -221,18 +226,25 @@ fn center_points(frame: &Frame, options: RegistryOptions, keys: &str) -> ToolRes
         Registry::load_with(&[dir.path()], &dir.path().join("history.json"), options).unwrap();
     assert!(registry.problems.is_empty(), "{:?}", registry.problems);
     registry
-        .extract("CenterPointExtractor", frame, &BLOCKS, "")
+        .extract("CenterPointExtractor", frame, objects, "")
         .unwrap()
 }
 
 #[test]
 fn an_isolated_tool_answers_exactly_what_it_answers_in_process() {
     let frame = Scene::blocks().render();
-    let in_process = center_points(&frame, RegistryOptions::default(), "");
-    let by_file = center_points(&frame, isolated(), "isolation = \"process\"");
-    let forced = center_points(&frame, isolated().isolate_all(true), "");
-    for answer in [&by_file, &forced] {
-        assert_eq!(answer.camera, in_process.camera);
+    // The blocks, and a partial result: one block not in the scene.
+    for objects in [&BLOCKS[..], &["red block", "purple block", "blue block"]] {
+        let in_process = center_points(&frame, objects, RegistryOptions::default(), "");
+        let by_file = center_points(&frame, objects, isolated(), "isolation = \"process\"");
+        let forced = center_points(&frame, objects, isolated().isolate_all(true), "");
+        for answer in [&by_file, &forced] {
+            assert_eq!(answer.camera, in_process.camera);
+        }
+        assert_eq!(
+            in_process.camera.missing.len(),
+            objects.len() - in_process.camera.objects.len()
+        );
     }
 }
 
@@ -259,6 +271,23 @@ fn garbage_and_the_plugins_own_errors_cross_the_boundary_as_in_process() {
     };
     assert_eq!(error.kind, ErrorKind::NotFound, "{missing}");
     assert_eq!(error.object(), Some("purple block"));
+    // A partial result crosses whole: the blocks there are answered, the other is missing.
+    let partial = registry
+        .extract(
+            "CenterPointExtractor",
+            &frame,
+            &["red block", "purple block"],
+            "",
+        )
+        .expect("a partial result");
+    assert!(partial.camera.get("red block").is_some());
+    assert_eq!(
+        partial.world.missing,
+        [(
+            "purple block".to_string(),
+            "no purple pixels in the search region".to_string()
+        )]
+    );
 
     // A panic is caught by the plugin's guard inside the worker, which lives on.
     let dir = tempfile::tempdir().unwrap();

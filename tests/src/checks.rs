@@ -1070,6 +1070,13 @@ mod tests {
         }
         let absent = report.check("absent object").expect("ran");
         assert!(absent.reason.contains("not found"), "{}", absent.reason);
+        // Its whole-request not found names the object the order lacks.
+        let partial = report.check("partial result").expect("ran");
+        assert!(
+            partial.reason.contains("the host asks again without it"),
+            "{}",
+            partial.reason
+        );
         let depthless = report.check("no depth").expect("ran");
         assert!(
             depthless.reason.contains("does not take depth_image"),

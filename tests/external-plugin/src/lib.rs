@@ -27,9 +27,10 @@ impl Plugin for NearestPoint {
             .inputs(&[InputKind::RgbImage, InputKind::DepthImage, InputKind::ObjectList])
             .output(
                 RepresentationKind::Points,
-                "nearest_points : the point of each object's visible surface nearest the camera, camera frame",
+                "nearest_point : the point of each object's visible surface nearest the camera (named nearest), camera frame",
             )
-            .format(serde_json::json!([{"x": "float", "y": "float", "z": "float"}, "..."]))
+            .format(serde_json::json!([{"x": "float", "y": "float", "z": "float"}]))
+            .point_names(&["nearest"])
             .summary("Dominant-channel colour mask from the object's colour word, then the minimum-depth pixel.")
             .prior_s(0.005)
     }
