@@ -72,16 +72,15 @@
 //!     fn extract(&self, request: &Request<'_>, host: &Host<'_>) -> Result<Extraction, PluginError> {
 //!         let region = request.search_region();
 //!         let (u, v) = (region.x + region.width / 2, region.y + region.height / 2);
-//!         let mut result = Extraction::new();
-//!         for object in request.objects() {
+//!         // Object by object: one not found is reported missing, the others answered.
+//!         Extraction::per_object(request.objects(), |object| {
 //!             let point = request
 //!                 .point_at(u, v)
 //!                 .filter(|p| p.z >= self.min_depth_m)
 //!                 .ok_or_else(|| PluginError::not_found(object, "no depth reading at the region's centre"))?;
 //!             host.info(&format!("{object}: {point:?}"));
-//!             result = result.with(object, Representation::Points(vec![point].into()));
-//!         }
-//!         Ok(result)
+//!             Ok((Representation::Points(vec![point].into()), None))
+//!         })
 //!     }
 //! }
 //!
@@ -117,11 +116,16 @@
 //!   with pinhole [`Intrinsics`] (OpenCV convention: x right, y down, z forward). It has been
 //!   checked before `extract` runs: sizes agree, intrinsics are finite. Depth `0` or NaN is "no
 //!   reading"; [`Request::depth_at`] and [`Request::point_at`] return `None` there.
-//! * **Answers** are in the camera frame, one [`ObjectRepresentation`] per object asked for,
-//!   every one of the kind the manifest declares. The host checks every answer
-//!   ([`Extraction::problems`]) and rejects non-finite numbers, missing or extra objects, a
-//!   wrong kind, a pose that is not rigid.
-//! * **Errors.** Return [`PluginError::not_found`] for an object that is not in the scene —
+//! * **Answers** are in the camera frame, one [`ObjectRepresentation`] per object found, every
+//!   one of the kind the manifest declares, and a [`MissingObject`] with the reason for each
+//!   object asked for and not found ([`Extraction::per_object`] builds both). The host checks
+//!   every answer ([`Manifest::answer_problems`]) and rejects non-finite numbers, objects
+//!   neither answered nor missing, extra objects, a wrong kind, a pose that is not rigid, and
+//!   a points count other than the declared [`Manifest::point_names`].
+//! * **Named points.** A points tool whose points mean the same every call (a box's corners)
+//!   names them with [`Manifest::point_names`]; constraint code reads them by name.
+//! * **Errors.** An object that is not in the scene is missing (or, for a whole request, a
+//!   [`PluginError::not_found`] naming it: the host then asks again for the other objects) —
 //!   never a guess. [`PluginError::bad_input`] for a request or config you cannot serve;
 //!   [`PluginError::internal`] for your own failures. A panic becomes an `Internal` error: it
 //!   cannot crash the host, but it is reported as a bug.
