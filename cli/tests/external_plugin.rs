@@ -22,7 +22,7 @@ fn build_outside_plugin(target_dir: &str, extra: &[&str]) -> std::path::PathBuf 
         .status()
         .expect("run cargo");
     assert!(build.success(), "building the external plugin failed");
-    target.join("debug/libnearest_point_tool.so")
+    target.join("debug/libdepth_extremes_tool.so")
 }
 
 #[test]
@@ -31,18 +31,23 @@ fn an_outside_plugin_is_listed_and_passes_check() {
 
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    register(&registry, "nearest-point.toml", &library, "min_pixels = 40");
+    register(
+        &registry,
+        "depth-extremes.toml",
+        &library,
+        "min_pixels = 40",
+    );
     let history = tmp.path().join("h.json");
 
     let out = trex_host(&registry, &history, &["tools", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(
-        stdout(&out).contains("\"NearestPointExtractor\""),
+        stdout(&out).contains("\"DepthExtremesExtractor\""),
         "{}",
         stdout(&out)
     );
 
-    let out = trex_host(&registry, &history, &["check", "NearestPointExtractor"]);
+    let out = trex_host(&registry, &history, &["check", "DepthExtremesExtractor"]);
     println!("{}", stdout(&out));
     assert!(
         out.status.success(),
@@ -53,15 +58,20 @@ fn an_outside_plugin_is_listed_and_passes_check() {
     assert!(stdout(&out).contains("1 passed, 0 failed"));
 }
 
-/// The same plugin through `extract`: its named point is named in the world-frame answer and
+/// The same plugin through `extract`: its points are named in the world-frame answer and
 /// in the registry the planner sees, and an object it cannot find is missing while the
 /// others are answered (exit 2: an object asked for is not in the scene).
 #[test]
-fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
+fn an_outside_plugin_names_its_points_and_gives_a_partial_result() {
     let library = build_outside_plugin("external-plugin", &[]);
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    register(&registry, "nearest-point.toml", &library, "min_pixels = 40");
+    register(
+        &registry,
+        "depth-extremes.toml",
+        &library,
+        "min_pixels = 40",
+    );
     let history = tmp.path().join("h.json");
     // The blocks without the blue one: a colour the tool reads, not in the scene.
     let frame = tmp.path().join("frame");
@@ -73,9 +83,15 @@ fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
     let tools: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("json");
     let entry = tools["tool_registry"]
         .as_array()
-        .and_then(|t| t.iter().find(|t| t["tool_name"] == "NearestPointExtractor"))
+        .and_then(|t| {
+            t.iter()
+                .find(|t| t["tool_name"] == "DepthExtremesExtractor")
+        })
         .unwrap_or_else(|| panic!("{tools}"));
-    assert_eq!(entry["point_names"], serde_json::json!(["nearest"]));
+    assert_eq!(
+        entry["point_names"],
+        serde_json::json!(["nearest", "farthest"])
+    );
 
     let extract = |objects: &str| {
         trex_host(
@@ -84,7 +100,7 @@ fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
             &[
                 "extract",
                 "--tool",
-                "NearestPointExtractor",
+                "DepthExtremesExtractor",
                 "--frame",
                 frame.to_str().unwrap(),
                 "--objects",
@@ -98,7 +114,7 @@ fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
     let both: serde_json::Value = serde_json::from_str(&stdout(&both)).expect("json");
     assert_eq!(
         both["objects"]["red block"]["names"],
-        serde_json::json!(["nearest"])
+        serde_json::json!(["nearest", "farthest"])
     );
 
     let out = extract("red block,blue block,green block");
@@ -116,7 +132,7 @@ fn an_outside_plugin_names_its_point_and_gives_a_partial_result() {
         .unwrap_or_default();
     assert!(why.contains("blue pixels with depth"), "{partial}");
     assert!(
-        stderr(&out).contains("NearestPointExtractor: not found (blue block)"),
+        stderr(&out).contains("DepthExtremesExtractor: not found (blue block)"),
         "{}",
         stderr(&out)
     );
@@ -133,21 +149,26 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
     );
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.d");
-    register(&registry, "nearest-point.toml", &library, "min_pixels = 40");
+    register(
+        &registry,
+        "depth-extremes.toml",
+        &library,
+        "min_pixels = 40",
+    );
     let history = tmp.path().join("h.json");
 
     let out = trex_host(&registry, &history, &["tools"]);
     let err = stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("nearest-point.toml")
+        err.contains("depth-extremes.toml")
             && err.contains("panic = \"abort\"")
             && err.contains("isolation = \"process\""),
         "{err}"
     );
-    assert!(!stdout(&out).contains("NearestPointExtractor"));
+    assert!(!stdout(&out).contains("DepthExtremesExtractor"));
 
-    let file = registry.join("nearest-point.toml");
+    let file = registry.join("depth-extremes.toml");
     let text = std::fs::read_to_string(&file).unwrap();
     std::fs::write(&file, format!("isolation = \"process\"\n{text}")).unwrap();
     let frame = workspace().join("tests/fixtures/frames/blocks");
@@ -157,7 +178,7 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
         &[
             "extract",
             "--tool",
-            "NearestPointExtractor",
+            "DepthExtremesExtractor",
             "--frame",
             frame.to_str().unwrap(),
             "--objects",
@@ -168,7 +189,7 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stdout(&out).contains("red block"), "{}", stdout(&out));
 
-    let out = trex_host(&registry, &history, &["check", "NearestPointExtractor"]);
+    let out = trex_host(&registry, &history, &["check", "DepthExtremesExtractor"]);
     let text = stdout(&out);
     assert_eq!(out.status.code(), Some(1), "{text}{}", stderr(&out));
     let guard = text
@@ -190,5 +211,73 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
             (words.next() == Some(check)).then_some(status)
         });
         assert_eq!(status, Some("PASS"), "{check}: {text}");
+    }
+}
+
+/// Fine granularity on a min/max tool: the nearest and farthest surface points of each block,
+/// found on its crop, are the ones found on the whole frame (every crop pixel's colour and
+/// depth are one real pixel's: an edge pixel that looks like the block never carries the
+/// table's depth, which would move the farthest point onto the table).
+#[test]
+fn a_min_max_tool_finds_the_same_extremes_on_a_crop() {
+    let library = build_outside_plugin("external-plugin", &[]);
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.d");
+    register(
+        &registry,
+        "depth-extremes.toml",
+        &library,
+        "min_pixels = 40",
+    );
+    register(&registry, "sub-image.toml", &plugin("trex_sub_image"), "upsample = 4");
+    let history = tmp.path().join("h.json");
+    let frame = tmp.path().join("frame");
+    blocks_frame(&frame);
+    let extract = |granularity: &str| -> serde_json::Value {
+        let out = trex_host(
+            &registry,
+            &history,
+            &[
+                "extract",
+                "--tool",
+                "DepthExtremesExtractor",
+                "--frame",
+                frame.to_str().unwrap(),
+                "--objects",
+                "red block,green block,blue block",
+                "--granularity",
+                granularity,
+                "--json",
+            ],
+        );
+        assert!(out.status.success(), "{granularity}: {}", stderr(&out));
+        serde_json::from_str(&stdout(&out)).expect("json")
+    };
+    let (coarse, fine) = (extract("coarse"), extract("fine"));
+    assert_eq!(fine["granularity"], "fine");
+    // The crops are enlarged (the case that could mix pixels): at least 2x the frame's fx.
+    let camera: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(frame.join("camera.json")).unwrap()).unwrap();
+    let full_fx = camera["fx"].as_f64().expect("fx");
+    let crops = fine["crops"].as_array().expect("crops");
+    assert_eq!(crops.len(), 3, "{fine}");
+    for crop in crops {
+        let fx = crop["intrinsics"]["fx"].as_f64().expect("fx");
+        assert!(
+            fx >= 2.0 * full_fx,
+            "{crop} is not enlarged 2x (frame fx {full_fx})"
+        );
+    }
+    let point = |result: &serde_json::Value, object: &str, i: usize| -> [f64; 3] {
+        let p = &result["objects"][object]["points"][i];
+        [0, 1, 2].map(|k| p[k].as_f64().unwrap_or_else(|| panic!("{result}")))
+    };
+    for object in ["red block", "green block", "blue block"] {
+        for (i, name) in ["nearest", "farthest"].into_iter().enumerate() {
+            let gap = distance(point(&coarse, object, i), point(&fine, object, i));
+            println!("{object} {name}: fine is {:.2} mm from coarse", gap * 1e3);
+            // The same real pixel, seen from within its footprint (~1.2 mm at 0.7 m).
+            assert!(gap < 0.002, "{object} {name}: {gap} m\n{coarse}\n{fine}");
+        }
     }
 }

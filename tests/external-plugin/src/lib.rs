@@ -1,12 +1,16 @@
-//! NearestPointExtractor: for each object named by a colour ("red block"), the point of its
-//! visible surface nearest the camera — e.g. where a suction cup would touch first.
+//! DepthExtremesExtractor: for each object named by a colour ("red block"), the points of its
+//! visible surface nearest to and farthest from the camera — where a suction cup would touch
+//! first, and how deep the object reaches — as two named points.
+//!
+//! Written as a third party might: it fails a whole request as `not found` naming the first
+//! object it cannot find (the host then asks again for the others).
 
 use trex_plugin_api::{
     Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Representation, RepresentationKind, Request,
     export_plugin,
 };
 
-pub struct NearestPoint {
+pub struct DepthExtremes {
     min_pixels: usize,
 }
 
@@ -21,17 +25,18 @@ fn matches_colour(colour: &str, [r, g, b]: [u8; 3]) -> bool {
     }
 }
 
-impl Plugin for NearestPoint {
+impl Plugin for DepthExtremes {
     fn manifest() -> Manifest {
-        Manifest::new("NearestPointExtractor", env!("CARGO_PKG_VERSION"))
+        let xyz = serde_json::json!({"x": "float", "y": "float", "z": "float"});
+        Manifest::new("DepthExtremesExtractor", env!("CARGO_PKG_VERSION"))
             .inputs(&[InputKind::RgbImage, InputKind::DepthImage, InputKind::ObjectList])
             .output(
                 RepresentationKind::Points,
-                "nearest_point : the point of each object's visible surface nearest the camera (named nearest), camera frame",
+                "depth_extremes : the points of each object's visible surface nearest to and farthest from the camera, camera frame",
             )
-            .format(serde_json::json!([{"x": "float", "y": "float", "z": "float"}]))
-            .point_names(&["nearest"])
-            .summary("Dominant-channel colour mask from the object's colour word, then the minimum-depth pixel.")
+            .format(serde_json::json!([xyz, xyz]))
+            .point_names(&["nearest", "farthest"])
+            .summary("Dominant-channel colour mask from the object's colour word, then its minimum- and maximum-depth pixels.")
             .prior_s(0.005)
     }
 
@@ -40,7 +45,7 @@ impl Plugin for NearestPoint {
             None => 50,
             Some(v) => v.as_u64().ok_or_else(|| PluginError::bad_input("min_pixels must be a whole number"))? as usize,
         };
-        Ok(NearestPoint { min_pixels })
+        Ok(DepthExtremes { min_pixels })
     }
 
     fn extract(&self, request: &Request<'_>, _host: &Host<'_>) -> Result<Extraction, PluginError> {
@@ -52,7 +57,7 @@ impl Plugin for NearestPoint {
                 .ok_or_else(|| PluginError::bad_input(format!("'{object}' names no colour this tool knows")))?;
             let region = request.search_region();
             let mut count = 0;
-            let mut nearest: Option<Point3> = None;
+            let mut extremes: Option<(Point3, Point3)> = None;
             for v in region.y..region.y + region.height {
                 for u in region.x..region.x + region.width {
                     if !matches_colour(colour, request.rgb_at(u, v)) {
@@ -60,19 +65,22 @@ impl Plugin for NearestPoint {
                     }
                     count += 1;
                     if let Some(p) = request.point_at(u, v) {
-                        if nearest.is_none_or(|n| p.z < n.z) {
-                            nearest = Some(p);
-                        }
+                        extremes = Some(match extremes {
+                            None => (p, p),
+                            Some((near, far)) => {
+                                (if p.z < near.z { p } else { near }, if p.z > far.z { p } else { far })
+                            }
+                        });
                     }
                 }
             }
-            let point = nearest
+            let (near, far) = extremes
                 .filter(|_| count >= self.min_pixels)
                 .ok_or_else(|| PluginError::not_found(object, format!("{count} {colour} pixels with depth")))?;
-            result = result.with(object, Representation::Points(vec![point].into()));
+            result = result.with(object, Representation::Points(vec![near, far].into()));
         }
         Ok(result)
     }
 }
 
-export_plugin!(NearestPoint);
+export_plugin!(DepthExtremes);
