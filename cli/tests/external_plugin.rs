@@ -229,7 +229,12 @@ fn a_min_max_tool_finds_the_same_extremes_on_a_crop() {
         &library,
         "min_pixels = 40",
     );
-    register(&registry, "sub-image.toml", &plugin("trex_sub_image"), "upsample = 4");
+    register(
+        &registry,
+        "sub-image.toml",
+        &plugin("trex_sub_image"),
+        "upsample = 4",
+    );
     let history = tmp.path().join("h.json");
     let frame = tmp.path().join("frame");
     blocks_frame(&frame);

@@ -112,6 +112,106 @@ fn a_demo_recording_holds_what_the_robot_saw_planned_and_did() {
     );
 }
 
+/// `--rerun-connect URL`: the same recording goes to a running viewer. A URL that is not a
+/// viewer's is refused before any work; a viewer that is not there fails the command after the
+/// run, whose products (and `--rerun` file) are written; and the official CLI listening with
+/// `rerun --save` receives what the file holds.
+#[cfg(feature = "rerun")]
+#[test]
+fn a_demo_sends_its_recording_to_a_listening_viewer() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demo = |out: &str, extra: &[&str]| {
+        let out_dir = tmp.path().join(out);
+        let mut args = vec![
+            "demo",
+            "stack-blocks",
+            "--no-anim",
+            "-o",
+            out_dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        trex_host(
+            &workspace().join("registry.d"),
+            &tmp.path().join("h.json"),
+            &args,
+        )
+    };
+    let bad = demo("bad", &["--rerun-connect", "http://127.0.0.1:9876"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", stderr(&bad));
+    assert!(
+        stderr(&bad).contains("rerun+http://127.0.0.1:9876/proxy"),
+        "{}",
+        stderr(&bad)
+    );
+    assert!(!tmp.path().join("bad").exists());
+
+    // A free port with nobody listening.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .unwrap()
+        .port();
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let file = tmp.path().join("file.rrd");
+    let nobody = demo(
+        "nobody",
+        &["--rerun", file.to_str().unwrap(), "--rerun-connect", &url],
+    );
+    assert_eq!(nobody.status.code(), Some(1), "{}", stderr(&nobody));
+    assert!(
+        stderr(&nobody).contains(&format!("the viewer at {url}")),
+        "{}",
+        stderr(&nobody)
+    );
+    assert!(tmp.path().join("nobody/report.json").is_file());
+    let written = trex_host::recording::entities(&file).expect("the file was written first");
+
+    let Some(rerun) = std::env::var_os("TREX_RERUN_CLI") else {
+        eprintln!("TREX_RERUN_CLI is not set: not sending the recording to the official rerun CLI");
+        return;
+    };
+    let live = tmp.path().join("live.rrd");
+    let mut viewer = std::process::Command::new(&rerun)
+        .args([
+            "--save",
+            live.to_str().unwrap(),
+            "--bind",
+            "127.0.0.1",
+            "--port",
+        ])
+        .arg(port.to_string())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start rerun --save");
+    let started = std::time::Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "rerun --save never listened"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    let sent = demo("sent", &["--rerun-connect", &url]);
+    // The viewer writes what it receives as it comes and has no end of its own: wait (a
+    // bounded time) for the last of it to reach the file.
+    let waited = std::time::Instant::now();
+    let received = loop {
+        let received = trex_host::recording::entities(&live);
+        if received.as_ref().is_ok_and(|r| *r == written) || waited.elapsed().as_secs() >= 10 {
+            break received;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
+    let _ = viewer.kill();
+    let _ = viewer.wait();
+    assert!(sent.status.success(), "{}", stderr(&sent));
+    let received = received.expect("rerun --save wrote an .rrd");
+    assert_eq!(
+        received, written,
+        "the viewer got other entities or rows than the file"
+    );
+}
+
 #[cfg(not(feature = "rerun"))]
 #[test]
 fn without_the_feature_rerun_is_refused_before_any_work() {

@@ -72,6 +72,17 @@ pub enum PipelineError {
          `cargo build --release -p trex-cli --features rerun`"
     )]
     RecordingNotBuilt,
+    /// `--rerun-connect` with a URL that is not a Rerun gRPC proxy (bad usage).
+    #[error(
+        "--rerun-connect {url:?}: {reason}; a viewer's address looks like \
+         rerun+http://127.0.0.1:9876/proxy"
+    )]
+    RecordingUrl {
+        /// The URL given.
+        url: String,
+        /// Why it is refused.
+        reason: String,
+    },
     /// The Rerun recording could not be written (a runtime failure).
     #[cfg(feature = "rerun")]
     #[error("the Rerun recording: {0}")]
@@ -244,9 +255,28 @@ pub struct Pipeline<'a> {
     /// Film a simulated run into `animation.gif` (`demo` and `run` do unless `--no-anim`;
     /// the bench does not).
     pub animate: bool,
-    /// Write a Rerun recording of the run here (`--rerun FILE.rrd`; needs the `rerun`
-    /// feature: `trex_host::recording`).
-    pub recording: Option<PathBuf>,
+    /// Where to send a Rerun recording of the run (`--rerun FILE.rrd`, `--rerun-connect
+    /// URL`; needs the `rerun` feature: `trex_host::recording`).
+    pub recordings: Vec<RecordingSink>,
+}
+
+/// Where a run's Rerun recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RecordingSink {
+    /// An .rrd file, replaced if it exists (`--rerun FILE.rrd`).
+    File(PathBuf),
+    /// A running viewer (or `rerun --serve-grpc`, `rerun --save`) at its gRPC proxy URL,
+    /// `rerun+http://HOST:PORT/proxy` (`--rerun-connect URL`).
+    Connect(String),
+}
+
+impl std::fmt::Display for RecordingSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RecordingSink::File(path) => write!(f, "{}", path.display()),
+            RecordingSink::Connect(url) => write!(f, "the viewer at {url}"),
+        }
+    }
 }
 
 /// The intermediate products of a run, kept to write them out.
@@ -297,7 +327,7 @@ impl<'a> Pipeline<'a> {
             disturb: false,
             solver: SolverOptions::default(),
             animate: false,
-            recording: None,
+            recordings: Vec::new(),
         })
     }
 }
@@ -356,7 +386,7 @@ impl Pipeline<'_> {
             seed.unwrap_or(0) ^ 0x5eed_c10c,
         );
         // The recording animates the arm along the stills too.
-        if self.animate || self.recording.is_some() {
+        if self.animate || !self.recordings.is_empty() {
             cell.film(crate::film::FPS, crate::film::SCALE);
         }
         let mut representation_times = Vec::new();
@@ -446,10 +476,25 @@ impl Pipeline<'_> {
         Ok(report)
     }
 
-    /// Refuses `--rerun` before any work when this host was built without the feature.
+    /// Refuses `--rerun` before any work when this host was built without the feature, and a
+    /// `--rerun-connect` URL that is not a viewer's.
     fn check_recording(&self) -> Result<(), PipelineError> {
-        if self.recording.is_some() && !cfg!(feature = "rerun") {
+        if self.recordings.is_empty() {
+            return Ok(());
+        }
+        if !cfg!(feature = "rerun") {
             return Err(PipelineError::RecordingNotBuilt);
+        }
+        #[cfg(feature = "rerun")]
+        for sink in &self.recordings {
+            if let RecordingSink::Connect(url) = sink
+                && let Err(reason) = crate::recording::check_url(url)
+            {
+                return Err(PipelineError::RecordingUrl {
+                    url: url.clone(),
+                    reason,
+                });
+            }
         }
         Ok(())
     }
@@ -464,9 +509,9 @@ impl Pipeline<'_> {
         result_times: &[f64],
         stills: &[trex_sim::Still],
     ) -> Result<(), PipelineError> {
-        let Some(path) = &self.recording else {
+        if self.recordings.is_empty() {
             return Ok(());
-        };
+        }
         // Plain data with string keys: serialising it cannot fail.
         let report_json = serde_json::to_string_pretty(report).unwrap_or_default();
         let run = crate::recording::Run {
@@ -480,7 +525,10 @@ impl Pipeline<'_> {
             events: &report.events,
             report_json: &report_json,
         };
-        crate::recording::write(path, &run).map_err(PipelineError::Recording)
+        for sink in &self.recordings {
+            crate::recording::write(sink, &run).map_err(PipelineError::Recording)?;
+        }
+        Ok(())
     }
 
     /// Nothing to write: `check_recording` refused `--rerun` when the run started.

@@ -17,7 +17,7 @@
 //! | `stage`, `events` | the stage running, and every event, as text logs on the timeline |
 //! | `report` | report.json |
 
-use crate::pipeline::Event;
+use crate::pipeline::{Event, RecordingSink};
 use parry3d_f64::shape::ShapeType;
 use rerun::{
     Arrows3D, Boxes3D, Capsules3D, ChannelDatatype, Color, DepthImage, Ellipsoids3D, Image,
@@ -26,6 +26,7 @@ use rerun::{
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 use trex_frame::Frame;
 use trex_geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
 use trex_render::Drawable;
@@ -69,27 +70,46 @@ pub enum RecordingError {
         /// What went wrong.
         source: Box<dyn std::error::Error + Send + Sync>,
     },
-    /// The file could not be opened, or a message not logged or flushed.
-    #[error("{path}: cannot write the Rerun recording: {source}")]
+    /// The file could not be opened, the viewer not reached, or a message not logged or
+    /// flushed.
+    #[error("{sink}: cannot write the Rerun recording: {source}")]
     Stream {
-        /// The .rrd file.
-        path: PathBuf,
+        /// The .rrd file or the viewer.
+        sink: RecordingSink,
         /// The SDK's error.
         source: Box<dyn std::error::Error + Send + Sync>,
     },
 }
 
-/// Writes the recording of `run` to `path` (an .rrd file, replaced if it exists).
-pub fn write(path: &Path, run: &Run<'_>) -> Result<(), RecordingError> {
+/// How long a viewer may take to accept the whole recording: a demo's is a few MB.
+pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Why `url` is not a Rerun viewer's gRPC proxy address, if it is not.
+pub fn check_url(url: &str) -> Result<(), String> {
+    use rerun::external::re_uri::RedapUri;
+    match url.parse::<RedapUri>() {
+        Ok(RedapUri::Proxy(_)) => Ok(()),
+        Ok(_) => Err("it is a Rerun URL, but not a proxy (…/proxy) one".to_string()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Sends the recording of `run` to `sink`: an .rrd file (replaced if it exists), or a viewer,
+/// which must take it all within [`CONNECT_TIMEOUT`].
+pub fn write(sink: &RecordingSink, run: &Run<'_>) -> Result<(), RecordingError> {
     let fail = |e: Box<dyn std::error::Error + Send + Sync>| RecordingError::Stream {
-        path: path.to_path_buf(),
+        sink: sink.clone(),
         source: e,
     };
-    let rec = RecordingStreamBuilder::new("trex")
-        .save(path)
-        .map_err(|e| fail(e.into()))?;
+    let builder = RecordingStreamBuilder::new("trex");
+    let (rec, timeout) = match sink {
+        RecordingSink::File(path) => (builder.save(path), Duration::MAX),
+        RecordingSink::Connect(url) => (builder.connect_grpc_opts(url.as_str()), CONNECT_TIMEOUT),
+    };
+    let rec = rec.map_err(|e| fail(e.into()))?;
     log_run(&rec, run).map_err(|e| fail(e.into()))?;
-    rec.flush_blocking().map_err(|e| fail(e.into()))?;
+    rec.flush_with_timeout(timeout)
+        .map_err(|e| fail(e.into()))?;
     Ok(())
 }
 

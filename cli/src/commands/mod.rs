@@ -14,6 +14,7 @@ pub mod tools;
 
 use anyhow::{Context as _, Result};
 use std::path::Path;
+use trex_host::pipeline::RecordingSink;
 
 /// Writes `bytes` to `path` so that a reader never sees half of it.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -32,13 +33,20 @@ pub struct FilmArgs {
     /// FILE.rrd`. Needs a host built with `--features rerun`.
     #[arg(long, value_name = "FILE.rrd")]
     rerun: Option<std::path::PathBuf>,
+    /// Send the same recording, when the run ends, to a running Rerun viewer at its gRPC
+    /// address, e.g. rerun+http://127.0.0.1:9876/proxy (what `rerun` listens on by default).
+    /// Needs a host built with `--features rerun`.
+    #[arg(long, value_name = "URL")]
+    rerun_connect: Option<String>,
 }
 
 impl FilmArgs {
     /// Sets the pipeline's animation and recording.
     pub fn configure(&self, pipeline: &mut trex_host::pipeline::Pipeline<'_>) {
         pipeline.animate = !self.no_anim;
-        pipeline.recording = self.rerun.clone();
+        let file = self.rerun.clone().map(RecordingSink::File);
+        let viewer = self.rerun_connect.clone().map(RecordingSink::Connect);
+        pipeline.recordings = file.into_iter().chain(viewer).collect();
     }
 }
 
