@@ -198,17 +198,14 @@ fn a_handle_the_hand_partly_hides_keeps_where_it_was_seen_and_the_drawer_opens()
         "{seen:#?}"
     );
     // The first look, before the arm moves, extracts all three objects the plan names — the
-    // pull's "orange handle" too, which no stage reads before the hand holds the handle.
-    let objects: Vec<String> = report["extractions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|e| e["objects"][0].as_str().unwrap().to_string())
-        .collect();
+    // pull's "orange handle" too, which no stage reads before the hand holds the handle — in
+    // one call of their tool.
+    let first = &report["extractions"][0];
+    assert_eq!(first["tool"], "CenterPointExtractor", "{first}");
     assert_eq!(
-        objects[..3],
-        ["orange drawer", "green cabinet", "orange handle"],
-        "{objects:?}"
+        first["objects"],
+        serde_json::json!(["orange drawer", "green cabinet", "orange handle"]),
+        "{first}"
     );
 }
 

@@ -640,28 +640,29 @@ impl Run<'_, '_> {
             return;
         };
         let started = Instant::now();
-        let mut results = Vec::new();
-        for choice in &choices {
-            let (seen, error) = perceive(
-                self.lp.registry,
-                std::iter::once(choice),
-                &self.plan.instruction,
-                &frame,
-                &mut self.out.extractions,
-            );
-            match error {
-                None => results.extend(seen),
-                Some(_) => {
-                    let time = self.state.time;
-                    self.event(
-                        time,
-                        &first.name,
-                        format!(
-                            "{} not seen in the first frame: its stage will look",
-                            choice.object
-                        ),
-                    );
-                }
+        // One call per tool for all its objects: one not seen is missing from its call's
+        // answer, and the others stand (partial results).
+        let made = self.out.extractions.len();
+        let (results, error) = perceive(
+            self.lp.registry,
+            choices.iter(),
+            &self.plan.instruction,
+            &frame,
+            &mut self.out.extractions,
+        );
+        if error.is_some() {
+            let unseen: Vec<String> = self.out.extractions[made..]
+                .iter()
+                .flat_map(|r| r.unseen())
+                .map(|(object, _)| object.to_string())
+                .collect();
+            let time = self.state.time;
+            for object in unseen {
+                self.event(
+                    time,
+                    &first.name,
+                    format!("{object} not seen in the first frame: its stage will look"),
+                );
             }
         }
         self.out.extraction_s += started.elapsed().as_secs_f64();
