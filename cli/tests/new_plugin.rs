@@ -16,19 +16,23 @@ const KINDS: [&str; 6] = [
     "order",
 ];
 
-fn cargo(dir: &Path, target: &Path, args: &[&str]) {
+/// Runs cargo in `dir`, asserting it succeeds; returns what it wrote to stderr (warnings are
+/// replayed there even when nothing is rebuilt).
+fn cargo(dir: &Path, target: &Path, args: &[&str]) -> String {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let status = Command::new(cargo)
+    let out = Command::new(cargo)
         .args(args)
         .current_dir(dir)
         .env("CARGO_TARGET_DIR", target)
-        .status()
+        .output()
         .expect("run cargo");
+    let text = stderr(&out);
     assert!(
-        status.success(),
-        "cargo {args:?} failed in {}",
+        out.status.success(),
+        "cargo {args:?} failed in {}: {text}",
         dir.display()
     );
+    text
 }
 
 #[test]
@@ -52,7 +56,8 @@ fn a_new_plugin_of_every_kind_builds_and_passes_check_as_written() {
         // --offline with the workspace's lock: the same dependency versions, already fetched.
         // Its own test: the kit in process, and in a child that is the test binary itself.
         cargo(&dir, &target, &["test", "--quiet", "--offline"]);
-        cargo(&dir, &target, &["build", "--quiet", "--offline"]);
+        let built = cargo(&dir, &target, &["build", "--quiet", "--offline"]);
+        assert!(!built.contains("warning"), "{kind}: {built}");
 
         let tool = trex_scaffold::camel_case(&name);
         let out = Command::new(env!("CARGO_BIN_EXE_trex-host"))

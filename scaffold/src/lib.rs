@@ -22,6 +22,8 @@ pub struct Spec {
     pub plugin_api: PathBuf,
     /// The conformance kit's crate directory (`trex-conformance`, the test's dev-dependency).
     pub conformance: PathBuf,
+    /// The plugin authors' helper crate's directory (`trex-vision`, by path).
+    pub vision: PathBuf,
 }
 
 /// Why nothing was written.
@@ -31,7 +33,8 @@ pub enum ScaffoldError {
     #[error(
         "'{0}' cannot name a plugin crate: use lowercase letters, digits and '-', starting with \
          a letter (e.g. my-detector), and not a Rust keyword, a built-in crate, a dependency \
-         (serde-json, trex-plugin-api, trex-conformance) or a name the template uses (segment, \
+         (serde-json, trex-plugin-api, trex-vision, trex-conformance) or a name the template \
+         uses (segment, \
          request, result, …)"
     )]
     Name(String),
@@ -87,6 +90,7 @@ pub fn files(spec: &Spec) -> Result<Vec<File>, ScaffoldError> {
             .replace("{{library_file}}", &library_file)
             .replace("{{plugin_api}}", &toml_path(&spec.plugin_api))
             .replace("{{conformance}}", &toml_path(&spec.conformance))
+            .replace("{{vision}}", &toml_path(&spec.vision))
     };
     let file = |path: &str, template: &str| File {
         path: path.to_string(),
@@ -123,6 +127,10 @@ pub fn write(dir: &Path, spec: &Spec) -> Result<Vec<PathBuf>, ScaffoldError> {
     check_crate(
         &spec.conformance,
         "the conformance kit's crate (tests/ in a trex checkout)",
+    )?;
+    check_crate(
+        &spec.vision,
+        "the plugin helpers' crate (plugins/vision/ in a trex checkout)",
     )?;
     // A file there, or a directory with anything in it: nothing is written over.
     let occupied = match std::fs::read_dir(dir) {
@@ -223,12 +231,17 @@ const RESERVED_CRATES: &[&str] = &[
     "proc_macro",
     "serde_json",
     "trex_plugin_api",
+    "trex_vision",
     "trex_conformance",
 ];
 
 /// Type names the template already uses: a tool struct of that name would clash with them.
 const RESERVED_TYPES: &[&str] = &[
     "Segment",
+    "Segmenter",
+    "SegmentError",
+    "Config",
+    "ErrorKind",
     "Extraction",
     "Host",
     "InputKind",
@@ -344,6 +357,7 @@ mod tests {
             kind: RepresentationKind::Points,
             plugin_api: root.join("plugin-api"),
             conformance: root.join("tests"),
+            vision: root.join("plugins/vision"),
         }
     }
 

@@ -41,6 +41,7 @@ pub fn run(args: Args) -> Result<ExitCode> {
         kind: args.kind,
         plugin_api: trex.join("plugin-api"),
         conformance: trex.join("tests"),
+        vision: trex.join("plugins/vision"),
     };
     let dir = args.dir.join(&args.name);
     let written = match trex_scaffold::write(&dir, &spec) {

@@ -1,7 +1,11 @@
-//! # trex-vision: the vision code shared by trex's extractor plugins
+//! # trex-vision: helpers for writing trex extractor plugins
 //!
-//! Small, dependency-light building blocks that operate directly on a borrowed
-//! [`Request`](trex_plugin_api::Request):
+//! The building blocks every bundled classical tool is made of, public for third-party tools
+//! the same way: depend on it beside `trex-plugin-api`
+//! (`trex-vision = { path = "…/plugins/vision" }`); its version follows the plugin ABI's
+//! (0.2). The default build has no network code; feature `server` adds the model-server
+//! client (`server`, `oip`, `http`). Small, dependency-light, operating directly on a
+//! borrowed [`Request`](trex_plugin_api::Request):
 //!
 //! * [`abi`]: the request's `world_from_camera` and the plugins' poses as nalgebra types,
 //!   converted in this one place.
@@ -22,11 +26,11 @@
 //! * [`icp`]: Kabsch (SVD), point-to-point and point-to-plane ICP with outlier rejection,
 //!   PCA-based initial guesses, fitness.
 //! * [`ply`]: PLY point clouds and meshes (ASCII and binary), sampled into surface points.
-//! * [`server`]: a blocking client for an open-vocabulary detector server, in the Open
-//!   Inference Protocol ([`oip`]: Triton, KServe, MLServer) or Grounding-DINO-style JSON, and
-//!   [`server::DetectorConfig::from_config`], the registry keys for it.
-//! * [`http`]: their transport: http or https (rustls; the platform store or a CA file),
-//!   headers and a bearer token (never shown), bounded retries, no redirects.
+//! * `server` (feature `server`): a blocking client for an open-vocabulary detector server,
+//!   in the Open Inference Protocol (`oip`: Triton, KServe, MLServer) or Grounding-DINO-style
+//!   JSON, and `server::DetectorConfig::from_config`, the registry keys for it.
+//! * `http` (feature `server`): their transport: http or https (rustls; the platform store or
+//!   a CA file), headers and a bearer token (never shown), bounded retries, no redirects.
 //!
 //! Everything here is deterministic and allocation-conscious: the per-pixel loops allocate
 //! nothing, so a plugin built from these parts stays within a few milliseconds on 640×480.
@@ -37,13 +41,16 @@ pub mod color;
 pub mod components;
 pub mod config;
 pub mod geometry;
+#[cfg(feature = "server")]
 pub mod http;
 pub mod icp;
 pub mod kdtree;
 pub mod mask;
+#[cfg(feature = "server")]
 pub mod oip;
 pub mod ply;
 pub mod segment;
+#[cfg(feature = "server")]
 pub mod server;
 
 pub use color::{ColorRange, HsvRange, colour_in_name};

@@ -19,7 +19,7 @@ fn represent(
     for (object, segment) in segments {
         let us = segment.pixels.iter().map(|p| p.0);
         let vs = segment.pixels.iter().map(|p| p.1);
-        // `segment` found at least min_pixels (> 0) pixels, so the box exists.
+        // `segment` found at least min_area_px (> 0) pixels, so the box exists.
         let (Some(u0), Some(u1), Some(v0), Some(v1)) =
             (us.clone().min(), us.max(), vs.clone().min(), vs.max())
         else {
