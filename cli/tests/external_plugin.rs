@@ -25,19 +25,23 @@ fn build_outside_plugin(target_dir: &str, extra: &[&str]) -> std::path::PathBuf 
     target.join("debug/libdepth_extremes_tool.so")
 }
 
-#[test]
-fn an_outside_plugin_is_listed_and_passes_check() {
+/// The plugin built and registered in `dir/registry.d`; the registry and a history file.
+fn registered(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let library = build_outside_plugin("external-plugin", &[]);
-
-    let tmp = tempfile::tempdir().unwrap();
-    let registry = tmp.path().join("registry.d");
+    let registry = dir.join("registry.d");
     register(
         &registry,
         "depth-extremes.toml",
         &library,
         "min_pixels = 40",
     );
-    let history = tmp.path().join("h.json");
+    (registry, dir.join("h.json"))
+}
+
+#[test]
+fn an_outside_plugin_is_listed_and_passes_check() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (registry, history) = registered(tmp.path());
 
     let out = trex_host(&registry, &history, &["tools", "--json"]);
     assert!(out.status.success(), "{}", stderr(&out));
@@ -63,16 +67,8 @@ fn an_outside_plugin_is_listed_and_passes_check() {
 /// others are answered (exit 2: an object asked for is not in the scene).
 #[test]
 fn an_outside_plugin_names_its_points_and_gives_a_partial_result() {
-    let library = build_outside_plugin("external-plugin", &[]);
     let tmp = tempfile::tempdir().unwrap();
-    let registry = tmp.path().join("registry.d");
-    register(
-        &registry,
-        "depth-extremes.toml",
-        &library,
-        "min_pixels = 40",
-    );
-    let history = tmp.path().join("h.json");
+    let (registry, history) = registered(tmp.path());
     // The blocks without the blue one: a colour the tool reads, not in the scene.
     let frame = tmp.path().join("frame");
     let mut scene = trex_conformance::fixtures::Scene::blocks();
@@ -220,22 +216,14 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
 /// table's depth, which would move the farthest point onto the table).
 #[test]
 fn a_min_max_tool_finds_the_same_extremes_on_a_crop() {
-    let library = build_outside_plugin("external-plugin", &[]);
     let tmp = tempfile::tempdir().unwrap();
-    let registry = tmp.path().join("registry.d");
-    register(
-        &registry,
-        "depth-extremes.toml",
-        &library,
-        "min_pixels = 40",
-    );
+    let (registry, history) = registered(tmp.path());
     register(
         &registry,
         "sub-image.toml",
         &plugin("trex_sub_image"),
         "upsample = 4",
     );
-    let history = tmp.path().join("h.json");
     let frame = tmp.path().join("frame");
     blocks_frame(&frame);
     let extract = |granularity: &str| -> serde_json::Value {

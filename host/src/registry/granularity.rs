@@ -9,7 +9,7 @@
 //! are merged into one [`ToolResult`] whose time is the tool's own (the crops are timed
 //! apart, and each call's time goes to its own tool's history).
 
-use super::{Registry, RegistryError, ToolResult, nothing_found};
+use super::{Registry, RegistryError, ToolResult};
 use crate::crop::{self, CropError};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -226,18 +226,7 @@ impl Registry {
             camera.objects.extend(mapped.objects);
             crops.push(crop);
         }
-        if let Some(error) = nothing_found(name, &camera) {
-            return Err(error);
-        }
-        let world = self.to_world(name, &camera, &frame.world_from_camera);
-        Ok(ToolResult {
-            tool: name.to_string(),
-            elapsed_s,
-            camera,
-            world,
-            granularity: Granularity::Fine,
-            crops,
-        })
+        self.tool_result(name, frame, camera, elapsed_s, (Granularity::Fine, crops))
     }
 
     /// `crop_tool`'s sub-image of `object` on `frame`, as a frame.

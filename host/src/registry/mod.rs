@@ -535,6 +535,25 @@ impl Registry {
             }
         };
         camera.missing.extend(given_up);
+        self.tool_result(
+            name,
+            frame,
+            camera,
+            elapsed_s,
+            (Granularity::Coarse, Vec::new()),
+        )
+    }
+
+    /// `camera`, the answer of `name` on `frame`, as a [`ToolResult`] — or, when it found
+    /// nothing, the `not found` that means.
+    pub(crate) fn tool_result(
+        &self,
+        name: &str,
+        frame: &Frame,
+        camera: Extraction,
+        elapsed_s: f64,
+        (granularity, crops): (Granularity, Vec<Crop>),
+    ) -> Result<ToolResult, RegistryError> {
         if let Some(error) = nothing_found(name, &camera) {
             return Err(error);
         }
@@ -544,8 +563,8 @@ impl Registry {
             elapsed_s,
             camera,
             world,
-            granularity: Granularity::Coarse,
-            crops: Vec::new(),
+            granularity,
+            crops,
         })
     }
 
