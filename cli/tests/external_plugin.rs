@@ -38,6 +38,27 @@ fn registered(dir: &std::path::Path) -> (std::path::PathBuf, std::path::PathBuf)
     (registry, dir.join("h.json"))
 }
 
+/// `extract --json` of the plugin on `frame` for `objects` (comma-separated), with `extra` flags.
+fn extract_json(
+    registry: &std::path::Path,
+    history: &std::path::Path,
+    frame: &std::path::Path,
+    objects: &str,
+    extra: &[&str],
+) -> std::process::Output {
+    let frame = frame.to_str().unwrap();
+    let mut args = vec![
+        "extract",
+        "--tool",
+        "DepthExtremesExtractor",
+        "--frame",
+        frame,
+    ];
+    args.extend(["--objects", objects, "--json"]);
+    args.extend_from_slice(extra);
+    trex_host(registry, history, &args)
+}
+
 #[test]
 fn an_outside_plugin_is_listed_and_passes_check() {
     let tmp = tempfile::tempdir().unwrap();
@@ -89,22 +110,7 @@ fn an_outside_plugin_names_its_points_and_gives_a_partial_result() {
         serde_json::json!(["nearest", "farthest"])
     );
 
-    let extract = |objects: &str| {
-        trex_host(
-            &registry,
-            &history,
-            &[
-                "extract",
-                "--tool",
-                "DepthExtremesExtractor",
-                "--frame",
-                frame.to_str().unwrap(),
-                "--objects",
-                objects,
-                "--json",
-            ],
-        )
-    };
+    let extract = |objects: &str| extract_json(&registry, &history, &frame, objects, &[]);
     let both = extract("red block,green block");
     assert!(both.status.success(), "{}", stderr(&both));
     let both: serde_json::Value = serde_json::from_str(&stdout(&both)).expect("json");
@@ -168,20 +174,7 @@ fn an_abort_build_is_refused_in_process_and_runs_isolated() {
     let text = std::fs::read_to_string(&file).unwrap();
     std::fs::write(&file, format!("isolation = \"process\"\n{text}")).unwrap();
     let frame = workspace().join("tests/fixtures/frames/blocks");
-    let out = trex_host(
-        &registry,
-        &history,
-        &[
-            "extract",
-            "--tool",
-            "DepthExtremesExtractor",
-            "--frame",
-            frame.to_str().unwrap(),
-            "--objects",
-            "red block",
-            "--json",
-        ],
-    );
+    let out = extract_json(&registry, &history, &frame, "red block", &[]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stdout(&out).contains("red block"), "{}", stdout(&out));
 
@@ -227,21 +220,13 @@ fn a_min_max_tool_finds_the_same_extremes_on_a_crop() {
     let frame = tmp.path().join("frame");
     blocks_frame(&frame);
     let extract = |granularity: &str| -> serde_json::Value {
-        let out = trex_host(
+        let objects = "red block,green block,blue block";
+        let out = extract_json(
             &registry,
             &history,
-            &[
-                "extract",
-                "--tool",
-                "DepthExtremesExtractor",
-                "--frame",
-                frame.to_str().unwrap(),
-                "--objects",
-                "red block,green block,blue block",
-                "--granularity",
-                granularity,
-                "--json",
-            ],
+            &frame,
+            objects,
+            &["--granularity", granularity],
         );
         assert!(out.status.success(), "{granularity}: {}", stderr(&out));
         serde_json::from_str(&stdout(&out)).expect("json")
