@@ -138,6 +138,33 @@ fn an_outside_plugin_names_its_points_and_gives_a_partial_result() {
         "{}",
         stderr(&out)
     );
+
+    // A name twice is asked for once: still a plain not found.
+    let out = extract("blue block,blue block");
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("not found (blue block): 0 blue pixels with depth"),
+        "{err}"
+    );
+    // Nothing there: one not found, with every object's reason.
+    let mut scene = trex_conformance::fixtures::Scene::blocks();
+    scene.objects.retain(|o| o.name == "red block");
+    let only_red = tmp.path().join("only-red");
+    scene.render().write_dir(&only_red).expect("write frame");
+    let out = extract_json(
+        &registry,
+        &history,
+        &only_red,
+        "green block,blue block",
+        &[],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("not found (green block): 0 green pixels with depth (also not found: blue block: 0 blue pixels with depth)"),
+        "{err}"
+    );
 }
 
 /// The same plugin with `panic = "abort"` in its profile: loaded into the host, any panic in it

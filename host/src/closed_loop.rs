@@ -569,35 +569,19 @@ impl Run<'_, '_> {
             })
             .collect();
         let started = Instant::now();
-        let made = self.out.extractions.len();
-        let (results, error) = perceive(
-            self.lp.registry,
-            wanted.iter().copied(),
-            &self.plan.instruction,
-            &frame,
-            &mut self.out.extractions,
-        );
-        if error.is_some() {
-            // Partial results: an object one call did not give is unseen, and the call's
-            // other objects stand.
-            let unseen: Vec<(String, String)> = self.out.extractions[made..]
-                .iter()
-                .flat_map(|r| r.unseen())
-                .map(|(object, why)| (object.to_string(), why))
-                .collect();
-            for (object, why) in unseen {
-                if known(&self.state, &object) {
-                    let time = self.state.time;
-                    self.event(
-                        time,
-                        &stage.name,
-                        format!("{object} not seen at the stage's start (hidden?): as last seen"),
-                    );
-                } else {
-                    self.out.extraction_s += started.elapsed().as_secs_f64();
-                    self.fail(Phase::Extraction, format!("stage '{}': {why}", stage.name));
-                    return None;
-                }
+        let (results, unseen) = self.look(wanted.iter().copied(), &frame);
+        for (object, why) in unseen {
+            if known(&self.state, &object) {
+                let time = self.state.time;
+                self.event(
+                    time,
+                    &stage.name,
+                    format!("{object} not seen at the stage's start (hidden?): as last seen"),
+                );
+            } else {
+                self.out.extraction_s += started.elapsed().as_secs_f64();
+                self.fail(Phase::Extraction, format!("stage '{}': {why}", stage.name));
+                return None;
             }
         }
         self.out.extraction_s += started.elapsed().as_secs_f64();
@@ -640,36 +624,76 @@ impl Run<'_, '_> {
             return;
         };
         let started = Instant::now();
-        // One call per tool for all its objects: one not seen is missing from its call's
-        // answer, and the others stand (partial results).
-        let made = self.out.extractions.len();
-        let (results, error) = perceive(
-            self.lp.registry,
-            choices.iter(),
-            &self.plan.instruction,
-            &frame,
-            &mut self.out.extractions,
-        );
-        if error.is_some() {
-            let unseen: Vec<String> = self.out.extractions[made..]
-                .iter()
-                .flat_map(|r| r.unseen())
-                .map(|(object, _)| object.to_string())
-                .collect();
-            let time = self.state.time;
-            for object in unseen {
-                self.event(
-                    time,
-                    &first.name,
-                    format!("{object} not seen in the first frame: its stage will look"),
-                );
-            }
+        let (results, unseen) = self.look(choices.iter(), &frame);
+        let time = self.state.time;
+        for (object, why) in unseen {
+            self.event(
+                time,
+                &first.name,
+                format!("{object} not seen in the first frame ({why}): its stage will look"),
+            );
         }
         self.out.extraction_s += started.elapsed().as_secs_f64();
         let now = robot.state().time_s;
         // Results the tools returned always read (the boundary checks the same way); one
         // that does not is the boundary's to report, when its stage extracts it again.
         let _ = self.absorb(first, results, now, None);
+    }
+
+    /// Extracts `choices` on `frame`, one call per tool for all its objects; the results, and
+    /// each object not given with why. An object a call reports missing is unseen and the
+    /// call's others stand (a partial result). A call that failed as a whole for some other
+    /// reason (garbage from one object, an internal error) is made again for each of its
+    /// objects alone, so that one object's failure does not cost the others.
+    fn look<'c>(
+        &mut self,
+        choices: impl Iterator<Item = &'c trex_plan::ToolChoice> + Clone,
+        frame: &Frame,
+    ) -> (Vec<Value>, Vec<(String, String)>) {
+        let made = self.out.extractions.len();
+        let (mut results, _) = perceive(
+            self.lp.registry,
+            choices.clone(),
+            &self.plan.instruction,
+            frame,
+            &mut self.out.extractions,
+        );
+        let mut unseen = Vec::new();
+        let calls: Vec<ExtractionRecord> = self.out.extractions[made..].to_vec();
+        for record in calls {
+            let failed_whole = record.error.is_some() && record.objects.len() > 1;
+            if !failed_whole {
+                unseen.extend(
+                    record
+                        .unseen()
+                        .into_iter()
+                        .map(|(o, why)| (o.to_string(), why)),
+                );
+                continue;
+            }
+            let fine = if record.granularity == "fine" {
+                trex_plan::Granularity::Fine
+            } else {
+                trex_plan::Granularity::Coarse
+            };
+            for choice in choices.clone().filter(|c| {
+                c.tool == record.tool && c.granularity == fine && record.objects.contains(&c.object)
+            }) {
+                let at = self.out.extractions.len();
+                let (alone, _) = perceive(
+                    self.lp.registry,
+                    std::iter::once(choice),
+                    &self.plan.instruction,
+                    frame,
+                    &mut self.out.extractions,
+                );
+                results.extend(alone);
+                for r in &self.out.extractions[at..] {
+                    unseen.extend(r.unseen().into_iter().map(|(o, why)| (o.to_string(), why)));
+                }
+            }
+        }
+        (results, unseen)
     }
 
     /// Merges extraction `results` made at `now` into the state and the run's record; `seen`

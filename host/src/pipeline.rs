@@ -66,10 +66,11 @@ pub enum PipelineError {
     /// The run's animation could not be made (a runtime failure).
     #[error("the animation: {0}")]
     Film(#[source] crate::film::FilmError),
-    /// `--rerun` asked of a host built without the `rerun` feature (bad usage).
+    /// `--rerun` or `--rerun-connect` asked of a host built without the `rerun` feature (bad
+    /// usage).
     #[error(
-        "--rerun: this trex-host was built without the `rerun` feature: build it with \
-         `cargo build --release -p trex-cli --features rerun`"
+        "--rerun, --rerun-connect: this trex-host was built without the `rerun` feature: build \
+         it with `cargo build --release -p trex-cli --features rerun`"
     )]
     RecordingNotBuilt,
     /// `--rerun-connect` with a URL that is not a Rerun gRPC proxy (bad usage).
@@ -152,7 +153,10 @@ impl ExtractionRecord {
             Some(error) => self
                 .objects
                 .iter()
-                .map(|o| (o.as_str(), format!("{}: {error}", self.tool)))
+                .map(|o| {
+                    let call = format!("{} on {}", self.tool, self.objects.join(", "));
+                    (o.as_str(), format!("{call}: {error}"))
+                })
                 .collect(),
             None => self
                 .missing

@@ -241,10 +241,18 @@ fn an_isolated_tool_answers_exactly_what_it_answers_in_process() {
         for answer in [&by_file, &forced] {
             assert_eq!(answer.camera, in_process.camera);
         }
-        assert_eq!(
-            in_process.camera.missing.len(),
-            objects.len() - in_process.camera.objects.len()
-        );
+        let missing: Vec<&str> = in_process
+            .camera
+            .missing
+            .iter()
+            .map(|m| m.object.as_str())
+            .collect();
+        let expected: &[&str] = if objects.contains(&"purple block") {
+            &["purple block"]
+        } else {
+            &[]
+        };
+        assert_eq!(missing, expected);
     }
 }
 

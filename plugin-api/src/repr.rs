@@ -434,7 +434,11 @@ impl Extraction {
             if self.objects.iter().any(|o| o.object == m.object) {
                 problems.push(format!("'{name}' is both answered and reported missing"));
             }
-            if !asked.contains(&name) {
+            if asked.is_empty() {
+                problems.push(format!(
+                    "'{name}' is reported missing, but the tool names its own objects"
+                ));
+            } else if !asked.contains(&name) {
                 problems.push(format!(
                     "'{name}' is reported missing but was not asked for (asked: {})",
                     asked.join(", ")

@@ -611,7 +611,8 @@ impl Session {
         }
         let outcome = self.ask(&self.frame, &[]);
         refused(
-            outcome,
+            (outcome, &[]),
+            &self.manifest,
             &[ErrorKind::BadInput],
             "an empty object list",
             "answered instead of refusing",
@@ -622,10 +623,12 @@ impl Session {
         if !self.names_objects() {
             return skip("the tool takes no object names");
         }
-        let outcome = self.ask(&self.frame, &[ABSENT_OBJECT.to_string()]);
+        let absent = [ABSENT_OBJECT.to_string()];
+        let outcome = self.ask(&self.frame, &absent);
         let what = format!("'{ABSENT_OBJECT}' (not in the scene)");
         refused(
-            outcome,
+            (outcome, &absent),
+            &self.manifest,
             &[ErrorKind::NotFound, ErrorKind::BadInput],
             &what,
             "answered with a guess",
@@ -715,7 +718,8 @@ impl Session {
             ..self.frame.request(&names, &self.instruction)
         };
         refused(
-            self.call(&request),
+            (self.call(&request), &self.objects),
+            &self.manifest,
             &[ErrorKind::BadInput],
             "a 0x0 frame",
             "answered instead of refusing",
@@ -736,7 +740,8 @@ impl Session {
             short.len()
         );
         refused(
-            self.call(&request),
+            (self.call(&request), &self.objects),
+            &self.manifest,
             &[ErrorKind::BadInput],
             &what,
             "answered instead of refusing",
@@ -775,7 +780,8 @@ impl Session {
         let outcome = self.ask(&frame, &self.objects);
         let kinds = [ErrorKind::NotFound, ErrorKind::BadInput];
         refused(
-            outcome,
+            (outcome, &self.objects),
+            &self.manifest,
             &kinds,
             "the block fixture with no depth readings",
             "answered without any depth",
@@ -821,8 +827,15 @@ impl Session {
     }
 }
 
-/// A request that must be refused with an error of one of `kinds`.
-fn refused(outcome: Outcome, kinds: &[ErrorKind], what: &str, answered: &str) -> Verdict {
+/// A request for `asked` that must be refused with an error of one of `kinds` (or, where
+/// `not found` is one, answered with every object missing, as the manifest allows).
+fn refused(
+    (outcome, asked): (Outcome, &[String]),
+    manifest: &Manifest,
+    kinds: &[ErrorKind],
+    what: &str,
+    answered: &str,
+) -> Verdict {
     if let Some(e) = outcome.needs_vlm() {
         return skip(format!(
             "the tool needs a VLM, which the kit's offline host does not have: {e}"
@@ -836,7 +849,14 @@ fn refused(outcome: Outcome, kinds: &[ErrorKind], what: &str, answered: &str) ->
     match outcome.result {
         // Every object reported missing is the other way to say not found.
         Ok(x) if x.objects.is_empty() && !x.missing.is_empty() => {
-            if kinds.contains(&ErrorKind::NotFound) {
+            let asked: Vec<&str> = asked.iter().map(String::as_str).collect();
+            let problems = manifest.answer_problems(&x, &asked);
+            if !problems.is_empty() {
+                fail(format!(
+                    "{what}: every object was reported missing, but {}",
+                    problems.join("; ")
+                ))
+            } else if kinds.contains(&ErrorKind::NotFound) {
                 pass(format!(
                     "{what}: every object was reported missing: {}",
                     summarize(&x)

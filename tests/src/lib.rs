@@ -3,9 +3,10 @@
 //! The kit loads a trex plugin library and checks that it keeps the contract of
 //! [`trex_plugin_api`]: it loads, its manifest is valid, its panic guard works, it opens with
 //! its config, it answers the [fixture](fixtures) scene with well-formed representations of
-//! the kind and format it declares, deterministically, and it refuses what it must refuse
-//! (no objects, an absent object, an empty or inconsistent frame, a frame without depth)
-//! with the right [`ErrorKind`](trex_plugin_api::ErrorKind) instead of a guess. It also
+//! the kind and format it declares, deterministically, answers the objects there are beside
+//! one that is not (a partial result), and it refuses what it must refuse (no objects, an
+//! absent object, an empty or inconsistent frame, a frame without depth) with the right
+//! [`ErrorKind`](trex_plugin_api::ErrorKind) instead of a guess. It also
 //! times the fixture request.
 //!
 //! The checks, in order: [`CHECK_NAMES`]. Each gives `PASS`, `FAIL` (with what was wrong) or

@@ -204,8 +204,11 @@ impl Registry {
                 },
                 Ok(crop) => crop,
             };
+            let called = std::time::Instant::now();
             let on_crop = match self.extract(name, &crop.frame, &[object], instruction) {
                 Err(RegistryError::Plugin { error, .. }) if error.kind == ErrorKind::NotFound => {
+                    // The call did the tool's work: its time counts (as the host saw it).
+                    elapsed_s += called.elapsed().as_secs_f64();
                     camera
                         .push_missing(object, format!("not found on its crop: {}", error.message));
                     crops.push(crop);
@@ -275,8 +278,9 @@ impl Registry {
 }
 
 impl ToolResult {
-    /// What `extract --json` prints: `{"tool", "granularity", "elapsed_s", "objects"}` and, for
-    /// fine, the crops (`"crop_elapsed_s"` is the sub-image tool's time, not in `elapsed_s`).
+    /// What `extract --json` prints: `{"tool", "granularity", "elapsed_s", "objects"}`,
+    /// `"missing"` when some objects were not found, and, for fine, the crops
+    /// (`"crop_elapsed_s"` is the sub-image tool's time, not in `elapsed_s`).
     pub fn to_json(&self) -> Value {
         let mut value = self.world.to_json(&self.tool, self.elapsed_s);
         if let Value::Object(map) = &mut value {

@@ -505,17 +505,25 @@ impl Registry {
             .input_kinds()
             .into_iter()
             .any(|k| k.names_objects());
-        let mut asking: Vec<&str> = objects.to_vec();
+        // Each name once: a tool is asked for distinct objects.
+        let mut asking: Vec<&str> = Vec::with_capacity(objects.len());
+        for object in objects {
+            if !asking.contains(object) {
+                asking.push(object);
+            }
+        }
         let mut given_up: Vec<MissingObject> = Vec::new();
         let mut elapsed_s = 0.0;
         let mut camera = loop {
             let (answer, call_s) = self.call_checked(registered, frame, &asking, instruction)?;
             elapsed_s += call_s;
             match answer {
+                // A whole request failed on one object: that one is missing; ask for the rest.
+                // (Alone, the tool's own error stands as it is.)
                 Err(error)
                     if error.kind == ErrorKind::NotFound
                         && names_objects
-                        && asking.len() > 1
+                        && (asking.len() > 1 || !given_up.is_empty())
                         && error.object().is_some_and(|o| asking.contains(&o)) =>
                 {
                     let object = error.object().unwrap_or_default().to_string();
@@ -524,6 +532,10 @@ impl Registry {
                         object: object.as_str().into(),
                         reason: error.message,
                     });
+                    if asking.is_empty() {
+                        // All of them: `tool_result` says so, with every reason.
+                        break Extraction::new();
+                    }
                 }
                 Err(error) => {
                     return Err(RegistryError::Plugin {
