@@ -373,6 +373,9 @@ fn a_real_mlserver_detects_the_blocks() {
         // face's: what holds is that the point is on the block.
         assert!(off < 0.005, "{block}: {off} m off its surface");
     }
-    let e = run(&tool, &frame, &["purple block"]).expect_err("no purple");
-    assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
+    // A block it boxes beside one it does not: a partial result.
+    let partial = run(&tool, &frame, &["red block", "purple block"]);
+    let why = trex_conformance::not_found_reason(&partial, "purple block");
+    assert!(why.contains("returned no box for it"), "{why}");
+    assert!(partial.expect("partial").get("red block").is_some());
 }
