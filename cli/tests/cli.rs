@@ -436,7 +436,7 @@ fn a_plugin_that_panics_or_answers_garbage_is_an_error_naming_it() {
         ),
         (
             "wrong_kind",
-            "MisbehavingPoints returned an unusable result: 'red block' is a pose but the tool declares points",
+            "MisbehavingPoints returned an unusable result: 'red block' is a pose answer but the tool declares points",
         ),
     ] {
         let registry = tmp.path().join(fault);

@@ -102,6 +102,13 @@ fn single_mode_asks_once_for_the_four_phases_and_accepts_a_valid_plan() {
         "{system}"
     );
     assert!(system.contains(Engine::prelude_doc()));
+    // The tools describe their answers in the camera frame, and the planner is told the host
+    // has moved them into the world frame, so that the two texts do not contradict each other.
+    assert!(system.contains("in the camera frame"), "{system}");
+    assert!(
+        system.contains("the host has moved its answer into the world frame"),
+        "{system}"
+    );
     assert!(system.contains("fn red_on_green(ee, reps)"));
     assert!(!system.contains("{{"), "an unfilled placeholder: {system}");
     let user = &body["messages"][1]["content"];

@@ -144,6 +144,13 @@ macro_rules! export_plugin {
         pub static trex_plugin_panic_strategy: u8 =
             $crate::PanicStrategy::of(cfg!(panic = "unwind")).as_raw();
 
+        // Whether the plugin crate was built with debug assertions (DEBUG_BUILD_SYMBOL), so
+        // that the kit can say its times are a debug build's. Plain data, as above.
+        #[doc(hidden)]
+        #[allow(non_upper_case_globals)]
+        #[unsafe(no_mangle)]
+        pub static trex_plugin_debug_build: u8 = cfg!(debug_assertions) as u8;
+
         // The name is abi_stable's ROOT_MODULE_LOADER_NAME (a test in plugin-api checks it).
         #[doc(hidden)]
         #[unsafe(no_mangle)]

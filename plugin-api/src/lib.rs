@@ -131,14 +131,27 @@
 //!   cannot crash the host, but it is reported as a bug.
 //! * **Determinism.** The same request must give the same answer (the kit checks it). Seed
 //!   any randomness from the input.
+//! * **Crops.** Asked for fine granularity, the host runs the tool on a crop around each object,
+//!   given as a frame of its own (the crop's intrinsics; a small crop enlarged by repeating
+//!   pixels). Nothing is interpolated: every pixel's colour and depth are one real pixel's, so a
+//!   tool taking extremes or edges sees no blend of an object and the table. Answer it like any
+//!   frame, in its camera frame; the host maps the answer back to the full frame.
 //! * **Host services.** [`Host::complete`] asks the host's VLM (the host owns the endpoint and
-//!   key: a tool needs no HTTP client for it); [`Host::info`] and friends log through the host.
+//!   key: a tool needs no HTTP client for it); [`Host::info`] and friends log through the host,
+//!   to stderr as `level: Tool: message`: info and up by default, debug too with `trex-host
+//!   -v`, warnings and errors only with `-q`.
+//! * **Exit status.** `trex-host extract` exits 0 when every object was answered; 2 when one is
+//!   missing or not found, or the tool refused the request or its config as bad input; 1 for an
+//!   internal error — the tool's own, a panic (caught by the export glue), or, with
+//!   `isolation = "process"`, an abort, a signal or a call past its timeout.
 //! * **Config.** `open` gets the registry file's `[config]` table as JSON, plus keys the
 //!   host adds, all named `trex_…`: [`REGISTRY_DIR_KEY`] is the registry file's directory,
 //!   against which a tool resolves the relative paths in its config (model files, say). Ignore
 //!   the `trex_…` keys you do not use; a tool that refuses unknown keys must accept these.
 //! * **Time.** The host measures every call; the running mean is what the planner sees as
-//!   `avg_historical_exec_time_s`. `prior_s` is shown until the first measurement.
+//!   `avg_historical_exec_time_s`. `prior_s` is shown until the first measurement. Time a
+//!   release build: a debug build's calls are often tens of times slower (the library says
+//!   which it is, [`debug_build`], and the kit's `timing` check says so of a debug build).
 //!
 //! ## 4. Registering and checking
 //!
@@ -174,7 +187,10 @@ pub use host::{
     CompletionRequest, Host, HostRef, HostServices, HostServices_TO, ImageInput, LogLevel,
     OfflineServices,
 };
-pub use loader::{LoadError, PANIC_STRATEGY_SYMBOL, abi_version, load, panic_strategy};
+pub use loader::{
+    DEBUG_BUILD_SYMBOL, LoadError, PANIC_STRATEGY_SYMBOL, abi_version, debug_build, load,
+    panic_strategy,
+};
 pub use manifest::{InputKind, Manifest};
 pub use module::{
     ABORT_BUILD, ABORT_BUILD_FIX, PanicStrategy, PluginMod, PluginModRef, Tool, Tool_TO, ToolBox,

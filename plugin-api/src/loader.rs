@@ -90,15 +90,31 @@ pub const PANIC_STRATEGY_SYMBOL: &str = "trex_plugin_panic_strategy";
 /// Reads plain data: nothing of the plugin runs. Call it after [`load`], which has checked the
 /// file and keeps the library mapped.
 pub fn panic_strategy(path: &Path) -> Option<PanicStrategy> {
+    exported_byte(path, PANIC_STRATEGY_SYMBOL).map(PanicStrategy::from_raw)
+}
+
+/// The symbol [`crate::export_plugin!`] exports with 1 when the library was built with debug
+/// assertions (cargo's dev profile: a debug build), 0 otherwise (a `u8`).
+pub const DEBUG_BUILD_SYMBOL: &str = "trex_plugin_debug_build";
+
+/// Whether the plugin library at `path` says it is a debug build (see [`DEBUG_BUILD_SYMBOL`]):
+/// `None` for a library built before the symbol existed. A debug build's calls are often tens
+/// of times slower than a release build's, so its measured times mislead. Call it after
+/// [`load`], as [`panic_strategy`].
+pub fn debug_build(path: &Path) -> Option<bool> {
+    exported_byte(path, DEBUG_BUILD_SYMBOL).map(|b| b != 0)
+}
+
+/// The `u8` static `symbol` of the library at `path`, if it exports one.
+fn exported_byte(path: &Path, symbol: &str) -> Option<u8> {
     let library = RawLibrary::load_at(path).ok()?;
-    let name = format!("{PANIC_STRATEGY_SYMBOL}\0");
-    // SAFETY: the symbol is export_plugin!'s `static u8`; the pointer is read while `library`
-    // holds the mapping.
-    let raw = unsafe {
+    let name = format!("{symbol}\0");
+    // SAFETY: the symbols read here are export_plugin!'s `static u8`s; the pointer is read
+    // while `library` holds the mapping.
+    unsafe {
         let symbol = library.get::<*const u8>(name.as_bytes()).ok()?;
-        **symbol
-    };
-    Some(PanicStrategy::from_raw(raw))
+        Some(**symbol)
+    }
 }
 
 /// The checks `load` makes before mapping anything.

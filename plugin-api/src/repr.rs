@@ -461,7 +461,7 @@ impl Extraction {
             }
             if o.representation.kind() != kind {
                 problems.push(format!(
-                    "'{name}' is a {} but the tool declares {kind}",
+                    "'{name}' is a {} answer but the tool declares {kind}",
                     o.representation.kind()
                 ));
             }

@@ -53,17 +53,24 @@ pub fn check_library(path: &Path, config: &Value) -> Report {
 
 /// Runs the checks on a root module the caller has loaded already.
 pub fn check_module(module: PluginModRef, library: &Path, config: &Value) -> Report {
-    check_module_with(module, library, config, &mut |_| {})
+    check_module_with(module, library, Build::of(library), config, &mut |_| {})
 }
 
 /// Runs the checks on a [`Plugin`] type linked into this binary (a plugin crate's own tests,
 /// with `crate-type = ["cdylib", "rlib"]`). The load-time layout check does not apply.
 pub fn check_plugin<P: Plugin>(config: &Value) -> Report {
     let library = format!("in-process:{}", std::any::type_name::<P>());
-    check_module(
+    // A type linked in is built as this binary is.
+    let build = Build {
+        panic: None,
+        debug: Some(cfg!(debug_assertions)),
+    };
+    check_module_with(
         trex_plugin_api::export::root_module::<P>(),
         Path::new(&library),
+        build,
         config,
+        &mut |_| {},
     )
 }
 
@@ -75,7 +82,7 @@ pub(crate) fn check_library_with(
     on_check: &mut dyn FnMut(&CheckResult),
 ) -> Report {
     match trex_plugin_api::load(path) {
-        Ok(module) => check_module_with(module, path, config, on_check),
+        Ok(module) => check_module_with(module, path, Build::of(path), config, on_check),
         Err(e) => {
             let mut rec = Recorder::new(on_check);
             rec.record("loads", Status::Fail, e.to_string());
@@ -85,9 +92,26 @@ pub(crate) fn check_library_with(
     }
 }
 
+/// How the library under test says it was built (`None`: it does not say).
+struct Build {
+    panic: Option<PanicStrategy>,
+    debug: Option<bool>,
+}
+
+impl Build {
+    /// What the library file at `library` exports about its build.
+    fn of(library: &Path) -> Build {
+        Build {
+            panic: trex_plugin_api::panic_strategy(library),
+            debug: trex_plugin_api::debug_build(library),
+        }
+    }
+}
+
 fn check_module_with(
     module: PluginModRef,
     library: &Path,
+    build: Build,
     config: &Value,
     on_check: &mut dyn FnMut(&CheckResult),
 ) -> Report {
@@ -97,9 +121,7 @@ fn check_module_with(
         Status::Pass,
         format!("{} loaded ({})", library.display(), abi_version()),
     );
-    // A library file says how it was built; a type linked in unwinds as its test binary does.
-    let strategy = trex_plugin_api::panic_strategy(library);
-    let (tool, timing) = run_checks(&mut rec, module, strategy, config);
+    let (tool, timing) = run_checks(&mut rec, module, build, config);
     rec.into_report(
         tool.unwrap_or_else(|| library.display().to_string()),
         library,
@@ -168,7 +190,7 @@ fn skip(reason: impl Into<String>) -> Verdict {
 fn run_checks(
     rec: &mut Recorder<'_>,
     module: PluginModRef,
-    strategy: Option<PanicStrategy>,
+    build: Build,
     config: &Value,
 ) -> (Option<String>, Option<Timing>) {
     let manifest = (module.manifest())().into_result();
@@ -178,7 +200,7 @@ fn run_checks(
         .map(|m| m.name.to_string())
         .filter(|n| !n.trim().is_empty());
     rec.verdict("manifest", check_manifest(&manifest));
-    rec.verdict("panic guard", check_panic_guard(module, strategy));
+    rec.verdict("panic guard", check_panic_guard(module, build.panic));
     let Ok(manifest) = manifest else {
         rec.skip_rest("not run: the manifest is needed to know what to ask the tool");
         return (tool, None);
@@ -209,7 +231,7 @@ fn run_checks(
         Status::Pass,
         format!("opened with config {}", brief(&plugin_config)),
     );
-    let session = Session::new(manifest, tool_box, options);
+    let session = Session::new(manifest, tool_box, options, build.debug == Some(true));
     let timing = session.run(rec);
     (tool, timing)
 }
@@ -429,10 +451,12 @@ struct Session {
     /// The fixture cannot serve the tool's object ids (it declares `predefined_object_id` and
     /// the config names none).
     needs_object_ids: bool,
+    /// The library is a debug build: its times are not the ones the host will measure.
+    debug_build: bool,
 }
 
 impl Session {
-    fn new(manifest: Manifest, tool: ToolBox, options: Options) -> Self {
+    fn new(manifest: Manifest, tool: ToolBox, options: Options, debug_build: bool) -> Self {
         let names_objects = manifest
             .input_kinds()
             .into_iter()
@@ -461,6 +485,7 @@ impl Session {
                 .instruction
                 .unwrap_or_else(|| FIXTURE_INSTRUCTION.to_string()),
             needs_object_ids,
+            debug_build,
         }
     }
 
@@ -813,8 +838,14 @@ impl Session {
         let prior = prior
             .map(|p| format!(" (manifest prior {:.3} ms)", p * 1e3))
             .unwrap_or_default();
+        let debug = if self.debug_build {
+            "; a debug build: its calls are often tens of times slower than a release build's \
+             (the one the host should load and time), so build with --release to time it"
+        } else {
+            ""
+        };
         let reason = format!(
-            "p50 {:.3} ms, p95 {:.3} ms over {} calls{prior}",
+            "p50 {:.3} ms, p95 {:.3} ms over {} calls{prior}{debug}",
             timing.p50_s * 1e3,
             timing.p95_s * 1e3,
             timing.calls
@@ -871,6 +902,11 @@ fn refused(
         Err(e) if kinds.contains(&e.kind) => pass(format!("{what} was refused: {e}")),
         Err(e) => fail(format!(
             "{what} should be refused as {expected}, but the error was {e}"
+        )),
+        Ok(x) if x.objects.is_empty() => fail(format!(
+            "{what} should be refused as {expected}, but the tool answered with nothing: no \
+             objects and none reported missing (say why in Extraction::missing, or fail as \
+             {expected})"
         )),
         Ok(x) => fail(format!(
             "{what} should be refused as {expected}, but the tool {answered}: {}",

@@ -24,6 +24,13 @@ fn well_behaved_mode_passes_every_check() {
         timing.p50_s > 0.0 && timing.p50_s <= timing.p95_s,
         "{timing:?}"
     );
+    // The library is built in this test's profile, and a debug build's times say they are.
+    let timed = &report.check("timing").expect("timing checked").reason;
+    assert_eq!(
+        timed.contains("a debug build"),
+        cfg!(debug_assertions),
+        "{timed}"
+    );
 }
 
 #[test]
@@ -84,7 +91,7 @@ fn segfault_is_reported_with_the_signal() {
 #[test]
 fn wrong_kind_fails_output() {
     let report = run_fault("wrong_kind");
-    assert_failed(&report, "output", "is a pose but the tool declares points");
+    assert_failed(&report, "output", "is a pose answer but the tool declares points");
     assert_failed(
         &report,
         "output",
@@ -107,6 +114,48 @@ fn guessing_an_absent_object_fails() {
     assert_failed(&report, "absent object", "answered with a guess");
     assert_failed(&report, "absent object", "purple unicorn");
     // It guesses without depth too.
+    assert_eq!(
+        failed(&report),
+        ["absent object", "partial result", "no depth"],
+        "{}",
+        text(&report)
+    );
+}
+
+#[test]
+fn a_not_found_that_names_no_object_fails_partial_result_only() {
+    let report = run_fault("unnamed_not_found");
+    assert_failed(&report, "partial result", "without naming 'purple unicorn'");
+    // Alone, the absent object may be refused any way that says not found.
+    assert_eq!(failed(&report), ["partial result"], "{}", text(&report));
+}
+
+#[test]
+fn leaving_a_missing_object_out_without_a_word_fails() {
+    let report = run_fault("drop_missing");
+    assert_failed(&report, "absent object", "answered with nothing");
+    assert_failed(
+        &report,
+        "partial result",
+        "'purple unicorn' was asked for but is neither answered nor reported missing",
+    );
+    assert_eq!(
+        failed(&report),
+        ["absent object", "partial result", "no depth"],
+        "{}",
+        text(&report)
+    );
+}
+
+#[test]
+fn reporting_an_object_missing_twice_fails() {
+    let report = run_fault("missing_twice");
+    assert_failed(
+        &report,
+        "absent object",
+        "every object was reported missing, but 'purple unicorn' is reported missing twice",
+    );
+    assert_failed(&report, "partial result", "is reported missing twice");
     assert_eq!(
         failed(&report),
         ["absent object", "partial result", "no depth"],

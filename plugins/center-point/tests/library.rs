@@ -36,6 +36,11 @@ fn the_library_loads_and_answers_through_the_abi() {
         Some(trex_plugin_api::PanicStrategy::Unwind),
         "the workspace builds with the default panic = \"unwind\""
     );
+    assert_eq!(
+        trex_plugin_api::debug_build(&path),
+        Some(cfg!(debug_assertions)),
+        "the library is built in this test's profile"
+    );
     let panic = module.probe_panic_guard()()
         .into_result()
         .expect_err("the probe panics");

@@ -7,7 +7,9 @@
 //!
 //! * Extraction faults come from the `[config]` field `"fault"`: `panic`, `abort`,
 //!   `segfault`, `hang` (never returns), `wrong_kind`, `nan`, `guess`, `nondeterministic`,
-//!   `panic_open`.
+//!   `panic_open`, and three ways to get a missing object wrong: `unnamed_not_found` (the
+//!   request fails as not found without naming the object), `drop_missing` (the object is
+//!   left out of the answer without a word) and `missing_twice` (reported missing twice).
 //! * Manifest faults come from the environment variable `TREX_MISBEHAVE_MANIFEST`, because
 //!   `manifest()` sees no config: `unknown_input`, `bad_format`, `empty_summary`, `panic`,
 //!   `abort`, `segfault`.
@@ -15,7 +17,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use trex_plugin_api::{
-    Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Pose, Representation,
+    ErrorKind, Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Pose, Representation,
     RepresentationKind, Request, export_plugin,
 };
 
@@ -36,6 +38,9 @@ enum Fault {
     Nan,
     Guess,
     Nondeterministic,
+    UnnamedNotFound,
+    DropMissing,
+    MissingTwice,
 }
 
 impl Fault {
@@ -60,6 +65,9 @@ impl Fault {
             "nan" => Fault::Nan,
             "guess" => Fault::Guess,
             "nondeterministic" => Fault::Nondeterministic,
+            "unnamed_not_found" => Fault::UnnamedNotFound,
+            "drop_missing" => Fault::DropMissing,
+            "missing_twice" => Fault::MissingTwice,
             "panic_open" => panic!("misbehaving plugin: fault 'panic_open'"),
             other => return Err(PluginError::bad_input(format!("unknown fault '{other}'"))),
         })
@@ -147,6 +155,15 @@ impl Plugin for Misbehaving {
             let found = find(request, object);
             let point = match (self.fault, found) {
                 (Fault::Guess, Err(_)) => Point3::new(0.0, 0.0, 1.0),
+                (Fault::UnnamedNotFound, Err(e)) => {
+                    return Err(PluginError::new(ErrorKind::NotFound, e.message.to_string()));
+                }
+                (Fault::DropMissing, Err(_)) => continue,
+                (Fault::MissingTwice, Err(e)) => {
+                    result.push_missing(object, e.message.as_str());
+                    result.push_missing(object, e.message.as_str());
+                    continue;
+                }
                 (_, found) => found?,
             };
             result = result.with(object, self.represent(point, call));
