@@ -69,6 +69,18 @@ fn a_demo_recording_holds_what_the_robot_saw_planned_and_did() {
     );
     assert_eq!(rows["world/film"], poses);
     assert_eq!(rows["events"], report["events"].as_array().unwrap().len());
+    // Made as the run went, not at its end: perception and events were written before the
+    // last of the film, and the report after it.
+    let order = trex_host::recording::chunks(&rrd).unwrap();
+    let first = |what: &str| order.iter().position(|(e, _)| e.starts_with(what));
+    let last_still = order.iter().rposition(|(e, _)| e == "world/film").unwrap();
+    for what in ["world/reps/", "events"] {
+        assert!(
+            first(what).is_some_and(|i| i < last_still),
+            "{what} only after the last still: {order:?}"
+        );
+    }
+    assert!(first("report").is_some_and(|i| i > last_still), "{order:?}");
 
     // The official tooling (`pip install rerun-sdk`, the viewer's own CLI) reads the same file:
     // it verifies, and lists the same entities.
@@ -210,6 +222,70 @@ fn a_demo_sends_its_recording_to_a_listening_viewer() {
         received, written,
         "the viewer got other entities or rows than the file"
     );
+}
+
+/// The recording is made as the run goes: a still, a representation or an event reaches the
+/// sink when the run makes it (a connected viewer watches the arm move and sees what the
+/// robot perceives during the run), the report only when the run is finished.
+#[cfg(feature = "rerun")]
+#[test]
+fn what_the_run_makes_reaches_the_recording_as_it_is_made_and_the_report_at_the_end() {
+    use trex_host::closed_loop::LoopWatcher;
+    use trex_host::pipeline::{Event, RecordingSink};
+    use trex_host::recording::{End, Live, entities};
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("live.rrd");
+    let task = trex_host::tasks::load("stack-blocks").unwrap();
+    let frame = trex_host::pipeline::render_scene(&task.scene, None).unwrap();
+    let robot = trex_robot::Robot::ur5e();
+    let mut live = Live::open(&[RecordingSink::File(rrd.clone())], &frame).unwrap();
+    let mut watch = live.still_watcher(&robot);
+    let camera = trex_sim::render::Camera::look_at([1.0, 0.0, 1.0], [0.0; 3], 32, 24, 30.0, 30.0);
+    for (i, stage) in ["reach", "reach", "lift"].into_iter().enumerate() {
+        watch(&trex_sim::Still {
+            time_s: i as f64 * 0.1,
+            stage: stage.to_string(),
+            q: robot.home(),
+            camera,
+            rgb: vec![128; 32 * 24 * 3],
+        });
+    }
+    let seen = serde_json::json!({
+        "tool": "CenterPointExtractor",
+        "objects": {"red block": {"kind": "points", "points": [{"x": 0.5, "y": 0.0, "z": 0.1}]}}
+    });
+    live.result(0.15, &seen);
+    live.event(&Event {
+        time: 0.2,
+        stage: "lift".into(),
+        what: "lifted".into(),
+    });
+    live.flush().expect("flushed");
+    let so_far = entities(&rrd).expect("what was flushed reads back");
+    assert_eq!(so_far.get("world/film"), Some(&3), "{so_far:?}");
+    assert_eq!(so_far.get("world/robot/00"), Some(&3), "{so_far:?}");
+    assert_eq!(
+        so_far.get("stage"),
+        Some(&2),
+        "a line when the stage changes"
+    );
+    assert_eq!(so_far.get("world/reps/red block"), Some(&1), "{so_far:?}");
+    assert_eq!(so_far.get("events"), Some(&1), "{so_far:?}");
+    assert!(so_far.contains_key("world/camera/rgb"), "{so_far:?}");
+    assert!(
+        !so_far.contains_key("report"),
+        "the run's end before it ended: {so_far:?}"
+    );
+    let end = End {
+        trajectory: None,
+        tcp_path: &[],
+        report_json: "{}",
+    };
+    live.finish(&end).expect("finished");
+    let all = entities(&rrd).expect("the finished recording reads back");
+    assert_eq!(all.get("report"), Some(&1), "{all:?}");
+    assert_eq!(all.get("events"), Some(&1), "logged once: {all:?}");
+    assert_eq!(all.get("world/film"), Some(&3), "{all:?}");
 }
 
 #[cfg(not(feature = "rerun"))]

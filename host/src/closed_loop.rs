@@ -214,9 +214,22 @@ impl<'a> ClosedLoop<'a> {
 
     /// Runs `plan` on the cell: `robot` moves, `camera` looks.
     pub fn run(&self, plan: &Plan, robot: &mut dyn Robot, camera: &mut dyn Camera) -> LoopOutcome {
+        self.run_watched(plan, robot, camera, &mut ())
+    }
+
+    /// [`ClosedLoop::run`], telling `watcher` each extraction result and event as it is made
+    /// (the outcome has them all too).
+    pub fn run_watched(
+        &self,
+        plan: &Plan,
+        robot: &mut dyn Robot,
+        camera: &mut dyn Camera,
+        watcher: &mut dyn LoopWatcher,
+    ) -> LoopOutcome {
         let mut run = Run {
             lp: self,
             plan,
+            watcher,
             out: LoopOutcome::default(),
             state: RobotState::new(&robot.state().q, &Reps::default()),
             ticks: Ticks::default(),
@@ -238,6 +251,23 @@ impl<'a> ClosedLoop<'a> {
         out
     }
 }
+
+/// Told what the loop learns as it learns it (a live recording's feed). Each method's default
+/// ignores it.
+pub trait LoopWatcher {
+    /// An extraction result (`extract --json` form), made at `time_s` on the robot's clock.
+    fn result(&mut self, time_s: f64, result: &Value) {
+        let _ = (time_s, result);
+    }
+
+    /// An event (a detection, a recovery, a gripper event), as it happens.
+    fn event(&mut self, event: &Event) {
+        let _ = event;
+    }
+}
+
+/// Watches nothing.
+impl LoopWatcher for () {}
 
 /// Wall-clock samples, summarised into [`LoopStats`].
 #[derive(Default)]
@@ -326,6 +356,7 @@ fn decides_only(stage: &Stage) -> bool {
 struct Run<'r, 'a> {
     lp: &'r ClosedLoop<'a>,
     plan: &'r Plan,
+    watcher: &'r mut dyn LoopWatcher,
     out: LoopOutcome,
     state: RobotState,
     ticks: Ticks,
@@ -341,11 +372,13 @@ struct Run<'r, 'a> {
 
 impl Run<'_, '_> {
     fn event(&mut self, time_s: f64, stage: &str, what: impl Into<String>) {
-        self.out.events.push(Event {
+        let event = Event {
             time: time_s,
             stage: stage.to_string(),
             what: what.into(),
-        });
+        };
+        self.watcher.event(&event);
+        self.out.events.push(event);
     }
 
     fn notices(&mut self, stage: &str, notices: Vec<Notice>) {
@@ -714,6 +747,9 @@ impl Run<'_, '_> {
                     self.made_by.insert(object.clone(), tool.to_string());
                 }
             }
+        }
+        for result in &results {
+            self.watcher.result(now, result);
         }
         self.out
             .representation_times

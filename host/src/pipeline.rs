@@ -7,8 +7,10 @@
 //! (extraction, solver, execution) and why. Errors are for bad input (an unreadable plan,
 //! a scene that names a missing file).
 
-use crate::closed_loop::{ClosedLoop, LoopOptions, LoopStats};
+use crate::closed_loop::{ClosedLoop, LoopOptions, LoopStats, LoopWatcher};
 use crate::planner::Planner;
+#[cfg(feature = "rerun")]
+use crate::recording::Live;
 use crate::registry::{Granularity, Registry};
 use crate::solve::{SolveSetup, collision_world};
 use serde::Serialize;
@@ -283,6 +285,24 @@ impl std::fmt::Display for RecordingSink {
     }
 }
 
+/// Stands in for the recording in a host built without the `rerun` feature, where `--rerun`
+/// is refused before the run.
+#[cfg(not(feature = "rerun"))]
+struct Live;
+
+#[cfg(not(feature = "rerun"))]
+impl LoopWatcher for Live {}
+
+/// Tells `watcher` of extraction results made before anything moved (time 0).
+fn tell_results(watcher: &mut dyn LoopWatcher, results: &[Value]) {
+    results.iter().for_each(|r| watcher.result(0.0, r));
+}
+
+/// Tells `watcher` of `events`, which the run has just added to its report.
+fn tell_events(watcher: &mut dyn LoopWatcher, events: &[Event]) {
+    events.iter().for_each(|e| watcher.event(e));
+}
+
 /// The intermediate products of a run, kept to write them out.
 struct Products {
     frame: Frame,
@@ -389,23 +409,33 @@ impl Pipeline<'_> {
             start.clone(),
             seed.unwrap_or(0) ^ 0x5eed_c10c,
         );
-        // The recording animates the arm along the stills too.
+        // The recording animates the arm along the stills too, as they are taken.
         if self.animate || !self.recordings.is_empty() {
             cell.film(crate::film::FPS, crate::film::SCALE);
         }
+        let mut recording = self.start_recording(&robot, &products.frame, Some(&cell))?;
+        // What the run learns goes to the recording as it is learnt.
+        let mut unrecorded = ();
+        let watcher: &mut dyn LoopWatcher = match recording.as_mut() {
+            Some(live) => live,
+            None => &mut unrecorded,
+        };
         let mut representation_times = Vec::new();
         let executed = match &self.execution {
             Execution::OpenLoop => {
                 let planned =
                     self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
+                tell_results(watcher, &products.representations);
                 match (planned, products.trajectory.as_ref()) {
                     (true, Some(trajectory)) => {
                         let plan = products.plan.clone();
+                        let since = report.events.len();
                         self.schedule_disturbance(&cell, &scene, plan.as_ref(), seed, &mut report);
                         let followed = trex_cell::follow(&mut cell.robot(), trajectory);
                         report
                             .events
                             .extend(followed.events.into_iter().map(Event::from));
+                        tell_events(watcher, &report.events[since..]);
                         true
                     }
                     _ => false,
@@ -417,11 +447,18 @@ impl Pipeline<'_> {
                 let plan_s = planning.elapsed().as_secs_f64();
                 match plan {
                     Some(plan) => {
+                        let since = report.events.len();
                         self.schedule_disturbance(&cell, &scene, Some(&plan), seed, &mut report);
+                        tell_events(watcher, &report.events[since..]);
                         let executor =
                             ClosedLoop::new(self.registry, &robot, &self.solver, options.clone())
                                 .map_err(PipelineError::Solver)?;
-                        let outcome = executor.run(&plan, &mut cell.robot(), &mut cell.camera());
+                        let outcome = executor.run_watched(
+                            &plan,
+                            &mut cell.robot(),
+                            &mut cell.camera(),
+                            watcher,
+                        );
                         report.extractions = outcome.extractions;
                         report.stages = outcome.stages;
                         report.events.extend(outcome.events);
@@ -441,11 +478,13 @@ impl Pipeline<'_> {
         };
         if executed {
             let settling = cell.settle(self.settle_s);
+            let since = report.events.len();
             report.events.extend(settling.into_iter().map(|n| Event {
                 time: n.time_s,
                 stage: "settle".into(),
                 what: n.what,
             }));
+            tell_events(watcher, &report.events[since..]);
             report.times.execution_sim_s = cell.time_s();
             let trace = cell.trace();
             report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();
@@ -476,7 +515,7 @@ impl Pipeline<'_> {
         if let Some(out) = out {
             write_products(out, &report, &products)?;
         }
-        self.record(&robot, &report, &products, &representation_times, &stills)?;
+        self.finish_recording(recording, &report, &products)?;
         Ok(report)
     }
 
@@ -503,47 +542,64 @@ impl Pipeline<'_> {
         Ok(())
     }
 
-    /// Writes the Rerun recording, if asked for.
+    /// Opens the Rerun recording, if asked for, with the first frame, and has the simulated
+    /// `cell`, if there is one, feed it each still as it is taken (a connected viewer watches
+    /// the run as it goes).
     #[cfg(feature = "rerun")]
-    fn record(
+    fn start_recording(
         &self,
         robot: &Robot,
-        report: &Report,
-        products: &Products,
-        result_times: &[f64],
-        stills: &[trex_sim::Still],
-    ) -> Result<(), PipelineError> {
+        frame: &Frame,
+        cell: Option<&SimCell>,
+    ) -> Result<Option<Live>, PipelineError> {
         if self.recordings.is_empty() {
-            return Ok(());
+            return Ok(None);
         }
-        // Plain data with string keys: serialising it cannot fail.
-        let report_json = serde_json::to_string_pretty(report).unwrap_or_default();
-        let run = crate::recording::Run {
-            frame: &products.frame,
-            results: &products.representations,
-            result_times,
-            trajectory: products.trajectory.as_ref(),
-            tcp_path: &products.tcp_path,
-            stills,
-            robot,
-            events: &report.events,
-            report_json: &report_json,
-        };
-        for sink in &self.recordings {
-            crate::recording::write(sink, &run).map_err(PipelineError::Recording)?;
+        let live = Live::open(&self.recordings, frame).map_err(PipelineError::Recording)?;
+        if let Some(cell) = cell {
+            cell.watch_stills(live.still_watcher(robot));
         }
-        Ok(())
+        Ok(Some(live))
     }
 
-    /// Nothing to write: `check_recording` refused `--rerun` when the run started.
+    /// Nothing to record: `check_recording` refused `--rerun` when the run started.
     #[cfg(not(feature = "rerun"))]
-    fn record(
+    fn start_recording(
         &self,
         _: &Robot,
+        _: &Frame,
+        _: Option<&SimCell>,
+    ) -> Result<Option<Live>, PipelineError> {
+        Ok(None)
+    }
+
+    /// Records what the run leaves — the plan as executed, the report — and flushes.
+    #[cfg(feature = "rerun")]
+    fn finish_recording(
+        &self,
+        recording: Option<Live>,
+        report: &Report,
+        products: &Products,
+    ) -> Result<(), PipelineError> {
+        let Some(live) = recording else {
+            return Ok(());
+        };
+        // Plain data with string keys: serialising it cannot fail.
+        let report_json = serde_json::to_string_pretty(report).unwrap_or_default();
+        let end = crate::recording::End {
+            trajectory: products.trajectory.as_ref(),
+            tcp_path: &products.tcp_path,
+            report_json: &report_json,
+        };
+        live.finish(&end).map_err(PipelineError::Recording)
+    }
+
+    #[cfg(not(feature = "rerun"))]
+    fn finish_recording(
+        &self,
+        _: Option<Live>,
         _: &Report,
         _: &Products,
-        _: &[f64],
-        _: &[trex_sim::Still],
     ) -> Result<(), PipelineError> {
         Ok(())
     }
@@ -593,10 +649,14 @@ impl Pipeline<'_> {
         let robot = Robot::ur5e();
         let start = robot.home();
         let mut report = self.report("frame", String::new(), None);
+        let mut recording = self.start_recording(&robot, &frame, None)?;
         let mut products = Products::of(frame);
         // With no execution there is nothing to check: a dry run succeeds when it plans.
         report.success =
             self.plan_and_solve(&robot, &start, planner, &mut report, &mut products)?;
+        if let Some(live) = recording.as_mut() {
+            tell_results(live, &products.representations);
+        }
         if let Some(t) = &products.trajectory {
             products.tcp_path = crate::film::tcp_path(&robot, t);
         }
@@ -605,7 +665,7 @@ impl Pipeline<'_> {
             write_products(out, &report, &products)?;
         }
         // Nothing moved: the frame, the representations and the plan.
-        self.record(&robot, &report, &products, &[], &[])?;
+        self.finish_recording(recording, &report, &products)?;
         Ok(report)
     }
 

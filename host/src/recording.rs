@@ -16,7 +16,14 @@
 //! | `world/film` | the scene camera's stills (the arm and hand drawn), as the animation |
 //! | `stage`, `events` | the stage running, and every event, as text logs on the timeline |
 //! | `report` | report.json |
+//!
+//! The recording is made as the run goes ([`Live`]): the frame when the run starts; each still
+//! (the arm, the scene camera's picture, the stage) as the simulator takes it, and each
+//! representation and event as the run makes it, so that a viewer connected with
+//! `--rerun-connect` watches the execution while it happens; the executed plan and the report
+//! when the run ends.
 
+use crate::closed_loop::LoopWatcher;
 use crate::pipeline::{Event, RecordingSink};
 use parry3d_f64::shape::ShapeType;
 use rerun::{
@@ -25,7 +32,9 @@ use rerun::{
     TextDocument, TextLog, Transform3D, TransformAxes3D, ViewCoordinates,
 };
 use serde_json::Value;
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::Duration;
 use trex_frame::Frame;
 use trex_geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
@@ -37,24 +46,12 @@ use trex_trajectory::PlanTrajectory;
 /// The timeline every entity is logged on.
 pub const TIMELINE: &str = "sim_time";
 
-/// What a run leaves to record.
-pub struct Run<'a> {
-    /// The frame the plan was made on (the first one).
-    pub frame: &'a Frame,
-    /// Extraction results (`extract --json` form), in the order made.
-    pub results: &'a [Value],
-    /// When each was made (simulated seconds; missing: at the start).
-    pub result_times: &'a [f64],
+/// What a run leaves to record when it ends.
+pub struct End<'a> {
     /// The stages as executed.
     pub trajectory: Option<&'a PlanTrajectory>,
     /// The TCP's path along them.
     pub tcp_path: &'a [Point3<f64>],
-    /// The scene camera's stills of the execution, with the joints of each.
-    pub stills: &'a [Still],
-    /// The arm.
-    pub robot: &'a Robot,
-    /// The report's events.
-    pub events: &'a [Event],
     /// report.json.
     pub report_json: &'a str,
 }
@@ -94,29 +91,147 @@ pub fn check_url(url: &str) -> Result<(), String> {
     }
 }
 
-/// Sends the recording of `run` to `sink`: an .rrd file (replaced if it exists), or a viewer,
-/// which must take it all within [`CONNECT_TIMEOUT`].
-pub fn write(sink: &RecordingSink, run: &Run<'_>) -> Result<(), RecordingError> {
-    let fail = |e: Box<dyn std::error::Error + Send + Sync>| RecordingError::Stream {
+/// A recording being made while a run goes, to every sink at once.
+///
+/// It is a [`LoopWatcher`]: told each extraction result and event as the run makes it, it logs
+/// them at their time on [`TIMELINE`].
+pub struct Live {
+    sinks: Sinks,
+}
+
+/// Every sink's stream, and the first failure to log to one (a watcher cannot return it:
+/// [`Live::finish`] reports it). Shared with the still watcher.
+#[derive(Clone)]
+struct Sinks {
+    streams: Vec<(RecordingSink, RecordingStream)>,
+    failure: Rc<RefCell<Option<RecordingError>>>,
+}
+
+impl Sinks {
+    /// Logs with `log` to every sink, keeping the first failure.
+    fn log_each(&self, log: impl Fn(&RecordingStream) -> rerun::RecordingStreamResult<()>) {
+        for (sink, rec) in &self.streams {
+            if let Err(e) = log(rec)
+                && self.failure.borrow().is_none()
+            {
+                *self.failure.borrow_mut() = Some(stream_error(sink, e.into()));
+            }
+        }
+    }
+}
+
+impl Live {
+    /// Opens every sink — an .rrd file (replaced if it exists) or a viewer — and records the
+    /// world's axes and `frame`, the one the plan is made on.
+    pub fn open(sinks: &[RecordingSink], frame: &Frame) -> Result<Live, RecordingError> {
+        let mut streams = Vec::with_capacity(sinks.len());
+        for sink in sinks {
+            let builder = RecordingStreamBuilder::new("trex");
+            let rec = match sink {
+                RecordingSink::File(path) => builder.save(path),
+                RecordingSink::Connect(url) => builder.connect_grpc_opts(url.as_str()),
+            }
+            .map_err(|e| stream_error(sink, e.into()))?;
+            log_start(&rec, frame).map_err(|e| stream_error(sink, e.into()))?;
+            streams.push((sink.clone(), rec));
+        }
+        Ok(Live {
+            sinks: Sinks {
+                streams,
+                failure: Rc::new(RefCell::new(None)),
+            },
+        })
+    }
+
+    /// What the simulator calls with each still as it takes it
+    /// ([`trex_sim::cell::SimCell::watch_stills`]): the arm at the still's joints, the picture
+    /// and the stage, logged to every sink at the still's time.
+    pub fn still_watcher(&self, robot: &Robot) -> trex_sim::StillWatcher {
+        let sinks = self.sinks.clone();
+        let robot = robot.clone();
+        let mut stage: Option<String> = None;
+        Box::new(move |still: &Still| {
+            let new_stage = stage.as_ref() != Some(&still.stage);
+            sinks.log_each(|rec| log_still(rec, &robot, still, new_stage));
+            if new_stage {
+                stage = Some(still.stage.clone());
+            }
+        })
+    }
+
+    /// Waits until every sink has taken what was logged so far (a viewer within
+    /// [`CONNECT_TIMEOUT`]).
+    pub fn flush(&self) -> Result<(), RecordingError> {
+        for (sink, rec) in &self.sinks.streams {
+            let timeout = match sink {
+                RecordingSink::File(_) => Duration::MAX,
+                RecordingSink::Connect(_) => CONNECT_TIMEOUT,
+            };
+            rec.flush_with_timeout(timeout)
+                .map_err(|e| stream_error(sink, e.into()))?;
+        }
+        Ok(())
+    }
+
+    /// Records what the run leaves (`end`) and flushes every sink, then reports the first
+    /// thing that could not be logged, during the run or now, if something could not.
+    pub fn finish(self, end: &End<'_>) -> Result<(), RecordingError> {
+        self.sinks.log_each(|rec| log_end(rec, end));
+        let flushed = self.flush();
+        match self.sinks.failure.borrow_mut().take() {
+            Some(e) => Err(e),
+            None => flushed,
+        }
+    }
+}
+
+impl LoopWatcher for Live {
+    fn result(&mut self, time_s: f64, result: &Value) {
+        self.sinks.log_each(|rec| {
+            rec.set_duration_secs(TIMELINE, time_s);
+            log_representations(rec, result)
+        });
+    }
+
+    fn event(&mut self, event: &Event) {
+        let text = if event.stage.is_empty() {
+            event.what.clone()
+        } else {
+            format!("{}: {}", event.stage, event.what)
+        };
+        self.sinks.log_each(|rec| {
+            rec.set_duration_secs(TIMELINE, event.time);
+            rec.log("events", &TextLog::new(text.clone()))
+        });
+    }
+}
+
+fn stream_error(
+    sink: &RecordingSink,
+    source: Box<dyn std::error::Error + Send + Sync>,
+) -> RecordingError {
+    RecordingError::Stream {
         sink: sink.clone(),
-        source: e,
-    };
-    let builder = RecordingStreamBuilder::new("trex");
-    let (rec, timeout) = match sink {
-        RecordingSink::File(path) => (builder.save(path), Duration::MAX),
-        RecordingSink::Connect(url) => (builder.connect_grpc_opts(url.as_str()), CONNECT_TIMEOUT),
-    };
-    let rec = rec.map_err(|e| fail(e.into()))?;
-    log_run(&rec, run).map_err(|e| fail(e.into()))?;
-    rec.flush_with_timeout(timeout)
-        .map_err(|e| fail(e.into()))?;
-    Ok(())
+        source,
+    }
 }
 
 /// What the recording at `path` holds, read back with the SDK's own decoder: every entity
 /// path (as logged: `world/reps/red block`) and how many rows were logged to it (a row is one
 /// `log` call's data at one time). The SDK's own entities (`__properties`) are left out.
 pub fn entities(path: &Path) -> Result<std::collections::BTreeMap<String, usize>, RecordingError> {
+    let mut rows = std::collections::BTreeMap::new();
+    for (entity, n) in chunks(path)? {
+        *rows.entry(entity).or_insert(0) += n;
+    }
+    Ok(rows)
+}
+
+/// The recording at `path` chunk by chunk, in the order the chunks were written: each one's
+/// entity path and rows (the SDK batches a stream's rows into chunks as it sends them, so a
+/// live recording's chunks interleave in the order the run made them). The SDK's own
+/// entities are left out.
+pub fn chunks(path: &Path) -> Result<Vec<(String, usize)>, RecordingError> {
     let fail = |e: Box<dyn std::error::Error + Send + Sync>| RecordingError::Read {
         path: path.to_path_buf(),
         source: e,
@@ -124,7 +239,7 @@ pub fn entities(path: &Path) -> Result<std::collections::BTreeMap<String, usize>
     let file = std::fs::File::open(path).map_err(|e| fail(e.into()))?;
     let messages = re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
         .map_err(|e| fail(e.into()))?;
-    let mut rows = std::collections::BTreeMap::new();
+    let mut chunks = Vec::new();
     for message in messages {
         if let re_log_types::LogMsg::ArrowMsg(_, arrow) = message.map_err(|e| fail(e.into()))? {
             let chunk = re_chunk::Chunk::from_arrow_msg(&arrow).map_err(|e| fail(e.into()))?;
@@ -136,36 +251,26 @@ pub fn entities(path: &Path) -> Result<std::collections::BTreeMap<String, usize>
             if entity.first().is_some_and(|p| p.starts_with("__")) {
                 continue;
             }
-            *rows.entry(entity.join("/")).or_insert(0) += chunk.num_rows();
+            chunks.push((entity.join("/"), chunk.num_rows()));
         }
     }
-    Ok(rows)
+    Ok(chunks)
 }
 
-fn log_run(rec: &RecordingStream, run: &Run<'_>) -> rerun::RecordingStreamResult<()> {
+/// What is known when the run starts: the world's axes and the first frame.
+fn log_start(rec: &RecordingStream, frame: &Frame) -> rerun::RecordingStreamResult<()> {
     rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
+    rec.set_duration_secs(TIMELINE, 0.0);
+    log_frame(rec, frame)
+}
+
+/// What the run leaves: the report and the plan as executed.
+fn log_end(rec: &RecordingStream, end: &End<'_>) -> rerun::RecordingStreamResult<()> {
     rec.log_static(
         "report",
-        &TextDocument::new(run.report_json).with_media_type(rerun::MediaType::plain_text()),
+        &TextDocument::new(end.report_json).with_media_type(rerun::MediaType::plain_text()),
     )?;
-    rec.set_duration_secs(TIMELINE, 0.0);
-    log_frame(rec, run.frame)?;
-    log_plan(rec, run.trajectory, run.tcp_path)?;
-    for (i, result) in run.results.iter().enumerate() {
-        rec.set_duration_secs(TIMELINE, run.result_times.get(i).copied().unwrap_or(0.0));
-        log_representations(rec, result)?;
-    }
-    log_execution(rec, run.robot, run.stills)?;
-    for event in run.events {
-        rec.set_duration_secs(TIMELINE, event.time);
-        let text = if event.stage.is_empty() {
-            event.what.clone()
-        } else {
-            format!("{}: {}", event.stage, event.what)
-        };
-        rec.log("events", &TextLog::new(text))?;
-    }
-    Ok(())
+    log_plan(rec, end.trajectory, end.tcp_path)
 }
 
 /// The camera, its colour and depth images, and the depth as a coloured point cloud.
@@ -315,39 +420,35 @@ fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::Recordin
     Ok(())
 }
 
-/// The arm along the executed joints (one pose per still), the stills themselves, and the
-/// stage running at each.
-fn log_execution(
+/// One still: the stage when it changed (`new_stage`), the arm at the still's joints, and the
+/// scene camera's picture.
+fn log_still(
     rec: &RecordingStream,
     robot: &Robot,
-    stills: &[Still],
+    still: &Still,
+    new_stage: bool,
 ) -> rerun::RecordingStreamResult<()> {
-    let mut stage = None;
-    for still in stills {
-        rec.set_duration_secs(TIMELINE, still.time_s);
-        if stage != Some(&still.stage) {
-            stage = Some(&still.stage);
-            rec.log("stage", &TextLog::new(still.stage.clone()))?;
-        }
-        if still.q.len() == robot.dof() {
-            let parts = trex_render::arm::parts(
-                robot,
-                &Isometry3::identity(),
-                &still.q,
-                trex_render::arm::Shapes::All {
-                    gripper_opening_m: None,
-                },
-                0.0,
-                trex_render::arm::LINK_COLOR,
-            );
-            for (n, part) in parts.iter().enumerate() {
-                log_shape(rec, &format!("world/robot/{n:02}"), part)?;
-            }
-        }
-        let size = [still.camera.width, still.camera.height];
-        rec.log("world/film", &Image::from_rgb24(still.rgb.clone(), size))?;
+    rec.set_duration_secs(TIMELINE, still.time_s);
+    if new_stage {
+        rec.log("stage", &TextLog::new(still.stage.clone()))?;
     }
-    Ok(())
+    if still.q.len() == robot.dof() {
+        let parts = trex_render::arm::parts(
+            robot,
+            &Isometry3::identity(),
+            &still.q,
+            trex_render::arm::Shapes::All {
+                gripper_opening_m: None,
+            },
+            0.0,
+            trex_render::arm::LINK_COLOR,
+        );
+        for (n, part) in parts.iter().enumerate() {
+            log_shape(rec, &format!("world/robot/{n:02}"), part)?;
+        }
+    }
+    let size = [still.camera.width, still.camera.height];
+    rec.log("world/film", &Image::from_rgb24(still.rgb.clone(), size))
 }
 
 /// One drawable as the Rerun primitive of its shape (boxes, cylinders, capsules, balls).

@@ -45,7 +45,12 @@ struct Film {
     every: usize,
     camera: Camera,
     stills: Vec<Still>,
+    /// Shown each still as it is taken ([`SimCell::watch_stills`]).
+    watcher: Option<StillWatcher>,
 }
+
+/// What [`SimCell::watch_stills`] calls with each still as it is taken.
+pub type StillWatcher = Box<dyn FnMut(&Still)>;
 
 /// One picture of the run as the scene's camera saw it (arm and hand included, no depth
 /// noise), for an animation.
@@ -182,8 +187,19 @@ impl SimCell {
             every,
             camera,
             stills: Vec::new(),
+            watcher: None,
         });
         inner.still();
+    }
+
+    /// Calls `watcher` with the stills taken so far, then with every later one as it is taken
+    /// (a live viewer's feed); the stills are kept for [`SimCell::take_stills`] too. Does
+    /// nothing unless filming.
+    pub fn watch_stills(&self, mut watcher: StillWatcher) {
+        if let Some(film) = self.inner.borrow_mut().film.as_mut() {
+            film.stills.iter().for_each(&mut watcher);
+            film.watcher = Some(watcher);
+        }
     }
 
     /// The stills recorded since [`SimCell::film`], in time order (and the recording stops).
@@ -262,6 +278,9 @@ impl Inner {
             camera: film.camera,
             rgb: frame.rgb,
         });
+        if let (Some(watcher), Some(still)) = (film.watcher.as_mut(), film.stills.last()) {
+            watcher(still);
+        }
     }
 
     fn step(&mut self, q: &[f64]) -> Vec<Notice> {

@@ -19,7 +19,7 @@ pub mod render;
 pub mod scene;
 pub mod world;
 
-pub use cell::Still;
+pub use cell::{Still, StillWatcher};
 pub use check::{Check, Snapshot, Verdict};
 pub use scene::{Scene, SceneError};
 pub use world::World;

@@ -91,7 +91,11 @@ fn segfault_is_reported_with_the_signal() {
 #[test]
 fn wrong_kind_fails_output() {
     let report = run_fault("wrong_kind");
-    assert_failed(&report, "output", "is a pose answer but the tool declares points");
+    assert_failed(
+        &report,
+        "output",
+        "is a pose answer but the tool declares points",
+    );
     assert_failed(
         &report,
         "output",

@@ -33,7 +33,7 @@ pub struct FilmArgs {
     /// FILE.rrd`. Needs a host built with `--features rerun`.
     #[arg(long, value_name = "FILE.rrd")]
     rerun: Option<std::path::PathBuf>,
-    /// Send the same recording, when the run ends, to a running Rerun viewer at its gRPC
+    /// Stream the same recording, as the run goes, to a running Rerun viewer at its gRPC
     /// address, e.g. rerun+http://127.0.0.1:9876/proxy (what `rerun` listens on by default).
     /// Needs a host built with `--features rerun`.
     #[arg(long, value_name = "URL")]

@@ -17,8 +17,8 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use trex_plugin_api::{
-    ErrorKind, Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Pose, Representation,
-    RepresentationKind, Request, export_plugin,
+    ErrorKind, Extraction, Host, InputKind, Manifest, Plugin, PluginError, Point3, Pose,
+    Representation, RepresentationKind, Request, export_plugin,
 };
 
 /// The environment variable that picks a manifest fault.
