@@ -164,6 +164,7 @@ fn a_demo_sends_its_recording_to_a_listening_viewer() {
         .port();
     let url = format!("rerun+http://127.0.0.1:{port}/proxy");
     let file = tmp.path().join("file.rrd");
+    // A viewer that is not there fails the run before it starts, writing nothing.
     let nobody = demo(
         "nobody",
         &["--rerun", file.to_str().unwrap(), "--rerun-connect", &url],
@@ -174,8 +175,8 @@ fn a_demo_sends_its_recording_to_a_listening_viewer() {
         "{}",
         stderr(&nobody)
     );
-    assert!(tmp.path().join("nobody/report.json").is_file());
-    let written = trex_host::recording::entities(&file).expect("the file was written first");
+    assert!(!tmp.path().join("nobody/report.json").exists());
+    assert!(!file.exists());
 
     let Some(rerun) = std::env::var_os("TREX_RERUN_CLI") else {
         eprintln!("TREX_RERUN_CLI is not set: not sending the recording to the official rerun CLI");
@@ -203,7 +204,12 @@ fn a_demo_sends_its_recording_to_a_listening_viewer() {
         );
         std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    let sent = demo("sent", &["--rerun-connect", &url]);
+    let sent = demo(
+        "sent",
+        &["--rerun", file.to_str().unwrap(), "--rerun-connect", &url],
+    );
+    assert!(sent.status.success(), "{}", stderr(&sent));
+    let written = trex_host::recording::entities(&file).expect("the file was written");
     // The viewer writes what it receives as it comes and has no end of its own: wait (a
     // bounded time) for the last of it to reach the file.
     let waited = std::time::Instant::now();
@@ -216,7 +222,6 @@ fn a_demo_sends_its_recording_to_a_listening_viewer() {
     };
     let _ = viewer.kill();
     let _ = viewer.wait();
-    assert!(sent.status.success(), "{}", stderr(&sent));
     let received = received.expect("rerun --save wrote an .rrd");
     assert_eq!(
         received, written,

@@ -123,7 +123,14 @@ impl Sinks {
 impl Live {
     /// Opens every sink — an .rrd file (replaced if it exists) or a viewer — and records the
     /// world's axes and `frame`, the one the plan is made on.
+    /// A viewer that does not accept a connection within [`REACH_TIMEOUT`] fails it before
+    /// anything is opened (the SDK would buffer a live run for a viewer that is not there).
     pub fn open(sinks: &[RecordingSink], frame: &Frame) -> Result<Live, RecordingError> {
+        for sink in sinks {
+            if let RecordingSink::Connect(url) = sink {
+                reach(url).map_err(|e| stream_error(sink, e))?;
+            }
+        }
         let mut streams = Vec::with_capacity(sinks.len());
         for sink in sinks {
             let builder = RecordingStreamBuilder::new("trex");
@@ -167,8 +174,15 @@ impl Live {
                 RecordingSink::File(_) => Duration::MAX,
                 RecordingSink::Connect(_) => CONNECT_TIMEOUT,
             };
-            rec.flush_with_timeout(timeout)
-                .map_err(|e| stream_error(sink, e.into()))?;
+            if let Err(e) = rec.flush_with_timeout(timeout) {
+                if let RecordingSink::Connect(_) = sink {
+                    // The SDK's gRPC client, dropped, waits without end to send what a viewer
+                    // that went away never took: this stream is never dropped (the process
+                    // is about to report the failure and exit).
+                    std::mem::forget(rec.clone());
+                }
+                return Err(stream_error(sink, e.into()));
+            }
         }
         Ok(())
     }
@@ -204,6 +218,31 @@ impl LoopWatcher for Live {
             rec.log("events", &TextLog::new(text.clone()))
         });
     }
+}
+
+/// How long a viewer may take to accept a TCP connection when the run starts.
+pub const REACH_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// Whether the viewer at `url` (a proxy URL, [`check_url`]) accepts a TCP connection.
+fn reach(url: &str) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
+    use rerun::external::re_uri::RedapUri;
+    use std::net::ToSocketAddrs;
+    let RedapUri::Proxy(proxy) = url.parse::<RedapUri>()? else {
+        return Err("not a proxy URL".into());
+    };
+    let origin = &proxy.origin;
+    let host = origin.host.to_string();
+    let mut last = None;
+    for addr in (host.trim_matches(['[', ']']), origin.port).to_socket_addrs()? {
+        match std::net::TcpStream::connect_timeout(&addr, REACH_TIMEOUT) {
+            Ok(_) => return Ok(()),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(match last {
+        Some(e) => format!("cannot connect: {e}").into(),
+        None => format!("{host} has no address").into(),
+    })
 }
 
 fn stream_error(
