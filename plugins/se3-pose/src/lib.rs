@@ -26,7 +26,9 @@
 //!    `free_space_margin_m` beyond them). The score is fitness × (1 − violations); the best
 //!    candidate wins, and a best score below `min_score` is `not found` — a wrong model, a
 //!    wrong segment or a view too partial to pin the pose — rather than a wrong pose.
-//!    Refinement stops at the first candidate scoring 0.97 or more.
+//!    Refinement stops at the first candidate scoring 0.97 or more; the winner's three
+//!    half-turns about the model's principal axes are then refined and judged too, since a
+//!    nearly symmetric object fitted back to front can score that high.
 //!
 //! For a symmetric object (a cube), any of its symmetric poses may be returned.
 
@@ -336,16 +338,29 @@ impl Se3Pose {
             tolerance: 1e-5,
             ..IcpParams::default()
         };
-        let mut best: Option<Estimate> = None;
-        for init in shortlist.into_iter().take(self.refine_candidates) {
+        let refine = |init| {
             let r = icp::icp(model, scene, init, &refine_params);
-            let estimate = self.judge(request, model, scene, r.pose);
-            // The first of equal scores wins: deterministic.
+            self.judge(request, model, scene, r.pose)
+        };
+        let mut best: Option<Estimate> = None;
+        // The first of equal scores wins: deterministic.
+        let keep = |best: &mut Option<Estimate>, estimate: Estimate| {
             if best.as_ref().is_none_or(|b| estimate.score > b.score) {
-                best = Some(estimate);
+                *best = Some(estimate);
             }
+        };
+        for init in shortlist.into_iter().take(self.refine_candidates) {
+            keep(&mut best, refine(init));
             if best.as_ref().is_some_and(|b| b.score >= EARLY_ACCEPT_SCORE) {
                 break;
+            }
+        }
+        // The winner's half-turned twins, refined and judged the same way: a toy fitted
+        // back to front explains all but its snout's points, which the coarse ranking on a
+        // few points cannot see, so even a high score is not proof against them.
+        if let Some(winner) = best.as_ref().map(|b| b.pose) {
+            for twin in icp::half_turns(model, &winner) {
+                keep(&mut best, refine(twin));
             }
         }
         best

@@ -218,3 +218,71 @@ fn unknown_ids_and_absent_objects_are_refused() {
     let e = run(&tool, &frame, &["cyan bracket"]).expect_err("not in the blocks scene");
     assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
 }
+
+/// The bundled plush toy (host/tasks/scenes/plush-toys-upright.toml) lying on its left side:
+/// body, head and a 2 cm snout, the only part that tells its front from its back. Parts are
+/// (centre, size) in the lying toy's frame (x its facing, y from head to feet, z up).
+const LYING_TOY: [([f64; 3], [f64; 3]); 3] = [
+    ([0.0, 0.02, 0.0], [0.05, 0.065, 0.07]),
+    ([0.0, -0.0325, 0.0], [0.035, 0.04, 0.045]),
+    ([0.0275, -0.0275, 0.0], [0.02, 0.02, 0.025]),
+];
+
+/// Headings at which the toy may be refused (seen nearly end-on from the fixture's camera).
+const REFUSED_HEADINGS: usize = 1;
+
+/// A toy that is almost symmetric front to back is fitted facing its own way at every
+/// heading: a pose turned half a turn about a near-symmetry axis explains nearly every point
+/// and must still lose to the right one.
+#[test]
+fn the_plush_toy_faces_its_own_way_at_every_heading() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let toy = |yaw: f64| {
+        Scene::on_table(compound(
+            "pink bear",
+            [0.45, 0.0, 0.035],
+            yaw,
+            [230, 80, 170],
+            &LYING_TOY,
+        ))
+    };
+    let model = model_file(
+        &toy(0.0),
+        "pink bear",
+        dir.path(),
+        "toy.ply",
+        PlyEncoding::Ascii,
+    );
+    let tool = Se3Pose::open(&json!({"models": {"pink bear": model}})).expect("opens");
+    let (mut flipped, mut refused) = (Vec::new(), 0);
+    for k in 0..16 {
+        let yaw = f64::from(k) * std::f64::consts::TAU / 16.0 + 0.05;
+        let scene = toy(yaw);
+        let label = format!("yaw {:5.1}°", yaw.to_degrees());
+        match run(&tool, &scene.render(), &["pink bear"]) {
+            Ok(result) => {
+                let truth = scene.truth_pose_in_camera("pink bear").expect("known");
+                let (dt, da) = errors(&pose(&result, "pink bear"), &truth);
+                println!(
+                    "{label}: {:5.2} mm, {da:6.2}°, score {:.3}",
+                    1e3 * dt,
+                    result.objects[0].score.into_option().unwrap_or(f64::NAN)
+                );
+                if dt >= TRANSLATION_TOLERANCE_M || da >= ROTATION_TOLERANCE_DEG {
+                    flipped.push(format!("{label}: {:.1} mm, {da:.1}°", 1e3 * dt));
+                }
+            }
+            // Seen end-on, the fit may be refused: a refusal is not a wrong pose.
+            Err(e) if e.kind == ErrorKind::NotFound => {
+                println!("{label}: not found: {e}");
+                refused += 1;
+            }
+            Err(e) => panic!("{label}: {e}"),
+        }
+    }
+    assert!(flipped.is_empty(), "wrong poses: {flipped:?}");
+    assert!(
+        refused <= REFUSED_HEADINGS,
+        "{refused} of 16 headings refused"
+    );
+}

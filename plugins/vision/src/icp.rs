@@ -381,6 +381,22 @@ pub fn pca_candidates(model: &Model, scene: &Pca, spins_deg: &[f64]) -> Vec<Pose
     out
 }
 
+/// `pose` turned half a turn about each of the model's principal axes (through its centroid):
+/// the poses a nearly symmetric object is confused with. A front-to-back mirror-like object
+/// (a toy whose snout is its only asymmetry) registers equally well either way round from
+/// most starts; only a comparison of the two at full resolution tells them apart.
+pub fn half_turns(model: &Model, pose: &Pose) -> [Pose; 3] {
+    let about = |axis: usize| {
+        let centre = Translation3::from(model.pca.mean);
+        let turn = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(model.pca.axes.column(axis).into_owned()),
+            std::f64::consts::PI,
+        );
+        pose * centre * turn * centre.inverse()
+    };
+    [about(0), about(1), about(2)]
+}
+
 /// The angle of the rotation between two poses, radians.
 pub fn rotation_angle(a: &Pose, b: &Pose) -> f64 {
     a.rotation.angle_to(&b.rotation)
