@@ -48,6 +48,9 @@ enum Command {
     Run(commands::run::Args),
     /// Seeded randomised trials of the bundled tasks and a table like the paper's Table 1.
     Bench(commands::bench::Args),
+    /// A scene file's self-test: `scene check FILE` (in view; checks fail untouched and pass
+    /// at the goal).
+    Scene(commands::scene::Args),
     /// Frames out of ROS 2 bags (MCAP): `frames export FILE.mcap -o DIR`.
     Frames(commands::frames::Args),
     /// Write a new plugin crate (a minimal working tool of the given kind, its registry file,
@@ -74,6 +77,7 @@ fn main() -> ExitCode {
         Command::Demo(args) => commands::demo::run(&context, args),
         Command::Run(args) => commands::run::run(&context, args),
         Command::Bench(args) => commands::bench::run(&context, args),
+        Command::Scene(args) => commands::scene::run(args),
         Command::Frames(args) => commands::frames::run(&context, args),
         Command::NewPlugin(args) => commands::new_plugin::run(args),
         Command::CheckOne(args) => commands::check::run_child(args),

@@ -298,9 +298,16 @@ fn tell_results(watcher: &mut dyn LoopWatcher, results: &[Value]) {
     results.iter().for_each(|r| watcher.result(0.0, r));
 }
 
-/// Tells `watcher` of `events`, which the run has just added to its report.
-fn tell_events(watcher: &mut dyn LoopWatcher, events: &[Event]) {
-    events.iter().for_each(|e| watcher.event(e));
+/// Runs `add`, which adds events to `report`, and tells `watcher` of the ones it added.
+fn telling<T>(
+    watcher: &mut dyn LoopWatcher,
+    report: &mut Report,
+    add: impl FnOnce(&mut Report) -> T,
+) -> T {
+    let since = report.events.len();
+    let out = add(report);
+    report.events[since..].iter().for_each(|e| watcher.event(e));
+    out
 }
 
 /// The intermediate products of a run, kept to write them out.
@@ -429,13 +436,13 @@ impl Pipeline<'_> {
                 match (planned, products.trajectory.as_ref()) {
                     (true, Some(trajectory)) => {
                         let plan = products.plan.clone();
-                        let since = report.events.len();
-                        self.schedule_disturbance(&cell, &scene, plan.as_ref(), seed, &mut report);
-                        let followed = trex_cell::follow(&mut cell.robot(), trajectory);
-                        report
-                            .events
-                            .extend(followed.events.into_iter().map(Event::from));
-                        tell_events(watcher, &report.events[since..]);
+                        telling(watcher, &mut report, |report| {
+                            self.schedule_disturbance(&cell, &scene, plan.as_ref(), seed, report);
+                            let followed = trex_cell::follow(&mut cell.robot(), trajectory);
+                            report
+                                .events
+                                .extend(followed.events.into_iter().map(Event::from));
+                        });
                         true
                     }
                     _ => false,
@@ -447,9 +454,9 @@ impl Pipeline<'_> {
                 let plan_s = planning.elapsed().as_secs_f64();
                 match plan {
                     Some(plan) => {
-                        let since = report.events.len();
-                        self.schedule_disturbance(&cell, &scene, Some(&plan), seed, &mut report);
-                        tell_events(watcher, &report.events[since..]);
+                        telling(watcher, &mut report, |report| {
+                            self.schedule_disturbance(&cell, &scene, Some(&plan), seed, report)
+                        });
                         let executor =
                             ClosedLoop::new(self.registry, &robot, &self.solver, options.clone())
                                 .map_err(PipelineError::Solver)?;
@@ -478,13 +485,13 @@ impl Pipeline<'_> {
         };
         if executed {
             let settling = cell.settle(self.settle_s);
-            let since = report.events.len();
-            report.events.extend(settling.into_iter().map(|n| Event {
-                time: n.time_s,
-                stage: "settle".into(),
-                what: n.what,
-            }));
-            tell_events(watcher, &report.events[since..]);
+            telling(watcher, &mut report, |report| {
+                report.events.extend(settling.into_iter().map(|n| Event {
+                    time: n.time_s,
+                    stage: "settle".into(),
+                    what: n.what,
+                }))
+            });
             report.times.execution_sim_s = cell.time_s();
             let trace = cell.trace();
             report.checks = scene.checks.iter().map(|c| c.judge(&trace)).collect();

@@ -56,6 +56,8 @@ const VARIANTS: &[BundledVariant] = &[
     variant!("insert-tools", "rekep"),
     variant!("open-drawer-if-closed", "points-only"),
     variant!("open-drawer-if-closed", "rekep"),
+    variant!("open-bottle", "points-only"),
+    variant!("open-bottle", "rekep"),
     variant!("open-drawer", "points-only"),
     variant!("open-drawer", "rekep"),
     variant!("plush-toys-upright", "points-only"),

@@ -1,6 +1,6 @@
 //! Success checks: predicates on the simulated objects, written in the scene file as
-//! `[[check]]` tables. A check looks at the final state, or (`ever`-style checks) at every
-//! recorded moment of the execution. Tolerances are a few millimetres or degrees: rapier's
+//! `[[check]]` tables. A check looks at the final state, at every recorded moment of the
+//! execution (`ever`-style checks), or at the final state against the first (`unmoved`). Tolerances are a few millimetres or degrees: rapier's
 //! contacts interpenetrate by 1–2 mm and a settled object rocks a little.
 
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -63,6 +63,9 @@ fn default_upright_tolerance() -> f64 {
 }
 fn default_heading_tolerance() -> f64 {
     25.0
+}
+fn default_unmoved_tolerance() -> f64 {
+    0.02
 }
 fn default_tilt() -> f64 {
     60.0
@@ -130,6 +133,15 @@ pub enum Check {
         #[serde(default = "default_heading_tolerance")]
         tolerance_deg: f64,
     },
+    /// `object`'s centre ends within `tolerance` of where it started: a distractor left
+    /// alone, a bottle that did not tip. A guard: it holds on the untouched scene.
+    Unmoved {
+        /// The object.
+        object: String,
+        /// Metres (default 0.02).
+        #[serde(default = "default_unmoved_tolerance")]
+        tolerance: f64,
+    },
     /// At some moment `object` is tilted past `min_tilt_deg` from upright with its `mouth`
     /// (a point in its frame) above `into`'s footprint: cup A poured into cup B.
     Poured {
@@ -169,10 +181,18 @@ impl Check {
             Check::Inside {
                 object, container, ..
             } => vec![object, container],
-            Check::Joint { object, .. } | Check::Upright { object, .. } => vec![object],
+            Check::Joint { object, .. }
+            | Check::Upright { object, .. }
+            | Check::Unmoved { object, .. } => vec![object],
             Check::SameHeading { objects, .. } => objects.iter().map(String::as_str).collect(),
             Check::Poured { object, into, .. } => vec![object, into],
         }
+    }
+
+    /// Whether the check holds before the robot does anything: a guard on what the task must
+    /// leave alone, not a sign that the task is done.
+    pub fn holds_untouched(&self) -> bool {
+        matches!(self, Check::Unmoved { .. })
     }
 
     /// The check in words ("red block on top of green block").
@@ -203,6 +223,7 @@ impl Check {
                 s
             }
             Check::Upright { object, .. } => format!("{object} upright"),
+            Check::Unmoved { object, .. } => format!("{object} left where it was"),
             Check::SameHeading { objects, .. } => {
                 format!("{} facing the same way", objects.join(", "))
             }
@@ -228,6 +249,22 @@ impl Check {
                         }
                     }
                     best.map_or((false, String::new()), |(ok, _, d)| (ok, d))
+                }
+                Check::Unmoved { object, tolerance } => {
+                    match (trace[0].get(object), last.get(object)) {
+                        (Some(first), Some(now)) => {
+                            let moved = (now.centre() - first.centre()).norm();
+                            (
+                                moved <= *tolerance,
+                                format!(
+                                    "moved {:.1} mm (≤ {:.0} mm)",
+                                    moved * 1e3,
+                                    tolerance * 1e3
+                                ),
+                            )
+                        }
+                        _ => (false, format!("{object} is not in the scene")),
+                    }
                 }
                 _ => {
                     let (ok, _, detail) = self.at(last);
@@ -373,6 +410,12 @@ impl Check {
                     format!("headings differ by up to {worst:.1}° (≤ {tolerance_deg}°)"),
                 )
             }
+            // Judged against the first moment, in `judge`: one moment alone cannot say.
+            Check::Unmoved { object, .. } => (
+                false,
+                f64::NEG_INFINITY,
+                format!("{object}: an unmoved check needs the first moment too"),
+            ),
             Check::Poured {
                 object,
                 into,

@@ -8,8 +8,11 @@
 //! - [`cell`]: the simulator as a robot cell (`trex-cell`): an arm that follows joint
 //!   targets step by step and a camera that renders the world as it is now.
 //! - [`check`]: the success checks on the recorded states.
+//! - [`audit`]: a scene's self-test (`trex-host scene check`): in view, checks failing
+//!   untouched and passing at the goal.
 //! - [`disturb`]: `[[disturbance]]`s — objects moved or knocked out of the grip mid-run.
 
+pub mod audit;
 pub mod cell;
 pub mod check;
 pub mod disturb;

@@ -1,8 +1,10 @@
-//! Every bundled scene: it loads, renders, its checks fail on the untouched scene and pass on
-//! its hand-placed goal state.
+//! Every bundled scene: it loads, renders, and passes its audit (in view, its checks failing
+//! on the untouched scene and passing on its hand-placed goal state); the audit finds each
+//! mistake it looks for.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use trex_sim::audit::audit;
 use trex_sim::render::render;
 use trex_sim::{Scene, World};
 
@@ -31,63 +33,128 @@ fn far_tcp() -> nalgebra::Isometry3<f64> {
 fn every_scene_renders_its_objects_into_the_frame() {
     for scene in scenes() {
         let world = World::new(&scene, &far_tcp());
-        let camera = scene.camera.camera();
         let start = Instant::now();
-        let frame = render(&camera, &scene.table, &world.drawables(false), None);
+        let frame = render(
+            &scene.camera.camera(),
+            &scene.table,
+            &world.drawables(false),
+            None,
+        );
         println!("{}: rendered in {:?}", scene.name, start.elapsed());
         assert_eq!(frame.rgb.len(), 640 * 480 * 3);
-        for o in &scene.objects {
-            let c = o.pose.translation.vector;
-            let (u, v) = camera
-                .project(&nalgebra::Point3::from(c))
-                .unwrap_or_else(|| panic!("{}: {} behind the camera", scene.name, o.name));
-            assert!(
-                (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
-                "{}: {} is out of view at ({u:.0}, {v:.0})",
-                scene.name,
-                o.name
-            );
-        }
-        let valid = frame.depth.iter().filter(|&&d| d > 0.0).count();
+    }
+}
+
+/// What `trex-host scene check` says of every bundled scene: in view, its checks failing on
+/// the untouched scene (guards passing) and passing on its hand-placed goal state.
+#[test]
+fn every_bundled_scene_passes_its_audit() {
+    for scene in scenes() {
+        let audit = audit(&scene);
+        let problems: Vec<&str> = audit.problems().map(|f| f.what.as_str()).collect();
+        assert!(problems.is_empty(), "{}: {problems:#?}", scene.name);
+        // Each check is judged twice (untouched, goal), each object's view once.
         assert!(
-            valid > 640 * 480 * 9 / 10,
-            "{}: {valid} depth pixels",
-            scene.name
+            audit.findings.len() >= 2 * scene.checks.len() + scene.objects.len(),
+            "{}: {:#?}",
+            scene.name,
+            audit.findings
         );
     }
 }
 
+/// The audit finds what a scene author gets wrong: a check the untouched scene already
+/// passes, a goal that does not pass, an object out of view, a guard alone.
 #[test]
-fn checks_fail_on_the_untouched_scene_and_pass_on_the_goal_state() {
-    for scene in scenes() {
-        assert!(!scene.checks.is_empty(), "{} has no checks", scene.name);
-        assert!(!scene.goals.is_empty(), "{} has no goal state", scene.name);
-        let mut world = World::new(&scene, &far_tcp());
-        let untouched = vec![world.snapshot()];
-        for check in &scene.checks {
-            let verdict = check.judge(&untouched);
-            assert!(
-                !verdict.passed,
-                "{}: '{}' passes untouched: {}",
-                scene.name, verdict.check, verdict.detail
-            );
-        }
-        for (name, pose) in &scene.goals {
-            assert!(world.teleport(name, pose));
-        }
-        let goal = vec![untouched[0].clone(), world.snapshot()];
-        let all_pass = scene.checks.iter().all(|c| c.judge(&goal).passed);
-        // The goal state must be the one the checks describe, whichever moment they read.
-        for check in &scene.checks {
-            let verdict = check.judge(&goal);
-            assert!(
-                verdict.passed,
-                "{}: '{}' fails on the goal state: {}",
-                scene.name, verdict.check, verdict.detail
-            );
-        }
-        assert!(all_pass);
-    }
+fn the_audit_names_each_mistake() {
+    let scene = |objects: &str, checks: &str| {
+        let text = format!(
+            "{objects}\n{checks}\n[[goal]]\nobject = \"red block\"\nposition = [0.5, 0.0, 0.125]\n"
+        );
+        Scene::parse(Path::new("/tmp/audit.toml"), &text).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let blocks = "[[object]]\nname = \"red block\"\ncolor = [200, 30, 30]\nposition = [0.5, 0.0, 0.075]\nshape = \"box\"\nsize = [0.05, 0.05, 0.05]\n\n\
+                  [[object]]\nname = \"green block\"\ncolor = [30, 160, 40]\nposition = [0.5, 0.0, 0.025]\nshape = \"box\"\nsize = [0.05, 0.05, 0.05]\nfixed = true\n";
+    let problems = |scene: &Scene| -> Vec<String> {
+        audit(scene).problems().map(|f| f.what.clone()).collect()
+    };
+    // The red block starts on the green one: the task is done before it starts.
+    let done = problems(&scene(
+        blocks,
+        "[[check]]\nkind = \"on_top\"\nobject = \"red block\"\nsupport = \"green block\"\n",
+    ));
+    assert!(
+        done.iter().any(
+            |p| p.contains("untouched, 'red block on top of green block' passes")
+                && p.contains("would succeed without the robot")
+        ),
+        "{done:#?}"
+    );
+    // The goal puts the red block 2.5 cm above the green one's top: not resting on it.
+    assert!(
+        done.iter()
+            .any(|p| p.starts_with("at the goal, 'red block on top of green block' fails")),
+        "{done:#?}"
+    );
+    // An unmoved guard alone: nothing to do.
+    let guard = problems(&scene(
+        blocks,
+        "[[check]]\nkind = \"unmoved\"\nobject = \"green block\"\n",
+    ));
+    assert!(
+        guard
+            .iter()
+            .any(|p| p.contains("every check is an `unmoved` guard")),
+        "{guard:#?}"
+    );
+    // An object behind the camera's back.
+    let far = blocks.replace(
+        "position = [0.5, 0.0, 0.075]",
+        "position = [-3.0, 0.0, 0.075]",
+    );
+    let out = problems(&scene(
+        &far,
+        "[[check]]\nkind = \"on_top\"\nobject = \"red block\"\nsupport = \"green block\"\n",
+    ));
+    assert!(
+        out.iter()
+            .any(|p| p.starts_with("'red block' is out of view")
+                || p.starts_with("'red block' is behind")),
+        "{out:#?}"
+    );
+}
+
+/// `unmoved` passes for an object left alone and fails for one that was moved, naming how
+/// far.
+#[test]
+fn unmoved_measures_how_far_an_object_went() {
+    let scene = Scene::load(&scenes_dir().join("stack-blocks.toml")).expect("stack-blocks");
+    let check = scene
+        .checks
+        .iter()
+        .find(|c| c.holds_untouched())
+        .expect("stack-blocks guards its blue block");
+    let mut world = World::new(&scene, &far_tcp());
+    let first = world.snapshot();
+    let blue = scene.object("blue block").expect("blue block").pose;
+    let nudged = nalgebra::Translation3::new(0.015, 0.0, 0.0) * blue;
+    assert!(world.teleport("blue block", &nudged));
+    let verdict = check.judge(&[first.clone(), world.snapshot()]);
+    assert!(verdict.passed, "{}", verdict.detail);
+    assert!(
+        verdict.detail.starts_with("moved 15.0 mm"),
+        "{}",
+        verdict.detail
+    );
+    let pushed = nalgebra::Translation3::new(0.0, 0.03, 0.0) * blue;
+    assert!(world.teleport("blue block", &pushed));
+    let verdict = check.judge(&[first, world.snapshot()]);
+    assert!(!verdict.passed, "{}", verdict.detail);
+    assert!(
+        verdict.detail.starts_with("moved 30.0 mm"),
+        "{}",
+        verdict.detail
+    );
 }
 
 #[test]

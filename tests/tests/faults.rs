@@ -63,19 +63,14 @@ fn panic_in_extract_is_an_internal_error_not_a_crash() {
     let report = run_fault("panic");
     assert_failed(&report, "output", "panicked");
     // The same panic answers the other requests that reach the plugin's code.
-    assert_eq!(
-        failed(&report),
-        ["output", "absent object", "no depth"],
-        "{}",
-        text(&report)
-    );
+    assert_only_failed(&report, &["output", "absent object", "no depth"]);
 }
 
 #[test]
 fn abort_is_reported_with_the_signal() {
     let report = run_fault("abort");
     assert_failed(&report, "output", "SIGABRT");
-    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    assert_only_failed(&report, &["output"]);
     // What ran before the crash is kept; what did not run is skipped.
     assert_eq!(report.check("opens").map(|c| c.status), Some(Status::Pass));
     assert_eq!(report.check("timing").map(|c| c.status), Some(Status::Skip));
@@ -85,7 +80,7 @@ fn abort_is_reported_with_the_signal() {
 fn segfault_is_reported_with_the_signal() {
     let report = run_fault("segfault");
     assert_failed(&report, "output", "SIGSEGV");
-    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    assert_only_failed(&report, &["output"]);
 }
 
 #[test]
@@ -101,7 +96,7 @@ fn wrong_kind_fails_output() {
         "output",
         "does not match the manifest's output format",
     );
-    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    assert_only_failed(&report, &["output"]);
 }
 
 #[test]
@@ -109,7 +104,7 @@ fn nan_points_fail_output_only() {
     let report = run_fault("nan");
     assert_failed(&report, "output", "non-finite");
     // NaN equals itself for the determinism check: one fault, one failure.
-    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    assert_only_failed(&report, &["output"]);
 }
 
 #[test]
@@ -118,12 +113,7 @@ fn guessing_an_absent_object_fails() {
     assert_failed(&report, "absent object", "answered with a guess");
     assert_failed(&report, "absent object", "purple unicorn");
     // It guesses without depth too.
-    assert_eq!(
-        failed(&report),
-        ["absent object", "partial result", "no depth"],
-        "{}",
-        text(&report)
-    );
+    assert_only_failed(&report, &["absent object", "partial result", "no depth"]);
 }
 
 #[test]
@@ -131,7 +121,7 @@ fn a_not_found_that_names_no_object_fails_partial_result_only() {
     let report = run_fault("unnamed_not_found");
     assert_failed(&report, "partial result", "without naming 'purple unicorn'");
     // Alone, the absent object may be refused any way that says not found.
-    assert_eq!(failed(&report), ["partial result"], "{}", text(&report));
+    assert_only_failed(&report, &["partial result"]);
 }
 
 #[test]
@@ -143,12 +133,7 @@ fn leaving_a_missing_object_out_without_a_word_fails() {
         "partial result",
         "'purple unicorn' was asked for but is neither answered nor reported missing",
     );
-    assert_eq!(
-        failed(&report),
-        ["absent object", "partial result", "no depth"],
-        "{}",
-        text(&report)
-    );
+    assert_only_failed(&report, &["absent object", "partial result", "no depth"]);
 }
 
 #[test]
@@ -160,26 +145,21 @@ fn reporting_an_object_missing_twice_fails() {
         "every object was reported missing, but 'purple unicorn' is reported missing twice",
     );
     assert_failed(&report, "partial result", "is reported missing twice");
-    assert_eq!(
-        failed(&report),
-        ["absent object", "partial result", "no depth"],
-        "{}",
-        text(&report)
-    );
+    assert_only_failed(&report, &["absent object", "partial result", "no depth"]);
 }
 
 #[test]
 fn nondeterminism_fails_deterministic() {
     let report = run_fault("nondeterministic");
     assert_failed(&report, "deterministic", "different answers");
-    assert_eq!(failed(&report), ["deterministic"], "{}", text(&report));
+    assert_only_failed(&report, &["deterministic"]);
 }
 
 #[test]
 fn panic_in_open_fails_opens_and_skips_the_rest() {
     let report = run_fault("panic_open");
     assert_failed(&report, "opens", "panicked");
-    assert_eq!(failed(&report), ["opens"], "{}", text(&report));
+    assert_only_failed(&report, &["opens"]);
     assert_eq!(report.check("output").map(|c| c.status), Some(Status::Skip));
 }
 
@@ -233,7 +213,7 @@ fn an_abort_is_a_failed_check_when_the_test_binary_is_its_own_child() {
         TIMEOUT,
     );
     assert_failed(&report, "output", "SIGABRT");
-    assert_eq!(failed(&report), ["output"], "{}", text(&report));
+    assert_only_failed(&report, &["output"]);
 }
 
 #[test]

@@ -13,7 +13,7 @@ fn wrong_abi_is_refused_as_incompatible() {
     let library = library("trex-test-wrong-abi");
     let report = run_command(child_command(CHILD, &library, &json!({})), &library);
     assert_failed(&report, "loads", "incompatible");
-    assert_eq!(failed(&report), ["loads"], "{}", text(&report));
+    assert_only_failed(&report, &["loads"]);
     assert!(
         report.checks[1..].iter().all(|c| c.status == Status::Skip),
         "{}",
@@ -27,7 +27,7 @@ fn not_a_plugin_is_refused() {
     let library = library("trex-test-not-a-plugin");
     let report = run_command(child_command(CHILD, &library, &json!({})), &library);
     assert_failed(&report, "loads", "not a trex plugin");
-    assert_eq!(failed(&report), ["loads"], "{}", text(&report));
+    assert_only_failed(&report, &["loads"]);
 }
 
 #[test]

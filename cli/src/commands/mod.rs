@@ -9,6 +9,7 @@ pub mod new_plugin;
 pub mod plan;
 pub mod robot;
 pub mod run;
+pub mod scene;
 pub mod solve;
 pub mod tools;
 

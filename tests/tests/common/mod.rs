@@ -56,6 +56,12 @@ pub fn failed(report: &Report) -> Vec<&str> {
     report.failures().map(|c| c.name.as_str()).collect()
 }
 
+/// Asserts that exactly the checks `names` failed, in this order: one fault, no collateral.
+#[track_caller]
+pub fn assert_only_failed(report: &Report, names: &[&str]) {
+    assert_eq!(failed(report), names, "{}", text(report));
+}
+
 /// Asserts that check `name` failed with a reason containing `needle` (case-insensitive).
 pub fn assert_failed(report: &Report, name: &str, needle: &str) {
     let check = report
