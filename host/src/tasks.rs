@@ -60,6 +60,8 @@ const VARIANTS: &[BundledVariant] = &[
     variant!("open-bottle", "rekep"),
     variant!("open-drawer", "points-only"),
     variant!("open-drawer", "rekep"),
+    variant!("pack-shoes", "points-only"),
+    variant!("pack-shoes", "rekep"),
     variant!("plush-toys-upright", "points-only"),
     variant!("plush-toys-upright", "rekep"),
     variant!("pour", "points-only"),
