@@ -48,7 +48,7 @@ enum Command {
     Run(commands::run::Args),
     /// Seeded randomised trials of the bundled tasks and a table like the paper's Table 1.
     Bench(commands::bench::Args),
-    /// A scene file's self-test: `scene check FILE` (in view; checks fail untouched and pass
+    /// A scene's self-test: `scene check TASK|FILE` (in view; checks fail untouched and pass
     /// at the goal).
     Scene(commands::scene::Args),
     /// Frames out of ROS 2 bags (MCAP): `frames export FILE.mcap -o DIR`.

@@ -41,7 +41,7 @@ fn a_bundled_scene_is_sound() {
 fn a_task_done_before_it_starts_and_a_goal_that_fails_are_named() {
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("done.toml");
-    // The red block starts on the green one; the goal lifts it 2.5 cm off.
+    // The red block starts on the green one; the goal lifts it 5 cm off.
     std::fs::write(
         &file,
         r#"

@@ -919,14 +919,10 @@ impl From<trex_cell::Happened> for Event {
 }
 
 /// The default disturbance: the first free target of the carrying stage (the one after the
-/// first grasp) moved 5–10 cm in a random horizontal direction when that stage starts; when
+/// first grasp; free: [`Scene::disturbable`], so never one an `unmoved` check guards) moved 5–10 cm in a random horizontal direction when that stage starts; when
 /// that target is fixed, the object of the first grasp, when its grasp stage starts.
 fn default_disturbance(plan: &Plan, scene: &Scene, rng: &mut XorShift64) -> Option<Disturbance> {
-    let free = |o: &str| {
-        scene
-            .object(o)
-            .is_some_and(|obj| !obj.fixed && obj.joint.is_none())
-    };
+    let free = |o: &str| scene.disturbable(o);
     let grasp = plan.stages.iter().position(|s| s.grasp.is_some())?;
     let held = plan.stages[grasp].grasp.as_deref();
     let target = plan.stages.get(grasp + 1).and_then(|carrying| {

@@ -6,7 +6,7 @@
 
 use crate::render::render;
 use crate::{Scene, World};
-use nalgebra::{Isometry3, Point3};
+use nalgebra::Isometry3;
 
 /// Of the frame's pixels, at least this share must read a depth: the table fills the view
 /// of every bundled camera, so a frame with less looks past the table's edge.
@@ -112,8 +112,8 @@ pub fn audit(scene: &Scene) -> Audit {
     audit
 }
 
-/// Every object's centre projects into the frame, and the frame reads depth nearly
-/// everywhere.
+/// Every object's centre (of its bounding box) projects into the frame, and the frame reads
+/// depth nearly everywhere.
 fn view(scene: &Scene, world: &World, audit: &mut Audit) {
     let camera = scene.camera.camera();
     let frame = render(&camera, &scene.table, &world.drawables(false), None);
@@ -121,9 +121,8 @@ fn view(scene: &Scene, world: &World, audit: &mut Audit) {
         f64::from(scene.camera.width),
         f64::from(scene.camera.height),
     );
-    for o in &scene.objects {
-        let centre = Point3::from(o.pose.translation.vector);
-        let seen = match camera.project(&centre) {
+    for (name, state) in &world.snapshot().objects {
+        let seen = match camera.project(&state.centre()) {
             None => "behind the camera".to_string(),
             Some((u, v)) if (0.0..width).contains(&u) && (0.0..height).contains(&v) => {
                 String::new()
@@ -133,9 +132,9 @@ fn view(scene: &Scene, world: &World, audit: &mut Audit) {
         audit.note(
             seen.is_empty(),
             if seen.is_empty() {
-                format!("'{}' is in view", o.name)
+                format!("'{name}' is in view")
             } else {
-                format!("'{}' is {seen}", o.name)
+                format!("'{name}' is {seen}")
             },
         );
     }

@@ -1,6 +1,7 @@
 //! Success checks: predicates on the simulated objects, written in the scene file as
 //! `[[check]]` tables. A check looks at the final state, at every recorded moment of the
-//! execution (`ever`-style checks), or at the final state against the first (`unmoved`). Tolerances are a few millimetres or degrees: rapier's
+//! execution (`ever`-style checks), or at the final state against the first (`unmoved`).
+//! Tolerances are a few millimetres or degrees: rapier's
 //! contacts interpenetrate by 1–2 mm and a settled object rocks a little.
 
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -31,7 +32,8 @@ pub struct ObjectState {
 }
 
 impl ObjectState {
-    fn centre(&self) -> Point3<f64> {
+    /// The centre of its bounding box.
+    pub fn centre(&self) -> Point3<f64> {
         nalgebra::center(&self.aabb_min, &self.aabb_max)
     }
 }
@@ -192,7 +194,16 @@ impl Check {
     /// Whether the check holds before the robot does anything: a guard on what the task must
     /// leave alone, not a sign that the task is done.
     pub fn holds_untouched(&self) -> bool {
-        matches!(self, Check::Unmoved { .. })
+        self.guards().is_some()
+    }
+
+    /// The object this check says must be left where it is, if it says so: nothing may move
+    /// it, not even a disturbance, or the task fails whatever the robot does.
+    pub fn guards(&self) -> Option<&str> {
+        match self {
+            Check::Unmoved { object, .. } => Some(object),
+            _ => None,
+        }
     }
 
     /// The check in words ("red block on top of green block").
@@ -257,7 +268,7 @@ impl Check {
                             (
                                 moved <= *tolerance,
                                 format!(
-                                    "moved {:.1} mm (≤ {:.0} mm)",
+                                    "moved {:.1} mm (≤ {:.1} mm)",
                                     moved * 1e3,
                                     tolerance * 1e3
                                 ),

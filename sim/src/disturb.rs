@@ -101,7 +101,7 @@ impl DisturbanceSpec {
                     return Err((
                         "object".into(),
                         format!(
-                            "no free object is called '{object}' (free objects: {})",
+                            "no object a disturbance may move is called '{object}' (free objects no `unmoved` check guards: {})",
                             movable.join(", ")
                         ),
                     ));

@@ -677,7 +677,7 @@ impl Scene {
         }
         let movable: Vec<&str> = objects
             .iter()
-            .filter(|o| !o.fixed && o.joint.is_none())
+            .filter(|o| disturbable(o, &spec.checks))
             .map(|o| o.name.as_str())
             .collect();
         let mut disturbances = Vec::with_capacity(spec.disturbances.len());
@@ -709,6 +709,13 @@ impl Scene {
             goals,
             disturbances,
         })
+    }
+
+    /// Whether a disturbance may move the object named `name`: a free object (not fixed, on
+    /// no joint) that no `unmoved` check guards.
+    pub fn disturbable(&self, name: &str) -> bool {
+        self.object(name)
+            .is_some_and(|o| disturbable(o, &self.checks))
     }
 
     /// The object named `name`, if there is one.
@@ -986,4 +993,12 @@ fn shape(s: &ShapeFields<'_>, dir: &Path) -> Result<Shape, FieldError> {
             format!("'{other}' is not a shape (box, cylinder, sphere, mesh)").into(),
         )),
     }
+}
+
+/// A free object that no check guards: moving a guarded one would fail the task whatever the
+/// robot did.
+fn disturbable(object: &Object, checks: &[Check]) -> bool {
+    !object.fixed
+        && object.joint.is_none()
+        && !checks.iter().any(|c| c.guards() == Some(&object.name))
 }

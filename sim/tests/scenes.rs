@@ -29,28 +29,14 @@ fn far_tcp() -> nalgebra::Isometry3<f64> {
     nalgebra::Isometry3::translation(0.0, 0.0, 1.5)
 }
 
-#[test]
-fn every_scene_renders_its_objects_into_the_frame() {
-    for scene in scenes() {
-        let world = World::new(&scene, &far_tcp());
-        let start = Instant::now();
-        let frame = render(
-            &scene.camera.camera(),
-            &scene.table,
-            &world.drawables(false),
-            None,
-        );
-        println!("{}: rendered in {:?}", scene.name, start.elapsed());
-        assert_eq!(frame.rgb.len(), 640 * 480 * 3);
-    }
-}
-
 /// What `trex-host scene check` says of every bundled scene: in view, its checks failing on
 /// the untouched scene (guards passing) and passing on its hand-placed goal state.
 #[test]
 fn every_bundled_scene_passes_its_audit() {
     for scene in scenes() {
+        let started = Instant::now();
         let audit = audit(&scene);
+        println!("{}: audited in {:?}", scene.name, started.elapsed());
         let problems: Vec<&str> = audit.problems().map(|f| f.what.as_str()).collect();
         assert!(problems.is_empty(), "{}: {problems:#?}", scene.name);
         // Each check is judged twice (untouched, goal), each object's view once.
@@ -90,7 +76,7 @@ fn the_audit_names_each_mistake() {
         ),
         "{done:#?}"
     );
-    // The goal puts the red block 2.5 cm above the green one's top: not resting on it.
+    // The goal puts the red block 5 cm above the green one's top: not resting on it.
     assert!(
         done.iter()
             .any(|p| p.starts_with("at the goal, 'red block on top of green block' fails")),
@@ -381,6 +367,22 @@ fn a_disturbance_of_an_object_the_scene_does_not_have_is_refused_by_field() {
             && err.contains("purple block"),
         "{err}"
     );
+    // The blue block is there, but an `unmoved` check guards it: moving it would fail the
+    // task whatever the robot did.
+    let err = Scene::parse(
+        &file,
+        &format!("{text}\n[[disturbance]]\ntime_s = 1.0\nobject = \"blue block\"\noffset = [0.05, 0, 0]\n"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("disturbance[0].object")
+            && err.contains("no object a disturbance may move is called 'blue block'")
+            && err.contains("red block, green block)"),
+        "{err}"
+    );
+    let scene = Scene::load(&file).unwrap();
+    assert!(scene.disturbable("red block") && !scene.disturbable("blue block"));
 }
 
 /// stack-blocks with `extra` small spheres added in a grid beside the blocks.

@@ -34,13 +34,13 @@ pub fn run(args: Args) -> Result<ExitCode> {
                     finding.what
                 );
             }
-            let problems = audit.problems().count();
-            if problems == 0 {
+            if audit.ok() {
                 println!("{}: the scene is sound", task.scene.name);
             } else {
+                let problems = audit.problems().count();
                 println!("{}: {problems} problem(s)", task.scene.name);
             }
-            Ok(super::status(problems == 0))
+            Ok(super::status(audit.ok()))
         }
     }
 }

@@ -219,7 +219,7 @@ fn unknown_ids_and_absent_objects_are_refused() {
     assert_eq!(e.kind, ErrorKind::NotFound, "{e}");
 }
 
-/// The bundled plush toy (host/tasks/scenes/plush-toys-upright.toml) lying on its left side:
+/// The bundled plush toy (host/tasks/scenes/plush-toys-upright.toml) lying on its right side:
 /// body, head and a 2 cm snout, the only part that tells its front from its back. Parts are
 /// (centre, size) in the lying toy's frame (x its facing, y from head to feet, z up).
 const LYING_TOY: [([f64; 3], [f64; 3]); 3] = [

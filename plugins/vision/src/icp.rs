@@ -386,10 +386,10 @@ pub fn pca_candidates(model: &Model, scene: &Pca, spins_deg: &[f64]) -> Vec<Pose
 /// (a toy whose snout is its only asymmetry) registers equally well either way round from
 /// most starts; only a comparison of the two at full resolution tells them apart.
 pub fn half_turns(model: &Model, pose: &Pose) -> [Pose; 3] {
+    let centre = Translation3::from(model.pca.mean);
     let about = |axis: usize| {
-        let centre = Translation3::from(model.pca.mean);
         let turn = UnitQuaternion::from_axis_angle(
-            &nalgebra::Unit::new_normalize(model.pca.axes.column(axis).into_owned()),
+            &nalgebra::Unit::new_normalize(model.pca.axis(axis)),
             std::f64::consts::PI,
         );
         pose * centre * turn * centre.inverse()
@@ -432,6 +432,21 @@ mod tests {
             }
         }
         (points, normals)
+    }
+
+    #[test]
+    fn half_turns_keep_the_centroid_and_undo_themselves() {
+        let (points, normals) = box_model([0.12, 0.05, 0.03], 0.005);
+        let model = Model::new(points, Some(normals)).expect("a model");
+        let pose = truth();
+        let centroid = pose * nalgebra::Point3::from(model.pca.mean);
+        for (axis, twin) in half_turns(&model, &pose).iter().enumerate() {
+            assert!((twin * nalgebra::Point3::from(model.pca.mean) - centroid).norm() < 1e-12);
+            assert!((rotation_angle(twin, &pose) - std::f64::consts::PI).abs() < 1e-9);
+            let back = half_turns(&model, twin)[axis];
+            assert!(rotation_angle(&back, &pose) < 1e-9, "axis {axis}");
+            assert!((back.translation.vector - pose.translation.vector).norm() < 1e-12);
+        }
     }
 
     fn truth() -> Pose {
