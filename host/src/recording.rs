@@ -26,11 +26,13 @@
 use crate::closed_loop::LoopWatcher;
 use crate::pipeline::{Event, RecordingSink};
 use parry3d_f64::shape::ShapeType;
-use rerun::{
-    Arrows3D, Boxes3D, Capsules3D, ChannelDatatype, Color, DepthImage, Ellipsoids3D, Image,
-    LineStrips3D, Pinhole, Points3D, Quaternion, RecordingStream, RecordingStreamBuilder,
-    TextDocument, TextLog, Transform3D, TransformAxes3D, ViewCoordinates,
+use re_sdk::{RecordingStream, RecordingStreamBuilder, RecordingStreamResult};
+use re_sdk_types::archetypes::{
+    Arrows3D, Boxes3D, Capsules3D, Cylinders3D, DepthImage, Ellipsoids3D, Image, LineStrips3D,
+    Pinhole, Points3D, TextDocument, TextLog, Transform3D, TransformAxes3D, ViewCoordinates,
 };
+use re_sdk_types::components::{Color, MediaType};
+use re_sdk_types::datatypes::{ChannelDatatype, Quaternion};
 use serde_json::Value;
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -83,7 +85,7 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Why `url` is not a Rerun viewer's gRPC proxy address, if it is not.
 pub fn check_url(url: &str) -> Result<(), String> {
-    use rerun::external::re_uri::RedapUri;
+    use re_sdk::external::re_uri::RedapUri;
     match url.parse::<RedapUri>() {
         Ok(RedapUri::Proxy(_)) => Ok(()),
         Ok(_) => Err("it is a Rerun URL, but not a proxy (…/proxy) one".to_string()),
@@ -109,7 +111,7 @@ struct Sinks {
 
 impl Sinks {
     /// Logs with `log` to every sink, keeping the first failure.
-    fn log_each(&self, log: impl Fn(&RecordingStream) -> rerun::RecordingStreamResult<()>) {
+    fn log_each(&self, log: impl Fn(&RecordingStream) -> RecordingStreamResult<()>) {
         for (sink, rec) in &self.streams {
             if let Err(e) = log(rec)
                 && self.failure.borrow().is_none()
@@ -225,7 +227,7 @@ pub const REACH_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Whether the viewer at `url` (a proxy URL, [`check_url`]) accepts a TCP connection.
 fn reach(url: &str) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-    use rerun::external::re_uri::RedapUri;
+    use re_sdk::external::re_uri::RedapUri;
     use std::net::ToSocketAddrs;
     let RedapUri::Proxy(proxy) = url.parse::<RedapUri>()? else {
         return Err("not a proxy URL".into());
@@ -297,23 +299,23 @@ pub fn chunks(path: &Path) -> Result<Vec<(String, usize)>, RecordingError> {
 }
 
 /// What is known when the run starts: the world's axes and the first frame.
-fn log_start(rec: &RecordingStream, frame: &Frame) -> rerun::RecordingStreamResult<()> {
+fn log_start(rec: &RecordingStream, frame: &Frame) -> RecordingStreamResult<()> {
     rec.log_static("world", &ViewCoordinates::RIGHT_HAND_Z_UP())?;
     rec.set_duration_secs(TIMELINE, 0.0);
     log_frame(rec, frame)
 }
 
 /// What the run leaves: the report and the plan as executed.
-fn log_end(rec: &RecordingStream, end: &End<'_>) -> rerun::RecordingStreamResult<()> {
+fn log_end(rec: &RecordingStream, end: &End<'_>) -> RecordingStreamResult<()> {
     rec.log_static(
         "report",
-        &TextDocument::new(end.report_json).with_media_type(rerun::MediaType::plain_text()),
+        &TextDocument::new(end.report_json).with_media_type(MediaType::plain_text()),
     )?;
     log_plan(rec, end.trajectory, end.tcp_path)
 }
 
 /// The camera, its colour and depth images, and the depth as a coloured point cloud.
-fn log_frame(rec: &RecordingStream, frame: &Frame) -> rerun::RecordingStreamResult<()> {
+fn log_frame(rec: &RecordingStream, frame: &Frame) -> RecordingStreamResult<()> {
     let k = frame.intrinsics;
     let size = [frame.width, frame.height];
     rec.log("world/camera", &transform(&frame.world_from_camera))?;
@@ -364,7 +366,7 @@ fn log_plan(
     rec: &RecordingStream,
     trajectory: Option<&PlanTrajectory>,
     tcp_path: &[Point3<f64>],
-) -> rerun::RecordingStreamResult<()> {
+) -> RecordingStreamResult<()> {
     for (i, stage) in trajectory.into_iter().flat_map(|t| &t.stages).enumerate() {
         let at: Vec<[f32; 3]> = stage
             .waypoints
@@ -394,7 +396,7 @@ fn log_plan(
 }
 
 /// One extraction result's representations, each under `world/reps/<object>`.
-fn log_representations(rec: &RecordingStream, result: &Value) -> rerun::RecordingStreamResult<()> {
+fn log_representations(rec: &RecordingStream, result: &Value) -> RecordingStreamResult<()> {
     let Some(objects) = result.get("objects").and_then(Value::as_object) else {
         return Ok(());
     };
@@ -466,7 +468,7 @@ fn log_still(
     robot: &Robot,
     still: &Still,
     new_stage: bool,
-) -> rerun::RecordingStreamResult<()> {
+) -> RecordingStreamResult<()> {
     rec.set_duration_secs(TIMELINE, still.time_s);
     if new_stage {
         rec.log("stage", &TextLog::new(still.stage.clone()))?;
@@ -491,11 +493,7 @@ fn log_still(
 }
 
 /// One drawable as the Rerun primitive of its shape (boxes, cylinders, capsules, balls).
-fn log_shape(
-    rec: &RecordingStream,
-    entity: &str,
-    part: &Drawable,
-) -> rerun::RecordingStreamResult<()> {
+fn log_shape(rec: &RecordingStream, entity: &str, part: &Drawable) -> RecordingStreamResult<()> {
     let [r, g, b] = part.color;
     let color = Color::from_rgb(r, g, b);
     let centre = f32s(&Point3::from(part.pose.translation.vector));
@@ -517,7 +515,7 @@ fn log_shape(
                 let axis = part.pose.rotation * Vector3::y();
                 rec.log(
                     entity,
-                    &rerun::Cylinders3D::from_lengths_and_radii(
+                    &Cylinders3D::from_lengths_and_radii(
                         [2.0 * c.half_height as f32],
                         [c.radius as f32],
                     )
@@ -556,11 +554,11 @@ fn log_shape(
 
 /// An entity path from its parts, each taken as written (a name with a `/` or a space is one
 /// part, not a path to parse).
-fn entity(parts: &[&str]) -> rerun::EntityPath {
-    rerun::EntityPath::new(
+fn entity(parts: &[&str]) -> re_sdk::EntityPath {
+    re_sdk::EntityPath::new(
         parts
             .iter()
-            .map(|p| rerun::EntityPathPart::from(*p))
+            .map(|p| re_sdk::EntityPathPart::from(*p))
             .collect(),
     )
 }
