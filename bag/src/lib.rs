@@ -44,6 +44,11 @@ pub const COMPRESSED_IMAGE: &str = "sensor_msgs/msg/CompressedImage";
 pub const CAMERA_INFO: &str = "sensor_msgs/msg/CameraInfo";
 /// `tf2_msgs/msg/TFMessage`'s schema name.
 pub const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+/// `sensor_msgs/msg/JointState`'s schema name.
+pub const JOINT_STATE: &str = "sensor_msgs/msg/JointState";
+/// The topic a ROS 2 robot driver (`ur_robot_driver`'s joint state broadcaster among them)
+/// publishes its measured joints on.
+pub const JOINT_STATES_TOPIC: &str = "/joint_states";
 
 /// Which topics and frames make a bag's frames. The defaults choose by message type.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +63,10 @@ pub struct BagOptions {
     pub base_frame: String,
     /// How far apart a colour and a depth stamp may be to pair, seconds.
     pub pair_tolerance_s: f64,
+    /// The JointState topic whose positions at a frame's stamp are the arm's measured joints
+    /// (for the self filter); by default `/joint_states` if the bag has it, else the only
+    /// JointState topic, else none.
+    pub joint_topic: Option<String>,
 }
 
 impl Default for BagOptions {
@@ -68,6 +77,7 @@ impl Default for BagOptions {
             info_topic: None,
             base_frame: "base_link".to_string(),
             pair_tolerance_s: 0.020,
+            joint_topic: None,
         }
     }
 }
@@ -360,6 +370,46 @@ pub struct Bag {
     tf: TfTree,
     /// (colour message, depth message) per paired frame, by colour stamp.
     pairs: Vec<(usize, usize)>,
+    /// The chosen JointState topic, if any, and its messages in stamp order.
+    joints: Option<(String, Vec<JointSample>)>,
+}
+
+/// The arm's measured joints from one JointState message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointSample {
+    /// The message's stamp.
+    pub stamp_ns: i64,
+    /// The joints' names.
+    pub names: Vec<String>,
+    /// Their positions, in `names`' order.
+    pub positions: Vec<f64>,
+}
+
+impl JointSample {
+    /// The positions of `wanted` joints in that order, each found by its name, or by a name
+    /// that ends in it after a prefix (`ur5e_shoulder_pan_joint`: a driver's `tf_prefix`);
+    /// or the names it lacks.
+    pub fn positions_of(&self, wanted: &[String]) -> Result<Vec<f64>, Vec<String>> {
+        let mut found = Vec::with_capacity(wanted.len());
+        let mut missing = Vec::new();
+        for w in wanted {
+            let at = self.names.iter().position(|n| n == w).or_else(|| {
+                self.names.iter().position(|n| {
+                    n.strip_suffix(w.as_str())
+                        .is_some_and(|p| p.ends_with(['_', '/']))
+                })
+            });
+            match at.and_then(|i| self.positions.get(i)) {
+                Some(&q) if q.is_finite() => found.push(q),
+                _ => missing.push(w.clone()),
+            }
+        }
+        if missing.is_empty() {
+            Ok(found)
+        } else {
+            Err(missing)
+        }
+    }
 }
 
 impl fmt::Debug for Bag {
@@ -383,6 +433,7 @@ struct Scan {
     topics: BTreeMap<u16, TopicInfo>,
     infos: BTreeMap<String, Vec<InfoSample>>,
     tf: TfTree,
+    joints: BTreeMap<String, Vec<JointSample>>,
 }
 
 fn stamp_or(header: &msg::Header, log_time: u64) -> i64 {
@@ -445,6 +496,7 @@ impl Bag {
                     .collect()
             })
             .unwrap_or_default();
+        let joints = choose_joints(path, &topics, options.joint_topic.as_deref(), scan.joints)?;
         let pairs = pair(&color, &depth, options.pair_tolerance_s);
         if pairs.is_empty() {
             let closest_ms = color
@@ -475,7 +527,23 @@ impl Bag {
             infos,
             tf: scan.tf,
             pairs,
+            joints,
         })
+    }
+
+    /// The chosen JointState topic, if the bag has one.
+    pub fn joint_topic(&self) -> Option<&str> {
+        self.joints.as_ref().map(|(t, _)| t.as_str())
+    }
+
+    /// The JointState nearest in stamp to paired frame `index`'s colour image, and how far
+    /// from it, seconds; `None` without a JointState topic or such a frame.
+    pub fn joints(&self, index: usize) -> Option<(&JointSample, f64)> {
+        let (_, samples) = self.joints.as_ref()?;
+        let &(ci, _) = self.pairs.get(index)?;
+        let stamp = self.color.messages[ci].stamp_ns;
+        let nearest = samples.iter().min_by_key(|s| s.stamp_ns.abs_diff(stamp))?;
+        Some((nearest, nearest.stamp_ns.abs_diff(stamp) as f64 / 1e9))
     }
 
     /// The bag's file.
@@ -744,6 +812,7 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scan, BagError> {
         topics: BTreeMap::new(),
         infos: BTreeMap::new(),
         tf: TfTree::default(),
+        joints: BTreeMap::new(),
     };
     for message in MessageStream::new(bytes).map_err(mcap_error(path))? {
         let message = message.map_err(mcap_error(path))?;
@@ -791,6 +860,25 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scan, BagError> {
                     .or_default()
                     .push((stamp, m.width, m.height, m.k));
             }
+            JOINT_STATE => {
+                cdr_check(path, channel)?;
+                let m: msg::JointState = msg::decode(&message.data).map_err(bad)?;
+                if m.position.len() != m.name.len() {
+                    return Err(bad(format!(
+                        "a JointState with {} names and {} positions",
+                        m.name.len(),
+                        m.position.len()
+                    )));
+                }
+                out.joints
+                    .entry(channel.topic.clone())
+                    .or_default()
+                    .push(JointSample {
+                        stamp_ns: stamp_or(&m.header, message.log_time),
+                        names: m.name,
+                        positions: m.position,
+                    });
+            }
             TF_MESSAGE if channel.topic == "/tf" || channel.topic == "/tf_static" => {
                 cdr_check(path, channel)?;
                 let m: msg::TfMessage = msg::decode(&message.data).map_err(bad)?;
@@ -802,6 +890,32 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scan, BagError> {
         }
     }
     Ok(out)
+}
+
+/// The JointState topic: the one asked for (an error listing the topics if the bag has no
+/// JointState there), else `/joint_states`, else the only one; its messages by stamp.
+fn choose_joints(
+    path: &Path,
+    topics: &[TopicInfo],
+    wanted: Option<&str>,
+    mut joints: BTreeMap<String, Vec<JointSample>>,
+) -> Result<Option<(String, Vec<JointSample>)>, BagError> {
+    let name = match wanted {
+        Some(w) if joints.contains_key(w) => w.to_string(),
+        Some(w) => {
+            return Err(BagError::Topics {
+                path: path.to_path_buf(),
+                problem: format!("no {JOINT_STATE} messages on --joint-topic {w}"),
+                topics: topics.to_vec(),
+            });
+        }
+        None if joints.contains_key(JOINT_STATES_TOPIC) => JOINT_STATES_TOPIC.to_string(),
+        None if joints.len() == 1 => joints.keys().next().cloned().unwrap_or_default(),
+        None => return Ok(None),
+    };
+    let mut samples = joints.remove(&name).unwrap_or_default();
+    samples.sort_by_key(|s| s.stamp_ns);
+    Ok(Some((name, samples)))
 }
 
 /// A chosen image topic, before its messages are collected.
@@ -1076,8 +1190,29 @@ pub fn load_frame(
     options: &BagOptions,
     limits: &FrameLimits,
 ) -> Result<Frame, BagError> {
+    load_frame_and_joints(path, options, limits).map(|(frame, _)| frame)
+}
+
+/// The arm's measured joints when a frame was taken: a bag's JointState nearest the frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameJoints {
+    /// The JointState topic.
+    pub topic: String,
+    /// The message.
+    pub sample: JointSample,
+    /// How far its stamp is from the frame's colour image, seconds.
+    pub gap_s: f64,
+}
+
+/// [`load_frame`], with the arm's joints when the frame was taken if the source records them
+/// (a bag with a JointState topic; a frame directory does not).
+pub fn load_frame_and_joints(
+    path: &Path,
+    options: &BagOptions,
+    limits: &FrameLimits,
+) -> Result<(Frame, Option<FrameJoints>), BagError> {
     if !is_bag(path) {
-        return Ok(Frame::load_limited(path, limits)?);
+        return Ok((Frame::load_limited(path, limits)?, None));
     }
     let (file, pick) = split_pick(path);
     let bag = Bag::open(&file, options, limits)?;
@@ -1086,7 +1221,15 @@ pub fn load_frame(
         Pick::Index(n) => n,
         Pick::Time(t) => bag.index_at(t)?,
     };
-    bag.frame(index)
+    let joints = bag
+        .joint_topic()
+        .zip(bag.joints(index))
+        .map(|(topic, (sample, gap_s))| FrameJoints {
+            topic: topic.to_string(),
+            sample: sample.clone(),
+            gap_s,
+        });
+    Ok((bag.frame(index)?, joints))
 }
 
 /// A bag replayed as a camera: its paired frames in stamp order, each once, at its stamp

@@ -144,6 +144,21 @@ pub struct TfMessage {
     pub transforms: Vec<TransformStamped>,
 }
 
+/// `sensor_msgs/msg/JointState`: a robot driver's measured joints (`/joint_states`).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+pub struct JointState {
+    /// Stamp.
+    pub header: Header,
+    /// The joints' names, as the robot description names them.
+    pub name: Vec<String>,
+    /// Positions, radians (revolute) or metres (prismatic), in `name`'s order.
+    pub position: Vec<f64>,
+    /// Velocities (may be empty).
+    pub velocity: Vec<f64>,
+    /// Efforts (may be empty).
+    pub effort: Vec<f64>,
+}
+
 /// Decodes one CDR message (its 4-byte encapsulation header first: plain CDR, little- or
 /// big-endian; ROS 2 writes little-endian).
 pub fn decode<'a, T: Deserialize<'a>>(bytes: &'a [u8]) -> Result<T, String> {

@@ -223,6 +223,17 @@ pub fn frame_messages(
 /// (`ros2 bag record`'s default); the first frame's
 /// `world_from_camera` goes on `/tf_static` from `base_link`.
 pub fn write_bag(path: &Path, frames: &[(Frame, i64)], coding: ImageCoding) -> io::Result<()> {
+    write_bag_with_joints(path, frames, coding, &[])
+}
+
+/// [`write_bag`], and `joints` on `/joint_states` (sensor_msgs/JointState, as a robot
+/// driver publishes them; velocities zero, no efforts).
+pub fn write_bag_with_joints(
+    path: &Path,
+    frames: &[(Frame, i64)],
+    coding: ImageCoding,
+    joints: &[crate::JointSample],
+) -> io::Result<()> {
     let file = BufWriter::new(std::fs::File::create(path)?);
     // Uncompressed chunks, as `ros2 bag record` writes by default.
     let mut writer = mcap::WriteOptions::new()
@@ -286,6 +297,19 @@ pub fn write_bag(path: &Path, frames: &[(Frame, i64)], coding: ImageCoding) -> i
         &format!("/camera/aligned_depth_to_color/image_raw{suffix}"),
     )?;
     let info = channel(crate::CAMERA_INFO, &info_def, "/camera/color/camera_info")?;
+    let joint_def = def(
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort",
+        &[HEADER_DEF, TIME_DEF],
+    );
+    let joint_channel = if joints.is_empty() {
+        None
+    } else {
+        Some(channel(
+            crate::JOINT_STATE,
+            &joint_def,
+            crate::JOINT_STATES_TOPIC,
+        )?)
+    };
     let mut sequence = 0;
     let mut put = |writer: &mut mcap::Writer<_>, channel_id, stamp_ns: i64, data: &[u8]| {
         sequence += 1;
@@ -327,6 +351,20 @@ pub fn write_bag(path: &Path, frames: &[(Frame, i64)], coding: ImageCoding) -> i
             }],
         })?;
         put(&mut writer, tf, *stamp, &message)?;
+    }
+    if let Some(channel) = joint_channel {
+        for j in joints {
+            let mut head = header(j.stamp_ns);
+            head.frame_id = "base_link".to_string();
+            let message = cdr(&crate::msg::JointState {
+                header: head,
+                name: j.names.clone(),
+                velocity: vec![0.0; j.positions.len()],
+                position: j.positions.clone(),
+                effort: Vec::new(),
+            })?;
+            put(&mut writer, channel, j.stamp_ns, &message)?;
+        }
     }
     for (frame, stamp) in frames {
         let [c, d, i] = frame_messages(frame, *stamp, coding)?;

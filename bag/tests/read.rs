@@ -109,6 +109,36 @@ fn check_raw_bag(path: &Path) {
     for i in 0..3 {
         check_frame(&bag.frame(i).unwrap(), true);
     }
+    // The arm's joints at each frame: /joint_states every 10 ms, joint k (URDF order) at
+    // t ms is 0.001 t + k, the names prefixed and in the driver's order.
+    assert_eq!(bag.joint_topic(), Some("/joint_states"));
+    let urdf: Vec<String> = [
+        "shoulder_pan_joint",
+        "shoulder_lift_joint",
+        "elbow_joint",
+        "wrist_1_joint",
+        "wrist_2_joint",
+        "wrist_3_joint",
+    ]
+    .map(String::from)
+    .to_vec();
+    for i in 0..3 {
+        let (sample, gap) = bag.joints(i).unwrap();
+        let t_ms = 100.0 * (i as f64 + 1.0);
+        assert_eq!(sample.stamp_ns, T0_NS + 100 * MS * (i as i64 + 1));
+        assert_eq!(gap, 0.0);
+        let q = sample.positions_of(&urdf).unwrap();
+        for (k, q) in q.iter().enumerate() {
+            assert!((q - (0.001 * t_ms + k as f64)).abs() < 1e-12, "{q:?}");
+        }
+    }
+    let mut other = urdf.clone();
+    other.push("gripper_joint".into());
+    let (sample, _) = bag.joints(0).unwrap();
+    assert_eq!(
+        sample.positions_of(&other),
+        Err(vec!["gripper_joint".to_string()])
+    );
 }
 
 #[test]

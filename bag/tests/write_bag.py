@@ -10,7 +10,10 @@ writes into OUT_DIR (the committed copies are bag/tests/fixtures/):
 
 - raw.mcap         rgb8 + 16UC1 (mm) + CameraInfo + a /tf_static chain base_link → camera_link →
                    camera_color_optical_frame; three frames, depth 2 ms after its colour; a
-                   fourth colour image with no depth within 20 ms (not paired).
+                   fourth colour image with no depth within 20 ms (not paired). /joint_states
+                   (sensor_msgs/JointState, a UR driver's six joints, the names with a
+                   `ur_` prefix, in its own order) every 10 ms from 50 to 450 ms: joint k at
+                   t ms is 0.001 t + k radians.
 - compressed.mcap  CompressedImage: PNG colour, PNG 16-bit depth; one frame. The same chain on
                    /tf (dynamic), not /tf_static.
 - jpeg.mcap        CompressedImage: JPEG colour, PNG 16-bit depth; one frame.
@@ -249,9 +252,52 @@ def depth_bytes():
     return struct.pack(f"<{W * H}H", *depth_mm())
 
 
+JOINT_STATE_DEF = (
+    """std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort"""
+    + SEP
+    + "MSG: std_msgs/Header\n"
+    + HEADER
+)
+
+# The order ur_robot_driver's joint state broadcaster publishes in (not the URDF's).
+UR_JOINTS = [
+    "elbow_joint",
+    "shoulder_lift_joint",
+    "shoulder_pan_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+]
+URDF_ORDER = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+]
+
+
+def joint_state(ns):
+    t_ms = ns / MS
+    return {
+        "header": header(ns, frame="base_link"),
+        "name": ["ur_" + n for n in UR_JOINTS],
+        "position": [0.001 * t_ms + URDF_ORDER.index(n) for n in UR_JOINTS],
+        "velocity": [0.0] * 6,
+        "effort": [],
+    }
+
+
 def write_raw(out):
     bag = Bag(out / "raw.mcap")
     bag.tf("/tf_static", 0)
+    for t in range(50, 451, 10):
+        bag.write("/joint_states", "sensor_msgs/msg/JointState", JOINT_STATE_DEF, joint_state(t * MS), t * MS)
     for i in range(3):
         ns = 100 * MS * (i + 1)
         bag.info(ns)

@@ -72,6 +72,10 @@ pub struct BagArgs {
     /// How far apart a bag's colour and depth stamps may be to pair, milliseconds [default: 20].
     #[arg(long, global = true, value_name = "MS", value_parser = pair_tolerance)]
     pair_tolerance_ms: Option<f64>,
+    /// A bag's JointState topic, the arm's joints for the self filter [default: /joint_states,
+    /// else the only JointState topic].
+    #[arg(long, global = true, value_name = "TOPIC")]
+    joint_topic: Option<String>,
 }
 
 fn pair_tolerance(text: &str) -> Result<f64, String> {
@@ -171,17 +175,28 @@ impl Context {
             pair_tolerance_s: bag
                 .pair_tolerance_ms
                 .map_or(defaults.pair_tolerance_s, |ms| ms / 1e3),
+            joint_topic: bag.joint_topic.clone(),
         }
     }
 
     /// The frame `--frame` names: a frame directory, or a bag `FILE.mcap` (its first paired
     /// frame), `FILE.mcap#N` or `FILE.mcap@T` ([`trex_bag::load_frame`]).
+    ///
+    /// A bag that records the arm's joints (JointState) has the arm cut out of the frame's
+    /// depth ([`trex_host::frames::load`]); stderr says what the filter did.
     pub fn load_frame(&self, path: &std::path::Path) -> Result<trex_frame::Frame> {
-        Ok(trex_bag::load_frame(
+        let loaded = trex_host::frames::load(
             path,
             &self.bag_options(),
             &self.frame_limits(),
-        )?)
+            &trex_robot::Robot::ur5e(),
+        )?;
+        match &loaded.filter {
+            trex_host::frames::SelfFilter::NoJoints => {}
+            trex_host::frames::SelfFilter::Filtered { .. } => eprintln!("{}", loaded.filter),
+            trex_host::frames::SelfFilter::Skipped(_) => eprintln!("warning: {}", loaded.filter),
+        }
+        Ok(loaded.frame)
     }
 
     /// Whether a VLM is configured, by flag or environment.

@@ -1,7 +1,7 @@
 //! `run --frame DIR --robot ur://…` against the loopback controller emulator (`trex_ur::emulator`,
 //! on threads of this test process; the binary connects to its ports): a dry run moves
 //! nothing, `--confirm` follows the solved trajectory, an arm away from the trajectory's start
-//! is refused before anything moves.
+//! is refused before anything moves, a protective stop on the way ends the run saying where.
 
 mod common;
 
@@ -105,6 +105,20 @@ fn with_confirm_the_arm_follows_the_trajectory() {
         emu.gripper_commands().iter().any(|l| l == "SET POS 255"),
         "the gripper never closed"
     );
+    // The report says how it went on the robot.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let robot = &report["robot"];
+    assert_eq!(robot["completed"], true, "{robot}");
+    assert!(robot["stopped"].is_null(), "{robot}");
+    assert!(
+        robot["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["what"] == "opened"),
+        "{robot}"
+    );
 }
 
 #[test]
@@ -149,5 +163,82 @@ fn a_refused_robot_connection_is_a_clear_error() {
         stderr(&run).contains(&format!("127.0.0.1:{port}")),
         "{}",
         stderr(&run)
+    );
+}
+
+#[test]
+fn a_protective_stop_mid_run_ends_it_saying_when_and_in_which_stage() {
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: home(),
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let out = tmp.path().join("out");
+    let moving = std::sync::atomic::AtomicBool::new(true);
+    let run = std::thread::scope(|s| {
+        // The stop comes once the arm is on its way: 0.05 rad from home on some joint.
+        s.spawn(|| {
+            while moving.load(std::sync::atomic::Ordering::Relaxed) {
+                let q = emu.joints();
+                if q.iter().zip(home()).any(|(a, b)| (a - b).abs() > 0.05) {
+                    emu.inject(trex_ur::emulator::Fault::ProtectiveStop);
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(2));
+            }
+        });
+        let run = run(&out, &url(&emu), &["--confirm", "--max-speed", "3.2"]);
+        moving.store(false, std::sync::atomic::Ordering::Relaxed);
+        run
+    });
+    assert_eq!(
+        run.status.code(),
+        Some(1),
+        "{}\n{}",
+        stdout(&run),
+        stderr(&run)
+    );
+    let text = stdout(&run);
+    assert!(text.contains("stopped before the end"), "{text}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let robot = &report["robot"];
+    assert_eq!(robot["completed"], false, "{robot}");
+    let stopped = &robot["stopped"];
+    let what = stopped["what"].as_str().unwrap();
+    assert!(what.contains("protective stop at t="), "{stopped}");
+    let stage = stopped["stage"].as_str().unwrap();
+    let plan: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(workspace().join("host/tasks/plans/stack-blocks.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        plan["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|s| s["name"] == stage),
+        "{stage} is not one of the plan's stages"
+    );
+    assert!(stopped["time_s"].as_f64().unwrap() > 0.0, "{stopped}");
+    // The console says the same, with the stage.
+    assert!(text.contains(&format!("{stage}: {what}")), "{text}");
+    // The arm halted: it is not at the trajectory's end.
+    let trajectory: trex_trajectory::PlanTrajectory =
+        serde_json::from_str(&std::fs::read_to_string(out.join("trajectory.json")).unwrap())
+            .unwrap();
+    let last = trajectory
+        .stages
+        .iter()
+        .flat_map(|s| &s.waypoints)
+        .next_back()
+        .unwrap();
+    let end = emu.joints();
+    assert!(
+        end.iter()
+            .zip(&last.joints)
+            .any(|(a, b)| (a - b).abs() > 1e-2),
+        "the arm went on to the end after the stop: {end:?}"
     );
 }

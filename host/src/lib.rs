@@ -38,6 +38,7 @@ pub mod closed_loop;
 pub mod crop;
 pub mod error;
 pub mod film;
+pub mod frames;
 pub mod fsutil;
 pub mod isolation;
 pub mod overlay;

@@ -86,7 +86,8 @@ pub enum SolveCommandError {
 }
 
 /// Reads the plan, the representations and (optionally) the frame — a directory or a bag,
-/// [`trex_bag::load_frame`] — within `setup.frame_limits`, and solves every stage.
+/// self-filtered where the bag records the joints ([`crate::frames::load`]) — within
+/// `setup.frame_limits`, and solves every stage.
 pub fn solve_files(
     plan_file: &Path,
     reps_file: &Path,
@@ -103,8 +104,9 @@ pub fn solve_files(
     }
     let reps = read_reps(reps_file)?;
     let frame = frame_dir
-        .map(|path| trex_bag::load_frame(path, &setup.bag, &setup.frame_limits))
-        .transpose()?;
+        .map(|path| crate::frames::load(path, &setup.bag, &setup.frame_limits, &setup.robot))
+        .transpose()?
+        .map(|loaded| loaded.frame);
     let world = collision_world(frame.as_ref(), setup);
     let start = match &setup.start {
         Some(q) if q.len() != setup.robot.dof() => {

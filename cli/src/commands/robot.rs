@@ -105,23 +105,64 @@ pub fn execute(args: &RobotArgs, url: &str, out: &Path) -> Result<ExitCode> {
     for w in trajectory.stages.iter_mut().flat_map(|s| &mut s.waypoints) {
         w.time += shift;
     }
-    let completed = follow(&mut robot, &trajectory);
+    let followed = follow(&mut robot, &trajectory);
     println!(
         "  {}",
-        if completed {
+        if followed.stopped.is_none() {
             "followed every stage"
         } else {
             "stopped before the end"
         }
     );
-    Ok(super::status(completed))
+    record(out, &address.to_string(), &followed)?;
+    Ok(super::status(followed.stopped.is_none()))
+}
+
+/// Something that happened on the robot: when on its clock, in which stage, what.
+struct RobotEvent {
+    time_s: f64,
+    stage: String,
+    what: String,
+}
+
+/// How following a trajectory on the robot went.
+struct Followed {
+    /// What the robot and gripper reported on the way, in order.
+    events: Vec<RobotEvent>,
+    /// Why the robot stopped before the end (a protective stop, a dropped connection), if
+    /// it did.
+    stopped: Option<RobotEvent>,
+}
+
+/// Adds what happened on the robot to `out/report.json` as `"robot"`, so the report of a
+/// run that was stopped says where and why, not only the console.
+fn record(out: &Path, address: &str, followed: &Followed) -> Result<()> {
+    let path = out.join("report.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mut report: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("cannot read {}", path.display()))?;
+    let event =
+        |e: &RobotEvent| serde_json::json!({"time_s": e.time_s, "stage": e.stage, "what": e.what});
+    report["robot"] = serde_json::json!({
+        "address": address,
+        "completed": followed.stopped.is_none(),
+        "events": followed.events.iter().map(event).collect::<Vec<_>>(),
+        "stopped": followed.stopped.as_ref().map(event),
+    });
+    let text = serde_json::to_string_pretty(&report).context("cannot encode report.json")?;
+    super::write_atomically(&path, text.as_bytes())
 }
 
 /// `trex_cell::follow` for a robot on the wall clock: the time a gripper takes to close or
 /// open (the simulator's trajectory clock does not count it) delays the rest of the
-/// trajectory instead of being skipped over. Prints what happens; whether every stage ran.
-fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> bool {
+/// trajectory instead of being skipped over. Prints what happens as it happens.
+fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
     use trex_trajectory::GripperCommand;
+    let mut followed = Followed {
+        events: Vec::new(),
+        stopped: None,
+    };
     let mut delay = 0.0;
     let mut previous: Option<trex_trajectory::Waypoint> = None;
     for stage in &trajectory.stages {
@@ -134,7 +175,7 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> bool {
             let mut notices = Vec::new();
             let moved = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |_| false);
             for n in notices {
-                println!("  {:>8.3} s  {}: {}", n.time_s, stage.name, n.what);
+                followed.events.push(told(n.time_s, &stage.name, n.what));
             }
             let before = robot.state().time_s;
             let gripped = moved.and_then(|_| match w.gripper {
@@ -143,12 +184,12 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> bool {
                 GripperCommand::Hold => Ok(None),
             });
             match gripped {
-                Ok(Some(what)) => println!("  {before:>8.3} s  {}: {what}", stage.name),
+                Ok(Some(what)) => followed.events.push(told(before, &stage.name, what)),
                 Ok(None) => {}
                 Err(e) => {
                     robot.stop();
-                    println!("  {before:>8.3} s  {}: {e}", stage.name);
-                    return false;
+                    followed.stopped = Some(told(before, &stage.name, e.to_string()));
+                    return followed;
                 }
             }
             if w.gripper != GripperCommand::Hold {
@@ -160,7 +201,17 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> bool {
             previous = Some(to);
         }
     }
-    true
+    followed
+}
+
+/// An event on the robot, printed as it is recorded.
+fn told(time_s: f64, stage: &str, what: String) -> RobotEvent {
+    println!("  {time_s:>8.3} s  {stage}: {what}");
+    RobotEvent {
+        time_s,
+        stage: stage.to_string(),
+        what,
+    }
 }
 
 /// The trajectory's duration, its fastest joint speed along the quintic segments, and the
