@@ -3,7 +3,7 @@
 //!
 //! A [`Bag`] is opened once: every message is read in order (the `mcap` crate), the colour,
 //! depth and CameraInfo topics are chosen (by [`BagOptions`] or by message type), the tf tree
-//! on `/tf` and `/tf_static` is collected, and colour images are paired with the depth image
+//! on `/tf` and `/tf_static` and the arm's JointStates are collected, and colour images are paired with the depth image
 //! nearest in header stamp within a tolerance. Frames are decoded one at a time
 //! ([`Bag::frame`]) into [`trex_frame::Frame`]s: RGB8, depth in metres aligned to colour (same
 //! size, or an error), the CameraInfo's `K`, and the camera's pose in the base frame composed
@@ -386,18 +386,22 @@ pub struct JointSample {
 }
 
 impl JointSample {
-    /// The positions of `wanted` joints in that order, each found by its name, or by a name
-    /// that ends in it after a prefix (`ur5e_shoulder_pan_joint`: a driver's `tf_prefix`);
-    /// or the names it lacks.
+    /// The positions of `wanted` joints in that order, each found by its name, or by the one
+    /// name that ends in it after a prefix (`ur5e_shoulder_pan_joint`: a driver's
+    /// `tf_prefix`); or the names it lacks (or has more than one of, `left_` and `right_`).
     pub fn positions_of(&self, wanted: &[String]) -> Result<Vec<f64>, Vec<String>> {
         let mut found = Vec::with_capacity(wanted.len());
         let mut missing = Vec::new();
         for w in wanted {
             let at = self.names.iter().position(|n| n == w).or_else(|| {
-                self.names.iter().position(|n| {
+                let mut prefixed = self.names.iter().enumerate().filter(|(_, n)| {
                     n.strip_suffix(w.as_str())
                         .is_some_and(|p| p.ends_with(['_', '/']))
-                })
+                });
+                match (prefixed.next(), prefixed.next()) {
+                    (Some((i, _)), None) => Some(i),
+                    _ => None,
+                }
             });
             match at.and_then(|i| self.positions.get(i)) {
                 Some(&q) if q.is_finite() => found.push(q),
@@ -444,8 +448,8 @@ fn stamp_or(header: &msg::Header, log_time: u64) -> i64 {
 }
 
 impl Bag {
-    /// Opens `path` and pairs its frames (nothing is decoded yet but stamps, CameraInfo and
-    /// tf). Errors name the file, and a missing or ambiguous topic lists the topics it has.
+    /// Opens `path` and pairs its frames (nothing is decoded yet but stamps, CameraInfo, tf
+    /// and JointState). Errors name the file, and a missing or ambiguous topic lists the topics it has.
     pub fn open(path: &Path, options: &BagOptions, limits: &FrameLimits) -> Result<Bag, BagError> {
         if !(options.pair_tolerance_s.is_finite() && options.pair_tolerance_s >= 0.0) {
             return Err(BagError::Select {
@@ -536,13 +540,20 @@ impl Bag {
         self.joints.as_ref().map(|(t, _)| t.as_str())
     }
 
-    /// The JointState nearest in stamp to paired frame `index`'s colour image, and how far
-    /// from it, seconds; `None` without a JointState topic or such a frame.
+    /// The JointState nearest in stamp to paired frame `index`'s depth image (what the self
+    /// filter edits), and how far from it, seconds; `None` without a JointState topic or such
+    /// a frame.
     pub fn joints(&self, index: usize) -> Option<(&JointSample, f64)> {
         let (_, samples) = self.joints.as_ref()?;
-        let &(ci, _) = self.pairs.get(index)?;
-        let stamp = self.color.messages[ci].stamp_ns;
-        let nearest = samples.iter().min_by_key(|s| s.stamp_ns.abs_diff(stamp))?;
+        let &(_, di) = self.pairs.get(index)?;
+        let stamp = self.depth.messages[di].stamp_ns;
+        // Sorted by stamp: the nearest is the first at or after it, or the one before.
+        let after = samples.partition_point(|s| s.stamp_ns < stamp);
+        let nearest = [after.checked_sub(1), Some(after)]
+            .into_iter()
+            .flatten()
+            .filter_map(|i| samples.get(i))
+            .min_by_key(|s| s.stamp_ns.abs_diff(stamp))?;
         Some((nearest, nearest.stamp_ns.abs_diff(stamp) as f64 / 1e9))
     }
 
@@ -860,24 +871,22 @@ fn scan(path: &Path, bytes: &[u8]) -> Result<Scan, BagError> {
                     .or_default()
                     .push((stamp, m.width, m.height, m.k));
             }
-            JOINT_STATE => {
-                cdr_check(path, channel)?;
-                let m: msg::JointState = msg::decode(&message.data).map_err(bad)?;
-                if m.position.len() != m.name.len() {
-                    return Err(bad(format!(
-                        "a JointState with {} names and {} positions",
-                        m.name.len(),
-                        m.position.len()
-                    )));
+            // Joint states are a side channel: one that cannot say where the arm was (not
+            // CDR, or a gripper's effort-only state with no positions) is skipped, never a
+            // reason the bag's frames cannot be read.
+            JOINT_STATE if channel.message_encoding == "cdr" => {
+                if let Ok(m) = msg::decode::<msg::JointState>(&message.data)
+                    && m.position.len() == m.name.len()
+                {
+                    out.joints
+                        .entry(channel.topic.clone())
+                        .or_default()
+                        .push(JointSample {
+                            stamp_ns: stamp_or(&m.header, message.log_time),
+                            names: m.name,
+                            positions: m.position,
+                        });
                 }
-                out.joints
-                    .entry(channel.topic.clone())
-                    .or_default()
-                    .push(JointSample {
-                        stamp_ns: stamp_or(&m.header, message.log_time),
-                        names: m.name,
-                        positions: m.position,
-                    });
             }
             TF_MESSAGE if channel.topic == "/tf" || channel.topic == "/tf_static" => {
                 cdr_check(path, channel)?;

@@ -125,8 +125,10 @@ fn check_raw_bag(path: &Path) {
     for i in 0..3 {
         let (sample, gap) = bag.joints(i).unwrap();
         let t_ms = 100.0 * (i as f64 + 1.0);
+        // Nearest the depth image (2 ms after its colour, what the self filter edits): the
+        // joint state at the colour stamp, 2 ms before it.
         assert_eq!(sample.stamp_ns, T0_NS + 100 * MS * (i as i64 + 1));
-        assert_eq!(gap, 0.0);
+        assert!((gap - 0.002).abs() < 1e-12, "{gap}");
         let q = sample.positions_of(&urdf).unwrap();
         for (k, q) in q.iter().enumerate() {
             assert!((q - (0.001 * t_ms + k as f64)).abs() < 1e-12, "{q:?}");
@@ -138,6 +140,20 @@ fn check_raw_bag(path: &Path) {
     assert_eq!(
         sample.positions_of(&other),
         Err(vec!["gripper_joint".to_string()])
+    );
+    // Two arms' joints under two prefixes say nothing of which is meant.
+    let two = trex_bag::JointSample {
+        stamp_ns: 0,
+        names: vec!["left_elbow_joint".into(), "right_elbow_joint".into()],
+        positions: vec![0.1, 0.2],
+    };
+    assert_eq!(
+        two.positions_of(&["elbow_joint".to_string()]),
+        Err(vec!["elbow_joint".to_string()])
+    );
+    assert_eq!(
+        two.positions_of(&["left_elbow_joint".to_string()]),
+        Ok(vec![0.1])
     );
 }
 

@@ -85,6 +85,17 @@ fn pair_tolerance(text: &str) -> Result<f64, String> {
     }
 }
 
+/// Says on stderr what the self filter did to a frame the user gave, if the source recorded
+/// the arm's joints: a line when it filtered, a warning when it could not.
+pub fn tell_self_filter(filter: &trex_host::frames::SelfFilter) {
+    use trex_host::frames::SelfFilter;
+    match filter {
+        SelfFilter::NoJoints => {}
+        SelfFilter::Filtered { .. } => eprintln!("{filter}"),
+        SelfFilter::Skipped(_) => eprintln!("warning: {filter}"),
+    }
+}
+
 /// Bad usage: flags that do not go together, a missing one (exit status 2).
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -163,7 +174,7 @@ impl Context {
     }
 
     /// How a bag is read (`--color-topic`, `--depth-topic`, `--info-topic`, `--base-frame`,
-    /// `--pair-tolerance-ms`).
+    /// `--pair-tolerance-ms`, `--joint-topic`).
     pub fn bag_options(&self) -> trex_bag::BagOptions {
         let bag = &self.args.bag;
         let defaults = trex_bag::BagOptions::default();
@@ -191,11 +202,7 @@ impl Context {
             &self.frame_limits(),
             &trex_robot::Robot::ur5e(),
         )?;
-        match &loaded.filter {
-            trex_host::frames::SelfFilter::NoJoints => {}
-            trex_host::frames::SelfFilter::Filtered { .. } => eprintln!("{}", loaded.filter),
-            trex_host::frames::SelfFilter::Skipped(_) => eprintln!("warning: {}", loaded.filter),
-        }
+        tell_self_filter(&loaded.filter);
         Ok(loaded.frame)
     }
 

@@ -84,21 +84,12 @@ fn with_confirm_the_arm_follows_the_trajectory() {
         stdout(&run)
     );
     assert_eq!(emu.scripts().len(), 1);
-    let trajectory: trex_trajectory::PlanTrajectory =
-        serde_json::from_str(&std::fs::read_to_string(out.join("trajectory.json")).unwrap())
-            .unwrap();
-    let last = trajectory
-        .stages
-        .iter()
-        .flat_map(|s| &s.waypoints)
-        .next_back()
-        .unwrap();
+    let last = last_waypoint(&out);
     let end = emu.joints();
-    for (a, b) in end.iter().zip(&last.joints) {
+    for (a, b) in end.iter().zip(&last) {
         assert!(
             (a - b).abs() < 1e-3,
-            "the arm ended at {end:?}, the trajectory at {:?}",
-            last.joints
+            "the arm ended at {end:?}, the trajectory at {last:?}"
         );
     }
     assert!(
@@ -208,37 +199,32 @@ fn a_protective_stop_mid_run_ends_it_saying_when_and_in_which_stage() {
     let stopped = &robot["stopped"];
     let what = stopped["what"].as_str().unwrap();
     assert!(what.contains("protective stop at t="), "{stopped}");
+    // The stop came on the first move, from home to the first grasp: the first stage.
     let stage = stopped["stage"].as_str().unwrap();
-    let plan: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(workspace().join("host/tasks/plans/stack-blocks.json")).unwrap(),
-    )
-    .unwrap();
-    assert!(
-        plan["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|s| s["name"] == stage),
-        "{stage} is not one of the plan's stages"
-    );
-    assert!(stopped["time_s"].as_f64().unwrap() > 0.0, "{stopped}");
+    let trajectory = trajectory(&out);
+    assert_eq!(stage, trajectory.stages[0].name, "{stopped}");
     // The console says the same, with the stage.
     assert!(text.contains(&format!("{stage}: {what}")), "{text}");
     // The arm halted: it is not at the trajectory's end.
-    let trajectory: trex_trajectory::PlanTrajectory =
-        serde_json::from_str(&std::fs::read_to_string(out.join("trajectory.json")).unwrap())
-            .unwrap();
+    let last = last_waypoint(&out);
+    let end = emu.joints();
+    assert!(
+        end.iter().zip(&last).any(|(a, b)| (a - b).abs() > 1e-2),
+        "the arm went on to the end after the stop: {end:?}"
+    );
+}
+
+fn trajectory(out: &std::path::Path) -> trex_trajectory::PlanTrajectory {
+    serde_json::from_str(&std::fs::read_to_string(out.join("trajectory.json")).unwrap()).unwrap()
+}
+
+/// The joints the solved trajectory ends at.
+fn last_waypoint(out: &std::path::Path) -> Vec<f64> {
+    let trajectory = trajectory(out);
     let last = trajectory
         .stages
         .iter()
         .flat_map(|s| &s.waypoints)
-        .next_back()
-        .unwrap();
-    let end = emu.joints();
-    assert!(
-        end.iter()
-            .zip(&last.joints)
-            .any(|(a, b)| (a - b).abs() > 1e-2),
-        "the arm went on to the end after the stop: {end:?}"
-    );
+        .next_back();
+    last.unwrap().joints.clone()
 }

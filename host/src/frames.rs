@@ -10,10 +10,11 @@ use trex_frame::{Frame, FrameLimits};
 use trex_geometry::Isometry3;
 use trex_robot::Robot;
 
-/// How far a JointState's stamp may be from the frame's and still say where the arm was: an
-/// arm at 1 rad/s moves 0.05 rad in it, a few millimetres at the wrist, within the filter's
-/// 1 cm growth. Drivers publish at 100–500 Hz, so a recording has one far closer.
-pub const JOINT_TOLERANCE_S: f64 = 0.05;
+/// How far a JointState's stamp may be from the depth image's and still say where the arm
+/// was: an arm turning at 1 rad/s moves 0.01 rad in it, 8 mm at the UR5e's 0.8 m reach, within
+/// the filter's 1 cm growth. ur_robot_driver publishes at 500 Hz, so a recording of it has one
+/// within 1 ms.
+pub const JOINT_TOLERANCE_S: f64 = 0.010;
 
 /// A loaded frame and what the self filter did to it.
 #[derive(Debug)]
@@ -62,8 +63,10 @@ impl fmt::Display for SelfFilter {
 }
 
 /// Loads the frame `path` names ([`trex_bag::load_frame`]) and, if the source records the
-/// arm's joints then, removes the depth of `robot` (its base the world frame) at them, the
-/// fingers taken fully open (a bag does not say the gripper's opening).
+/// arm's joints then, removes the depth of `robot` at them, the fingers taken fully open (a
+/// bag does not say the gripper's opening). The robot's base must be the frame's world: a bag
+/// whose `base_frame` is not the robot's base link (`--base-frame` the camera's, say) is not
+/// filtered, since where the arm stands in that world is not known.
 pub fn load(
     path: &Path,
     options: &BagOptions,
@@ -73,6 +76,13 @@ pub fn load(
     let (mut frame, joints) = trex_bag::load_frame_and_joints(path, options, limits)?;
     let filter = match joints {
         None => SelfFilter::NoJoints,
+        Some(_) if !is_base(&options.base_frame, robot.base_link()) => {
+            SelfFilter::Skipped(format!(
+                "the frame's world is tf frame {}, not the robot's base {}",
+                options.base_frame,
+                robot.base_link()
+            ))
+        }
         Some(joints) => match measured(&joints, robot) {
             Err(why) => SelfFilter::Skipped(why),
             Ok(q) => {
@@ -94,6 +104,15 @@ pub fn load(
     Ok(Loaded { frame, filter })
 }
 
+/// Whether tf frame `frame` is the robot's base link `base`, a driver's `tf_prefix` allowed
+/// (`ur_base_link`).
+fn is_base(frame: &str, base: &str) -> bool {
+    frame == base
+        || frame
+            .strip_suffix(base)
+            .is_some_and(|p| p.ends_with(['_', '/']))
+}
+
 /// The robot's joints from a JointState near the frame, or why they cannot be had.
 fn measured(joints: &FrameJoints, robot: &Robot) -> Result<Vec<f64>, String> {
     if joints.gap_s > JOINT_TOLERANCE_S {
@@ -109,7 +128,7 @@ fn measured(joints: &FrameJoints, robot: &Robot) -> Result<Vec<f64>, String> {
         .positions_of(robot.joint_names())
         .map_err(|missing| {
             format!(
-                "the JointState on {} has no {} (it has {})",
+                "the JointState on {} has no single {} (it has {})",
                 joints.topic,
                 missing.join(", "),
                 joints.sample.names.join(", ")

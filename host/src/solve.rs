@@ -1,6 +1,7 @@
 //! `trex-host solve`: a plan and its representations in, `trajectory.json` out, through the
 //! shared solver, with the collision world taken from the frame's depth when one is given.
 
+use crate::frames::SelfFilter;
 use std::path::Path;
 use trex_constraints::Reps;
 use trex_frame::Frame;
@@ -87,13 +88,14 @@ pub enum SolveCommandError {
 
 /// Reads the plan, the representations and (optionally) the frame — a directory or a bag,
 /// self-filtered where the bag records the joints ([`crate::frames::load`]) — within
-/// `setup.frame_limits`, and solves every stage.
+/// `setup.frame_limits`, and solves every stage. Also says what the self filter did to the
+/// frame ([`SelfFilter::NoJoints`] without one).
 pub fn solve_files(
     plan_file: &Path,
     reps_file: &Path,
     frame_dir: Option<&Path>,
     setup: &SolveSetup,
-) -> Result<PlanTrajectory, SolveCommandError> {
+) -> Result<(PlanTrajectory, SelfFilter), SolveCommandError> {
     let plan = Plan::from_file(plan_file)?;
     let problems: Vec<String> = plan.problems().iter().map(ToString::to_string).collect();
     if !problems.is_empty() {
@@ -103,10 +105,13 @@ pub fn solve_files(
         });
     }
     let reps = read_reps(reps_file)?;
-    let frame = frame_dir
+    let loaded = frame_dir
         .map(|path| crate::frames::load(path, &setup.bag, &setup.frame_limits, &setup.robot))
-        .transpose()?
-        .map(|loaded| loaded.frame);
+        .transpose()?;
+    let (frame, self_filter) = match loaded {
+        Some(l) => (Some(l.frame), l.filter),
+        None => (None, SelfFilter::NoJoints),
+    };
     let world = collision_world(frame.as_ref(), setup);
     let start = match &setup.start {
         Some(q) if q.len() != setup.robot.dof() => {
@@ -118,7 +123,7 @@ pub fn solve_files(
         Some(q) => q.clone(),
         None => setup.robot.home(),
     };
-    Ok(solve_plan(
+    let trajectory = solve_plan(
         &setup.robot,
         &Isometry3::identity(),
         &start,
@@ -126,7 +131,8 @@ pub fn solve_files(
         &reps,
         &world,
         &SolverOptions::default(),
-    )?)
+    )?;
+    Ok((trajectory, self_filter))
 }
 
 fn read_reps(file: &Path) -> Result<Reps, SolveCommandError> {

@@ -99,14 +99,25 @@ fn arm_readings(frame: &Frame, bare: &Frame) -> usize {
         .count()
 }
 
+/// The table alone and the table with the arm, each as a bag without joint states gives it
+/// back (depth in millimetres).
+fn frames_through_bags(dir: &Path) -> (Frame, Frame) {
+    let (bare, seen) = frames();
+    let bare = load_default(&bag(dir, "bare.mcap", &bare, &[]));
+    let seen = load_default(&bag(dir, "seen.mcap", &seen, &[]));
+    assert_eq!(bare.filter, SelfFilter::NoJoints);
+    assert_eq!(seen.filter, SelfFilter::NoJoints);
+    (bare.frame, seen.frame)
+}
+
 #[test]
 fn the_arm_is_cut_out_at_the_joint_state_nearest_the_frame() {
     let dir = tempfile::tempdir().unwrap();
-    let (bare, seen) = frames();
+    let (bare, seen) = frames_through_bags(dir.path());
     let in_view = arm_readings(&seen, &bare);
     assert!(in_view > 2000, "the arm covers {in_view} readings");
     // Joint states every 10 ms; the one 3 ms from the frame is where the arm was, the others
-    // are elsewhere (the wrist turned), so a wrong pick would leave the hand in the depth.
+    // have the arm turned 0.6 rad about its base, so a wrong pick would leave it in the depth.
     let mut elsewhere = REACHING;
     elsewhere[0] += 0.6;
     let joints: Vec<JointSample> = (-5..=5)
@@ -139,7 +150,7 @@ fn the_arm_is_cut_out_at_the_joint_state_nearest_the_frame() {
         .count();
     let table = bare.depth.iter().filter(|&&d| d != 0.0).count();
     assert!(
-        table_left as f64 > 0.7 * (table - in_view) as f64,
+        table_left as f64 > 0.7 * table.saturating_sub(in_view) as f64,
         "{table_left} of {table} table readings left"
     );
 }
@@ -147,12 +158,9 @@ fn the_arm_is_cut_out_at_the_joint_state_nearest_the_frame() {
 #[test]
 fn a_bag_without_usable_joints_is_loaded_as_it_is_and_says_why() {
     let dir = tempfile::tempdir().unwrap();
-    let (bare, seen) = frames();
+    let (bare, seen) = frames_through_bags(dir.path());
     let in_view = arm_readings(&seen, &bare);
-
-    let none = load_default(&bag(dir.path(), "none.mcap", &seen, &[]));
-    assert_eq!(none.filter, SelfFilter::NoJoints);
-    assert_eq!(arm_readings(&none.frame, &bare), in_view);
+    assert!(in_view > 2000, "the arm covers {in_view} readings");
 
     let late = load_default(&bag(
         dir.path(),
@@ -166,6 +174,34 @@ fn a_bag_without_usable_joints_is_loaded_as_it_is_and_says_why() {
     assert!(why.contains("200 ms from it"), "{why}");
     assert_eq!(arm_readings(&late.frame, &bare), in_view);
 
+    // A world that is not the robot's base: where the arm stands in it is not known.
+    let on_time = bag(
+        dir.path(),
+        "on_time.mcap",
+        &seen,
+        &[joint_state(STAMP_NS, &REACHING)],
+    );
+    let camera_world = BagOptions {
+        base_frame: trex_bag::write::OPTICAL_FRAME.into(),
+        ..BagOptions::default()
+    };
+    let elsewhere = load(
+        &on_time,
+        &camera_world,
+        &FrameLimits::default(),
+        &Robot::ur5e(),
+    )
+    .unwrap();
+    let SelfFilter::Skipped(why) = &elsewhere.filter else {
+        panic!("{}", elsewhere.filter);
+    };
+    assert!(why.contains("not the robot's base base_link"), "{why}");
+    // The same bag in the robot's base is filtered.
+    assert!(matches!(
+        load_default(&on_time).filter,
+        SelfFilter::Filtered { .. }
+    ));
+
     let mut short = joint_state(STAMP_NS, &REACHING);
     let wrist = short
         .names
@@ -178,7 +214,7 @@ fn a_bag_without_usable_joints_is_loaded_as_it_is_and_says_why() {
     let SelfFilter::Skipped(why) = &short.filter else {
         panic!("{}", short.filter);
     };
-    assert!(why.contains("has no wrist_3_joint"), "{why}");
+    assert!(why.contains("has no single wrist_3_joint"), "{why}");
 
     // A topic asked for that the bag does not have is an error listing the topics it has.
     let options = BagOptions {
@@ -186,7 +222,7 @@ fn a_bag_without_usable_joints_is_loaded_as_it_is_and_says_why() {
         ..BagOptions::default()
     };
     let error = load(
-        &dir.path().join("none.mcap"),
+        &dir.path().join("seen.mcap"),
         &options,
         &FrameLimits::default(),
         &Robot::ur5e(),

@@ -1,8 +1,8 @@
 //! `run --frame DIR --robot ur://HOST`: the solved trajectory on a real UR arm. Without
 //! `--confirm` a dry run: the control program and the trajectory's summary are printed and
 //! nothing moves. With it, the arm (which must stand at the trajectory's first waypoint) follows
-//! the trajectory open loop (`trex_cell::move_to` per segment, as `trex_cell::follow` does, with
-//! the gripper's time added to the rest), every joint target under `--max-speed`.
+//! the trajectory open loop (`trex_cell::move_to` per segment, as `trex_cell::follow` does, the
+//! time the gripper or the host took delaying the rest), every joint target under `--max-speed`.
 
 use crate::context::usage;
 use anyhow::{Context as _, Result, bail};
@@ -155,8 +155,8 @@ fn record(out: &Path, address: &str, followed: &Followed) -> Result<()> {
 }
 
 /// `trex_cell::follow` for a robot on the wall clock: the time a gripper takes to close or
-/// open (the simulator's trajectory clock does not count it) delays the rest of the
-/// trajectory instead of being skipped over. Prints what happens as it happens.
+/// open (the simulator's trajectory clock does not count it), or the host lost between two
+/// segments, delays the rest of the trajectory instead of being skipped over. Prints what happens as it happens.
 fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
     use trex_trajectory::GripperCommand;
     let mut followed = Followed {
@@ -167,11 +167,21 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
     let mut previous: Option<trex_trajectory::Waypoint> = None;
     for stage in &trajectory.stages {
         for w in &stage.waypoints {
+            let mut from = previous
+                .take()
+                .unwrap_or_else(|| trex_cell::at_rest_here(robot, w));
+            // Time the trajectory's clock did not plan for (the gripper closing or opening,
+            // the host scheduled late on a loaded machine) delays the rest of the trajectory
+            // instead of being skipped over: a segment begun after its planned start would
+            // jump ahead along it, a step faster than the trajectory (refused, and the arm
+            // stopped, by the per-target speed check).
+            let late = robot.state().time_s - from.time;
+            if late > 0.0 {
+                delay += late;
+                from.time += late;
+            }
             let mut to = w.clone();
             to.time += delay;
-            let from = previous
-                .take()
-                .unwrap_or_else(|| trex_cell::at_rest_here(robot, &to));
             let mut notices = Vec::new();
             let moved = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |_| false);
             for n in notices {
@@ -191,12 +201,6 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
                     followed.stopped = Some(told(before, &stage.name, e.to_string()));
                     return followed;
                 }
-            }
-            if w.gripper != GripperCommand::Hold {
-                // The gripper's time: the rest starts that much later, from here.
-                let after = robot.state().time_s;
-                delay += after - before;
-                to.time = after;
             }
             previous = Some(to);
         }

@@ -49,7 +49,9 @@ pub fn run(context: &Context, args: Args) -> Result<ExitCode> {
         bag: context.bag_options(),
         ..SolveSetup::default()
     };
-    let trajectory = solve_files(&args.plan_file, &args.reps, args.frame.as_deref(), &setup)?;
+    let (trajectory, self_filter) =
+        solve_files(&args.plan_file, &args.reps, args.frame.as_deref(), &setup)?;
+    crate::context::tell_self_filter(&self_filter);
     super::write_atomically(&args.output, trajectory.to_json().as_bytes())?;
     for stage in &trajectory.stages {
         let status = serde_json::to_value(stage.status)?
