@@ -228,3 +228,36 @@ fn last_waypoint(out: &std::path::Path) -> Vec<f64> {
         .next_back();
     last.unwrap().joints.clone()
 }
+
+#[test]
+fn with_no_gripper_nothing_talks_to_the_gripper_port() {
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: home(),
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let out = tmp.path().join("out");
+    let run = run(
+        &out,
+        &url(&emu),
+        &["--confirm", "--max-speed", "3.2", "--gripper", "none"],
+    );
+    assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
+    assert!(
+        emu.gripper_commands().is_empty(),
+        "{:?}",
+        emu.gripper_commands()
+    );
+    // A close holds nothing, and says so.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["robot"]["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["what"] == "closed on nothing"),
+        "{report}"
+    );
+}

@@ -10,7 +10,8 @@ use std::path::Path;
 use std::process::ExitCode;
 use trex_cell::Robot as _;
 use trex_trajectory::PlanTrajectory;
-use trex_ur::{UrAddress, UrConfig, UrRobot};
+use trex_ur::gripper::RobotiqConfig;
+use trex_ur::{GripperChoice, UrAddress, UrConfig, UrRobot};
 
 /// The flags of a run on a real robot.
 #[derive(clap::Args)]
@@ -27,6 +28,39 @@ pub struct RobotArgs {
     /// before anything moves.
     #[arg(long, default_value_t = 1.0, value_parser = super::finite)]
     pub max_speed: f64,
+    /// The gripper on the real robot's flange, driven over the Robotiq URCap's socket (the
+    /// address's gripper port), or none (closing then holds nothing).
+    #[arg(long, value_enum, default_value_t = GripperArg::Robotiq2f85)]
+    pub gripper: GripperArg,
+}
+
+/// The grippers `--gripper` names.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GripperArg {
+    /// A Robotiq 2F-85 (85 mm stroke).
+    #[value(name = "robotiq-2f85")]
+    Robotiq2f85,
+    /// A Robotiq 2F-140 (140 mm stroke).
+    #[value(name = "robotiq-2f140")]
+    Robotiq2f140,
+    /// No gripper (nothing is connected to; a close holds nothing).
+    None,
+}
+
+impl GripperArg {
+    fn choice(self) -> GripperChoice {
+        let robotiq = |stroke_m| {
+            GripperChoice::Robotiq(RobotiqConfig {
+                stroke_m,
+                ..RobotiqConfig::default()
+            })
+        };
+        match self {
+            GripperArg::Robotiq2f85 => robotiq(0.085),
+            GripperArg::Robotiq2f140 => robotiq(0.140),
+            GripperArg::None => GripperChoice::None,
+        }
+    }
 }
 
 /// How far the arm may stand from the trajectory's start, radians per joint.
@@ -79,6 +113,7 @@ pub fn execute(args: &RobotArgs, url: &str, out: &Path) -> Result<ExitCode> {
     }
     let config = UrConfig {
         max_speed_rad_s: args.max_speed,
+        gripper: args.gripper.choice(),
         ..UrConfig::default()
     };
     let mut robot = UrRobot::connect(&address, config)?;
