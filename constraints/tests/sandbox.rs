@@ -16,6 +16,17 @@ fn run(engine: &Engine, code: &str) -> Result<f64, ConstraintError> {
     evaluator.cost("f", &Isometry3::identity())
 }
 
+/// The default limits without the wall-clock budget, for the tests of the other limits: on a
+/// loaded machine a debug build can spend the 50 ms before the limit under test is reached
+/// (seen in CI: a 5000-key map stopped on time, not size). The operation limit still bounds
+/// every script; the time budget has its own test.
+fn untimed() -> Engine {
+    Engine::new(Limits {
+        time_budget: None,
+        ..Limits::default()
+    })
+}
+
 /// Runs `code`'s `f` and checks it stops at the limit on `what`, quickly.
 fn assert_limit(engine: &Engine, what: &str, code: &str) {
     let start = Instant::now();
@@ -41,7 +52,7 @@ fn assert_limit(engine: &Engine, what: &str, code: &str) {
 
 #[test]
 fn endless_loops_stop_at_the_operation_limit() {
-    let engine = Engine::default();
+    let engine = untimed();
     assert_limit(&engine, "operations", "fn f(ee, reps) { loop { } }");
     assert_limit(
         &engine,
@@ -75,7 +86,7 @@ fn the_operation_limit_is_per_call_and_configurable() {
     assert!(err.to_string().contains("operations (1000)"), "{err}");
 
     // 30k operations a call, ten calls: the budget does not accumulate across calls.
-    let engine = Engine::default();
+    let engine = untimed();
     let script = engine
         .compile(
             "s",
@@ -96,7 +107,7 @@ fn the_operation_limit_is_per_call_and_configurable() {
 
 #[test]
 fn unbounded_recursion_stops_at_the_call_depth_limit() {
-    let engine = Engine::default();
+    let engine = untimed();
     assert_limit(
         &engine,
         "call depth",
@@ -112,7 +123,7 @@ fn unbounded_recursion_stops_at_the_call_depth_limit() {
 
 #[test]
 fn huge_strings_arrays_and_maps_stop_at_the_size_limits() {
-    let engine = Engine::default();
+    let engine = untimed();
     assert_limit(
         &engine,
         "string size",
