@@ -151,6 +151,26 @@ impl Camera for Replay {
     }
 }
 
+/// One frame, given at every look: a camera on a scene in which nothing but the arm moves,
+/// taken before the run (time 0). Enough for stages that reach, push nothing and carry
+/// nothing; a carried object would stay where this frame shows it, a slip at every look.
+pub struct Still {
+    frame: Frame,
+}
+
+impl Still {
+    /// Gives `frame` at every look.
+    pub fn new(frame: Frame) -> Still {
+        Still { frame }
+    }
+}
+
+impl Camera for Still {
+    fn observe(&mut self) -> Result<(Frame, f64), CameraError> {
+        Ok((self.frame.clone(), 0.0))
+    }
+}
+
 /// Something that happened while following a trajectory, on the robot's clock.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Happened {
@@ -177,6 +197,13 @@ pub struct Followed {
 /// arriving at `to.time` (one period at least). `each` is told after every period (the closed
 /// loop observes from it); when it returns `true` the move stops there and this returns
 /// `Ok(false)`.
+///
+/// A segment begun after `from.time` is played late, arriving as much after `to.time`:
+/// time the trajectory's clock did not plan for (the host perceiving or solving, a gripper
+/// closing on a real arm, the last period of the segment before overrunning its end) delays
+/// the rest instead of being caught up. Catching up would take steps faster than the
+/// trajectory, up to twice its speed at every waypoint, and far faster after a long pause
+/// (refused by a real arm's speed check).
 pub fn move_to(
     robot: &mut dyn Robot,
     from: &Waypoint,
@@ -186,14 +213,16 @@ pub fn move_to(
 ) -> Result<bool, RobotError> {
     let now = robot.state().time_s;
     let period = robot.period_s();
+    let late = (now - from.time).max(0.0);
+    let (start, end) = (from.time + late, to.time + late);
     let segment = trex_trajectory::motion::segment(from, to);
-    let steps = ((to.time - now) / period).ceil().max(1.0) as usize;
+    let steps = ((end - now) / period).ceil().max(1.0) as usize;
     for k in 1..=steps {
-        let t = (now + k as f64 * period).min(to.time);
+        let t = (now + k as f64 * period).min(end);
         let q: Vec<f64> = if k == steps {
             to.joints.clone()
         } else {
-            segment.iter().map(|s| s.at(t - from.time).q).collect()
+            segment.iter().map(|s| s.at(t - start).q).collect()
         };
         notices.extend(robot.servo(&q)?);
         if each(robot) {

@@ -1,7 +1,8 @@
 //! `run --frame DIR --robot ur://…` against the loopback controller emulator (`trex_ur::emulator`,
 //! on threads of this test process; the binary connects to its ports): a dry run moves
 //! nothing, `--confirm` follows the solved trajectory, an arm away from the trajectory's start
-//! is refused before anything moves, a protective stop on the way ends the run saying where.
+//! is refused before anything moves, a protective stop on the way ends the run saying where;
+//! and the closed loop (library API) drives the arm over RTDE as it drives the simulator's.
 
 mod common;
 
@@ -45,14 +46,20 @@ fn home() -> [f64; 6] {
     std::array::from_fn(|i| home[i])
 }
 
-#[test]
-fn without_confirm_nothing_moves() {
-    let tmp = tempfile::tempdir().unwrap();
-    let emu = Emulator::start(EmulatorConfig {
+/// An emulated controller whose arm stands at the UR5e's home joints (where the planner
+/// solves from).
+fn at_home() -> Emulator {
+    Emulator::start(EmulatorConfig {
         initial_q: home(),
         ..EmulatorConfig::default()
     })
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn without_confirm_nothing_moves() {
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = at_home();
     let out = tmp.path().join("out");
     let run = run(&out, &url(&emu), &["--max-speed", "3.2"]);
     assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
@@ -70,11 +77,7 @@ fn without_confirm_nothing_moves() {
 #[test]
 fn with_confirm_the_arm_follows_the_trajectory() {
     let tmp = tempfile::tempdir().unwrap();
-    let emu = Emulator::start(EmulatorConfig {
-        initial_q: home(),
-        ..EmulatorConfig::default()
-    })
-    .unwrap();
+    let emu = at_home();
     let out = tmp.path().join("out");
     let run = run(&out, &url(&emu), &["--confirm", "--max-speed", "3.2"]);
     assert!(run.status.success(), "{}\n{}", stdout(&run), stderr(&run));
@@ -160,11 +163,7 @@ fn a_refused_robot_connection_is_a_clear_error() {
 #[test]
 fn a_protective_stop_mid_run_ends_it_saying_when_and_in_which_stage() {
     let tmp = tempfile::tempdir().unwrap();
-    let emu = Emulator::start(EmulatorConfig {
-        initial_q: home(),
-        ..EmulatorConfig::default()
-    })
-    .unwrap();
+    let emu = at_home();
     let out = tmp.path().join("out");
     let moving = std::sync::atomic::AtomicBool::new(true);
     let run = std::thread::scope(|s| {
@@ -232,11 +231,7 @@ fn last_waypoint(out: &std::path::Path) -> Vec<f64> {
 #[test]
 fn with_no_gripper_nothing_talks_to_the_gripper_port() {
     let tmp = tempfile::tempdir().unwrap();
-    let emu = Emulator::start(EmulatorConfig {
-        initial_q: home(),
-        ..EmulatorConfig::default()
-    })
-    .unwrap();
+    let emu = at_home();
     let out = tmp.path().join("out");
     let run = run(
         &out,
@@ -260,4 +255,120 @@ fn with_no_gripper_nothing_talks_to_the_gripper_port() {
             .any(|e| e["what"] == "closed on nothing"),
         "{report}"
     );
+}
+
+/// A camera that takes `pause` over every `every`-th frame (a slow tool, a VLM, a busy host):
+/// the host sends no target meanwhile, mid-motion.
+struct Slow {
+    still: trex_cell::Still,
+    every: usize,
+    pause: std::time::Duration,
+    looks: usize,
+}
+
+impl trex_cell::Camera for Slow {
+    fn observe(&mut self) -> Result<(trex_frame::Frame, f64), trex_cell::CameraError> {
+        self.looks += 1;
+        if self.looks.is_multiple_of(self.every) {
+            std::thread::sleep(self.pause);
+        }
+        self.still.observe()
+    }
+}
+
+/// The closed loop drives a UR arm as it drives the simulator's: it perceives at the stage's
+/// start and every camera period, solves on the host's wall clock while the controller's
+/// keeps ticking, streams the stage one target per period within --max-speed, and verifies
+/// the grasp on the gripper's report. Every fifth look takes 250 ms, mid-motion, more than
+/// twice the control program's watchdog: the keep-alive holds the arm meanwhile, and the
+/// segment after the pause is played late rather than caught up (catching up 250 ms would be
+/// a step far over --max-speed, refused). The camera is a still frame, so the plan is the
+/// grasp alone: nothing is carried.
+#[test]
+fn the_closed_loop_drives_the_arm_over_rtde_through_pauses_longer_than_the_watchdog() {
+    use trex_cell::Robot as _;
+    use trex_host::closed_loop::{ClosedLoop, LoopOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let emu = Emulator::start(EmulatorConfig {
+        initial_q: home(),
+        object_width_m: Some(0.04),
+        ..EmulatorConfig::default()
+    })
+    .unwrap();
+    let registry =
+        trex_host::Registry::load(&[registry()], &tmp.path().join("history.json")).unwrap();
+    let mut plan = trex_host::tasks::load("stack-blocks")
+        .unwrap()
+        .plan()
+        .unwrap();
+    plan.stages.truncate(1);
+    assert_eq!(plan.stages[0].grasp.as_deref(), Some("red block"));
+    let frame = trex_frame::Frame::load(&workspace().join("tests/fixtures/frames/blocks")).unwrap();
+    let model = trex_robot::Robot::ur5e();
+    let config = trex_ur::UrConfig {
+        max_speed_rad_s: 3.2,
+        ..trex_ur::UrConfig::default()
+    };
+    let mut robot = trex_ur::UrRobot::connect(&emu.address(), config).unwrap();
+    let executor = ClosedLoop::new(
+        &registry,
+        &model,
+        &trex_solver::SolverOptions::default(),
+        LoopOptions::default(),
+    )
+    .unwrap();
+    let mut camera = Slow {
+        still: trex_cell::Still::new(frame),
+        every: 5,
+        pause: std::time::Duration::from_millis(250),
+        looks: 0,
+    };
+    let outcome = executor.run(&plan, &mut robot, &mut camera);
+    let events: Vec<&str> = outcome.events.iter().map(|e| e.what.as_str()).collect();
+    assert!(
+        outcome.completed,
+        "{:?}\n{events:#?}",
+        outcome.failure.as_ref().map(|f| &f.reason)
+    );
+    // A slow look leaves no looks owed: outside the pauses at most one per camera period of
+    // the robot's clock, and one more right after each pause (a backlog once made a look at
+    // every servo step: 1301 looks, 260 of them pauses, in 72 s).
+    let pauses = camera.looks / camera.every;
+    let unpaused_s = robot.state().time_s - pauses as f64 * camera.pause.as_secs_f64();
+    let periods = unpaused_s / LoopOptions::default().camera_period_s;
+    assert!(
+        ((camera.looks - pauses) as f64) <= periods + 2.0,
+        "{} looks, {pauses} of them pauses, in {periods:.0} camera periods besides",
+        camera.looks
+    );
+    assert!(
+        camera.looks >= 2 * camera.every,
+        "{} looks: paused only {} times",
+        camera.looks,
+        camera.looks / camera.every
+    );
+    assert!(!emu.watchdog_fired(), "the watchdog stopped the arm");
+    assert!(
+        events.iter().any(|e| e.contains("holding something")),
+        "{events:#?}"
+    );
+    assert!(emu.gripper_commands().iter().any(|l| l == "SET POS 255"));
+    // The arm stands where the executed stage ends.
+    let trajectory = outcome.trajectory.unwrap();
+    let last = &trajectory
+        .stages
+        .last()
+        .unwrap()
+        .waypoints
+        .last()
+        .unwrap()
+        .joints;
+    let end = emu.joints();
+    for (a, b) in end.iter().zip(last) {
+        assert!(
+            (a - b).abs() < 1e-3,
+            "the arm ended at {end:?}, the stage at {last:?}"
+        );
+    }
+    assert!(robot.state().time_s > 0.0);
 }

@@ -994,10 +994,17 @@ impl Run<'_, '_> {
             let mut ticked: Option<Result<Option<StageTrajectory>, StageEnd>> = None;
             let camera_period = self.lp.options.camera_period_s;
             let arrived = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |robot| {
-                if robot.state().time_s + 1e-9 < next_tick {
+                let now = robot.state().time_s;
+                if now + 1e-9 < next_tick {
                     return false;
                 }
+                // A tick that took longer than a camera period (a real arm's clock runs on
+                // while the host perceives) does not leave ticks owed: the next look is a
+                // period from now, not one per servo step until the clock is caught up.
                 next_tick += camera_period;
+                if next_tick < now {
+                    next_tick = now + camera_period;
+                }
                 match self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera) {
                     Ok(None) => false,
                     other => {

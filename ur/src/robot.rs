@@ -1,11 +1,15 @@
 //! [`UrRobot`]: a UR arm as a [`trex_cell::Robot`] over RTDE and the control program.
 
 use crate::gripper::{Gripper, Motion, NoGripper, Robotiq, RobotiqConfig};
-use crate::rtde::{Recipe, RtdeClient, RtdeError, Value};
+use crate::rtde::{DATA_PACKAGE, Recipe, RtdeClient, RtdeError, Value, write_package};
 use crate::script::{self, COMMAND_SERVO, COMMAND_STOP};
 use crate::{UrAddress, UrError};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::io::Write;
+use std::net::TcpStream;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use trex_cell::{Grip, Notice, Robot, RobotError, RobotState};
 
@@ -178,6 +182,12 @@ pub struct UrConfig {
     pub program_timeout: Duration,
     /// How long a gripper motion may take.
     pub gripper_timeout: Duration,
+    /// While the host sends no target of its own (it perceives, solves, waits on something),
+    /// a keep-alive thread sends its last one again every period, for at most this long, so
+    /// that the control program's watchdog does not stop an arm the host holds still; past
+    /// it the watchdog stops the arm. Zero: no keep-alive (the watchdog stops the arm
+    /// [`script::WATCHDOG_S`] after the host's last target).
+    pub hold_limit: Duration,
     /// The output rate, Hz; `None`: 500 on e-Series (controller major ≥ 5), 125 on CB3.
     pub frequency: Option<f64>,
     /// The gripper.
@@ -193,6 +203,7 @@ impl Default for UrConfig {
             package_timeout: Duration::from_millis(300),
             program_timeout: Duration::from_secs(3),
             gripper_timeout: Duration::from_secs(5),
+            hold_limit: Duration::from_secs(5),
             frequency: None,
             gripper: GripperChoice::Robotiq(RobotiqConfig::default()),
         }
@@ -215,19 +226,86 @@ impl Latched {
     }
 }
 
+/// The input package the host and the keep-alive thread both write: the targets, the
+/// counter, the command, and the connection's write half.
+struct Feed {
+    writer: TcpStream,
+    inputs: Recipe,
+    target: [f64; 6],
+    seq: i32,
+    command: i32,
+    /// When a package was last written, by either.
+    written: Instant,
+    /// When the host last sent a target of its own; `None` before its first.
+    sent: Option<Instant>,
+    write_timeout: Duration,
+}
+
+impl Feed {
+    fn write(&mut self) -> std::io::Result<()> {
+        let mut values: Vec<Value> = self.target.iter().map(|&q| Value::Double(q)).collect();
+        values.push(Value::Int32(self.seq));
+        values.push(Value::Int32(self.command));
+        let payload = self.inputs.encode(&values).map_err(std::io::Error::other)?;
+        let deadline = Instant::now() + self.write_timeout;
+        write_package(&mut self.writer, DATA_PACKAGE, &payload, deadline)?;
+        self.written = Instant::now();
+        Ok(())
+    }
+}
+
+/// The feed, locked. A panic elsewhere while it was held cannot leave it half-written (each
+/// field is plain data set whole), so a poisoned lock is taken as it is.
+fn lock(feed: &Mutex<Feed>) -> MutexGuard<'_, Feed> {
+    feed.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// Sends the host's last target again (the counter moved, so the program's watchdog stays
+/// fed) whenever the host has written nothing for a period and a half, until the host's own
+/// last target is `hold` old, the command is no longer to servo, or `stop` is set.
+fn keep_alive(feed: Arc<Mutex<Feed>>, stop: Arc<AtomicBool>, period: Duration, hold: Duration) {
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(period);
+        let mut f = lock(&feed);
+        let Some(sent) = f.sent else { continue };
+        let now = Instant::now();
+        let quiet = now.duration_since(f.written) >= period * 3 / 2;
+        if f.command != COMMAND_SERVO || !quiet || now.duration_since(sent) > hold {
+            continue;
+        }
+        f.seq = f.seq.wrapping_add(1);
+        // A failed write is the host's to find: its next write or read fails the same way.
+        if f.write().is_err() {
+            return;
+        }
+    }
+}
+
+/// The keep-alive thread and its stop flag.
+struct KeepAlive {
+    stop: Arc<AtomicBool>,
+    thread: JoinHandle<()>,
+}
+
 /// A UR arm driven through RTDE and the control program ([`script::control_program`]).
+///
+/// The host streams one target per period ([`Robot::servo`]); while it sends none (it
+/// perceives or solves between two), a keep-alive thread holds the arm at the last one for
+/// up to [`UrConfig::hold_limit`]. Past that, or if the process or the link dies, the control
+/// program's watchdog stops the arm within [`script::WATCHDOG_S`].
 pub struct UrRobot {
     rtde: RtdeClient,
     outputs: Recipe,
-    inputs: Recipe,
+    feed: Arc<Mutex<Feed>>,
+    keep_alive: Option<KeepAlive>,
     address: UrAddress,
     config: UrConfig,
     period_s: f64,
     /// The controller's timestamp when the cell was set up.
     t0: f64,
     status: Status,
+    /// The host's last target.
     target: [f64; 6],
-    seq: i32,
     gripper: Box<dyn Gripper>,
     /// The opening the gripper last reported at the end of a motion (none before the first).
     opening_m: Option<f64>,
@@ -265,24 +343,37 @@ impl UrRobot {
             return Err(UrError::NotReady(format!("{address}: {fault}")));
         }
         let period_s = 1.0 / frequency;
+        let feed = Feed {
+            writer: rtde.writer().map_err(rtde_err)?,
+            inputs,
+            target: status.q,
+            seq: 0,
+            command: COMMAND_SERVO,
+            written: Instant::now(),
+            sent: None,
+            write_timeout: config.package_timeout,
+        };
         let mut robot = UrRobot {
             rtde,
             outputs,
-            inputs,
+            feed: Arc::new(Mutex::new(feed)),
+            keep_alive: None,
             address: address.clone(),
             period_s,
             t0: status.timestamp,
             target: status.q,
             scaling: 1.0,
             status,
-            seq: 0,
             gripper: Box::new(NoGripper),
             opening_m: None,
             latched: None,
             program: script::control_program(period_s),
             config,
         };
-        robot.write_inputs(COMMAND_SERVO).map_err(rtde_err)?;
+        // The first package: the counter the program starts from, the arm where it stands.
+        lock(&robot.feed)
+            .write()
+            .map_err(|e| UrError::Rtde(format!("{}: {e}", robot.rtde.addr())))?;
         robot.gripper = match &robot.config.gripper {
             GripperChoice::Robotiq(c) => Box::new(
                 Robotiq::connect(&address.host, address.gripper_port, c.clone())
@@ -292,6 +383,17 @@ impl UrRobot {
         };
         robot.send_program()?;
         robot.wait_for_program()?;
+        if !robot.config.hold_limit.is_zero() {
+            let stop = Arc::new(AtomicBool::new(false));
+            let (feed, flag) = (robot.feed.clone(), stop.clone());
+            let period = Duration::from_secs_f64(period_s);
+            let hold = robot.config.hold_limit;
+            let thread = std::thread::Builder::new()
+                .name("ur-keep-alive".into())
+                .spawn(move || keep_alive(feed, flag, period, hold))
+                .map_err(|e| UrError::Rtde(format!("cannot start the keep-alive thread: {e}")))?;
+            robot.keep_alive = Some(KeepAlive { stop, thread });
+        }
         Ok(robot)
     }
 
@@ -315,11 +417,14 @@ impl UrRobot {
         &self.address
     }
 
-    fn write_inputs(&mut self, command: i32) -> Result<(), RtdeError> {
-        let mut values: Vec<Value> = self.target.iter().map(|&q| Value::Double(q)).collect();
-        values.push(Value::Int32(self.seq));
-        values.push(Value::Int32(command));
-        self.rtde.send_inputs(&self.inputs, &values)
+    /// Sends the host's target with the next counter value and `command`.
+    fn write_inputs(&mut self, command: i32) -> Result<(), String> {
+        let mut f = lock(&self.feed);
+        f.target = self.target;
+        f.seq = f.seq.wrapping_add(1);
+        f.command = command;
+        f.sent = Some(Instant::now());
+        f.write().map_err(|e| format!("{}: {e}", self.rtde.addr()))
     }
 
     fn send_program(&mut self) -> Result<(), UrError> {
@@ -382,8 +487,17 @@ impl UrRobot {
         }
         match s.program_state {
             script::STATE_WATCHDOG => {
+                let hold = self.config.hold_limit;
+                let why = if hold.is_zero() {
+                    String::new()
+                } else {
+                    format!(
+                        ": the host had sent no target of its own for {} ms, the longest it is held, or the link stalled",
+                        hold.as_millis()
+                    )
+                };
                 return Some(format!(
-                    "the control program's watchdog stopped the arm at t={t:.3} s (no new target for {} s)",
+                    "the control program's watchdog stopped the arm at t={t:.3} s (no new target for {} s{why})",
                     script::WATCHDOG_S
                 ));
             }
@@ -528,10 +642,20 @@ impl Robot for UrRobot {
                 )));
             }
         }
+        // Packages that came while the host was away are read first: the one read after the
+        // write must be the controller's answer to it, else the next target would follow
+        // within the same controller period and this one would never be servoed to.
+        match self.rtde.poll() {
+            Ok(Some(values)) => match Status::from_values(&self.outputs, &values) {
+                Ok(s) => self.status = s,
+                Err(why) => return Err(self.latch(Latched::Disconnected(why))),
+            },
+            Ok(None) => {}
+            Err(e) => return Err(self.latch(Latched::Disconnected(e.to_string()))),
+        }
         self.target.copy_from_slice(q);
-        self.seq = self.seq.wrapping_add(1);
         if let Err(e) = self.write_inputs(COMMAND_SERVO) {
-            return Err(self.latch(Latched::Disconnected(e.to_string())));
+            return Err(self.latch(Latched::Disconnected(e)));
         }
         match receive(&mut self.rtde, &self.outputs, self.config.package_timeout) {
             Ok(s) => self.status = s,
@@ -586,7 +710,6 @@ impl Robot for UrRobot {
             return;
         }
         self.target = self.status.q;
-        self.seq = self.seq.wrapping_add(1);
         if self.write_inputs(COMMAND_STOP).is_ok()
             && let Ok(s) = receive(&mut self.rtde, &self.outputs, self.config.package_timeout)
         {
@@ -601,6 +724,10 @@ impl Robot for UrRobot {
 impl Drop for UrRobot {
     fn drop(&mut self) {
         self.stop();
+        if let Some(k) = self.keep_alive.take() {
+            k.stop.store(true, Ordering::Relaxed);
+            let _ = k.thread.join();
+        }
         let _ = self.rtde.pause();
         self.rtde.shutdown();
     }

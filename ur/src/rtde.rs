@@ -514,6 +514,39 @@ pub fn connect(host: &str, port: u16, timeout: Duration) -> Result<TcpStream, Rt
     Err(fail(last))
 }
 
+/// Writes one package of `kind` to `stream` (a [`RtdeClient::writer`]) by `deadline`. The
+/// client's reads switch the shared socket to non-blocking for a moment, so a write that
+/// would block is retried rather than failed.
+pub fn write_package(
+    stream: &mut TcpStream,
+    kind: u8,
+    payload: &[u8],
+    deadline: Instant,
+) -> std::io::Result<()> {
+    let bytes = frame(kind, payload)
+        .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::InvalidInput, "too large"))?;
+    let mut rest = &bytes[..];
+    while !rest.is_empty() {
+        match stream.write(rest) {
+            Ok(0) => return Err(std::io::ErrorKind::WriteZero.into()),
+            Ok(n) => rest = &rest[n..],
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted
+                ) =>
+            {
+                if Instant::now() >= deadline {
+                    return Err(std::io::ErrorKind::TimedOut.into());
+                }
+                std::thread::yield_now();
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
 /// An RTDE client: the negotiation, recipes, start/pause, and data packages both ways.
 pub struct RtdeClient {
     stream: TcpStream,
@@ -755,6 +788,33 @@ impl RtdeClient {
             }
             _ => {}
         }
+    }
+
+    /// The newest output data package already received, without waiting; `None` if none
+    /// came since the last one read.
+    pub fn poll(&mut self) -> Result<Option<Vec<Value>>, RtdeError> {
+        let recipe = self
+            .output
+            .clone()
+            .ok_or_else(|| self.protocol("poll before an output recipe was set up"))?;
+        self.drain_available()?;
+        let mut newest: Option<Package> = None;
+        loop {
+            match take_package(&mut self.buf) {
+                Ok(Some(p)) => self.keep(p, &mut newest),
+                Ok(None) => break,
+                Err(e) => return Err(self.protocol(e)),
+            }
+        }
+        newest
+            .map(|p| recipe.decode(&p.payload).map_err(|e| self.protocol(e)))
+            .transpose()
+    }
+
+    /// A second handle on the connection for writing data packages from another thread
+    /// ([`write_package`]); reading stays with this client.
+    pub fn writer(&self) -> Result<TcpStream, RtdeError> {
+        self.stream.try_clone().map_err(|e| self.io(e))
     }
 
     /// Text messages received so far, taken.

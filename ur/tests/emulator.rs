@@ -257,7 +257,15 @@ fn a_silent_controller_is_a_dropped_connection() {
 #[test]
 fn the_watchdog_stops_the_arm_when_targets_stop() {
     let emu = emulator();
-    let mut robot = connect(&emu);
+    // No keep-alive: the control program's own watchdog.
+    let mut robot = UrRobot::connect(
+        &emu.address(),
+        UrConfig {
+            hold_limit: Duration::ZERO,
+            ..UrConfig::default()
+        },
+    )
+    .expect("connect to the emulator");
     for _ in 0..20 {
         let q = robot.state().q;
         robot.servo(&q).expect("servo");
@@ -273,6 +281,54 @@ fn the_watchdog_stops_the_arm_when_targets_stop() {
     let q = robot.state().q;
     match robot.servo(&q) {
         Err(RobotError::Stopped(why)) => assert!(why.contains("watchdog"), "{why}"),
+        other => panic!("expected the watchdog's stop, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_host_that_pauses_is_held_until_the_hold_limit_then_the_watchdog_stops_the_arm() {
+    let emu = emulator();
+    let hold = Duration::from_millis(600);
+    let mut robot = UrRobot::connect(
+        &emu.address(),
+        UrConfig {
+            hold_limit: hold,
+            ..UrConfig::default()
+        },
+    )
+    .expect("connect to the emulator");
+    let mut q = robot.state().q;
+    for _ in 0..20 {
+        q[0] += 0.001;
+        robot.servo(&q).expect("servo");
+    }
+    // A pause four times the watchdog's (the host perceiving and solving): the arm is held at
+    // the last target and the next one is taken as if nothing happened.
+    std::thread::sleep(Duration::from_millis(400));
+    assert!(!emu.watchdog_fired(), "the watchdog stopped a held arm");
+    assert!(emu.program_running());
+    let held = emu.joints();
+    assert!(
+        (held[0] - q[0]).abs() < 1e-3,
+        "held at {held:?}, last target {q:?}"
+    );
+    q[0] += 0.001;
+    robot.servo(&q).expect("servo after the pause");
+    // Silent past the hold limit: the keep-alive gives up and the watchdog stops the arm.
+    let start = Instant::now();
+    while !emu.watchdog_fired() {
+        assert!(start.elapsed() < BOUND, "the watchdog did not fire");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(
+        start.elapsed() >= hold,
+        "the watchdog fired {:?} after the host's last target, within the hold limit {hold:?}",
+        start.elapsed()
+    );
+    match robot.servo(&q) {
+        Err(RobotError::Stopped(why)) => {
+            assert!(why.contains("watchdog") && why.contains("600 ms"), "{why}")
+        }
         other => panic!("expected the watchdog's stop, got {other:?}"),
     }
 }

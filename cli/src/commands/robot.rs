@@ -3,6 +3,9 @@
 //! nothing moves. With it, the arm (which must stand at the trajectory's first waypoint) follows
 //! the trajectory open loop (`trex_cell::move_to` per segment, as `trex_cell::follow` does, the
 //! time the gripper or the host took delaying the rest), every joint target under `--max-speed`.
+//! (The closed loop drives a `UrRobot` as it drives the simulator's arm — library API,
+//! `trex_host::closed_loop` — but needs a live camera; a recorded frame would show a grasped
+//! object still on the table, a slip at every tick.)
 
 use crate::context::usage;
 use anyhow::{Context as _, Result, bail};
@@ -189,36 +192,23 @@ fn record(out: &Path, address: &str, followed: &Followed) -> Result<()> {
     super::write_atomically(&path, text.as_bytes())
 }
 
-/// `trex_cell::follow` for a robot on the wall clock: the time a gripper takes to close or
-/// open (the simulator's trajectory clock does not count it), or the host lost between two
-/// segments, delays the rest of the trajectory instead of being skipped over. Prints what happens as it happens.
+/// `trex_cell::follow` on the real arm, printing what happens as it happens. Time the
+/// trajectory's clock did not count (the gripper closing or opening, the host scheduled late)
+/// delays the rest of the trajectory: `trex_cell::move_to` plays a segment begun late, late.
 fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
     use trex_trajectory::GripperCommand;
     let mut followed = Followed {
         events: Vec::new(),
         stopped: None,
     };
-    let mut delay = 0.0;
     let mut previous: Option<trex_trajectory::Waypoint> = None;
     for stage in &trajectory.stages {
         for w in &stage.waypoints {
-            let mut from = previous
+            let from = previous
                 .take()
                 .unwrap_or_else(|| trex_cell::at_rest_here(robot, w));
-            // Time the trajectory's clock did not plan for (the gripper closing or opening,
-            // the host scheduled late on a loaded machine) delays the rest of the trajectory
-            // instead of being skipped over: a segment begun after its planned start would
-            // jump ahead along it, a step faster than the trajectory (refused, and the arm
-            // stopped, by the per-target speed check).
-            let late = robot.state().time_s - from.time;
-            if late > 0.0 {
-                delay += late;
-                from.time += late;
-            }
-            let mut to = w.clone();
-            to.time += delay;
             let mut notices = Vec::new();
-            let moved = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |_| false);
+            let moved = trex_cell::move_to(robot, &from, w, &mut notices, &mut |_| false);
             for n in notices {
                 followed.events.push(told(n.time_s, &stage.name, n.what));
             }
@@ -237,7 +227,7 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
                     return followed;
                 }
             }
-            previous = Some(to);
+            previous = Some(w.clone());
         }
     }
     followed
