@@ -216,7 +216,8 @@ pub fn move_to(
     let late = (now - from.time).max(0.0);
     let (start, end) = (from.time + late, to.time + late);
     let segment = trex_trajectory::motion::segment(from, to);
-    let steps = ((end - now) / period).ceil().max(1.0) as usize;
+    // Less a hair, so that rounding in `end - now` does not add a step that repeats `to`.
+    let steps = ((end - now) / period - 1e-9).ceil().max(1.0) as usize;
     for k in 1..=steps {
         let t = (now + k as f64 * period).min(end);
         let q: Vec<f64> = if k == steps {

@@ -264,14 +264,18 @@ struct Slow {
     every: usize,
     pause: std::time::Duration,
     looks: usize,
+    /// When each look began and ended.
+    times: Vec<(std::time::Instant, std::time::Instant)>,
 }
 
 impl trex_cell::Camera for Slow {
     fn observe(&mut self) -> Result<(trex_frame::Frame, f64), trex_cell::CameraError> {
+        let began = std::time::Instant::now();
         self.looks += 1;
         if self.looks.is_multiple_of(self.every) {
             std::thread::sleep(self.pause);
         }
+        self.times.push((began, std::time::Instant::now()));
         self.still.observe()
     }
 }
@@ -322,6 +326,7 @@ fn the_closed_loop_drives_the_arm_over_rtde_through_pauses_longer_than_the_watch
         every: 5,
         pause: std::time::Duration::from_millis(250),
         looks: 0,
+        times: Vec::new(),
     };
     let outcome = executor.run(&plan, &mut robot, &mut camera);
     let events: Vec<&str> = outcome.events.iter().map(|e| e.what.as_str()).collect();
@@ -341,6 +346,21 @@ fn the_closed_loop_drives_the_arm_over_rtde_through_pauses_longer_than_the_watch
         "{} looks, {pauses} of them pauses, in {periods:.0} camera periods besides",
         camera.looks
     );
+    // Nor is a look made at once after a slow one (the clock ran on meanwhile): the next
+    // comes a camera period after it, less the controller's jitter.
+    let period = LoopOptions::default().camera_period_s;
+    for (i, pair) in camera.times.windows(2).enumerate() {
+        if (i + 1).is_multiple_of(camera.every) {
+            let gap = pair[1].0.duration_since(pair[0].1).as_secs_f64();
+            assert!(
+                gap >= 0.8 * period,
+                "look {} came {:.1} ms after the slow look {} ended",
+                i + 2,
+                gap * 1e3,
+                i + 1
+            );
+        }
+    }
     assert!(
         camera.looks >= 2 * camera.every,
         "{} looks: paused only {} times",
@@ -370,5 +390,4 @@ fn the_closed_loop_drives_the_arm_over_rtde_through_pauses_longer_than_the_watch
             "the arm ended at {end:?}, the stage at {last:?}"
         );
     }
-    assert!(robot.state().time_s > 0.0);
 }

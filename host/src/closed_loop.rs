@@ -986,6 +986,8 @@ impl Run<'_, '_> {
             seen.anchor.insert(object.clone(), *at);
         }
         let mut next_tick = robot.state().time_s + self.lp.options.camera_period_s;
+        // When the last tick began, until the step after it.
+        let mut last_tick: Option<f64> = None;
         let mut k = 1;
         while k < solved.waypoints.len() {
             let (from, to) = (solved.waypoints[k - 1].clone(), solved.waypoints[k].clone());
@@ -995,16 +997,23 @@ impl Run<'_, '_> {
             let camera_period = self.lp.options.camera_period_s;
             let arrived = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |robot| {
                 let now = robot.state().time_s;
+                // A real arm's clock runs on while the host looks (the simulator's waits): a
+                // tick longer than a camera period is followed by the next a period after it
+                // ended, and time lost between segments (a gripper) leaves no ticks owed —
+                // never a look at every servo step until the clock is caught up.
+                if let Some(began) = last_tick.take()
+                    && now - began > camera_period
+                {
+                    next_tick = now + camera_period;
+                }
                 if now + 1e-9 < next_tick {
                     return false;
                 }
-                // A tick that took longer than a camera period (a real arm's clock runs on
-                // while the host perceives) does not leave ticks owed: the next look is a
-                // period from now, not one per servo step until the clock is caught up.
                 next_tick += camera_period;
-                if next_tick < now {
+                if next_tick <= now {
                     next_tick = now + camera_period;
                 }
+                last_tick = Some(now);
                 match self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera) {
                     Ok(None) => false,
                     other => {

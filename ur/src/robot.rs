@@ -183,10 +183,11 @@ pub struct UrConfig {
     /// How long a gripper motion may take.
     pub gripper_timeout: Duration,
     /// While the host sends no target of its own (it perceives, solves, waits on something),
-    /// a keep-alive thread sends its last one again every period, for at most this long, so
-    /// that the control program's watchdog does not stop an arm the host holds still; past
-    /// it the watchdog stops the arm. Zero: no keep-alive (the watchdog stops the arm
-    /// [`script::WATCHDOG_S`] after the host's last target).
+    /// a keep-alive thread sends its last one again whenever nothing was written for a
+    /// period and a half, for at most this long, so that the control program's watchdog does
+    /// not stop an arm the host holds still; past it the watchdog stops the arm. The default,
+    /// 15 s, outlasts the solver's per-stage deadline (10 s). Zero: no keep-alive (the
+    /// watchdog stops the arm [`script::WATCHDOG_S`] after the host's last target).
     pub hold_limit: Duration,
     /// The output rate, Hz; `None`: 500 on e-Series (controller major ≥ 5), 125 on CB3.
     pub frequency: Option<f64>,
@@ -203,7 +204,7 @@ impl Default for UrConfig {
             package_timeout: Duration::from_millis(300),
             program_timeout: Duration::from_secs(3),
             gripper_timeout: Duration::from_secs(5),
-            hold_limit: Duration::from_secs(5),
+            hold_limit: Duration::from_secs(15),
             frequency: None,
             gripper: GripperChoice::Robotiq(RobotiqConfig::default()),
         }
@@ -236,19 +237,30 @@ struct Feed {
     command: i32,
     /// When a package was last written, by either.
     written: Instant,
-    /// When the host last sent a target of its own; `None` before its first.
+    /// When the host last sent a target of its own; `None` before its first, and once the
+    /// host has given up on the arm (nothing is held for it then).
     sent: Option<Instant>,
     write_timeout: Duration,
+    /// Why a write failed, by either: a package may have gone out in part, so nothing more
+    /// is written (another would be read misframed, targets included).
+    broken: Option<String>,
 }
 
 impl Feed {
-    fn write(&mut self) -> std::io::Result<()> {
+    fn write(&mut self) -> Result<(), String> {
+        if let Some(why) = &self.broken {
+            return Err(why.clone());
+        }
         let mut values: Vec<Value> = self.target.iter().map(|&q| Value::Double(q)).collect();
         values.push(Value::Int32(self.seq));
         values.push(Value::Int32(self.command));
-        let payload = self.inputs.encode(&values).map_err(std::io::Error::other)?;
+        let payload = self.inputs.encode(&values)?;
         let deadline = Instant::now() + self.write_timeout;
-        write_package(&mut self.writer, DATA_PACKAGE, &payload, deadline)?;
+        if let Err(e) = write_package(&mut self.writer, DATA_PACKAGE, &payload, deadline) {
+            let why = format!("writing the targets: {e}");
+            self.broken = Some(why.clone());
+            return Err(why);
+        }
         self.written = Instant::now();
         Ok(())
     }
@@ -274,7 +286,7 @@ fn keep_alive(feed: Arc<Mutex<Feed>>, stop: Arc<AtomicBool>, period: Duration, h
             continue;
         }
         f.seq = f.seq.wrapping_add(1);
-        // A failed write is the host's to find: its next write or read fails the same way.
+        // A failed write is kept in the feed: the host's next write reports it.
         if f.write().is_err() {
             return;
         }
@@ -343,8 +355,14 @@ impl UrRobot {
             return Err(UrError::NotReady(format!("{address}: {fault}")));
         }
         let period_s = 1.0 / frequency;
+        let writer = rtde.writer().map_err(rtde_err)?;
+        // Bounded, so that neither the host nor the keep-alive can block on a stalled link
+        // while holding the feed.
+        writer
+            .set_write_timeout(Some(config.package_timeout))
+            .map_err(|e| UrError::Rtde(format!("{}: {e}", rtde.addr())))?;
         let feed = Feed {
-            writer: rtde.writer().map_err(rtde_err)?,
+            writer,
             inputs,
             target: status.q,
             seq: 0,
@@ -352,6 +370,7 @@ impl UrRobot {
             written: Instant::now(),
             sent: None,
             write_timeout: config.package_timeout,
+            broken: None,
         };
         let mut robot = UrRobot {
             rtde,
@@ -425,6 +444,12 @@ impl UrRobot {
         f.command = command;
         f.sent = Some(Instant::now());
         f.write().map_err(|e| format!("{}: {e}", self.rtde.addr()))
+    }
+
+    /// Nothing more is held for the host: the keep-alive stops, and the watchdog stops the
+    /// arm unless the host sends a stop first.
+    fn release(&self) {
+        lock(&self.feed).sent = None;
     }
 
     fn send_program(&mut self) -> Result<(), UrError> {
@@ -518,6 +543,7 @@ impl UrRobot {
     }
 
     fn latch(&mut self, l: Latched) -> RobotError {
+        self.release();
         let e = l.error();
         self.latched = Some(l);
         e
@@ -621,6 +647,22 @@ impl Robot for UrRobot {
                 "a UR target is six finite joint angles, given {q:?}"
             )));
         }
+        // Packages that came while the host was away are read first: the jump check is then
+        // against where the arm is now, a fault meanwhile stops here, and the package read
+        // after the write is the controller's answer to it (but for one already in flight),
+        // not an old one that would let the next target follow within the same controller
+        // period.
+        match self.rtde.poll() {
+            Ok(Some(values)) => match Status::from_values(&self.outputs, &values) {
+                Ok(s) => self.status = s,
+                Err(why) => return Err(self.latch(Latched::Disconnected(why))),
+            },
+            Ok(None) => {}
+            Err(e) => return Err(self.latch(Latched::Disconnected(e.to_string()))),
+        }
+        if let Some(f) = self.fault() {
+            return Err(self.latch(Latched::Stopped(f)));
+        }
         for (i, ((&to, &measured), &last)) in
             q.iter().zip(&self.status.q).zip(&self.target).enumerate()
         {
@@ -641,17 +683,6 @@ impl Robot for UrRobot {
                     self.config.max_speed_rad_s
                 )));
             }
-        }
-        // Packages that came while the host was away are read first: the one read after the
-        // write must be the controller's answer to it, else the next target would follow
-        // within the same controller period and this one would never be servoed to.
-        match self.rtde.poll() {
-            Ok(Some(values)) => match Status::from_values(&self.outputs, &values) {
-                Ok(s) => self.status = s,
-                Err(why) => return Err(self.latch(Latched::Disconnected(why))),
-            },
-            Ok(None) => {}
-            Err(e) => return Err(self.latch(Latched::Disconnected(e.to_string()))),
         }
         self.target.copy_from_slice(q);
         if let Err(e) = self.write_inputs(COMMAND_SERVO) {
@@ -706,10 +737,13 @@ impl Robot for UrRobot {
     }
 
     fn stop(&mut self) {
+        self.target = self.status.q;
         if matches!(self.latched, Some(Latched::Disconnected(_))) {
+            // Best effort, not waited for: the link may still carry a stop.
+            let _ = self.write_inputs(COMMAND_STOP);
+            self.release();
             return;
         }
-        self.target = self.status.q;
         if self.write_inputs(COMMAND_STOP).is_ok()
             && let Ok(s) = receive(&mut self.rtde, &self.outputs, self.config.package_timeout)
         {

@@ -395,7 +395,15 @@ fn the_gripper_closes_on_an_object_and_on_nothing() {
         ..EmulatorConfig::default()
     })
     .expect("emulator");
-    let mut robot = connect(&emu);
+    // No keep-alive: the arm is held by the gripper's own loop.
+    let mut robot = UrRobot::connect(
+        &emu.address(),
+        UrConfig {
+            hold_limit: Duration::ZERO,
+            ..UrConfig::default()
+        },
+    )
+    .expect("connect to the emulator");
     match robot.close_gripper().expect("close") {
         Grip::Holding {
             object: None,
