@@ -46,6 +46,17 @@ fn home() -> [f64; 6] {
     std::array::from_fn(|i| home[i])
 }
 
+/// The run failed as a run does (exit 1), not as bad input or a crash.
+fn assert_exit_1(run: &std::process::Output) {
+    assert_eq!(
+        run.status.code(),
+        Some(1),
+        "{}\n{}",
+        stdout(run),
+        stderr(run)
+    );
+}
+
 /// An emulated controller whose arm stands at the UR5e's home joints (where the planner
 /// solves from).
 fn at_home() -> Emulator {
@@ -127,13 +138,7 @@ fn an_arm_away_from_the_start_is_refused_before_moving() {
     .unwrap();
     let out = tmp.path().join("out");
     let run = run(&out, &url(&emu), &["--confirm", "--max-speed", "3.2"]);
-    assert_eq!(
-        run.status.code(),
-        Some(1),
-        "{}\n{}",
-        stdout(&run),
-        stderr(&run)
-    );
+    assert_exit_1(&run);
     assert!(
         stderr(&run).contains("move it to the start first"),
         "{}",
@@ -182,13 +187,7 @@ fn a_protective_stop_mid_run_ends_it_saying_when_and_in_which_stage() {
         moving.store(false, std::sync::atomic::Ordering::Relaxed);
         run
     });
-    assert_eq!(
-        run.status.code(),
-        Some(1),
-        "{}\n{}",
-        stdout(&run),
-        stderr(&run)
-    );
+    assert_exit_1(&run);
     let text = stdout(&run);
     assert!(text.contains("stopped before the end"), "{text}");
     let report: serde_json::Value =

@@ -747,19 +747,8 @@ impl RtdeClient {
     /// The newest output data package: the newest already received if any, else the next
     /// to arrive within `timeout`. Older ones are dropped (as the reference client does).
     pub fn receive(&mut self, timeout: Duration) -> Result<Vec<Value>, RtdeError> {
-        let recipe = self
-            .output
-            .clone()
-            .ok_or_else(|| self.protocol("receive before an output recipe was set up"))?;
-        self.drain_available()?;
-        let mut newest: Option<Package> = None;
-        loop {
-            match take_package(&mut self.buf) {
-                Ok(Some(p)) => self.keep(p, &mut newest),
-                Ok(None) => break,
-                Err(e) => return Err(self.protocol(e)),
-            }
-        }
+        let recipe = self.output_recipe("receive")?;
+        let mut newest = self.newest_buffered()?;
         let deadline = Instant::now() + timeout;
         while newest.is_none() {
             let p = self
@@ -778,6 +767,27 @@ impl RtdeClient {
         recipe.decode(&p.payload).map_err(|e| self.protocol(e))
     }
 
+    /// The output recipe, which `what` needs set up first.
+    fn output_recipe(&self, what: &str) -> Result<Recipe, RtdeError> {
+        self.output
+            .clone()
+            .ok_or_else(|| self.protocol(format!("{what} before an output recipe was set up")))
+    }
+
+    /// Reads what the socket holds now and keeps the newest data package of it (text
+    /// messages kept aside, older data packages dropped).
+    fn newest_buffered(&mut self) -> Result<Option<Package>, RtdeError> {
+        self.drain_available()?;
+        let mut newest: Option<Package> = None;
+        loop {
+            match take_package(&mut self.buf) {
+                Ok(Some(p)) => self.keep(p, &mut newest),
+                Ok(None) => return Ok(newest),
+                Err(e) => return Err(self.protocol(e)),
+            }
+        }
+    }
+
     fn keep(&mut self, p: Package, newest: &mut Option<Package>) {
         match p.kind {
             DATA_PACKAGE => *newest = Some(p),
@@ -793,20 +803,8 @@ impl RtdeClient {
     /// The newest output data package already received, without waiting; `None` if none
     /// came since the last one read.
     pub fn poll(&mut self) -> Result<Option<Vec<Value>>, RtdeError> {
-        let recipe = self
-            .output
-            .clone()
-            .ok_or_else(|| self.protocol("poll before an output recipe was set up"))?;
-        self.drain_available()?;
-        let mut newest: Option<Package> = None;
-        loop {
-            match take_package(&mut self.buf) {
-                Ok(Some(p)) => self.keep(p, &mut newest),
-                Ok(None) => break,
-                Err(e) => return Err(self.protocol(e)),
-            }
-        }
-        newest
+        let recipe = self.output_recipe("poll")?;
+        self.newest_buffered()?
             .map(|p| recipe.decode(&p.payload).map_err(|e| self.protocol(e)))
             .transpose()
     }

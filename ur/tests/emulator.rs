@@ -22,6 +22,18 @@ fn connect(emu: &Emulator) -> UrRobot {
     UrRobot::connect(&emu.address(), UrConfig::default()).expect("connect to the emulator")
 }
 
+/// Connects with no keep-alive: the control program's watchdog alone watches the host.
+fn connect_without_keep_alive(emu: &Emulator) -> UrRobot {
+    UrRobot::connect(
+        &emu.address(),
+        UrConfig {
+            hold_limit: Duration::ZERO,
+            ..UrConfig::default()
+        },
+    )
+    .expect("connect to the emulator")
+}
+
 /// An address whose RTDE port is `port` (the others unused).
 fn only_rtde(port: u16) -> UrAddress {
     UrAddress {
@@ -258,14 +270,7 @@ fn a_silent_controller_is_a_dropped_connection() {
 fn the_watchdog_stops_the_arm_when_targets_stop() {
     let emu = emulator();
     // No keep-alive: the control program's own watchdog.
-    let mut robot = UrRobot::connect(
-        &emu.address(),
-        UrConfig {
-            hold_limit: Duration::ZERO,
-            ..UrConfig::default()
-        },
-    )
-    .expect("connect to the emulator");
+    let mut robot = connect_without_keep_alive(&emu);
     for _ in 0..20 {
         let q = robot.state().q;
         robot.servo(&q).expect("servo");
@@ -396,14 +401,7 @@ fn the_gripper_closes_on_an_object_and_on_nothing() {
     })
     .expect("emulator");
     // No keep-alive: the arm is held by the gripper's own loop.
-    let mut robot = UrRobot::connect(
-        &emu.address(),
-        UrConfig {
-            hold_limit: Duration::ZERO,
-            ..UrConfig::default()
-        },
-    )
-    .expect("connect to the emulator");
+    let mut robot = connect_without_keep_alive(&emu);
     match robot.close_gripper().expect("close") {
         Grip::Holding {
             object: None,
