@@ -374,6 +374,13 @@ pub struct Bag {
     joints: Option<(String, Vec<JointSample>)>,
 }
 
+/// Whether `name` is `base` after a ROS driver's `tf_prefix` (`ur_base_link`,
+/// `left/shoulder_pan_joint`): the prefix ends in `_` or `/`.
+pub fn is_prefixed(name: &str, base: &str) -> bool {
+    name.strip_suffix(base)
+        .is_some_and(|p| p.ends_with(['_', '/']))
+}
+
 /// The arm's measured joints from one JointState message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointSample {
@@ -394,10 +401,11 @@ impl JointSample {
         let mut missing = Vec::new();
         for w in wanted {
             let at = self.names.iter().position(|n| n == w).or_else(|| {
-                let mut prefixed = self.names.iter().enumerate().filter(|(_, n)| {
-                    n.strip_suffix(w.as_str())
-                        .is_some_and(|p| p.ends_with(['_', '/']))
-                });
+                let mut prefixed = self
+                    .names
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| is_prefixed(n, w));
                 match (prefixed.next(), prefixed.next()) {
                     (Some((i, _)), None) => Some(i),
                     _ => None,
@@ -1209,7 +1217,7 @@ pub struct FrameJoints {
     pub topic: String,
     /// The message.
     pub sample: JointSample,
-    /// How far its stamp is from the frame's colour image, seconds.
+    /// How far its stamp is from the frame's depth image (what the self filter edits), seconds.
     pub gap_s: f64,
 }
 

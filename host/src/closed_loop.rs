@@ -986,8 +986,8 @@ impl Run<'_, '_> {
             seen.anchor.insert(object.clone(), *at);
         }
         let mut next_tick = robot.state().time_s + self.lp.options.camera_period_s;
-        // When the last tick began, until the step after it.
-        let mut last_tick: Option<f64> = None;
+        // Whether the last step was a tick's.
+        let mut just_ticked = false;
         let mut k = 1;
         while k < solved.waypoints.len() {
             let (from, to) = (solved.waypoints[k - 1].clone(), solved.waypoints[k].clone());
@@ -997,23 +997,19 @@ impl Run<'_, '_> {
             let camera_period = self.lp.options.camera_period_s;
             let arrived = trex_cell::move_to(robot, &from, &to, &mut notices, &mut |robot| {
                 let now = robot.state().time_s;
-                // A real arm's clock runs on while the host looks (the simulator's waits): a
-                // tick longer than a camera period is followed by the next a period after it
-                // ended, and time lost between segments (a gripper) leaves no ticks owed —
-                // never a look at every servo step until the clock is caught up.
-                if let Some(began) = last_tick.take()
-                    && now - began > camera_period
-                {
+                // A real arm's clock runs on while the host looks (the simulator's waits):
+                // when the step after a tick finds the next look already due — the tick took
+                // longer than a camera period, or came late after time lost between segments
+                // (a gripper) — the next look is a period from now, not one at every servo
+                // step until the clock is caught up.
+                if std::mem::take(&mut just_ticked) && now > next_tick {
                     next_tick = now + camera_period;
                 }
                 if now + 1e-9 < next_tick {
                     return false;
                 }
                 next_tick += camera_period;
-                if next_tick <= now {
-                    next_tick = now + camera_period;
-                }
-                last_tick = Some(now);
+                just_ticked = true;
                 match self.tick(stage, &before, &mut solved_for, &mut seen, robot, camera) {
                     Ok(None) => false,
                     other => {

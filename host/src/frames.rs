@@ -107,10 +107,7 @@ pub fn load(
 /// Whether tf frame `frame` is the robot's base link `base`, a driver's `tf_prefix` allowed
 /// (`ur_base_link`).
 fn is_base(frame: &str, base: &str) -> bool {
-    frame == base
-        || frame
-            .strip_suffix(base)
-            .is_some_and(|p| p.ends_with(['_', '/']))
+    frame == base || trex_bag::is_prefixed(frame, base)
 }
 
 /// The robot's joints from a JointState near the frame, or why they cannot be had.

@@ -316,8 +316,6 @@ pub struct UrRobot {
     /// The controller's timestamp when the cell was set up.
     t0: f64,
     status: Status,
-    /// The host's last target.
-    target: [f64; 6],
     gripper: Box<dyn Gripper>,
     /// The opening the gripper last reported at the end of a motion (none before the first).
     opening_m: Option<f64>,
@@ -380,7 +378,6 @@ impl UrRobot {
             address: address.clone(),
             period_s,
             t0: status.timestamp,
-            target: status.q,
             scaling: 1.0,
             status,
             gripper: Box::new(NoGripper),
@@ -436,10 +433,15 @@ impl UrRobot {
         &self.address
     }
 
-    /// Sends the host's target with the next counter value and `command`.
-    fn write_inputs(&mut self, command: i32) -> Result<(), String> {
+    /// The host's last target (the feed's: the keep-alive only re-sends it).
+    fn target(&self) -> [f64; 6] {
+        lock(&self.feed).target
+    }
+
+    /// Sends `target` as the host's, with the next counter value and `command`.
+    fn write_inputs(&mut self, target: [f64; 6], command: i32) -> Result<(), String> {
         let mut f = lock(&self.feed);
-        f.target = self.target;
+        f.target = target;
         f.seq = f.seq.wrapping_add(1);
         f.command = command;
         f.sent = Some(Instant::now());
@@ -552,7 +554,7 @@ impl UrRobot {
     /// Sends the current target again (the counter moves, so the watchdog stays fed) and
     /// waits a period.
     fn hold(&mut self) -> Result<Vec<Notice>, RobotError> {
-        let q = self.target;
+        let q = self.target();
         self.servo(&q)
     }
 
@@ -663,8 +665,9 @@ impl Robot for UrRobot {
         if let Some(f) = self.fault() {
             return Err(self.latch(Latched::Stopped(f)));
         }
+        let last_target = self.target();
         for (i, ((&to, &measured), &last)) in
-            q.iter().zip(&self.status.q).zip(&self.target).enumerate()
+            q.iter().zip(&self.status.q).zip(&last_target).enumerate()
         {
             let off = (to - measured).abs();
             if off > self.config.max_jump_rad {
@@ -684,8 +687,8 @@ impl Robot for UrRobot {
                 )));
             }
         }
-        self.target.copy_from_slice(q);
-        if let Err(e) = self.write_inputs(COMMAND_SERVO) {
+        let target = std::array::from_fn(|i| q[i]);
+        if let Err(e) = self.write_inputs(target, COMMAND_SERVO) {
             return Err(self.latch(Latched::Disconnected(e)));
         }
         match receive(&mut self.rtde, &self.outputs, self.config.package_timeout) {
@@ -737,14 +740,14 @@ impl Robot for UrRobot {
     }
 
     fn stop(&mut self) {
-        self.target = self.status.q;
+        let here = self.status.q;
         if matches!(self.latched, Some(Latched::Disconnected(_))) {
             // Best effort, not waited for: the link may still carry a stop.
-            let _ = self.write_inputs(COMMAND_STOP);
+            let _ = self.write_inputs(here, COMMAND_STOP);
             self.release();
             return;
         }
-        if self.write_inputs(COMMAND_STOP).is_ok()
+        if self.write_inputs(here, COMMAND_STOP).is_ok()
             && let Ok(s) = receive(&mut self.rtde, &self.outputs, self.config.package_timeout)
         {
             self.status = s;

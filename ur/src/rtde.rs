@@ -738,12 +738,6 @@ impl RtdeClient {
         Ok(())
     }
 
-    /// Sends a data package of an input recipe.
-    pub fn send_inputs(&mut self, recipe: &Recipe, values: &[Value]) -> Result<(), RtdeError> {
-        let payload = recipe.encode(values).map_err(|e| self.protocol(e))?;
-        self.send(DATA_PACKAGE, &payload)
-    }
-
     /// The newest output data package: the newest already received if any, else the next
     /// to arrive within `timeout`. Older ones are dropped (as the reference client does).
     pub fn receive(&mut self, timeout: Duration) -> Result<Vec<Value>, RtdeError> {

@@ -11,7 +11,7 @@ use crate::context::usage;
 use anyhow::{Context as _, Result, bail};
 use std::path::Path;
 use std::process::ExitCode;
-use trex_cell::Robot as _;
+use trex_cell::{Happened, Robot as _};
 use trex_trajectory::PlanTrajectory;
 use trex_ur::gripper::RobotiqConfig;
 use trex_ur::{GripperChoice, UrAddress, UrConfig, UrRobot};
@@ -156,20 +156,13 @@ pub fn execute(args: &RobotArgs, url: &str, out: &Path) -> Result<ExitCode> {
     Ok(super::status(followed.stopped.is_none()))
 }
 
-/// Something that happened on the robot: when on its clock, in which stage, what.
-struct RobotEvent {
-    time_s: f64,
-    stage: String,
-    what: String,
-}
-
 /// How following a trajectory on the robot went.
 struct Followed {
     /// What the robot and gripper reported on the way, in order.
-    events: Vec<RobotEvent>,
+    events: Vec<Happened>,
     /// Why the robot stopped before the end (a protective stop, a dropped connection), if
     /// it did.
-    stopped: Option<RobotEvent>,
+    stopped: Option<Happened>,
 }
 
 /// Adds what happened on the robot to `out/report.json` as `"robot"`, so the report of a
@@ -181,7 +174,7 @@ fn record(out: &Path, address: &str, followed: &Followed) -> Result<()> {
     let mut report: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("cannot read {}", path.display()))?;
     let event =
-        |e: &RobotEvent| serde_json::json!({"time_s": e.time_s, "stage": e.stage, "what": e.what});
+        |e: &Happened| serde_json::json!({"time_s": e.time_s, "stage": e.stage, "what": e.what});
     report["robot"] = serde_json::json!({
         "address": address,
         "completed": followed.stopped.is_none(),
@@ -234,9 +227,9 @@ fn follow(robot: &mut UrRobot, trajectory: &PlanTrajectory) -> Followed {
 }
 
 /// An event on the robot, printed as it is recorded.
-fn told(time_s: f64, stage: &str, what: String) -> RobotEvent {
+fn told(time_s: f64, stage: &str, what: String) -> Happened {
     println!("  {time_s:>8.3} s  {stage}: {what}");
-    RobotEvent {
+    Happened {
         time_s,
         stage: stage.to_string(),
         what,
