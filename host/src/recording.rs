@@ -192,11 +192,15 @@ impl Live {
     /// Records what the run leaves (`end`) and flushes every sink, then reports the first
     /// thing that could not be logged, during the run or now, if something could not.
     pub fn finish(self, end: &End<'_>) -> Result<(), RecordingError> {
+        // What the run made is written before its end: the SDK's batcher writes one batch's
+        // entities in any order, so a batch holding the last still and the report could put
+        // the report first (seen once in CI).
+        let made = self.flush();
         self.sinks.log_each(|rec| log_end(rec, end));
         let flushed = self.flush();
         match self.sinks.failure.borrow_mut().take() {
             Some(e) => Err(e),
-            None => flushed,
+            None => made.and(flushed),
         }
     }
 }
