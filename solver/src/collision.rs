@@ -104,23 +104,46 @@ impl SceneShape {
 }
 
 /// A region the solver must ignore: the object being grasped (in its grasp stage) or held.
-/// Shapes named after the object are dropped; so are cloud points within `radius` of any centre.
+/// Shapes named after the object are dropped; so are cloud points within `radius` of any of
+/// its spans.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Exclusion {
     /// The object whose shapes are dropped.
     pub object: String,
-    /// World points around which cloud points are dropped (the object's representation).
-    pub centres: Vec<Point3<f64>>,
+    /// World segments, start to end, around which cloud points are dropped: the object's
+    /// representation. A point is a span from itself to itself; a vector spans the length of
+    /// the object it runs along, so a long object's middle goes with its ends.
+    pub spans: Vec<(Point3<f64>, Point3<f64>)>,
     /// Metres.
     pub radius: f64,
 }
 
 impl Exclusion {
-    fn covers(&self, p: &Point3<f64>) -> bool {
-        self.centres
-            .iter()
-            .any(|c| (p - c).norm_squared() <= self.radius * self.radius)
+    /// An exclusion around single points (each a span of zero length).
+    pub fn around_points(object: &str, points: &[Point3<f64>], radius: f64) -> Exclusion {
+        Exclusion {
+            object: object.to_string(),
+            spans: points.iter().map(|p| (*p, *p)).collect(),
+            radius,
+        }
     }
+
+    fn covers(&self, p: &Point3<f64>) -> bool {
+        self.spans
+            .iter()
+            .any(|(a, b)| distance_squared_to_segment(p, a, b) <= self.radius * self.radius)
+    }
+}
+
+fn distance_squared_to_segment(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let length_squared = ab.norm_squared();
+    let t = if length_squared > 0.0 {
+        ((p - a).dot(&ab) / length_squared).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p - (a + ab * t)).norm_squared()
 }
 
 /// Everything the robot must not touch, in the world frame.
@@ -664,11 +687,11 @@ mod tests {
         assert!((view.signed_distance(&Point3::new(0.5, 0.3, 0.1)) - 0.1).abs() < 1e-9);
         assert!((view.signed_distance(&Point3::new(0.0, 0.0, 0.5)) - 0.5).abs() < 1e-9);
         assert!(view.signed_distance(&Point3::new(0.0, 0.0, -0.01)) < 0.0);
-        let without = world.view(&[Exclusion {
-            object: "block".into(),
-            centres: vec![Point3::new(-0.5, 0.0, 0.1)],
-            radius: 0.02,
-        }]);
+        let without = world.view(&[Exclusion::around_points(
+            "block",
+            &[Point3::new(-0.5, 0.0, 0.1)],
+            0.02,
+        )]);
         assert_eq!(without.shapes().len(), 0);
     }
 
@@ -738,11 +761,7 @@ mod tests {
                 Point3::new(0.5, 0.0, 0.12),
                 Point3::new(0.0, 0.0, 0.0),
             ]);
-        let block = Exclusion {
-            object: "block".into(),
-            centres: vec![Point3::new(0.5, 0.0, 0.1)],
-            radius: 0.05,
-        };
+        let block = Exclusion::around_points("block", &[Point3::new(0.5, 0.0, 0.1)], 0.05);
         let delta = Isometry3::translation(0.0, 0.3, 0.0);
         let moved = world.moved_object(&block, &delta);
         assert_eq!(moved.shapes[0].world_from_shape.translation.vector.y, 0.3);
@@ -761,12 +780,40 @@ mod tests {
         let world = CollisionWorld::empty().with_cloud(vec![Point3::new(0.5, 0.0, 0.1)]);
         let near = Point3::new(0.5, 0.0, 0.15);
         assert!(world.view(&[]).signed_distance(&near) < 0.06);
-        let view = world.view(&[Exclusion {
-            object: "thing".into(),
-            centres: vec![Point3::new(0.5, 0.0, 0.1)],
-            radius: 0.03,
-        }]);
+        let view = world.view(&[Exclusion::around_points(
+            "thing",
+            &[Point3::new(0.5, 0.0, 0.1)],
+            0.03,
+        )]);
         assert!(view.signed_distance(&near).is_infinite());
+    }
+
+    #[test]
+    fn a_span_leaves_out_the_middle_of_a_long_object_not_what_lies_beyond_its_ends() {
+        // A 16 cm slipper's cloud along x, its axis seen from 1 cm in at each end.
+        let sole: Vec<Point3<f64>> = (0..=16)
+            .map(|i| Point3::new(0.40 + 0.01 * f64::from(i), 0.0, 0.02))
+            .collect();
+        let beyond = Point3::new(0.62, 0.0, 0.02);
+        let mut cloud = sole.clone();
+        cloud.push(beyond);
+        let world = CollisionWorld::empty().with_cloud(cloud);
+        let (start, end) = (Point3::new(0.41, 0.0, 0.02), Point3::new(0.55, 0.0, 0.02));
+        let by_ends = Exclusion::around_points("slipper", &[start, end], 0.03);
+        let middle = Point3::new(0.48, 0.0, 0.02);
+        assert!(world.view(&[by_ends]).signed_distance(&middle) < 0.01);
+        let by_span = Exclusion {
+            object: "slipper".into(),
+            spans: vec![(start, end)],
+            radius: 0.03,
+        };
+        let view = world.view(std::slice::from_ref(&by_span));
+        assert!(view.signed_distance(&middle) > 0.03);
+        // 7 cm past the end: still there.
+        assert!(view.signed_distance(&beyond) < 0.001);
+        let moved = world.moved_object(&by_span, &Translation3::new(0.0, 0.5, 0.0).into());
+        assert!(sole.iter().all(|p| !moved.cloud.contains(p)));
+        assert!(moved.cloud.contains(&beyond));
     }
 
     #[test]

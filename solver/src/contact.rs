@@ -124,11 +124,11 @@ mod tests {
                 },
             );
         let approach = world.view(&[]);
-        let contact = world.view(&[Exclusion {
-            object: "lid".into(),
-            centres: vec![Point3::from(slab_at)],
-            radius: 0.1,
-        }]);
+        let contact = world.view(&[Exclusion::around_points(
+            "lid",
+            &[Point3::from(slab_at)],
+            0.1,
+        )]);
         let reps = Reps::default();
         let problem = StageProblem {
             name: "push".into(),

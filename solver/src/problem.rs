@@ -215,11 +215,20 @@ pub fn anchor_points(rep: &Rep) -> Vec<Point3<f64>> {
     }
 }
 
+/// The segments an object's representation covers: each point (a span of zero length), each
+/// vector from start to end (the object runs along it), a pose's origin.
+pub fn anchor_spans(rep: &Rep) -> Vec<(Point3<f64>, Point3<f64>)> {
+    match rep {
+        Rep::Vectors(vectors) => vectors.clone(),
+        _ => anchor_points(rep).into_iter().map(|p| (p, p)).collect(),
+    }
+}
+
 /// An exclusion for `object` around its representation in `reps` (none if it has no geometry).
 pub fn exclusion_for(object: &str, reps: &Reps, radius: f64) -> Exclusion {
     Exclusion {
         object: object.to_string(),
-        centres: reps.get(object).map(anchor_points).unwrap_or_default(),
+        spans: reps.get(object).map(anchor_spans).unwrap_or_default(),
         radius,
     }
 }

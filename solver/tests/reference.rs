@@ -41,11 +41,7 @@ fn safe_again(
     let body = BodyModel::new(robot);
     let exclusions: Vec<_> = grasped
         .iter()
-        .map(|(o, p)| trex_solver::Exclusion {
-            object: o.to_string(),
-            centres: vec![*p],
-            radius: 0.06,
-        })
+        .map(|(o, p)| trex_solver::Exclusion::around_points(o, &[*p], 0.06))
         .collect();
     let scene = world.view(&exclusions);
     let options = SolverOptions::default();
