@@ -107,12 +107,19 @@ fn zombie_children() -> Vec<String> {
 }
 
 fn assert_no_zombies() {
-    // Another test's worker may be between its death and its reaping for a moment.
+    // Another test's worker may be between its death and its reaping for a moment, so one
+    // look without a zombie within 3 s passes; a leaked worker stays a zombie and fails. The
+    // verdict is on the look that ended the wait: looking again could find the next test's
+    // worker in that moment (seen in a full run, the wait over in 1 s).
     let until = Instant::now() + Duration::from_secs(3);
-    while !zombie_children().is_empty() && Instant::now() < until {
+    loop {
+        let zombies = zombie_children();
+        if zombies.is_empty() {
+            return;
+        }
+        assert!(Instant::now() < until, "unreaped workers: {zombies:?}");
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert_eq!(zombie_children(), Vec::<String>::new(), "unreaped workers");
 }
 
 #[test]

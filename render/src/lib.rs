@@ -224,7 +224,10 @@ impl Look {
             cosine.max(0.0)
         };
         let k = AMBIENT + DIFFUSE * lambert;
-        color.map(|x| (f64::from(x) * k).round().clamp(0.0, 255.0) as u8)
+        // Rounded half up by truncating the sum (`as` saturates at 0 and 255): the same as
+        // `round` for these non-negative values, without a libm call for each channel of each
+        // pixel (baseline x86-64 has no rounding instruction; it was a tenth of a frame).
+        color.map(|x| (f64::from(x) * k + 0.5) as u8)
     }
 }
 
@@ -266,11 +269,12 @@ pub fn render(
         let Some((u0, u1, v0, v1)) = screen_rect(camera, part) else {
             continue;
         };
+        let caster = Caster::new(part, &rays);
         for v in v0..v1 {
             for u in u0..u1 {
                 let i = v * w + u;
-                let ray = rays.at(u, v);
-                if let Some((toi, normal)) = cast(part, &ray, z_buf[i].min(look.max_range_m))
+                if let Some((toi, normal)) =
+                    caster.cast(&rays, u, v, z_buf[i].min(look.max_range_m))
                     && toi < z_buf[i]
                 {
                     z_buf[i] = toi;
@@ -309,14 +313,105 @@ pub fn render(
     }
 }
 
-/// The first hit of `ray` on `part` within `max_toi`: time of impact and world normal.
-/// Cylinders (every link of a robot arm, cups, cans) are intersected analytically: parry
-/// casts rays on them through its general support-map (GJK) path, an order of magnitude
-/// slower per pixel; everything else goes to parry.
-#[inline]
+/// One part, made ready for a frame's rays: what every pixel's test needs that does not
+/// depend on the pixel. Boxes and cylinders (the tables' objects, every link of an arm) are
+/// intersected analytically in their own frame, the eye and the camera's axes taken there
+/// once per frame, so that a pixel costs a few multiplications and one slab or quadratic
+/// test; parry's general cast transforms each ray and dispatches through its shape first,
+/// which made the boxes of a cabinet most of a frame's time. Everything else goes to parry.
+enum Caster<'a> {
+    /// A box or a cylinder, with the eye and the camera's axes in its frame.
+    Local {
+        solid: Solid,
+        eye: Point3<f64>,
+        /// Camera-frame ray directions to the part's frame.
+        axes: Matrix3<f64>,
+        /// `world_from_part`'s rotation, for the normals.
+        rotation: UnitQuaternion<f64>,
+    },
+    /// Any other shape, ray by ray.
+    General(&'a Drawable),
+}
+
+/// The shapes [`Caster`] intersects itself.
+#[derive(Clone, Copy)]
+enum Solid {
+    Cuboid { half_extents: Vector3<f64> },
+    Cylinder { half_height: f64, radius: f64 },
+}
+
+impl Solid {
+    fn of(part: &Drawable) -> Option<Solid> {
+        if let Some(c) = part.shape.as_cylinder() {
+            return Some(Solid::Cylinder {
+                half_height: c.half_height,
+                radius: c.radius,
+            });
+        }
+        part.shape.as_cuboid().map(|c| Solid::Cuboid {
+            half_extents: c.half_extents,
+        })
+    }
+
+    /// The first hit of the ray `o + t d` (in the solid's frame) within `[0, max_toi]`: time of
+    /// impact and normal in the solid's frame.
+    #[inline]
+    fn hit(&self, o: &Point3<f64>, d: &Vector3<f64>, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
+        match *self {
+            Solid::Cuboid { half_extents } => cuboid_hit(&half_extents, o, d, max_toi),
+            Solid::Cylinder {
+                half_height,
+                radius,
+            } => cylinder_hit(half_height, radius, o, d, max_toi),
+        }
+    }
+}
+
+impl<'a> Caster<'a> {
+    fn new(part: &'a Drawable, rays: &Rays) -> Caster<'a> {
+        match Solid::of(part) {
+            Some(solid) => Caster::Local {
+                solid,
+                eye: part.pose.inverse_transform_point(&rays.eye),
+                axes: (part.pose.rotation.inverse() * rays.rotation)
+                    .to_rotation_matrix()
+                    .into_inner(),
+                rotation: part.pose.rotation,
+            },
+            None => Caster::General(part),
+        }
+    }
+
+    /// The first hit of pixel `(u, v)`'s ray within `max_toi`: time of impact (depth) and
+    /// world normal.
+    #[inline]
+    fn cast(&self, rays: &Rays, u: usize, v: usize, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
+        match self {
+            Caster::Local {
+                solid,
+                eye,
+                axes,
+                rotation,
+            } => {
+                let d = axes * Vector3::new(rays.x[u], rays.y[v], 1.0);
+                solid.hit(eye, &d, max_toi).map(|(t, n)| (t, rotation * n))
+            }
+            Caster::General(part) => cast(part, &rays.at(u, v), max_toi),
+        }
+    }
+}
+
+/// The first hit of `ray` on `part` within `max_toi`: time of impact and world normal, as
+/// the renderer finds it ([`Caster`]), for one ray.
 fn cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
-    match part.shape.as_cylinder() {
-        Some(c) => cylinder_hit(c.half_height, c.radius, &part.pose, ray, max_toi),
+    match Solid::of(part) {
+        Some(solid) => solid
+            .hit(
+                &part.pose.inverse_transform_point(&ray.origin),
+                &part.pose.inverse_transform_vector(&ray.dir),
+                max_toi,
+            )
+            .map(|(t, n)| (t, part.pose.rotation * n)),
         None => part
             .shape
             .cast_ray_and_get_normal(&part.pose, ray, max_toi, true)
@@ -324,17 +419,68 @@ fn cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)>
     }
 }
 
-/// A ray against a solid cylinder along its local y (parry's convention), centred at the
-/// origin of `pose`: the side, then both caps; the nearest hit in `[0, max_toi]`.
+/// A ray against a solid box centred at the origin: the slab test, as parry's clip of a line
+/// by an AABB does it (the same products, so the same times of impact), for the first hit in
+/// `[0, max_toi]` and the outward normal of the face it enters by. A ray that starts inside
+/// hits at 0 with a zero normal, as parry's solid cast says.
+#[inline]
+fn cuboid_hit(
+    half_extents: &Vector3<f64>,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+    max_toi: f64,
+) -> Option<(f64, Vector3<f64>)> {
+    let (mut tmin, mut tmax) = (f64::NEG_INFINITY, f64::INFINITY);
+    let mut entry: Option<(usize, f64)> = None;
+    for i in 0..3 {
+        if d[i] == 0.0 {
+            if o[i] < -half_extents[i] || o[i] > half_extents[i] {
+                return None;
+            }
+            continue;
+        }
+        let inverse = 1.0 / d[i];
+        let mut near = (-half_extents[i] - o[i]) * inverse;
+        let mut far = (half_extents[i] - o[i]) * inverse;
+        // Entering by the lower face, its outward normal is −axis.
+        let mut outward = -1.0;
+        if near > far {
+            std::mem::swap(&mut near, &mut far);
+            outward = 1.0;
+        }
+        if near > tmin {
+            tmin = near;
+            entry = Some((i, outward));
+        }
+        tmax = tmax.min(far);
+        if tmax < 0.0 || tmin > tmax {
+            return None;
+        }
+    }
+    match entry {
+        Some((i, outward)) if tmin >= 0.0 => {
+            if tmin > max_toi {
+                return None;
+            }
+            let mut normal = Vector3::zeros();
+            normal[i] = outward;
+            Some((tmin, normal))
+        }
+        // The ray starts inside (or has no direction and its origin is inside).
+        _ => Some((0.0, Vector3::zeros())),
+    }
+}
+
+/// A ray `o + t d` against a solid cylinder along its local y (parry's convention), centred
+/// at the origin: the side, then both caps; the nearest hit in `[0, max_toi]`, normal in the
+/// cylinder's frame.
 fn cylinder_hit(
     half_height: f64,
     radius: f64,
-    pose: &Isometry3<f64>,
-    ray: &Ray,
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
     max_toi: f64,
 ) -> Option<(f64, Vector3<f64>)> {
-    let o = pose.inverse_transform_point(&ray.origin);
-    let d = pose.inverse_transform_vector(&ray.dir);
     let mut best: Option<(f64, Vector3<f64>)> = None;
     let mut keep = |t: f64, n: Vector3<f64>| {
         if (0.0..=max_toi).contains(&t) && best.is_none_or(|(b, _)| t < b) {
@@ -365,17 +511,20 @@ fn cylinder_hit(
             }
         }
     }
-    best.map(|(t, n)| (t, pose.rotation * n))
+    best
 }
 
 /// Rounds a depth to what a 16-bit depth image in [`DEPTH_SCALE`] units holds (0, no reading,
 /// outside its range), so that writing and reading the frame is lossless.
 pub fn quantise_depth(z: f64) -> f32 {
-    let steps = (z / DEPTH_SCALE).round();
-    if !(1.0..=f64::from(u16::MAX)).contains(&steps) {
+    // Rounded half up by truncating the sum, like the shading (no libm call per pixel): the
+    // same as `round` for every step that counts, and anything below one step (NaN, a
+    // negative depth) is no reading either way.
+    let steps = (z / DEPTH_SCALE + 0.5) as i64;
+    if !(1..=i64::from(u16::MAX)).contains(&steps) {
         return 0.0;
     }
-    (steps * DEPTH_SCALE) as f32
+    (steps as f64 * DEPTH_SCALE) as f32
 }
 
 /// The pixel rectangle `[u0, u1) × [v0, v1)` a part's bounding box covers: its box in its
@@ -527,6 +676,71 @@ mod tests {
         assert!(
             hits > 5_000 && misses > 2_000,
             "{hits} hits, {misses} misses"
+        );
+    }
+
+    /// The renderer intersects boxes itself (parry's general cast, a transform and a
+    /// dispatch per ray, was most of a cabinet scene's frame): the same hit or miss, time of
+    /// impact and normal as parry's solid cast, on rays from outside at every angle and from
+    /// inside.
+    #[test]
+    fn the_analytic_box_cast_agrees_with_parrys() {
+        let mut rng = XorShift64::new(11);
+        let (mut hits, mut misses, mut inside) = (0, 0, 0);
+        for _ in 0..20_000 {
+            let half = Vector3::new(
+                rng.uniform(0.005, 0.3),
+                rng.uniform(0.005, 0.3),
+                rng.uniform(0.005, 0.3),
+            );
+            let pose = Isometry3::from_parts(
+                Translation3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0),
+                UnitQuaternion::from_euler_angles(
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                ),
+            );
+            // One ray in ten starts inside the box.
+            let origin = if rng.uniform(0.0, 1.0) < 0.1 {
+                pose * Point3::from(half.component_mul(&Vector3::new(
+                    rng.uniform(-0.9, 0.9),
+                    rng.uniform(-0.9, 0.9),
+                    rng.uniform(-0.9, 0.9),
+                )))
+            } else {
+                Point3::new(rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0), 1.5)
+            };
+            let aim = pose.translation.vector
+                + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.2;
+            let ray = Ray::new(origin, (Point3::from(aim) - origin) * rng.uniform(0.5, 2.0));
+            let part = Drawable {
+                shape: SharedShape::cuboid(half.x, half.y, half.z),
+                pose,
+                color: [0, 0, 0],
+            };
+            let max_toi = rng.uniform(0.5, 10.0);
+            let parry = part
+                .shape
+                .cast_ray_and_get_normal(&pose, &ray, max_toi, true)
+                .map(|h| (h.time_of_impact, h.normal));
+            match (parry, cast(&part, &ray, max_toi)) {
+                (Some((t0, n0)), Some((t1, n1))) => {
+                    if t0 == 0.0 {
+                        inside += 1;
+                    } else {
+                        hits += 1;
+                    }
+                    assert!((t0 - t1).abs() <= 1e-12 * t0.max(1.0), "toi {t0} vs {t1}");
+                    assert!((n0 - n1).norm() < 1e-12, "normal {n0} vs {n1}");
+                }
+                (None, None) => misses += 1,
+                (a, b) => panic!("parry {a:?}, ours {b:?}"),
+            }
+        }
+        assert!(
+            hits > 5_000 && misses > 2_000 && inside > 1_000,
+            "{hits} hits, {misses} misses, {inside} from inside"
         );
     }
 
