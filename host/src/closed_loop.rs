@@ -37,7 +37,7 @@ use trex_plan::{Plan, Stage};
 use trex_policy::{Applied, Cursor, Policy};
 use trex_render::arm::RobotMask;
 use trex_robot::Robot as RobotModel;
-use trex_solver::problem::anchor_points;
+use trex_solver::problem::{anchor_points, anchor_samples};
 use trex_solver::{
     GripperCommand, PlanTrajectory, RobotState, SolverOptions, StageSolver, StageTrajectory,
     ViewCache, Waypoint,
@@ -1446,17 +1446,10 @@ fn held_extent(
         return Vec::new();
     };
     let delta = held.delta(ee);
-    let points: Vec<Point3<f64>> = match rep {
-        Rep::Vectors(vectors) => vectors
-            .iter()
-            .flat_map(|(start, end)| {
-                let steps = ((end - start).norm() / SPACING_M).ceil().clamp(1.0, 100.0) as usize;
-                (0..=steps).map(move |i| start + (end - start) * (i as f64 / steps as f64))
-            })
-            .collect(),
-        other => anchor_points(other),
-    };
-    points.into_iter().map(|p| delta * p).collect()
+    anchor_samples(rep, SPACING_M)
+        .into_iter()
+        .map(|p| delta * p)
+        .collect()
 }
 
 /// The first stage that grasps `object`.

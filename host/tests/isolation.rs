@@ -109,8 +109,8 @@ fn zombie_children() -> Vec<String> {
 fn assert_no_zombies() {
     // Another test's worker may be between its death and its reaping for a moment, so one
     // look without a zombie within 3 s passes; a leaked worker stays a zombie and fails. The
-    // verdict is on the look that ended the wait: looking again could find the next test's
-    // worker in that moment (seen in a full run, the wait over in 1 s).
+    // verdict is on the look that ended the wait: a second look could catch another test's
+    // worker in its moment (a full run once failed so, 1 s after the test began).
     let until = Instant::now() + Duration::from_secs(3);
     loop {
         let zombies = zombie_children();

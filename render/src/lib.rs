@@ -224,9 +224,10 @@ impl Look {
             cosine.max(0.0)
         };
         let k = AMBIENT + DIFFUSE * lambert;
-        // Rounded half up by truncating the sum (`as` saturates at 0 and 255): the same as
-        // `round` for these non-negative values, without a libm call for each channel of each
-        // pixel (baseline x86-64 has no rounding instruction; it was a tenth of a frame).
+        // Rounded half up by truncating the sum (`as` saturates at 0 and 255): `round` for
+        // these non-negative values but within an ulp below ½, without a libm call for each
+        // channel of each pixel (baseline x86-64 has no rounding instruction; it was a tenth
+        // of a frame).
         color.map(|x| (f64::from(x) * k + 0.5) as u8)
     }
 }
@@ -317,8 +318,10 @@ pub fn render(
 /// depend on the pixel. Boxes and cylinders (the tables' objects, every link of an arm) are
 /// intersected analytically in their own frame, the eye and the camera's axes taken there
 /// once per frame, so that a pixel costs a few multiplications and one slab or quadratic
-/// test; parry's general cast transforms each ray and dispatches through its shape first,
-/// which made the boxes of a cabinet most of a frame's time. Everything else goes to parry.
+/// test. Parry casts on cylinders through its general support-map (GJK) path, an order of
+/// magnitude slower per pixel (an arm's dozen cylinders made it the bottleneck), and on boxes
+/// it transforms each ray and dispatches through its shape first, which made the boxes of a
+/// cabinet most of a frame's time. Everything else goes to parry.
 enum Caster<'a> {
     /// A box or a cylinder, with the eye and the camera's axes in its frame.
     Local {
@@ -396,13 +399,20 @@ impl<'a> Caster<'a> {
                 let d = axes * Vector3::new(rays.x[u], rays.y[v], 1.0);
                 solid.hit(eye, &d, max_toi).map(|(t, n)| (t, rotation * n))
             }
-            Caster::General(part) => cast(part, &rays.at(u, v), max_toi),
+            Caster::General(part) => parry_cast(part, &rays.at(u, v), max_toi),
         }
     }
 }
 
-/// The first hit of `ray` on `part` within `max_toi`: time of impact and world normal, as
-/// the renderer finds it ([`Caster`]), for one ray.
+fn parry_cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
+    part.shape
+        .cast_ray_and_get_normal(&part.pose, ray, max_toi, true)
+        .map(|hit| (hit.time_of_impact, hit.normal))
+}
+
+/// The first hit of one `ray` on `part` within `max_toi`, by the analytic casts where the
+/// renderer uses them: the tests' way in to them, ray by ray.
+#[cfg(test)]
 fn cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)> {
     match Solid::of(part) {
         Some(solid) => solid
@@ -412,17 +422,15 @@ fn cast(part: &Drawable, ray: &Ray, max_toi: f64) -> Option<(f64, Vector3<f64>)>
                 max_toi,
             )
             .map(|(t, n)| (t, part.pose.rotation * n)),
-        None => part
-            .shape
-            .cast_ray_and_get_normal(&part.pose, ray, max_toi, true)
-            .map(|hit| (hit.time_of_impact, hit.normal)),
+        None => parry_cast(part, ray, max_toi),
     }
 }
 
 /// A ray against a solid box centred at the origin: the slab test, as parry's clip of a line
 /// by an AABB does it (the same products, so the same times of impact), for the first hit in
-/// `[0, max_toi]` and the outward normal of the face it enters by. A ray that starts inside
-/// hits at 0 with a zero normal, as parry's solid cast says.
+/// `[0, max_toi]` and the outward normal of the face it enters by (where it enters exactly
+/// through an edge, the first axis's face: parry answers the reversed ray there). A ray that
+/// starts inside hits at 0 with a zero normal, as parry's solid cast says.
 #[inline]
 fn cuboid_hit(
     half_extents: &Vector3<f64>,
@@ -466,8 +474,12 @@ fn cuboid_hit(
             normal[i] = outward;
             Some((tmin, normal))
         }
-        // The ray starts inside (or has no direction and its origin is inside).
-        _ => Some((0.0, Vector3::zeros())),
+        // The ray starts inside.
+        Some(_) => Some((0.0, Vector3::zeros())),
+        // No axis bounded it: no direction (or NaN), inside only if its origin is.
+        None => (0..3)
+            .all(|i| o[i].abs() <= half_extents[i])
+            .then(|| (0.0, Vector3::zeros())),
     }
 }
 
@@ -517,9 +529,9 @@ fn cylinder_hit(
 /// Rounds a depth to what a 16-bit depth image in [`DEPTH_SCALE`] units holds (0, no reading,
 /// outside its range), so that writing and reading the frame is lossless.
 pub fn quantise_depth(z: f64) -> f32 {
-    // Rounded half up by truncating the sum, like the shading (no libm call per pixel): the
-    // same as `round` for every step that counts, and anything below one step (NaN, a
-    // negative depth) is no reading either way.
+    // Rounded half up by truncating the sum, like the shading (no libm call per pixel): `round`
+    // but within an ulp below ½, and anything below one step (NaN, a negative depth) is no
+    // reading either way.
     let steps = (z / DEPTH_SCALE + 0.5) as i64;
     if !(1..=i64::from(u16::MAX)).contains(&steps) {
         return 0.0;
@@ -742,6 +754,88 @@ mod tests {
             hits > 5_000 && misses > 2_000 && inside > 1_000,
             "{hits} hits, {misses} misses, {inside} from inside"
         );
+    }
+
+    /// The cases random rays never meet: a ray along a face's plane, one starting on a face
+    /// going in and going out, no direction, a hit exactly at `max_toi`, a NaN direction.
+    #[test]
+    fn the_box_cast_agrees_with_parrys_at_the_edges_of_its_cases() {
+        let part = Drawable {
+            shape: SharedShape::cuboid(0.5, 0.5, 0.5),
+            pose: Isometry3::identity(),
+            color: [0, 0, 0],
+        };
+        let nan = f64::NAN;
+        let rays = [
+            ([0.2, 2.0, 0.0], [0.0, -1.0, 0.0], 10.0),
+            ([0.5, 2.0, 0.0], [0.0, -1.0, 0.0], 10.0),
+            ([0.7, 2.0, 0.0], [0.0, -1.0, 0.0], 10.0),
+            ([0.0, 0.5, 0.0], [0.0, -1.0, 0.0], 10.0),
+            ([0.0, 0.5, 0.0], [0.0, 1.0, 0.0], 10.0),
+            ([0.0, 2.0, 0.0], [0.0, 0.0, 0.0], 10.0),
+            ([0.0, 2.0, 0.0], [0.0, -1.0, 0.0], 1.5),
+            ([0.0, 2.0, 0.0], [0.0, -1.0, 0.0], 1.4999),
+            ([0.0, 2.0, 0.0], [nan, nan, nan], 10.0),
+        ];
+        for (origin, dir, max_toi) in rays {
+            let ray = Ray::new(Point3::from(origin), Vector3::from(dir));
+            let parry = parry_cast(&part, &ray, max_toi);
+            assert_eq!(
+                cast(&part, &ray, max_toi),
+                parry,
+                "{origin:?} along {dir:?}"
+            );
+        }
+        // No direction from inside: parry's answer is a hit at 0 too, but its feature id
+        // underflows there (a debug build panics), so this one is asserted as such.
+        let still = Ray::new(Point3::origin(), Vector3::zeros());
+        assert_eq!(cast(&part, &still, 10.0), Some((0.0, Vector3::zeros())));
+    }
+
+    /// What the renderer computes for a pixel (the eye and axes in the part's frame, taken
+    /// once) is parry's answer for that pixel's ray, boxes and cylinders alike.
+    #[test]
+    fn a_frame_of_boxes_and_cylinders_is_parrys_pixel_by_pixel() {
+        use parry3d_f64::query::PointQuery;
+        let camera = Camera::d435i_like([0.9, -0.4, 0.6], [0.0, 0.0, 0.05]);
+        let tilted = UnitQuaternion::from_euler_angles(0.4, -0.7, 1.1);
+        let parts = [
+            Drawable {
+                shape: SharedShape::cuboid(0.12, 0.05, 0.08),
+                pose: Isometry3::from_parts(Translation3::new(0.0, 0.1, 0.05), tilted),
+                color: [0, 0, 0],
+            },
+            Drawable {
+                shape: SharedShape::cylinder(0.15, 0.04),
+                pose: Isometry3::from_parts(Translation3::new(0.1, -0.15, 0.1), tilted),
+                color: [0, 0, 0],
+            },
+        ];
+        let rays = Rays::new(&camera);
+        let mut hits = 0;
+        for part in &parts {
+            let caster = Caster::new(part, &rays);
+            for v in (0..camera.height as usize).step_by(2) {
+                for u in (0..camera.width as usize).step_by(2) {
+                    let ray = rays.at(u, v);
+                    match (caster.cast(&rays, u, v, 10.0), parry_cast(part, &ray, 10.0)) {
+                        (Some((t0, _)), Some((t1, _))) => {
+                            hits += 1;
+                            assert!((t0 - t1).abs() < 1e-6, "pixel {u}, {v}: {t0} vs {t1}");
+                        }
+                        (None, None) => {}
+                        // Grazing rays may fall either side of parry's tolerance.
+                        (a, b) => {
+                            let t = a.or(b).map_or(0.0, |(t, _)| t);
+                            let p = part.pose.inverse_transform_point(&ray.point_at(t));
+                            let inside = part.shape.distance_to_local_point(&p, true);
+                            assert!(inside < 1e-6, "pixel {u}, {v}: {a:?} vs {b:?}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(hits > 2_000, "{hits} hits");
     }
 
     fn pixel(frame: &Frame, u: u32, v: u32) -> ([u8; 3], f32) {

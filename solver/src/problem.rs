@@ -169,8 +169,9 @@ pub struct Held {
 }
 
 impl Held {
-    /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each anchor point of its
-    /// representation, as large as `radius` but never larger than that point's clearance in
+    /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each of its
+    /// representation's [`anchor_samples`] (a long object's middle as well as its ends, as its
+    /// exclusion leaves it out of the scene), as large as `radius` but never larger than that point's clearance in
     /// `scene` at the grasp (less 2 mm) — a cup's base point stands on the table, and a
     /// sphere about it would start the next stage in collision.
     pub fn new(
@@ -183,7 +184,7 @@ impl Held {
         let inverse = ee_at_grasp.inverse();
         let spheres = reps
             .get(object)
-            .map(anchor_points)
+            .map(|rep| anchor_samples(rep, HELD_SPHERE_SPACING_M))
             .unwrap_or_default()
             .into_iter()
             .map(|p| {
@@ -215,8 +216,32 @@ pub fn anchor_points(rep: &Rep) -> Vec<Point3<f64>> {
     }
 }
 
+/// Spheres of a held object no further apart than this along its vectors: with the default
+/// 2 cm radius, neighbours overlap, so nothing thicker than a few millimetres passes between.
+const HELD_SPHERE_SPACING_M: f64 = 0.03;
+
+/// Points no further apart than `spacing` along each of a representation's
+/// [`anchor_spans`], ends included (at most 100 steps a span): a point stands for itself.
+pub fn anchor_samples(rep: &Rep, spacing: f64) -> Vec<Point3<f64>> {
+    anchor_spans(rep)
+        .into_iter()
+        .flat_map(|(start, end)| {
+            let steps = ((end - start).norm() / spacing).ceil().clamp(0.0, 100.0) as usize;
+            (0..=steps).map(move |i| {
+                if steps == 0 {
+                    start
+                } else {
+                    start + (end - start) * (i as f64 / steps as f64)
+                }
+            })
+        })
+        .collect()
+}
+
 /// The segments an object's representation covers: each point (a span of zero length), each
-/// vector from start to end (the object runs along it), a pose's origin.
+/// vector from start to end, a pose's origin. A vector is taken to run along its object, as
+/// a principal axis does; one drawn from the object towards something else (a VLM's motion)
+/// covers what lies along it too.
 pub fn anchor_spans(rep: &Rep) -> Vec<(Point3<f64>, Point3<f64>)> {
     match rep {
         Rep::Vectors(vectors) => vectors.clone(),
@@ -435,4 +460,46 @@ pub enum SolveError {
     /// The motion limits in the options do not fit the robot.
     #[error(transparent)]
     Motion(#[from] crate::timing::TimingError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::collision::CollisionWorld;
+
+    /// A held 16 cm slipper is spheres all along its axis, not two at its ends: its middle
+    /// left the scene with it (its exclusion covers the span), so it must be carried.
+    #[test]
+    fn a_held_vector_is_spheres_all_along_its_span() {
+        let (start, end) = (Point3::new(0.4, 0.0, 0.02), Point3::new(0.56, 0.0, 0.02));
+        let mut reps = Reps::default();
+        reps.insert("slipper", Rep::Vectors(vec![(start, end)]));
+        reps.insert(
+            "cube",
+            Rep::Points {
+                points: vec![start],
+                names: Vec::new(),
+            },
+        );
+        let scene = CollisionWorld::empty().view(&[]);
+        let ee = Isometry3::translation(0.45, 0.0, 0.05);
+        let held = Held::new("slipper", ee, &reps, 0.02, &scene);
+        let centres: Vec<Point3<f64>> = held.spheres.iter().map(|(c, _)| ee * c).collect();
+        assert_eq!(
+            centres.len(),
+            7,
+            "16 cm in steps of at most 3 cm: {centres:?}"
+        );
+        assert!((centres[0] - start).norm() < 1e-12);
+        assert!((centres[6] - end).norm() < 1e-12);
+        assert!(
+            centres
+                .windows(2)
+                .all(|w| (w[1] - w[0]).norm() <= 0.03 + 1e-12)
+        );
+        assert!(held.spheres.iter().all(|(_, r)| *r == 0.02));
+        let cube = Held::new("cube", ee, &reps, 0.02, &scene);
+        assert_eq!(cube.spheres.len(), 1);
+        assert!((ee * cube.spheres[0].0 - start).norm() < 1e-12);
+    }
 }
