@@ -169,9 +169,10 @@ pub struct Held {
 }
 
 impl Held {
-    /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each of its
-    /// representation's [`anchor_samples`] (a long object's middle as well as its ends, as its
-    /// exclusion leaves it out of the scene), as large as `radius` but never larger than that point's clearance in
+    /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each anchor point of its
+    /// representation (a vector's ends: spheres all along it, 2 cm wide about a hammer's axis,
+    /// made its head collide with the button it must press), as large as `radius` but never
+    /// larger than that point's clearance in
     /// `scene` at the grasp (less 2 mm) — a cup's base point stands on the table, and a
     /// sphere about it would start the next stage in collision.
     pub fn new(
@@ -184,7 +185,7 @@ impl Held {
         let inverse = ee_at_grasp.inverse();
         let spheres = reps
             .get(object)
-            .map(|rep| anchor_samples(rep, HELD_SPHERE_SPACING_M))
+            .map(anchor_points)
             .unwrap_or_default()
             .into_iter()
             .map(|p| {
@@ -215,10 +216,6 @@ pub fn anchor_points(rep: &Rep) -> Vec<Point3<f64>> {
         Rep::StateMachine { .. } | Rep::Order(_) => Vec::new(),
     }
 }
-
-/// Spheres of a held object no further apart than this along its vectors: with the default
-/// 2 cm radius, neighbours overlap, so nothing thicker than a few millimetres passes between.
-const HELD_SPHERE_SPACING_M: f64 = 0.03;
 
 /// Points no further apart than `spacing` along each of a representation's
 /// [`anchor_spans`], ends included (at most 100 steps a span): a point stands for itself.
@@ -465,41 +462,26 @@ pub enum SolveError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::collision::CollisionWorld;
 
-    /// A held 16 cm slipper is spheres all along its axis, not two at its ends: its middle
-    /// left the scene with it (its exclusion covers the span), so it must be carried.
     #[test]
-    fn a_held_vector_is_spheres_all_along_its_span() {
+    fn anchor_samples_run_the_length_of_a_vector_and_keep_points_as_they_are() {
         let (start, end) = (Point3::new(0.4, 0.0, 0.02), Point3::new(0.56, 0.0, 0.02));
-        let mut reps = Reps::default();
-        reps.insert("slipper", Rep::Vectors(vec![(start, end)]));
-        reps.insert(
-            "cube",
-            Rep::Points {
-                points: vec![start],
-                names: Vec::new(),
-            },
-        );
-        let scene = CollisionWorld::empty().view(&[]);
-        let ee = Isometry3::translation(0.45, 0.0, 0.05);
-        let held = Held::new("slipper", ee, &reps, 0.02, &scene);
-        let centres: Vec<Point3<f64>> = held.spheres.iter().map(|(c, _)| ee * c).collect();
+        let samples = anchor_samples(&Rep::Vectors(vec![(start, end)]), 0.03);
         assert_eq!(
-            centres.len(),
+            samples.len(),
             7,
-            "16 cm in steps of at most 3 cm: {centres:?}"
+            "16 cm in steps of at most 3 cm: {samples:?}"
         );
-        assert!((centres[0] - start).norm() < 1e-12);
-        assert!((centres[6] - end).norm() < 1e-12);
+        assert_eq!((samples[0], samples[6]), (start, end));
         assert!(
-            centres
+            samples
                 .windows(2)
                 .all(|w| (w[1] - w[0]).norm() <= 0.03 + 1e-12)
         );
-        assert!(held.spheres.iter().all(|(_, r)| *r == 0.02));
-        let cube = Held::new("cube", ee, &reps, 0.02, &scene);
-        assert_eq!(cube.spheres.len(), 1);
-        assert!((ee * cube.spheres[0].0 - start).norm() < 1e-12);
+        let points = Rep::Points {
+            points: vec![start, end],
+            names: Vec::new(),
+        };
+        assert_eq!(anchor_samples(&points, 0.03), vec![start, end]);
     }
 }
