@@ -627,6 +627,18 @@ mod tests {
         }
     }
 
+    /// A pose within a metre of the origin on the table's plane, turned every way.
+    fn random_pose(rng: &mut XorShift64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0),
+            UnitQuaternion::from_euler_angles(
+                rng.uniform(-3.0, 3.0),
+                rng.uniform(-3.0, 3.0),
+                rng.uniform(-3.0, 3.0),
+            ),
+        )
+    }
+
     /// The analytic cylinder cast agrees with parry's (the renderer used parry's until the
     /// arm's dozen cylinders made it the bottleneck): same hit or miss, time of impact and
     /// normal, on rays from all around at every angle, cap and side.
@@ -636,14 +648,7 @@ mod tests {
         let (mut hits, mut misses) = (0, 0);
         for _ in 0..20_000 {
             let (half, radius) = (rng.uniform(0.02, 0.3), rng.uniform(0.02, 0.1));
-            let pose = Isometry3::from_parts(
-                Translation3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0),
-                UnitQuaternion::from_euler_angles(
-                    rng.uniform(-3.0, 3.0),
-                    rng.uniform(-3.0, 3.0),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
+            let pose = random_pose(&mut rng);
             let origin = Point3::new(rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0), 1.5);
             let aim = pose.translation.vector
                 + Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.12;
@@ -705,14 +710,7 @@ mod tests {
                 rng.uniform(0.005, 0.3),
                 rng.uniform(0.005, 0.3),
             );
-            let pose = Isometry3::from_parts(
-                Translation3::new(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0),
-                UnitQuaternion::from_euler_angles(
-                    rng.uniform(-3.0, 3.0),
-                    rng.uniform(-3.0, 3.0),
-                    rng.uniform(-3.0, 3.0),
-                ),
-            );
+            let pose = random_pose(&mut rng);
             // One ray in ten starts inside the box.
             let origin = if rng.uniform(0.0, 1.0) < 0.1 {
                 pose * Point3::from(half.component_mul(&Vector3::new(
@@ -796,7 +794,6 @@ mod tests {
     /// once) is parry's answer for that pixel's ray, boxes and cylinders alike.
     #[test]
     fn a_frame_of_boxes_and_cylinders_is_parrys_pixel_by_pixel() {
-        use parry3d_f64::query::PointQuery;
         let camera = Camera::d435i_like([0.9, -0.4, 0.6], [0.0, 0.0, 0.05]);
         let tilted = UnitQuaternion::from_euler_angles(0.4, -0.7, 1.1);
         let parts = [
