@@ -658,10 +658,7 @@ mod tests {
                 pose,
                 color: [0, 0, 0],
             };
-            let parry = part
-                .shape
-                .cast_ray_and_get_normal(&pose, &ray, 10.0, true)
-                .map(|h| (h.time_of_impact, h.normal));
+            let parry = parry_cast(&part, &ray, 10.0);
             let ours = cast(&part, &ray, 10.0);
             match (parry, ours) {
                 (Some((t0, _)), Some((t1, n1))) => {
@@ -730,10 +727,7 @@ mod tests {
                 color: [0, 0, 0],
             };
             let max_toi = rng.uniform(0.5, 10.0);
-            let parry = part
-                .shape
-                .cast_ray_and_get_normal(&pose, &ray, max_toi, true)
-                .map(|h| (h.time_of_impact, h.normal));
+            let parry = parry_cast(&part, &ray, max_toi);
             match (parry, cast(&part, &ray, max_toi)) {
                 (Some((t0, n0)), Some((t1, n1))) => {
                     if t0 == 0.0 {

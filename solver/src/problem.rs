@@ -170,11 +170,10 @@ pub struct Held {
 
 impl Held {
     /// The object grasped with the TCP at `ee_at_grasp`: a sphere at each anchor point of its
-    /// representation (a vector's ends: spheres all along it, 2 cm wide about a hammer's axis,
-    /// made its head collide with the button it must press), as large as `radius` but never
-    /// larger than that point's clearance in
-    /// `scene` at the grasp (less 2 mm) — a cup's base point stands on the table, and a
-    /// sphere about it would start the next stage in collision.
+    /// representation (a vector's two ends only: spheres all along a hammer's axis made its
+    /// head collide with the button it must press), as large as `radius` but never larger
+    /// than that point's clearance in `scene` at the grasp (less 2 mm) — a cup's base point
+    /// stands on the table, and a sphere about it would start the next stage in collision.
     pub fn new(
         object: &str,
         ee_at_grasp: Isometry3<f64>,
@@ -224,13 +223,9 @@ pub fn anchor_samples(rep: &Rep, spacing: f64) -> Vec<Point3<f64>> {
         .into_iter()
         .flat_map(|(start, end)| {
             let steps = ((end - start).norm() / spacing).ceil().clamp(0.0, 100.0) as usize;
-            (0..=steps).map(move |i| {
-                if steps == 0 {
-                    start
-                } else {
-                    start + (end - start) * (i as f64 / steps as f64)
-                }
-            })
+            // A zero-length span's one sample is its start (steps 0 would divide by it).
+            let per_step = (end - start) / steps.max(1) as f64;
+            (0..=steps).map(move |i| start + per_step * i as f64)
         })
         .collect()
 }
