@@ -3,6 +3,11 @@
 //! so every distance the solver needs is a point query against the scene. The spheres riding
 //! on the last chain frame (wrist 3 and the gripper) are also kept in the TCP frame, which lets
 //! the subgoal search place the hand at a candidate pose without solving IK first.
+//!
+//! Spheres cover a box badly: a cell's sphere bulges past the box's faces by most of the
+//! cell's size (the gripper body's 3 cm spheres by up to 1.6 cm). So such a sphere carries
+//! the spheres of its sub-cells as its parts, each inside it; near the scene a sphere's
+//! distance is measured on its parts, which bulge a third as far.
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use trex_robot::{CollisionShape, Robot};
@@ -20,6 +25,71 @@ pub struct BodySphere {
     pub centre: Point3<f64>,
     /// Metres.
     pub radius: f64,
+    /// The finer spheres of its cell, in its chain frame (see [`Ball`]).
+    pub parts: Vec<Point3<f64>>,
+    /// Radius of each part.
+    pub part_radius: f64,
+}
+
+/// A sphere of the cover, and its parts: finer spheres inside it that cover what it covers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ball {
+    /// Centre, in the frame it rides in.
+    pub centre: Point3<f64>,
+    /// Metres.
+    pub radius: f64,
+    /// Centres of the parts, in the same frame; none where the sphere is tight already.
+    pub parts: Vec<Point3<f64>>,
+    /// Radius of each part.
+    pub part_radius: f64,
+}
+
+/// Cover spheres at least this far from the scene are not measured on their parts: no cost
+/// term looks this far (the solver's collision margin is 5 cm, its clearances a centimetre),
+/// and a sphere's distance bounds its parts' from below.
+pub const REFINE_WITHIN: f64 = 0.06;
+
+/// A box cell's sphere gets parts when it bulges past the cell's thinnest side by more
+/// than this: the gripper body's do (16 mm), the fingers' do not (4 mm).
+const TIGHT_BULGE: f64 = 0.005;
+/// A split cell's parts: k × k × k cells of a k-th of its size, each sphere bulging a k-th
+/// as far (the gripper body's 16 mm → 5 mm).
+const PARTS_PER_AXIS: usize = 3;
+
+impl Ball {
+    /// Its signed distance, placed at `place`, to what `scene_distance` measures from a
+    /// point: the sphere's own, or where that is under [`REFINE_WITHIN`], the nearest part's
+    /// (never nearer: the parts lie inside the sphere).
+    pub fn distance(
+        &self,
+        place: &Isometry3<f64>,
+        scene_distance: impl Fn(&Point3<f64>) -> f64,
+    ) -> f64 {
+        refined(
+            scene_distance(&(place * self.centre)) - self.radius,
+            &self.parts,
+            self.part_radius,
+            place,
+            scene_distance,
+        )
+    }
+}
+
+/// `coarse` (a sphere's distance), or its parts' smallest where it is near.
+fn refined(
+    coarse: f64,
+    parts: &[Point3<f64>],
+    part_radius: f64,
+    place: &Isometry3<f64>,
+    scene_distance: impl Fn(&Point3<f64>) -> f64,
+) -> f64 {
+    if coarse >= REFINE_WITHIN || parts.is_empty() {
+        return coarse;
+    }
+    parts
+        .iter()
+        .map(|p| scene_distance(&(place * p)) - part_radius)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Sphere covers of the robot, built once per robot.
@@ -27,8 +97,8 @@ pub struct BodySphere {
 pub struct BodyModel {
     /// All spheres, each in its chain frame.
     pub spheres: Vec<BodySphere>,
-    /// The spheres on the last chain frame, in the TCP frame: (centre, radius).
-    pub hand: Vec<(Point3<f64>, f64)>,
+    /// The spheres on the last chain frame, in the TCP frame.
+    pub hand: Vec<Ball>,
     /// The spheres of each link, for the self-collision broad phase.
     links: Vec<LinkGroup>,
     /// Pairs of links (indices into `links`) checked for self-collision: at least two chain
@@ -58,12 +128,14 @@ impl BodyModel {
         let dof = robot.dof();
         let mut spheres = Vec::new();
         for c in robot.collision() {
-            for (centre, radius) in cover(&c.shape) {
+            for ball in cover(&c.shape) {
                 spheres.push(BodySphere {
                     chain_index: c.chain_index,
                     link: c.link.clone(),
-                    centre: c.origin * centre,
-                    radius,
+                    centre: c.origin * ball.centre,
+                    radius: ball.radius,
+                    parts: ball.parts.iter().map(|p| c.origin * p).collect(),
+                    part_radius: ball.part_radius,
                 });
             }
         }
@@ -74,7 +146,12 @@ impl BodyModel {
         let hand = spheres
             .iter()
             .filter(|s| s.chain_index == dof)
-            .map(|s| (tcp_from_last * s.centre, s.radius))
+            .map(|s| Ball {
+                centre: tcp_from_last * s.centre,
+                radius: s.radius,
+                parts: s.parts.iter().map(|p| tcp_from_last * p).collect(),
+                part_radius: s.part_radius,
+            })
             .collect();
         let world: Vec<Point3<f64>> = spheres
             .iter()
@@ -184,8 +261,48 @@ impl BodyModel {
     pub fn sphere_rates(&self, robot: &Robot) -> Vec<Vec<f64>> {
         self.spheres
             .iter()
-            .map(|s| robot.point_motion_bounds(s.chain_index, &s.centre))
+            .map(|s| {
+                // A refined distance is its parts': the fastest of centre and parts bounds it.
+                let mut rates = robot.point_motion_bounds(s.chain_index, &s.centre);
+                for p in &s.parts {
+                    for (r, rp) in rates
+                        .iter_mut()
+                        .zip(robot.point_motion_bounds(s.chain_index, p))
+                    {
+                        *r = r.max(rp);
+                    }
+                }
+                rates
+            })
             .collect()
+    }
+
+    /// Signed distance of sphere `i` to `scene` given the world chain frames and centres of
+    /// [`BodyModel::world_spheres`] (refined on its parts where near, see [`Ball`]); base
+    /// spheres ignore the table they stand on.
+    pub fn sphere_scene_distance(
+        &self,
+        scene: &SceneView,
+        frames: &[Isometry3<f64>],
+        centres: &[Point3<f64>],
+        i: usize,
+    ) -> f64 {
+        let s = &self.spheres[i];
+        let on_base = s.chain_index == 0;
+        let distance = |p: &Point3<f64>| {
+            if on_base {
+                scene.signed_distance_above_table(p)
+            } else {
+                scene.signed_distance(p)
+            }
+        };
+        refined(
+            distance(&centres[i]) - s.radius,
+            &s.parts,
+            s.part_radius,
+            &frames[s.chain_index],
+            distance,
+        )
     }
 
     /// How many link pairs the self-collision check looks at (the length of
@@ -264,20 +381,16 @@ impl BodyModel {
 
     /// Smallest signed distance from the arm (all spheres not on the last frame, which the
     /// hand covers) to the scene; base spheres ignore the table they stand on.
-    pub fn arm_scene_distance(&self, scene: &SceneView, centres: &[Point3<f64>]) -> f64 {
-        let mut d = f64::INFINITY;
-        for (i, s) in self.spheres.iter().enumerate() {
-            if s.chain_index == self.dof {
-                continue;
-            }
-            let di = if s.chain_index == 0 {
-                scene.signed_distance_above_table(&centres[i])
-            } else {
-                scene.signed_distance(&centres[i])
-            } - s.radius;
-            d = d.min(di);
-        }
-        d
+    pub fn arm_scene_distance(
+        &self,
+        scene: &SceneView,
+        frames: &[Isometry3<f64>],
+        centres: &[Point3<f64>],
+    ) -> f64 {
+        (0..self.spheres.len())
+            .filter(|&i| self.spheres[i].chain_index != self.dof)
+            .map(|i| self.sphere_scene_distance(scene, frames, centres, i))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// The robot's number of moving joints.
@@ -286,23 +399,38 @@ impl BodyModel {
     }
 }
 
-/// Spheres covering a primitive, in its own frame.
-pub fn cover(shape: &CollisionShape) -> Vec<(Point3<f64>, f64)> {
+/// Spheres covering a primitive, in its own frame, with their parts.
+pub fn cover(shape: &CollisionShape) -> Vec<Ball> {
+    let plain = |spheres: Vec<(Point3<f64>, f64)>| {
+        spheres
+            .into_iter()
+            .map(|(centre, radius)| Ball {
+                centre,
+                radius,
+                parts: Vec::new(),
+                part_radius: 0.0,
+            })
+            .collect()
+    };
     match *shape {
-        CollisionShape::Sphere { radius } => vec![(Point3::origin(), radius)],
+        CollisionShape::Sphere { radius } => plain(vec![(Point3::origin(), radius)]),
         CollisionShape::Box { half_extents } => cover_box(&half_extents),
         CollisionShape::Cylinder {
             radius,
             half_length,
-        } => cover_rod(radius, half_length, true),
+        } => plain(cover_rod(radius, half_length, true)),
         CollisionShape::Capsule {
             radius,
             half_length,
-        } => cover_rod(radius, half_length, false),
+        } => plain(cover_rod(radius, half_length, false)),
     }
 }
 
-fn cover_box(h: &Vector3<f64>) -> Vec<(Point3<f64>, f64)> {
+/// A grid of cells over the box, a sphere through each cell's corners; where that bulges
+/// past the cell's thinnest side by more than [`TIGHT_BULGE`], the spheres of its
+/// [`PARTS_PER_AXIS`]³ sub-cells as its parts (each through its sub-cell's corners, so inside
+/// the cell's sphere).
+fn cover_box(h: &Vector3<f64>) -> Vec<Ball> {
     let smallest = h.min().max(0.0);
     let target = (smallest * CELL_FRACTION).max(MIN_CELL);
     let n: Vec<usize> = (0..3)
@@ -310,6 +438,7 @@ fn cover_box(h: &Vector3<f64>) -> Vec<(Point3<f64>, f64)> {
         .collect();
     let cell = Vector3::new(h.x / n[0] as f64, h.y / n[1] as f64, h.z / n[2] as f64);
     let radius = cell.norm();
+    let split = radius - cell.min() > TIGHT_BULGE;
     let mut out = Vec::with_capacity(n[0] * n[1] * n[2]);
     for i in 0..n[0] {
         for j in 0..n[1] {
@@ -319,7 +448,30 @@ fn cover_box(h: &Vector3<f64>) -> Vec<(Point3<f64>, f64)> {
                     -h.y + cell.y * (2 * j + 1) as f64,
                     -h.z + cell.z * (2 * k + 1) as f64,
                 );
-                out.push((c, radius));
+                let parts = if split {
+                    (0..PARTS_PER_AXIS.pow(3))
+                        .map(|part| {
+                            // Part (i, j, l) of the cell's k × k × k, centred in it.
+                            let at = |axis: u32| {
+                                let i = part / PARTS_PER_AXIS.pow(axis) % PARTS_PER_AXIS;
+                                (2 * i + 1) as f64 / PARTS_PER_AXIS as f64 - 1.0
+                            };
+                            c + Vector3::new(at(0) * cell.x, at(1) * cell.y, at(2) * cell.z)
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                out.push(Ball {
+                    centre: c,
+                    radius,
+                    parts,
+                    part_radius: if split {
+                        radius / PARTS_PER_AXIS as f64
+                    } else {
+                        0.0
+                    },
+                });
             }
         }
     }
@@ -361,9 +513,15 @@ mod tests {
     use super::*;
     use crate::collision::Shape;
 
-    /// Every sampled point of the primitive lies in some sphere of its cover.
+    /// Every sampled point of the primitive lies in some sphere of its cover and, where that
+    /// sphere has parts, in one of them; every part lies inside its sphere.
     fn covered(shape: &CollisionShape, exact: &Shape) {
-        let spheres = cover(shape);
+        let balls = cover(shape);
+        for b in &balls {
+            for p in &b.parts {
+                assert!((p - b.centre).norm() + b.part_radius <= b.radius + 1e-12);
+            }
+        }
         let r = exact.bounding_radius();
         use trex_geometry::SeededRng;
         let mut rng = trex_geometry::SplitMix64::new(3);
@@ -372,8 +530,13 @@ mod tests {
             let p = Point3::new(rng.uniform(-r, r), rng.uniform(-r, r), rng.uniform(-r, r));
             if exact.signed_distance_local(&p) <= 0.0 {
                 inside += 1;
+                let leaves = balls.iter().flat_map(|b| {
+                    let own = b.parts.is_empty().then_some((b.centre, b.radius));
+                    let parts = b.parts.iter().map(|c| (*c, b.part_radius));
+                    own.into_iter().chain(parts)
+                });
                 assert!(
-                    spheres.iter().any(|(c, rad)| (p - c).norm() <= rad + 1e-12),
+                    leaves.clone().any(|(c, rad)| (p - c).norm() <= rad + 1e-12),
                     "{p} of {shape:?} is not covered"
                 );
             }
@@ -389,6 +552,15 @@ mod tests {
             },
             &Shape::Box {
                 half_extents: [0.01, 0.006, 0.025],
+            },
+        );
+        // The gripper body's box: its cells' spheres get parts.
+        covered(
+            &CollisionShape::Box {
+                half_extents: Vector3::new(0.035, 0.0625, 0.0425),
+            },
+            &Shape::Box {
+                half_extents: [0.035, 0.0625, 0.0425],
             },
         );
         covered(
@@ -413,6 +585,62 @@ mod tests {
         );
     }
 
+    /// How far a box's cover reaches past its faces: the spheres', and the leaves' (parts
+    /// where there are, else spheres), along each face's normal.
+    fn box_bulge(h: [f64; 3]) -> (f64, f64) {
+        let balls = cover(&CollisionShape::Box {
+            half_extents: Vector3::from(h),
+        });
+        let mut bulge = (0.0f64, 0.0f64);
+        for b in &balls {
+            for a in 0..3 {
+                bulge.0 = bulge.0.max(b.centre[a].abs() + b.radius - h[a]);
+                let leaf = if b.parts.is_empty() {
+                    b.centre[a].abs() + b.radius
+                } else {
+                    b.parts
+                        .iter()
+                        .map(|p| p[a].abs() + b.part_radius)
+                        .fold(0.0, f64::max)
+                };
+                bulge.1 = bulge.1.max(leaf - h[a]);
+            }
+        }
+        bulge
+    }
+
+    #[test]
+    fn a_big_box_is_measured_on_parts_that_bulge_a_third_as_far() {
+        let (spheres, leaves) = box_bulge([0.035, 0.0625, 0.0425]);
+        assert!(spheres > 0.015, "{spheres}");
+        assert!(leaves < 0.4 * spheres, "{leaves} vs {spheres}");
+        // A finger is tight already: its spheres have no parts.
+        let finger = cover(&CollisionShape::Box {
+            half_extents: Vector3::new(0.01, 0.006, 0.025),
+        });
+        assert!(finger.iter().all(|b| b.parts.is_empty()));
+    }
+
+    #[test]
+    fn a_sphere_near_the_scene_is_measured_on_its_parts_far_on_itself() {
+        let ball = cover(&CollisionShape::Box {
+            half_extents: Vector3::new(0.035, 0.0625, 0.0425),
+        })
+        .swap_remove(0);
+        assert_eq!(ball.parts.len(), 27);
+        // A wall (the plane x = w) beside the box's cell.
+        let place = Isometry3::identity();
+        let wall = |w: f64| move |p: &Point3<f64>| w - p.x;
+        let own = |w: f64| w - ball.centre.x - ball.radius;
+        let parts =
+            |w: f64| w - ball.parts.iter().map(|p| p.x).fold(f64::MIN, f64::max) - ball.part_radius;
+        let near = ball.centre.x + ball.radius + 0.01;
+        assert!((ball.distance(&place, wall(near)) - parts(near)).abs() < 1e-12);
+        assert!(parts(near) > own(near) + 0.005);
+        let far = ball.centre.x + ball.radius + REFINE_WITHIN + 0.01;
+        assert!((ball.distance(&place, wall(far)) - own(far)).abs() < 1e-12);
+    }
+
     #[test]
     fn covers_are_not_much_fatter_than_their_primitives() {
         let spheres = cover(&CollisionShape::Cylinder {
@@ -421,7 +649,7 @@ mod tests {
         });
         let reach = spheres
             .iter()
-            .map(|(c, r)| c.coords.xy().norm() + r)
+            .map(|b| b.centre.coords.xy().norm() + b.radius)
             .fold(0.0, f64::max);
         assert!(reach < 0.05 * 1.15, "{reach}");
     }
@@ -501,8 +729,8 @@ mod tests {
             .filter(|(s, _)| s.chain_index == robot.dof())
             .map(|(_, c)| *c)
             .collect();
-        for ((local, _), world) in body.hand.iter().zip(&on_last) {
-            assert!((tcp * local - world).norm() < 1e-9);
+        for (ball, world) in body.hand.iter().zip(&on_last) {
+            assert!((tcp * ball.centre - world).norm() < 1e-9);
         }
     }
 }

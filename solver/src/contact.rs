@@ -53,8 +53,8 @@ fn clearance_in(
 ) -> f64 {
     let ee = problem.tcp(q);
     let mut d = f64::INFINITY;
-    for (c, r) in &problem.body.hand {
-        d = d.min(scene.sphere_distance(&(ee * c), *r));
+    for ball in &problem.body.hand {
+        d = d.min(ball.distance(&ee, |p| scene.signed_distance(p)));
     }
     if let Some(held) = &problem.held {
         for (c, r) in &held.spheres {
@@ -64,7 +64,7 @@ fn clearance_in(
     problem
         .body
         .world_spheres(problem.robot, &problem.world_from_base, q, frames, centres);
-    d.min(problem.body.arm_scene_distance(scene, centres))
+    d.min(problem.body.arm_scene_distance(scene, frames, centres))
 }
 
 /// The first of `joints` (path samples) at which contact begins: closer than `gap` to

@@ -141,9 +141,11 @@ impl<'p, 'a> Tracer<'p, 'a> {
             &mut self.frames,
             &mut self.centres,
         );
-        let scene = p
-            .hand_clearance(pose)
-            .min(p.body.arm_scene_distance(p.scene, &self.centres));
+        let scene = p.hand_clearance(pose).min(p.body.arm_scene_distance(
+            p.scene,
+            &self.frames,
+            &self.centres,
+        ));
         (scene, p.body.self_distance(&self.centres).0)
     }
 

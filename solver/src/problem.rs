@@ -351,8 +351,8 @@ impl<'a> StageProblem<'a> {
 
     /// Calls `visit(signed distance)` for every hand and held-object sphere at TCP pose `ee`.
     pub(crate) fn hand_distances(&self, ee: &Isometry3<f64>, mut visit: impl FnMut(f64)) {
-        for (c, r) in &self.body.hand {
-            visit(self.scene.sphere_distance(&(ee * c), *r));
+        for ball in &self.body.hand {
+            visit(ball.distance(ee, |p| self.scene.signed_distance(p)));
         }
         if let Some(held) = &self.held {
             for (c, r) in &held.spheres {
@@ -364,8 +364,8 @@ impl<'a> StageProblem<'a> {
     /// Smallest hand/held distance at `ee` to what it must keep clear of.
     pub fn hand_clearance_from_bystanders(&self, ee: &Isometry3<f64>) -> f64 {
         let mut d = f64::INFINITY;
-        for (c, r) in &self.body.hand {
-            d = d.min(self.clear_of.sphere_distance(&(ee * c), *r));
+        for ball in &self.body.hand {
+            d = d.min(ball.distance(ee, |p| self.clear_of.signed_distance(p)));
         }
         if let Some(held) = &self.held {
             for (c, r) in &held.spheres {

@@ -175,9 +175,10 @@ impl<'p, 'a> Objective<'p, 'a> {
                     &mut self.frames,
                     &mut self.centres,
                 );
-                let arm = problem
-                    .body
-                    .arm_scene_distance(problem.scene, &self.centres);
+                let arm =
+                    problem
+                        .body
+                        .arm_scene_distance(problem.scene, &self.frames, &self.centres);
                 out.push(W_HARD * (self.arm_clearance + CONTACT_BUFFER - arm).max(0.0));
                 let own = problem.body.self_distance(&self.centres).0;
                 out.push(W_HARD * (CONTACT_BUFFER - own).max(0.0));
@@ -262,9 +263,10 @@ impl<'p, 'a> Objective<'p, 'a> {
                         &mut self.frames,
                         &mut self.centres,
                     );
-                    let arm = problem
-                        .body
-                        .arm_scene_distance(problem.scene, &self.centres);
+                    let arm =
+                        problem
+                            .body
+                            .arm_scene_distance(problem.scene, &self.frames, &self.centres);
                     min_distance = min_distance.min(arm);
                     arm_distance = arm;
                     self_distance = problem.body.self_distance(&self.centres).0;

@@ -148,18 +148,10 @@ impl<'a> Mover<'a> {
             &mut self.frames,
             &mut self.centres,
         );
-        let mut d: Vec<f64> = self
-            .body
-            .spheres
-            .iter()
-            .zip(&self.centres)
-            .map(|(s, c)| {
-                let d = if s.chain_index == 0 {
-                    scene.signed_distance_above_table(c)
-                } else {
-                    scene.signed_distance(c)
-                };
-                d - s.radius
+        let mut d: Vec<f64> = (0..self.body.spheres.len())
+            .map(|i| {
+                self.body
+                    .sphere_scene_distance(scene, &self.frames, &self.centres, i)
             })
             .collect();
         let tcp = self.world_from_base * self.robot.fk(q);

@@ -330,7 +330,8 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
         }
         fk_consistent(&robot, &t);
         safe_again(&robot, &world, &t, &[]);
-        // The box is cleared by at least 1 cm at every waypoint, by every sphere of the robot.
+        // The box is cleared by at least 1 cm at every waypoint by the robot's cover, each
+        // sphere measured as the solver measures it (a box's on its parts where near).
         let mut closest = f64::INFINITY;
         let mut worst = (0, String::new());
         for (k, w) in t.stages[0].waypoints.iter().enumerate() {
@@ -341,8 +342,8 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
                 &mut frames,
                 &mut centres,
             );
-            for (s, c) in body.spheres.iter().zip(&centres) {
-                let d = box_scene.sphere_distance(c, s.radius);
+            for (i, s) in body.spheres.iter().enumerate() {
+                let d = body.sphere_scene_distance(&box_scene, &frames, &centres, i);
                 if d < closest {
                     closest = d;
                     worst = (k, s.link.clone());

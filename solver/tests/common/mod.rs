@@ -245,10 +245,10 @@ pub fn random_starts(robot: &Robot, world: &CollisionWorld, n: usize, seed: u64)
         let hand: f64 = body
             .hand
             .iter()
-            .map(|(c, r)| scene.sphere_distance(&(tcp * c), *r))
+            .map(|ball| ball.distance(&tcp, |p| scene.signed_distance(p)))
             .fold(f64::INFINITY, f64::min);
         if body.self_distance(&centres).0 < 0.01
-            || body.arm_scene_distance(&scene, &centres) < 0.03
+            || body.arm_scene_distance(&scene, &frames, &centres) < 0.03
             || hand < 0.03
         {
             continue;
