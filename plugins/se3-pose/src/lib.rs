@@ -19,7 +19,8 @@
 //!    `refine_candidates` of those go on.
 //! 4. **Refinement**: point-to-plane ICP with outlier rejection (correspondences longer than
 //!    3× the median, at least 4 mm, are dropped), scene → model, so that only the seen part
-//!    of the model is pulled onto the data.
+//!    of the model is pulled onto the data: converged on 100 of the scene points, then
+//!    polished on all of them.
 //! 5. **Verification**: fitness = the fraction of the scene points within
 //!    `inlier_distance_m` of the posed model; free-space violations = the fraction of posed
 //!    model points that the camera sees *through* (the depth image reads more than
@@ -79,6 +80,11 @@ const SCREEN_ITERATIONS: usize = 4;
 const SHORTLIST: usize = 8;
 const COARSE_ITERATIONS: usize = 8;
 const REFINE_ITERATIONS: usize = 30;
+/// Refinement converges on this many of the scene points first, then polishes on all of
+/// them for at most `POLISH_ITERATIONS`: most of its steps are the long ones from a coarse
+/// start, which a quarter of the points take as well.
+const REFINE_POINTS: usize = 100;
+const POLISH_ITERATIONS: usize = 8;
 /// A refined candidate this good is accepted without refining the rest: the remaining ones
 /// ranked lower, and for a symmetric object they are its other right answers.
 const EARLY_ACCEPT_SCORE: f64 = 0.97;
@@ -338,8 +344,17 @@ impl Se3Pose {
             tolerance: 1e-5,
             ..IcpParams::default()
         };
+        let converge: Vec<Vec3> = cloud::evenly(scene.len(), REFINE_POINTS)
+            .into_iter()
+            .map(|i| scene[i])
+            .collect();
+        let polish_params = IcpParams {
+            max_iterations: POLISH_ITERATIONS,
+            ..refine_params
+        };
         let refine = |init| {
-            let r = icp::icp(model, scene, init, &refine_params);
+            let r = icp::icp(model, &converge, init, &refine_params);
+            let r = icp::icp(model, scene, r.pose, &polish_params);
             self.judge(request, model, scene, r.pose)
         };
         let mut best: Option<Estimate> = None;

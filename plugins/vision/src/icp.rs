@@ -120,6 +120,13 @@ impl Model {
     pub fn nearest(&self, q: &Vec3) -> Option<(usize, f64)> {
         self.tree.nearest(q).map(|(i, d2)| (i, d2.sqrt()))
     }
+
+    /// The model point nearest `q` if it is within `max_m`, and the distance to it.
+    pub fn nearest_within(&self, q: &Vec3, max_m: f64) -> Option<(usize, f64)> {
+        self.tree
+            .nearest_within(q, max_m * max_m)
+            .map(|(i, d2)| (i, d2.sqrt()))
+    }
 }
 
 /// The direction of least spread among a point's neighbours.
@@ -234,9 +241,7 @@ pub fn icp(model: &Model, scene: &[Vec3], init: Pose, params: &IcpParams) -> Icp
         );
         matches.clear();
         for p in &q {
-            if let Some((i, d)) = model.nearest(&p.coords)
-                && d <= params.max_correspondence_m
-            {
+            if let Some((i, d)) = model.nearest_within(&p.coords, params.max_correspondence_m) {
                 matches.push((p.coords, i, d));
             }
         }

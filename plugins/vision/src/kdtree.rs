@@ -56,6 +56,16 @@ impl KdTree {
         (best.0 != usize::MAX).then(|| (self.original[best.0], best.1))
     }
 
+    /// Like [`KdTree::nearest`], but only a point within `max_d2` (squared distance) of `q`:
+    /// the bound prunes the search from the start, so a far query is cheap.
+    pub fn nearest_within(&self, q: &Vec3, max_d2: f64) -> Option<(usize, f64)> {
+        let q = [q.x, q.y, q.z];
+        // The search keeps strictly nearer points: the bound's next float keeps one on it.
+        let mut best = (usize::MAX, max_d2.next_up());
+        self.search(0, self.points.len(), &q, &mut best);
+        (best.0 != usize::MAX).then(|| (self.original[best.0], best.1))
+    }
+
     /// The input indices of the `k` points nearest `q` with squared distances, nearest first.
     pub fn k_nearest(&self, q: &Vec3, k: usize) -> Vec<(usize, f64)> {
         let q = [q.x, q.y, q.z];
@@ -179,6 +189,21 @@ mod tests {
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         (0..n).map(|_| Vec3::new(next(), next(), next())).collect()
+    }
+
+    #[test]
+    fn nearest_within_is_nearest_inside_the_bound_and_none_beyond() {
+        let points = scatter(500);
+        let tree = KdTree::new(&points);
+        for q in scatter(200) {
+            let q = q * 1.3;
+            let Some((i, d2)) = tree.nearest(&q) else {
+                panic!("a full tree has a nearest point")
+            };
+            assert_eq!(tree.nearest_within(&q, d2), Some((i, d2)));
+            assert_eq!(tree.nearest_within(&q, 2.0 * d2), Some((i, d2)));
+            assert_eq!(tree.nearest_within(&q, 0.99 * d2), None);
+        }
     }
 
     #[test]
