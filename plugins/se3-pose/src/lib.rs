@@ -19,8 +19,8 @@
 //!    `refine_candidates` of those go on.
 //! 4. **Refinement**: point-to-plane ICP with outlier rejection (correspondences longer than
 //!    3× the median, at least 4 mm, are dropped), scene → model, so that only the seen part
-//!    of the model is pulled onto the data: converged on 100 of the scene points, then
-//!    polished on all of them.
+//!    of the model is pulled onto the data: converged on 150 of the scene points (the
+//!    winner of step 5 is then polished on all of them).
 //! 5. **Verification**: fitness = the fraction of the scene points within
 //!    `inlier_distance_m` of the posed model; free-space violations = the fraction of posed
 //!    model points that the camera sees *through* (the depth image reads more than
@@ -80,10 +80,11 @@ const SCREEN_ITERATIONS: usize = 4;
 const SHORTLIST: usize = 8;
 const COARSE_ITERATIONS: usize = 8;
 const REFINE_ITERATIONS: usize = 30;
-/// Refinement converges on this many of the scene points first, then polishes on all of
-/// them for at most `POLISH_ITERATIONS`: most of its steps are the long ones from a coarse
-/// start, which a quarter of the points take as well.
-const REFINE_POINTS: usize = 100;
+/// Refinement converges on this many of the scene points, and the winner is then polished
+/// on all of them for at most `POLISH_ITERATIONS`: most of its steps are the long ones from
+/// a coarse start, which a few of the points take as well. (100 turned one heading of the
+/// plush-toy test's 16 by 90°; 150 holds them all.)
+const REFINE_POINTS: usize = 150;
 const POLISH_ITERATIONS: usize = 8;
 /// A refined candidate this good is accepted without refining the rest: the remaining ones
 /// ranked lower, and for a symmetric object they are its other right answers.
@@ -354,7 +355,6 @@ impl Se3Pose {
         };
         let refine = |init| {
             let r = icp::icp(model, &converge, init, &refine_params);
-            let r = icp::icp(model, scene, r.pose, &polish_params);
             self.judge(request, model, scene, r.pose)
         };
         let mut best: Option<Estimate> = None;
@@ -377,6 +377,12 @@ impl Se3Pose {
             for twin in icp::half_turns(model, &winner) {
                 keep(&mut best, refine(twin));
             }
+        }
+        // Only the winner is polished on every point: every candidate was judged on all of
+        // them, and polishing moves a converged pose by little.
+        if let Some(winner) = best.as_ref().map(|b| b.pose) {
+            let r = icp::icp(model, scene, winner, &polish_params);
+            keep(&mut best, self.judge(request, model, scene, r.pose));
         }
         best
     }
