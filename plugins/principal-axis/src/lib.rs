@@ -8,9 +8,11 @@
 //!    back-projected (depth outliers rejected by MAD).
 //! 2. The points are thinned on a voxel grid so that every part of the surface weighs by its
 //!    area, not by how many pixels it covers (near faces cover more).
-//! 3. PCA: the axis of largest variance, through the centroid of the visible surface. The
-//!    vector runs between the 2nd and 98th percentiles of the points along the axis, so it
-//!    spans the object's visible length.
+//! 3. PCA: the axis of largest variance, through the centroid of the visible surface moved,
+//!    level and across the axis, to the middle of the surface's extent that way (the side a
+//!    camera above sees pulls the centroid towards it; an axis within 30° of vertical keeps
+//!    the centroid). The vector runs between the 2nd and 98th percentiles of the points
+//!    along the axis, so it spans the object's visible length.
 //! 4. The sign comes from the `orient` rule: `thicker_end` (the end whose cross-section
 //!    spreads more, e.g. a hammer's head), `thinner_end`, `up` / `down` (world z, from
 //!    `world_from_camera`), `away_from_camera` / `towards_camera`. When the rule cannot tell
@@ -143,7 +145,9 @@ impl Plugin for PrincipalAxis {
             .summary(
                 "Segments each object by the colour word in its name (or a configured HSV range), \
                  back-projects it with depth, thins the points on a voxel grid and takes the PCA \
-                 axis of largest variance through their centroid; the sign follows a configured \
+                 axis of largest variance through their centroid, moved level across the axis to \
+                 the middle of their extent (so a lying object's seen side does not pull it \
+                 off-centre); the sign follows a configured \
                  rule (thicker end, up, away from the camera, …) with a fallback when the rule \
                  cannot tell. Classical, no model; the score is the elongation (low for objects \
                  without a long axis).",
@@ -255,7 +259,8 @@ impl PrincipalAxis {
                 false,
             ),
         };
-        let (start, end) = (pca.mean + a * lo, pca.mean + a * hi);
+        let through = pca.mean + level_middle(&thinned, &pca.mean, &a, &up);
+        let (start, end) = (through + a * lo, through + a * hi);
         let (start, end) = if sign > 0.0 {
             (start, end)
         } else {
@@ -268,6 +273,26 @@ impl PrincipalAxis {
             decided_by_rule,
         })
     }
+}
+
+/// Axes within this angle of vertical have no one level direction across them.
+const MAX_LEVEL_SIN: f64 = 0.5;
+
+/// The shift, level and across the axis `a` (world `up` in the same frame), from the points'
+/// centroid `mean` to the middle of their extent (2nd to 98th percentile) that way. A camera
+/// above a lying object sees its top and the side facing it, and that side pulls the
+/// centroid towards the camera (a slipper's by 9 mm); the extent across ends at the top's
+/// far edge and the near side, whose middle is the object's. None for a near-vertical axis.
+fn level_middle(points: &[Vec3], mean: &Vec3, a: &Vec3, up: &Vec3) -> Vec3 {
+    let across = a.cross(up);
+    if across.norm() < MAX_LEVEL_SIN {
+        return Vec3::zeros();
+    }
+    let across = across.normalize();
+    let mut s: Vec<f64> = points.iter().map(|p| across.dot(&(p - mean))).collect();
+    let lo = geometry::quantile(&mut s, 0.02).unwrap_or(0.0);
+    let hi = geometry::quantile(&mut s, 0.98).unwrap_or(0.0);
+    across * (0.5 * (lo + hi))
 }
 
 /// Why an object has no principal axis (the text follows the object's name in "not found").
@@ -450,6 +475,43 @@ mod tests {
             .expect("an axis");
         assert!(!axis.decided_by_rule);
         assert!((axis.end - axis.start).normalize().dot(&dir) > 0.999);
+    }
+
+    /// A lying box (16 × 6.5 × 2.5 cm, along x, up z) as a camera above and to its +y side
+    /// sees it: its top and its +y side, 2 mm apart.
+    fn lying_box_seen_from_one_side() -> Vec<Vec3> {
+        let (hx, hy, h) = (0.08, 0.0325, 0.025);
+        let mut points = Vec::new();
+        for i in 0..=80 {
+            let x = -hx + 0.002 * f64::from(i);
+            for j in 0..=32 {
+                points.push(Vec3::new(x, -hy + 2.0 * hy * f64::from(j) / 32.0, h));
+            }
+            for k in 0..12 {
+                points.push(Vec3::new(x, hy, 0.002 * f64::from(k)));
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn the_axis_runs_along_the_middle_of_a_lying_box_not_towards_the_side_seen() {
+        let points = lying_box_seen_from_one_side();
+        let centroid = points.iter().sum::<Vec3>() / points.len() as f64;
+        // The seen side pulls the centroid this far off the box's middle line...
+        assert!(centroid.y > 0.006, "{centroid:?}");
+        let axis = tool(json!({})).axis(&points, Vec3::z()).expect("an axis");
+        let dir = (axis.end - axis.start).normalize();
+        assert!(dir.x.abs() > 0.999, "along the box: {dir:?}");
+        // ...and the vector runs along it all the same, its length across the visible extent.
+        for end in [axis.start, axis.end] {
+            assert!(end.y.abs() < 0.0015, "{end:?}");
+        }
+        assert!((axis.end - axis.start).norm() > 0.15);
+        // An upright axis has no level direction across it: it keeps its centroid.
+        let tilted = Vec3::new(0.3, 0.0, 1.0).normalize();
+        let shift = level_middle(&points, &centroid, &tilted, &Vec3::z());
+        assert_eq!(shift, Vec3::zeros());
     }
 
     #[test]
