@@ -943,7 +943,7 @@ impl Run<'_, '_> {
             .spheres
             .iter()
             .zip(&centres)
-            .map(|(s, c)| (*c, s.radius + ROBOT_FILTER_PAD_M))
+            .map(|(s, c)| (*c, s.ball.radius + ROBOT_FILTER_PAD_M))
             .collect();
         if let Some(held) = &self.state.held {
             filtered.extend(

@@ -206,7 +206,7 @@ fn main() {
                 .spheres
                 .iter()
                 .zip(&centres)
-                .all(|(s, c)| box_scene.sphere_distance(c, s.radius) > 0.03)
+                .all(|(s, c)| box_scene.sphere_distance(c, s.ball.radius) > 0.03)
             {
                 continue;
             }

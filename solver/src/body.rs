@@ -21,14 +21,8 @@ pub struct BodySphere {
     pub chain_index: usize,
     /// The URDF link whose collision shape it covers.
     pub link: String,
-    /// Centre, in its chain frame (metres).
-    pub centre: Point3<f64>,
-    /// Metres.
-    pub radius: f64,
-    /// The finer spheres of its cell, in its chain frame (see [`Ball`]).
-    pub parts: Vec<Point3<f64>>,
-    /// Radius of each part.
-    pub part_radius: f64,
+    /// The sphere and its parts, in its chain frame (metres).
+    pub ball: Ball,
 }
 
 /// A sphere of the cover, and its parts: finer spheres inside it that cover what it covers.
@@ -57,6 +51,16 @@ const TIGHT_BULGE: f64 = 0.005;
 const PARTS_PER_AXIS: usize = 3;
 
 impl Ball {
+    /// The same sphere and parts in the frame `frame_from_own` takes them to.
+    pub fn moved(&self, frame_from_own: &Isometry3<f64>) -> Ball {
+        Ball {
+            centre: frame_from_own * self.centre,
+            radius: self.radius,
+            parts: self.parts.iter().map(|p| frame_from_own * p).collect(),
+            part_radius: self.part_radius,
+        }
+    }
+
     /// Its signed distance, placed at `place`, to what `scene_distance` measures from a
     /// point: the sphere's own, or where that is under [`REFINE_WITHIN`], the nearest part's
     /// (never nearer: the parts lie inside the sphere).
@@ -65,31 +69,25 @@ impl Ball {
         place: &Isometry3<f64>,
         scene_distance: impl Fn(&Point3<f64>) -> f64,
     ) -> f64 {
-        refined(
-            scene_distance(&(place * self.centre)) - self.radius,
-            &self.parts,
-            self.part_radius,
-            place,
-            scene_distance,
-        )
+        let coarse = scene_distance(&(place * self.centre)) - self.radius;
+        self.refined(coarse, place, scene_distance)
     }
-}
 
-/// `coarse` (a sphere's distance), or its parts' smallest where it is near.
-fn refined(
-    coarse: f64,
-    parts: &[Point3<f64>],
-    part_radius: f64,
-    place: &Isometry3<f64>,
-    scene_distance: impl Fn(&Point3<f64>) -> f64,
-) -> f64 {
-    if coarse >= REFINE_WITHIN || parts.is_empty() {
-        return coarse;
+    /// `coarse` (its own distance, placed at `place`), or its parts' smallest where it is near.
+    fn refined(
+        &self,
+        coarse: f64,
+        place: &Isometry3<f64>,
+        scene_distance: impl Fn(&Point3<f64>) -> f64,
+    ) -> f64 {
+        if coarse >= REFINE_WITHIN || self.parts.is_empty() {
+            return coarse;
+        }
+        self.parts
+            .iter()
+            .map(|p| scene_distance(&(place * p)) - self.part_radius)
+            .fold(f64::INFINITY, f64::min)
     }
-    parts
-        .iter()
-        .map(|p| scene_distance(&(place * p)) - part_radius)
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// Sphere covers of the robot, built once per robot.
@@ -132,10 +130,7 @@ impl BodyModel {
                 spheres.push(BodySphere {
                     chain_index: c.chain_index,
                     link: c.link.clone(),
-                    centre: c.origin * ball.centre,
-                    radius: ball.radius,
-                    parts: ball.parts.iter().map(|p| c.origin * p).collect(),
-                    part_radius: ball.part_radius,
+                    ball: ball.moved(&c.origin),
                 });
             }
         }
@@ -146,16 +141,11 @@ impl BodyModel {
         let hand = spheres
             .iter()
             .filter(|s| s.chain_index == dof)
-            .map(|s| Ball {
-                centre: tcp_from_last * s.centre,
-                radius: s.radius,
-                parts: s.parts.iter().map(|p| tcp_from_last * p).collect(),
-                part_radius: s.part_radius,
-            })
+            .map(|s| s.ball.moved(&tcp_from_last))
             .collect();
         let world: Vec<Point3<f64>> = spheres
             .iter()
-            .map(|s| frames[s.chain_index] * s.centre)
+            .map(|s| frames[s.chain_index] * s.ball.centre)
             .collect();
         let mut links: Vec<(String, LinkGroup)> = Vec::new();
         for (i, sphere) in spheres.iter().enumerate() {
@@ -175,15 +165,18 @@ impl BodyModel {
             group.reach = group
                 .spheres
                 .iter()
-                .map(|&i| (world[i] - first).norm() + spheres[i].radius)
+                .map(|&i| (world[i] - first).norm() + spheres[i].ball.radius)
                 .fold(0.0, f64::max);
         }
         let gap = |a: &LinkGroup, b: &LinkGroup| -> f64 {
             let mut best = f64::INFINITY;
             for &i in &a.spheres {
                 for &j in &b.spheres {
-                    best = best
-                        .min((world[i] - world[j]).norm() - spheres[i].radius - spheres[j].radius);
+                    best = best.min(
+                        (world[i] - world[j]).norm()
+                            - spheres[i].ball.radius
+                            - spheres[j].ball.radius,
+                    );
                 }
             }
             best
@@ -225,7 +218,7 @@ impl BodyModel {
         out.extend(
             self.spheres
                 .iter()
-                .map(|s| frames[s.chain_index] * s.centre),
+                .map(|s| frames[s.chain_index] * s.ball.centre),
         );
     }
 
@@ -244,8 +237,8 @@ impl BodyModel {
             for &i in &ga.spheres {
                 for &j in &gb.spheres {
                     let gap = (centres[i] - centres[j]).norm()
-                        - self.spheres[i].radius
-                        - self.spheres[j].radius;
+                        - self.spheres[i].ball.radius
+                        - self.spheres[j].ball.radius;
                     if gap < best.0 {
                         best = (gap, Some((i, j)));
                     }
@@ -263,8 +256,8 @@ impl BodyModel {
             .iter()
             .map(|s| {
                 // A refined distance is its parts': the fastest of centre and parts bounds it.
-                let mut rates = robot.point_motion_bounds(s.chain_index, &s.centre);
-                for p in &s.parts {
+                let mut rates = robot.point_motion_bounds(s.chain_index, &s.ball.centre);
+                for p in &s.ball.parts {
                     for (r, rp) in rates
                         .iter_mut()
                         .zip(robot.point_motion_bounds(s.chain_index, p))
@@ -296,10 +289,8 @@ impl BodyModel {
                 scene.signed_distance(p)
             }
         };
-        refined(
-            distance(&centres[i]) - s.radius,
-            &s.parts,
-            s.part_radius,
+        s.ball.refined(
+            distance(&centres[i]) - s.ball.radius,
             &frames[s.chain_index],
             distance,
         )
@@ -360,8 +351,8 @@ impl BodyModel {
                 for &j in &gb.spheres {
                     best = best.min(
                         (centres[i] - centres[j]).norm()
-                            - self.spheres[i].radius
-                            - self.spheres[j].radius,
+                            - self.spheres[i].ball.radius
+                            - self.spheres[j].ball.radius,
                     );
                 }
             }
@@ -683,8 +674,8 @@ mod tests {
                 })
                 .map(|(i, j)| {
                     (centres[i] - centres[j]).norm()
-                        - body.spheres[i].radius
-                        - body.spheres[j].radius
+                        - body.spheres[i].ball.radius
+                        - body.spheres[j].ball.radius
                 })
                 .fold(f64::INFINITY, f64::min);
             assert!((gap - brute).abs() < 1e-12);

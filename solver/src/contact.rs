@@ -53,14 +53,7 @@ fn clearance_in(
 ) -> f64 {
     let ee = problem.tcp(q);
     let mut d = f64::INFINITY;
-    for ball in &problem.body.hand {
-        d = d.min(ball.distance(&ee, |p| scene.signed_distance(p)));
-    }
-    if let Some(held) = &problem.held {
-        for (c, r) in &held.spheres {
-            d = d.min(scene.sphere_distance(&(ee * c), *r));
-        }
-    }
+    problem.hand_distances_in(scene, &ee, |di| d = d.min(di));
     problem
         .body
         .world_spheres(problem.robot, &problem.world_from_base, q, frames, centres);

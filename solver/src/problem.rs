@@ -350,13 +350,23 @@ impl<'a> StageProblem<'a> {
     }
 
     /// Calls `visit(signed distance)` for every hand and held-object sphere at TCP pose `ee`.
-    pub(crate) fn hand_distances(&self, ee: &Isometry3<f64>, mut visit: impl FnMut(f64)) {
+    pub(crate) fn hand_distances(&self, ee: &Isometry3<f64>, visit: impl FnMut(f64)) {
+        self.hand_distances_in(self.scene, ee, visit);
+    }
+
+    /// The same, to `scene` instead of the stage's.
+    pub(crate) fn hand_distances_in(
+        &self,
+        scene: &SceneView,
+        ee: &Isometry3<f64>,
+        mut visit: impl FnMut(f64),
+    ) {
         for ball in &self.body.hand {
-            visit(ball.distance(ee, |p| self.scene.signed_distance(p)));
+            visit(ball.distance(ee, |p| scene.signed_distance(p)));
         }
         if let Some(held) = &self.held {
             for (c, r) in &held.spheres {
-                visit(self.scene.sphere_distance(&(ee * c), *r));
+                visit(scene.sphere_distance(&(ee * c), *r));
             }
         }
     }
@@ -364,14 +374,7 @@ impl<'a> StageProblem<'a> {
     /// Smallest hand/held distance at `ee` to what it must keep clear of.
     pub fn hand_clearance_from_bystanders(&self, ee: &Isometry3<f64>) -> f64 {
         let mut d = f64::INFINITY;
-        for ball in &self.body.hand {
-            d = d.min(ball.distance(ee, |p| self.clear_of.signed_distance(p)));
-        }
-        if let Some(held) = &self.held {
-            for (c, r) in &held.spheres {
-                d = d.min(self.clear_of.sphere_distance(&(ee * c), *r));
-            }
-        }
+        self.hand_distances_in(self.clear_of, ee, |di| d = d.min(di));
         d
     }
 

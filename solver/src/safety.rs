@@ -598,7 +598,7 @@ mod tests {
                 .spheres
                 .iter()
                 .zip(&centres)
-                .all(|(s, c)| scene.signed_distance(c) > s.radius);
+                .all(|(s, c)| scene.signed_distance(c) > s.ball.radius);
             assert!(clear);
         }
         // One long segment: its ends and middle alone would say it is clear.

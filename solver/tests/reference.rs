@@ -310,7 +310,7 @@ fn reach_past_a_box_with_a_centimetre_of_clearance() {
             .spheres
             .iter()
             .zip(&centres)
-            .all(|(s, c)| box_scene.sphere_distance(c, s.radius) > 0.03);
+            .all(|(s, c)| box_scene.sphere_distance(c, s.ball.radius) > 0.03);
         if !clear_at_start {
             continue;
         }
