@@ -20,4 +20,4 @@ pub use rigid::{
     RigidError, check_rigid, isometry_from_row_major, isometry_from_rows, row_major, rows,
 };
 pub use rng::{SeededRng, SplitMix64, XorShift64};
-pub use stats::{MAD_TO_SIGMA, median, median_and_mad, quantile};
+pub use stats::{MAD_TO_SIGMA, extent, median, median_and_mad, quantile};

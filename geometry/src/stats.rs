@@ -35,6 +35,12 @@ pub fn quantile(values: &mut [f64], q: f64) -> Option<f64> {
     Some(value)
 }
 
+/// The `q`- and `(1 − q)`-quantiles of `values` (reordered in place): their extent, a few
+/// stray values at either end left out; `None` for no values.
+pub fn extent(values: &mut [f64], q: f64) -> Option<(f64, f64)> {
+    Some((quantile(values, q)?, quantile(values, 1.0 - q)?))
+}
+
 /// The median and the median absolute deviation from it; `None` for no values.
 pub fn median_and_mad(values: &[f64]) -> Option<(f64, f64)> {
     let mut scratch = values.to_vec();
@@ -58,6 +64,11 @@ mod tests {
         assert_eq!(quantile(&mut [], 0.5), None);
         assert_eq!(quantile(&mut [5.0, 1.0, 4.0, 2.0, 3.0], 1.0), Some(5.0));
         assert_eq!(quantile(&mut [5.0, 1.0, 4.0, 2.0, 3.0], 0.0), Some(1.0));
+        assert_eq!(
+            extent(&mut [5.0, 1.0, 4.0, 2.0, 3.0], 0.25),
+            Some((2.0, 4.0))
+        );
+        assert_eq!(extent(&mut [], 0.02), None);
         assert_eq!(quantile(&mut [5.0, 1.0, 4.0, 2.0, 3.0], 0.5), Some(3.0));
         assert_eq!(
             median_and_mad(&[1.0, 2.0, 3.0, 4.0, 100.0]),

@@ -242,8 +242,7 @@ impl PrincipalAxis {
         }
         let a = pca.axis(0);
         let mut t: Vec<f64> = thinned.iter().map(|p| a.dot(&(p - pca.mean))).collect();
-        let lo = geometry::quantile(&mut t, 0.02).unwrap_or(0.0);
-        let hi = geometry::quantile(&mut t, 0.98).unwrap_or(0.0);
+        let (lo, hi) = geometry::extent(&mut t, 0.02).unwrap_or((0.0, 0.0));
         let ends = EndThickness::of(&thinned, &pca, lo, hi, self.end_fraction);
         let context = Context {
             a,
@@ -290,8 +289,7 @@ fn level_middle(points: &[Vec3], mean: &Vec3, a: &Vec3, up: &Vec3) -> Vec3 {
     }
     let across = across.normalize();
     let mut s: Vec<f64> = points.iter().map(|p| across.dot(&(p - mean))).collect();
-    let lo = geometry::quantile(&mut s, 0.02).unwrap_or(0.0);
-    let hi = geometry::quantile(&mut s, 0.98).unwrap_or(0.0);
+    let (lo, hi) = geometry::extent(&mut s, 0.02).unwrap_or((0.0, 0.0));
     across * (0.5 * (lo + hi))
 }
 

@@ -261,10 +261,7 @@ impl Se3Pose {
         let (_, surface) = self.segmenter.object_surface(request, object)?;
         let points: Vec<Vec3> = surface.points.iter().map(|p| cloud::vec3(*p)).collect();
         let thinned = cloud::voxel_downsample(&points, model.model.spacing.max(1e-4));
-        let scene: Vec<Vec3> = cloud::evenly(thinned.len(), self.max_scene_points)
-            .into_iter()
-            .map(|i| thinned[i])
-            .collect();
+        let scene = cloud::evenly_picked(&thinned, self.max_scene_points);
         let Some(pca) = Pca::of(&scene) else {
             return Err(PluginError::not_found(
                 object,
@@ -303,10 +300,7 @@ impl Se3Pose {
         scene: &[Vec3],
         pca: &Pca,
     ) -> Option<Estimate> {
-        let coarse: Vec<Vec3> = cloud::evenly(scene.len(), COARSE_POINTS)
-            .into_iter()
-            .map(|i| scene[i])
-            .collect();
+        let coarse = cloud::evenly_picked(scene, COARSE_POINTS);
         let coarse_params = |max_iterations| IcpParams {
             max_iterations,
             max_correspondence_m: 2.0 * model.radius,
@@ -345,10 +339,7 @@ impl Se3Pose {
             tolerance: 1e-5,
             ..IcpParams::default()
         };
-        let converge: Vec<Vec3> = cloud::evenly(scene.len(), REFINE_POINTS)
-            .into_iter()
-            .map(|i| scene[i])
-            .collect();
+        let converge = cloud::evenly_picked(scene, REFINE_POINTS);
         let polish_params = IcpParams {
             max_iterations: POLISH_ITERATIONS,
             ..refine_params

@@ -206,6 +206,14 @@ pub fn evenly(n: usize, max: usize) -> Vec<usize> {
     (0..max).map(|k| k * n / max).collect()
 }
 
+/// At most `max` of `points`, evenly spread through them ([`evenly`]).
+pub fn evenly_picked(points: &[Vec3], max: usize) -> Vec<Vec3> {
+    evenly(points.len(), max)
+        .into_iter()
+        .map(|i| points[i])
+        .collect()
+}
+
 /// Farthest-point sampling of `k` points in a `dim`-dimensional feature space (`features` is
 /// row-major, one row per point), starting from row `first`. Each next pick is the row
 /// farthest from every pick so far; ties go to the lower index.

@@ -7,7 +7,7 @@
 
 use crate::mask::intersect;
 use trex_geometry::Vector3;
-pub use trex_geometry::{MAD_TO_SIGMA, median, median_and_mad, quantile};
+pub use trex_geometry::{MAD_TO_SIGMA, extent, median, median_and_mad, quantile};
 use trex_plugin_api::{Point3, Request, Roi};
 
 /// The camera-frame points of `pixels`, skipping pixels without a depth reading.

@@ -118,7 +118,7 @@ impl Model {
 
     /// The model point nearest `q` (model frame) and the distance to it.
     pub fn nearest(&self, q: &Vec3) -> Option<(usize, f64)> {
-        self.tree.nearest(q).map(|(i, d2)| (i, d2.sqrt()))
+        self.nearest_within(q, f64::INFINITY)
     }
 
     /// The model point nearest `q` if it is within `max_m`, and the distance to it.

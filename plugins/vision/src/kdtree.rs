@@ -50,10 +50,7 @@ impl KdTree {
     /// The input index of the point nearest `q` and its squared distance; `None` for an empty
     /// tree.
     pub fn nearest(&self, q: &Vec3) -> Option<(usize, f64)> {
-        let q = [q.x, q.y, q.z];
-        let mut best = (usize::MAX, f64::INFINITY);
-        self.search(0, self.points.len(), &q, &mut best);
-        (best.0 != usize::MAX).then(|| (self.original[best.0], best.1))
+        self.nearest_within(q, f64::INFINITY)
     }
 
     /// Like [`KdTree::nearest`], but only a point within `max_d2` (squared distance) of `q`:

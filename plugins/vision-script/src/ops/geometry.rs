@@ -52,8 +52,7 @@ pub(crate) fn principal_axis(c: &Context, m: &Mask) -> OpResult<[Pixel; 2]> {
         .iter()
         .map(|(u, v)| (u - mu.0) * a.0 + (v - mu.1) * a.1)
         .collect();
-    let lo = geometry::quantile(&mut t, 0.02).unwrap_or(0.0);
-    let hi = geometry::quantile(&mut t, 0.98).unwrap_or(0.0);
+    let (lo, hi) = geometry::extent(&mut t, 0.02).unwrap_or((0.0, 0.0));
     if hi - lo < 0.5 {
         return Err(OpError::new(format!(
             "{what}: the mask is too small to have an axis ({} px)",
